@@ -1,0 +1,1 @@
+"""graspset.service — the composition root: FastAPI app, dashboard and the ``graspset`` CLI."""
