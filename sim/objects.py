@@ -1,0 +1,310 @@
+"""Object ingest: a mesh file → a validated rigid object resting on the table (:class:`ObjectModel`).
+
+Frames (see docs/CONTRACTS.md): the *object mesh frame* is the file's frame scaled to metres; grasp poses live in it.
+The *world* has the table top at z = 0, +Z up. ``ObjectModel.T_world_obj`` is the resting pose of the mesh frame in
+the world.
+
+Defaults for friction are the seed's Table II (Kim et al., IEEE T-RO 2013): finger tip μ_s = 0.5 and table
+μ_s = 0.3 for the Pop-tarts box and the Fuze bottle.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .errors import InvalidMesh, InvalidSettings
+
+# Seed Table II (friction coefficients used in the simulation), static values for Pop-tarts / Fuze bottle.
+MU_HAND_DEFAULT = 0.5
+MU_TABLE_DEFAULT = 0.3
+
+#: Length of one unit of each accepted input unit, in metres (1 in = 0.0254 m exactly, NIST SP 811).
+UNIT_SCALE_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
+
+#: Accepted range of the largest bounding-box extent after scaling (graspable by the Barrett/parallel-jaw hands).
+MIN_EXTENT_M = 0.005
+MAX_EXTENT_M = 1.5
+
+#: File types we load (trimesh names). GLTF is only accepted with embedded (data-URI) buffers: no resolver is given.
+MESH_FILE_TYPES = ("stl", "obj", "ply", "off", "glb", "gltf", "dae")
+
+REST_MODES = ("as-is", "stable")
+
+#: CoACD parameters used for non-convex objects (threshold = concavity tolerance, CoACD paper default 0.05).
+COACD_PARAMS = {"threshold": 0.05, "max_convex_hull": 32, "preprocess_mode": "auto", "resolution": 2000,
+                "mcts_iterations": 150, "seed": 0}
+
+_DECOMPOSITION_MEMO: dict[str, tuple[trimesh.Trimesh, ...]] = {}
+
+
+# ----------------------------------------------------------------------------------------------------------- loading
+def _read_source(source: str | Path | bytes, file_type: str | None) -> tuple[bytes, str]:
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        if not file_type:
+            raise InvalidMesh("unreadable", "file_type is required when the mesh is given as bytes")
+        data = bytes(source)
+    else:
+        path = Path(source)
+        if not file_type:
+            file_type = path.suffix.lstrip(".")
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise InvalidMesh("unreadable", f"cannot read mesh file {path}: {exc.strerror or exc}") from exc
+    file_type = file_type.lower().lstrip(".")
+    if file_type not in MESH_FILE_TYPES:
+        raise InvalidMesh("unreadable", f"unsupported mesh file type {file_type!r}; expected one of {', '.join(MESH_FILE_TYPES)}")
+    return data, file_type
+
+
+def _raw_arrays(data: bytes, file_type: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of every triangle geometry in the file, node transforms applied, *unprocessed*.
+
+    Loaded from memory with no resolver, so OBJ ``mtllib``, texture and external-buffer references are never followed.
+    """
+    try:
+        scene = trimesh.load_scene(io.BytesIO(data), file_type=file_type, resolver=None, process=False)
+    except Exception as exc:  # trimesh raises many unrelated types for garbage input
+        raise InvalidMesh("unreadable", f"could not parse the {file_type.upper()} file: {exc}") from exc
+    vertices, faces, offset = [], [], 0
+    for node in scene.graph.nodes_geometry:
+        T, geom_name = scene.graph[node]
+        geom = scene.geometry[geom_name]
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue  # point clouds, paths: no surface
+        v = np.asarray(geom.vertices, dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            v = v @ np.asarray(T, float)[:3, :3].T + np.asarray(T, float)[:3, 3]
+        vertices.append(v)
+        faces.append(np.asarray(geom.faces, dtype=np.int64) + offset)
+        offset += len(v)
+    if not faces:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    return np.vstack(vertices), np.vstack(faces)
+
+
+def _try_repair(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Cheap, safe repairs: merge vertices, consistent outward winding, fill single triangle/quad holes."""
+    mesh = mesh.copy()
+    mesh.merge_vertices()
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.update_faces(mesh.unique_faces())
+    mesh.remove_unreferenced_vertices()
+    mesh.fill_holes()
+    mesh.fix_normals()
+    return mesh
+
+
+def _is_volume(mesh: trimesh.Trimesh) -> bool:
+    return bool(mesh.is_volume and mesh.volume > 0 and np.all(np.isfinite(mesh.center_mass)))
+
+
+def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bodies: bool = False,
+                  max_faces: int = 500_000) -> trimesh.Trimesh:
+    """A validated, processed mesh from raw arrays (metres). Raises :class:`InvalidMesh` naming the defect.
+
+    The raw arrays are checked *before* trimesh processing, which would silently drop non-finite vertices and
+    their faces.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    if vertices.size == 0 or faces.size == 0:
+        raise InvalidMesh("empty", "the mesh has no triangles (empty, truncated, or a point cloud)")
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise InvalidMesh("unreadable", "the mesh is not a triangle mesh (vertices (n,3), faces (m,3))")
+    if not np.all(np.isfinite(vertices)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(vertices), axis=1)))
+        raise InvalidMesh("non-finite", f"the mesh has {bad} vertices with NaN or infinite coordinates")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise InvalidMesh("unreadable", "the mesh has faces referencing vertices that do not exist")
+    if len(faces) > max_faces:
+        raise InvalidMesh("too-many-faces", f"the mesh has {len(faces)} faces; the limit is {max_faces}")
+
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True, validate=True)
+    if mesh.is_empty:
+        raise InvalidMesh("empty", "the mesh has no non-degenerate triangles")
+
+    extent = float(np.max(mesh.extents))
+    if not MIN_EXTENT_M <= extent <= MAX_EXTENT_M:
+        raise InvalidMesh(
+            "absurd-size",
+            f"the object's largest extent is {extent:.4g} m, outside {MIN_EXTENT_M * 1e3:g} mm–{MAX_EXTENT_M:g} m; "
+            "check the units",
+        )
+
+    if not _is_volume(mesh):
+        repaired = _try_repair(mesh)
+        if not _is_volume(repaired):
+            why = "not watertight" if not repaired.is_watertight else (
+                "inconsistent winding" if not repaired.is_winding_consistent else "zero or negative volume")
+            raise InvalidMesh("not-a-volume", f"the mesh does not enclose a volume ({why}) and could not be repaired")
+        mesh = repaired
+
+    bodies = int(mesh.body_count)
+    if bodies > 1 and not allow_multiple_bodies:
+        raise InvalidMesh("several-bodies", f"the mesh has {bodies} separate bodies; one rigid body is expected")
+    return mesh
+
+
+def load_mesh(source: str | Path | bytes, *, file_type: str | None = None, units: str = "m",
+              allow_multiple_bodies: bool = False, max_faces: int = 500_000) -> trimesh.Trimesh:
+    """Load and validate a mesh file (STL, OBJ, PLY, OFF, GLB, GLTF with embedded buffers, DAE).
+
+    ``units`` is the unit of the file's coordinates (``m``, ``cm``, ``mm``, ``in``); it is never guessed and unit
+    metadata inside the file is ignored. The result is in metres, in the object mesh frame, and encloses a volume.
+    Raises :class:`~sim.errors.InvalidMesh` with ``defect`` in ``unreadable``, ``bad-units``, ``empty``,
+    ``non-finite``, ``too-many-faces``, ``absurd-size``, ``not-a-volume``, ``several-bodies``.
+    """
+    if units not in UNIT_SCALE_M:
+        raise InvalidMesh("bad-units", f"unknown units {units!r}; expected one of {', '.join(UNIT_SCALE_M)}")
+    data, file_type = _read_source(source, file_type)
+    vertices, faces = _raw_arrays(data, file_type)
+    if vertices.size and np.all(np.isfinite(vertices)):
+        vertices = vertices * UNIT_SCALE_M[units]
+    mesh = validate_mesh(vertices, faces, allow_multiple_bodies=allow_multiple_bodies, max_faces=max_faces)
+    mesh.units = "m"
+    return mesh
+
+
+# ------------------------------------------------------------------------------------------------------ the model
+@dataclass(frozen=True, eq=False)
+class ObjectModel:
+    """A rigid object ready for simulation. SI units; arrays in the object mesh frame unless named otherwise."""
+
+    name: str
+    mesh: trimesh.Trimesh  # metres, object mesh frame
+    sha256: str  # of the canonical mesh (float64 vertices + int64 faces after validation, metres)
+    mass_kg: float
+    com: np.ndarray  # (3,) centre of mass, object mesh frame, m
+    inertia: np.ndarray  # (3,3) about the COM, axes of the mesh frame, kg·m²
+    mu_hand: float  # hand–object Coulomb friction (seed Table II default 0.5)
+    mu_table: float  # object–table Coulomb friction (seed Table II default 0.3)
+    T_world_obj: np.ndarray  # resting pose of the mesh frame on the table (top at z = 0)
+    collision_pieces: tuple[trimesh.Trimesh, ...] = field(repr=False)  # convex pieces, object mesh frame
+    is_convex: bool = True
+
+    def T_world_hand(self, grasp_pose: np.ndarray) -> np.ndarray:
+        """World pose of the hand for a grasp pose ``T_obj_hand`` (4×4) at the object's resting pose."""
+        return self.T_world_obj @ np.asarray(grasp_pose, dtype=float)
+
+
+def mesh_sha256(mesh: trimesh.Trimesh) -> str:
+    """SHA-256 of the canonical mesh: little-endian float64 vertices then int64 faces."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
+    return h.hexdigest()
+
+
+def _rest_rotation(mesh: trimesh.Trimesh, com: np.ndarray, rest: str) -> np.ndarray:
+    """Rotation part (4×4) of the resting pose: identity for ``as-is``; the most probable stable pose otherwise."""
+    if rest == "as-is":
+        return np.eye(4)
+    transforms, probs = trimesh.poses.compute_stable_poses(mesh, center_mass=com, sigma=0.0, n_samples=1)
+    if len(transforms) == 0:
+        raise InvalidMesh("not-a-volume", "no stable resting pose found for the mesh")
+    R = np.eye(4)
+    R[:3, :3] = np.asarray(transforms[int(np.argmax(probs))], float)[:3, :3]
+    return R
+
+
+def resting_pose(mesh: trimesh.Trimesh, com: np.ndarray, rest: str = "as-is") -> np.ndarray:
+    """``T_world_obj``: the mesh rotated for ``rest``, lowered until its lowest vertex touches z = 0, COM over x=y=0."""
+    if rest not in REST_MODES:
+        raise InvalidSettings(f"rest must be one of {REST_MODES}, not {rest!r}")
+    T = _rest_rotation(mesh, com, rest)
+    v = mesh.vertices @ T[:3, :3].T
+    c = T[:3, :3] @ com
+    T[:3, 3] = [-c[0], -c[1], -float(v[:, 2].min())]
+    return T
+
+
+def _decomposition_key(sha256: str) -> str:
+    params = json.dumps({"method": "coacd", **COACD_PARAMS}, sort_keys=True)
+    return f"{sha256}-{hashlib.sha256(params.encode()).hexdigest()[:16]}"
+
+
+def convex_decomposition(mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | None = None) -> tuple[trimesh.Trimesh, ...]:
+    """Convex pieces (object mesh frame, m) of a non-convex mesh by CoACD, cached by (mesh sha256, method, params).
+
+    With ``cache_dir`` the pieces are stored as ``<key>.npz`` and read back by every later process; the write is
+    atomic (temporary file + rename), so concurrent workers never read a partial file. Without it they are only
+    memoised in this process.
+    """
+    key = _decomposition_key(sha256)
+    if key in _DECOMPOSITION_MEMO:
+        return _DECOMPOSITION_MEMO[key]
+    path = Path(cache_dir) / f"coacd-{key}.npz" if cache_dir is not None else None
+    pieces: tuple[trimesh.Trimesh, ...] | None = None
+    if path is not None and path.exists():
+        try:
+            with np.load(path) as data:
+                n = int(data["n"])
+                pieces = tuple(trimesh.Trimesh(data[f"v{i}"], data[f"f{i}"], process=False) for i in range(n))
+        except (OSError, KeyError, ValueError):
+            pieces = None  # unreadable cache entry: recompute and overwrite
+    if pieces is None:
+        import coacd
+
+        coacd.set_log_level("error")
+        parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **COACD_PARAMS)
+        pieces = tuple(trimesh.Trimesh(np.asarray(v, float), np.asarray(f, np.int64), process=False) for v, f in parts)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            arrays = {"n": np.array(len(pieces))}
+            for i, p in enumerate(pieces):
+                arrays[f"v{i}"], arrays[f"f{i}"] = np.asarray(p.vertices), np.asarray(p.faces)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    np.savez(fh, **arrays)
+                os.replace(tmp, path)
+            except BaseException:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+                raise
+    _DECOMPOSITION_MEMO[key] = pieces
+    return pieces
+
+
+def _check_positive(name: str, value: float, allow_zero: bool = False) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise InvalidSettings(f"{name} must be a finite number {'≥' if allow_zero else '>'} 0, not {value}")
+    return value
+
+
+def prepare_object(mesh: trimesh.Trimesh, *, mass_kg: float, mu_hand: float = MU_HAND_DEFAULT,
+                   mu_table: float = MU_TABLE_DEFAULT, rest: str = "as-is", cache_dir: Path | None = None,
+                   name: str = "object") -> ObjectModel:
+    """An :class:`ObjectModel` from a validated mesh in metres (as returned by :func:`load_mesh`).
+
+    Mass properties assume uniform density scaled to ``mass_kg``. ``rest="as-is"`` keeps the mesh orientation (+Z up)
+    and lowers it onto the table; ``"stable"`` uses the most probable stable pose (trimesh.poses.compute_stable_poses).
+    Collision geometry is the mesh itself when convex, else a CoACD convex decomposition cached in ``cache_dir``.
+    """
+    mass_kg = _check_positive("mass_kg", mass_kg)
+    mu_hand = _check_positive("mu_hand", mu_hand, allow_zero=True)
+    mu_table = _check_positive("mu_table", mu_table, allow_zero=True)
+    if not _is_volume(mesh):
+        raise InvalidMesh("not-a-volume", "prepare_object needs a mesh that encloses a volume (use load_mesh)")
+    sha = mesh_sha256(mesh)
+    com = np.asarray(mesh.center_mass, dtype=float).copy()
+    # trimesh's moment_inertia is about the centre of mass, mesh-frame axes, for density 1 → scale by mass / mass(ρ=1).
+    inertia = np.asarray(mesh.moment_inertia, dtype=float) * (mass_kg / float(mesh.mass))
+    inertia = 0.5 * (inertia + inertia.T)
+    T_world_obj = resting_pose(mesh, com, rest)
+    is_convex = bool(mesh.is_convex)
+    pieces = (mesh,) if is_convex else convex_decomposition(mesh, sha, cache_dir)
+    return ObjectModel(name=name, mesh=mesh, sha256=sha, mass_kg=mass_kg, com=com, inertia=inertia, mu_hand=mu_hand,
+                       mu_table=mu_table, T_world_obj=T_world_obj, collision_pieces=pieces, is_convex=is_convex)
