@@ -1,0 +1,206 @@
+"""Monte Carlo grasp evaluation under pose uncertainty with the seed's early termination (Sections III-C and VI).
+
+For one grasp: a nominal (unperturbed) dynamic trial, then up to ``n_samples`` trials from perturbed relative poses
+(:mod:`sim.uncertainty`). DbU / DcU are the means of Measure B / C over the perturbed trials, with standard errors
+s/sqrt(n) (s = sample standard deviation, ddof = 1). Early termination (seed Section VI): stop when the nominal
+trial fails, or when the mean B of the first ``stage2_samples`` perturbed trials is below ``stage2_threshold``.
+
+Determinism: all randomness comes from the generator passed in (use :func:`candidate_rng`), drawn in trial order, so
+the same inputs give bit-identical scores regardless of chunking, retries or worker.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .errors import InvalidSettings, SimError
+from .uncertainty import E_P_DEFAULT_M, E_R_DEFAULT_RAD, perturbation_matrix, sample_error
+
+#: Stages at which an evaluation can stop before ``n_samples`` perturbed trials.
+STOP_NOMINAL = "nominal"  # the nominal trial failed (B < nominal_min_b)
+STOP_STAGE2 = "stage2"  # mean B of the first stage2_samples perturbed trials < stage2_threshold
+STOP_INFEASIBLE = "infeasible"  # the nominal pre-grasp interpenetrates the object or table
+
+
+@dataclass(frozen=True)
+class EvaluationPolicy:
+    """How many trials to run for a grasp. Defaults: seed Sections III-C (N = 100, 5 mm / 5°) and VI (10, 0.9)."""
+
+    n_samples: int = 100  # perturbed trials when nothing stops early
+    e_p_m: float = E_P_DEFAULT_M  # expectation of the half-normal position error, m
+    e_r_rad: float = E_R_DEFAULT_RAD  # expectation of the half-normal rotation error, rad
+    early_termination: bool = True
+    nominal_min_b: float = 0.5  # the nominal trial "fails" if its B is below this (i.e. B = 0)
+    stage2_samples: int = 10  # perturbed trials after which the stage-2 check runs
+    stage2_threshold: float = 0.9  # stop if the mean B of those trials is below this
+    keep_trials: bool = True  # keep per-trial records (and their TrialResults) in the GraspScore
+
+    def __post_init__(self) -> None:
+        if int(self.n_samples) != self.n_samples or self.n_samples < 0:
+            raise InvalidSettings(f"n_samples must be an integer ≥ 0, not {self.n_samples}")
+        if int(self.stage2_samples) != self.stage2_samples or self.stage2_samples < 1:
+            raise InvalidSettings(f"stage2_samples must be an integer ≥ 1, not {self.stage2_samples}")
+        for name in ("e_p_m", "e_r_rad"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0:
+                raise InvalidSettings(f"{name} must be finite and ≥ 0, not {v}")
+        for name in ("nominal_min_b", "stage2_threshold"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or not 0.0 <= v <= 1.0:
+                raise InvalidSettings(f"{name} must be in [0, 1], not {v}")
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    """One perturbed trial: its index (1…N), the pose error that made it, and its measures."""
+
+    index: int
+    translation_m: np.ndarray  # (3,) object mesh frame
+    rotvec_rad: np.ndarray  # (3,) rotation vector about the COM, object mesh frame
+    measure_b: float
+    measure_c: float
+    measure_c_max: float
+    diverged: str | None
+    infeasible: bool
+    result: Any = field(default=None, repr=False)  # the full TrialResult
+
+    def to_json(self) -> dict:
+        return {
+            "index": self.index,
+            "translation_m": [float(x) for x in self.translation_m],
+            "rotvec_rad": [float(x) for x in self.rotvec_rad],
+            "measure_b": self.measure_b,
+            "measure_c": self.measure_c,
+            "measure_c_max": self.measure_c_max,
+            "diverged": self.diverged,
+            "infeasible": self.infeasible,
+        }
+
+
+@dataclass
+class GraspScore:
+    """The scores of one grasp. ``dbu``/``dcu`` and their SEs are None when no perturbed trial ran (SE: fewer than 2)."""
+
+    db: float  # nominal trial Measure B
+    dc: float  # nominal trial Measure C (final-pose variant)
+    dbu: float | None  # mean Measure B over the perturbed trials run
+    dbu_se: float | None
+    dcu: float | None  # mean Measure C (final) over the perturbed trials run
+    dcu_se: float | None
+    dcu_max: float | None  # mean Measure C (max-deviation variant)
+    trials_run: int  # including the nominal trial
+    stopped_early: str | None  # None | "nominal" | "stage2" | "infeasible"
+    nominal: Any  # TrialResult of the nominal trial
+    trials: list[TrialRecord] = field(default_factory=list)
+
+    @property
+    def perturbed_run(self) -> int:
+        return self.trials_run - 1
+
+    def to_json(self) -> dict:
+        nominal = self.nominal.to_json() if hasattr(self.nominal, "to_json") else None
+        return {
+            "db": self.db, "dc": self.dc,
+            "dbu": self.dbu, "dbu_se": self.dbu_se, "dcu": self.dcu, "dcu_se": self.dcu_se, "dcu_max": self.dcu_max,
+            "trials_run": self.trials_run, "stopped_early": self.stopped_early,
+            "nominal": nominal, "trials": [t.to_json() for t in self.trials],
+        }
+
+
+class EvaluationCanceled(SimError):
+    """``should_stop()`` returned True between trials. ``partial`` holds what had been measured (not a final score)."""
+
+    def __init__(self, trials_run: int, partial: GraspScore | None) -> None:
+        super().__init__(f"evaluation canceled after {trials_run} trials")
+        self.trials_run = trials_run
+        self.partial = partial
+
+
+def candidate_rng(job_seed: int, candidate_index: int) -> np.random.Generator:
+    """The generator for candidate ``candidate_index`` of a job seeded ``job_seed``: ``default_rng([seed, index])``."""
+    return np.random.default_rng([int(job_seed), int(candidate_index)])
+
+
+def _measures(result: Any) -> tuple[float, float, float]:
+    """(B, C, C_max) of a trial; a diverged or infeasible trial is a failure: (0, 0, 0)."""
+    if result.diverged is not None or result.infeasible:
+        return 0.0, 0.0, 0.0
+    return float(result.measure_b), float(result.measure_c), float(result.measure_c_max)
+
+
+def _mean_se(values: list[float]) -> tuple[float | None, float | None]:
+    if not values:
+        return None, None
+    a = np.asarray(values, dtype=float)
+    mean = float(a.mean())
+    se = float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) >= 2 else None
+    return mean, se
+
+
+def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, policy: EvaluationPolicy = EvaluationPolicy(),
+                   rng: np.random.Generator, should_stop: Callable[[], bool] | None = None,
+                   on_trial: Callable[[int, Any], None] | None = None,
+                   trial_fn: Callable[..., Any] | None = None) -> GraspScore:
+    """Score one grasp by a nominal trial plus up to ``policy.n_samples`` perturbed trials.
+
+    ``trial_fn(obj, hand, grasp, settings, perturbation=Δ)`` defaults to :func:`sim.trial.run_trial`. ``on_trial(i, r)``
+    is called after every trial (i = 0 for the nominal one, 1…N for perturbed ones). ``should_stop()`` is checked
+    before every trial; when it returns True, :class:`EvaluationCanceled` is raised. Perturbation i is always the
+    i-th draw from ``rng`` (nothing else consumes it), so stopping early never changes the trials that did run.
+    """
+    if trial_fn is None:
+        from .trial import run_trial as trial_fn
+    if settings is None:
+        from .trial_settings import TrialSettings
+
+        settings = TrialSettings()
+
+    if should_stop is not None and should_stop():
+        raise EvaluationCanceled(0, None)
+    nominal = trial_fn(obj, hand, grasp, settings, perturbation=None)
+    if on_trial is not None:
+        on_trial(0, nominal)
+    db, dc, _ = _measures(nominal)
+    records: list[TrialRecord] = []
+    bs: list[float] = []
+    cs: list[float] = []
+    cms: list[float] = []
+
+    def score(stopped: str | None) -> GraspScore:
+        dbu, dbu_se = _mean_se(bs)
+        dcu, dcu_se = _mean_se(cs)
+        dcu_max, _ = _mean_se(cms)
+        return GraspScore(db=db, dc=dc, dbu=dbu, dbu_se=dbu_se, dcu=dcu, dcu_se=dcu_se, dcu_max=dcu_max,
+                          trials_run=1 + len(bs), stopped_early=stopped, nominal=nominal,
+                          trials=list(records) if policy.keep_trials else [])
+
+    if policy.early_termination:
+        if nominal.infeasible:
+            return score(STOP_INFEASIBLE)
+        if db < policy.nominal_min_b:
+            return score(STOP_NOMINAL)
+
+    com = getattr(obj, "com", None)
+    for i in range(1, policy.n_samples + 1):
+        dp, dr = sample_error(rng, policy.e_p_m, policy.e_r_rad)
+        if should_stop is not None and should_stop():
+            raise EvaluationCanceled(1 + len(bs), score(None))
+        result = trial_fn(obj, hand, grasp, settings, perturbation=perturbation_matrix(dp, dr, com))
+        if on_trial is not None:
+            on_trial(i, result)
+        b, c, cm = _measures(result)
+        bs.append(b)
+        cs.append(c)
+        cms.append(cm)
+        if policy.keep_trials:
+            records.append(TrialRecord(index=i, translation_m=dp, rotvec_rad=dr, measure_b=b, measure_c=c,
+                                       measure_c_max=cm, diverged=result.diverged, infeasible=bool(result.infeasible),
+                                       result=result))
+        if (policy.early_termination and i == policy.stage2_samples and i < policy.n_samples
+                and float(np.mean(bs)) < policy.stage2_threshold):
+            return score(STOP_STAGE2)
+    return score(None)
