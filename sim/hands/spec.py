@@ -1,0 +1,200 @@
+"""Engine-neutral hand descriptions: links with box geometry, joints, motors and preshape DOFs.
+
+Every pose is a 4×4 transform in metres. A link's frame coincides with the frame of the joint that moves it
+(``T_parent_joint`` places that frame in the parent link's frame at joint value 0); the joint's axis is given in
+its own frame. The root link ``palm`` has the *hand frame* (+Z = approach direction, out of the palm toward the
+object). :mod:`sim.engine` turns a :class:`HandSpec` into a DART skeleton; nothing here imports dartpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from ..errors import InvalidGrasp
+
+
+@dataclass(frozen=True)
+class BoxGeom:
+    """A box of ``extents`` (m, along its own x, y, z) whose centre and axes are ``T_link_geom`` in the link frame."""
+
+    extents: tuple[float, float, float]
+    T_link_geom: np.ndarray
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The box as a trimesh in the link frame."""
+        return trimesh.creation.box(extents=self.extents, transform=self.T_link_geom)
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """A one-DOF joint moving ``child`` relative to ``parent``.
+
+    ``kind`` is ``"revolute"`` (value in rad) or ``"prismatic"`` (value in m); ``axis`` is a unit vector in the joint
+    frame; ``lower``/``upper`` are the position limits; ``role`` is ``"preshape"`` (set before closing and held) or
+    ``"finger"`` (driven by a closing motor).
+    """
+
+    name: str
+    kind: str
+    parent: str
+    child: str
+    T_parent_joint: np.ndarray
+    axis: tuple[float, float, float]
+    lower: float
+    upper: float
+    role: str
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """A rigid hand link: a name, a mass (kg; the hand is kinematic so it only matters for the engine's
+    bookkeeping) and its collision/visual boxes in the link frame."""
+
+    name: str
+    mass_kg: float
+    geoms: tuple[BoxGeom, ...]
+
+
+@dataclass(frozen=True)
+class MotorSpec:
+    """One closing motor (seed III-A: v = v0 (1 − τ/τm)).
+
+    The motor's coordinate θ ≥ 0 increases while closing. ``couplings`` gives, per driven joint, the ratio
+    dq_joint/dθ (e.g. Barrett distal = proximal/3, a parallel-jaw finger −1 because its value is the opening).
+    The motor torque is τ = Σ ratio·τ_joint (virtual work), with τ_joint the load torque (N·m) or force (N) of the
+    contact forces on the joint's subtree through the Jacobian transpose. ``v0`` (rad/s or m/s of θ) and ``tau_m``
+    (N·m or N) are the hand's nominal values; ``breakaway_joint`` names the joint that a TorqueSwitch-style clutch
+    stops when its own load exceeds the break-away torque (the other joints then keep closing alone).
+    """
+
+    name: str
+    finger: str
+    couplings: tuple[tuple[str, float], ...]
+    v0: float
+    tau_m: float
+    breakaway_joint: str | None = None
+    breakaway_torque: float | None = None
+
+
+@dataclass(frozen=True)
+class PreshapeDof:
+    """A preshape value a grasp may set (``unit`` is ``"rad"`` or ``"m"``)."""
+
+    lower: float
+    upper: float
+    default: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """An engine-neutral robot hand. See the module docstring for the frame conventions."""
+
+    name: str
+    links: tuple[LinkSpec, ...]
+    joints: tuple[JointSpec, ...]
+    motors: tuple[MotorSpec, ...]
+    preshape_dofs: dict[str, PreshapeDof]
+    finger_names: tuple[str, ...]
+    approach_depth_m: float
+    preshape_to_joints: Callable[[dict[str, float]], dict[str, float]] = field(repr=False)
+    description: str = ""
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        return tuple(link.name for link in self.links)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def joint(self, name: str) -> JointSpec:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise KeyError(name)
+
+    def link(self, name: str) -> LinkSpec:
+        for link in self.links:
+            if link.name == name:
+                return link
+        raise KeyError(name)
+
+    def finger_joint_names(self) -> list[str]:
+        """The joints the closing motors drive (proximal/distal or prismatic), in spec order."""
+        return [j.name for j in self.joints if j.role == "finger"]
+
+    def default_joints(self) -> dict[str, float]:
+        """The preshape DOFs at their defaults."""
+        return {k: d.default for k, d in self.preshape_dofs.items()}
+
+    def resolve_joints(self, joints: dict[str, float] | None) -> dict[str, float]:
+        """Preshape values with defaults filled in; raises :class:`InvalidGrasp` on unknown names or values out of range."""
+        out = self.default_joints()
+        for k, v in (joints or {}).items():
+            if k not in self.preshape_dofs:
+                raise InvalidGrasp(f"hand {self.name!r} has no preshape DOF {k!r} (known: {sorted(self.preshape_dofs)})")
+            d = self.preshape_dofs[k]
+            v = float(v)
+            if not np.isfinite(v) or v < d.lower - 1e-9 or v > d.upper + 1e-9:
+                raise InvalidGrasp(f"{k}={v} is outside [{d.lower}, {d.upper}] {d.unit} for hand {self.name!r}")
+            out[k] = min(max(v, d.lower), d.upper)
+        return out
+
+    def initial_joint_positions(self, joints: dict[str, float] | None) -> dict[str, float]:
+        """The full joint vector (every joint by name) for a preshape: preshape joints set, finger joints open."""
+        return self.preshape_to_joints(self.resolve_joints(joints))
+
+    def forward_kinematics(self, q: dict[str, float]) -> dict[str, np.ndarray]:
+        """``T_hand_link`` for every link at joint values ``q`` (missing joints at 0)."""
+        T = {self.links[0].name: np.eye(4)}
+        for j in self.joints:  # joints are listed parent-before-child
+            value = float(q.get(j.name, 0.0))
+            axis = np.asarray(j.axis, float)
+            M = np.eye(4)
+            if j.kind == "revolute":
+                M[:3, :3] = Rotation.from_rotvec(axis * value).as_matrix()
+            else:
+                M[:3, 3] = axis * value
+            T[j.child] = T[j.parent] @ j.T_parent_joint @ M
+        return T
+
+    def link_meshes(self, q: dict[str, float], T_frame_hand: np.ndarray | None = None) -> list[tuple[str, trimesh.Trimesh]]:
+        """Each link's geometry posed in the frame of ``T_frame_hand`` (the hand frame if None)."""
+        T0 = np.eye(4) if T_frame_hand is None else np.asarray(T_frame_hand, float)
+        poses = self.forward_kinematics(q)
+        out = []
+        for link in self.links:
+            parts = [g.mesh() for g in link.geoms]
+            if not parts:
+                continue
+            m = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
+            m.apply_transform(T0 @ poses[link.name])
+            out.append((link.name, m))
+        return out
+
+
+def translation(x: float, y: float, z: float) -> np.ndarray:
+    """A pure translation (m)."""
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def rot_z(angle: float) -> np.ndarray:
+    """A pure rotation about +Z (rad)."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", angle).as_matrix()
+    return T
+
+
+def rot_x(angle: float) -> np.ndarray:
+    """A pure rotation about +X (rad)."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("x", angle).as_matrix()
+    return T
