@@ -1,0 +1,165 @@
+"""Grasp files: our JSON grasp file and ACRONYM-style HDF5 (NVlabs/acronym), read and written.
+
+**Our JSON** — a list of grasps, each ``{"pose": 4×4 T_obj_hand, "joints": {name: value}}``: ``pose`` is the hand
+frame in the object mesh frame (metres, +Z = approach), ``joints`` the hand's preshape DOFs (Barrett ``spread`` in
+rad, parallel-jaw ``opening`` = the gap between the pads in m); missing names take the hand's defaults. A file
+holding one such object (not in a list) is one grasp.
+
+**ACRONYM HDF5** — ``grasps/transforms`` (N,4,4) float64: the Franka gripper base frame in the *scaled* object mesh
+frame (+Z approach, fingers close along ±X — the same as our parallel-jaw hand frame); ``object/scale`` multiplies
+the raw mesh vertices; ``gripper/configuration`` (1,) is the opening of *each* finger in m (0.04 = fully open), so
+our ``opening`` is twice it. ``grasps/qualities/flex/object_in_gripper`` (N,) holds 0/1 success flags.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InvalidGrasp
+from .grasp import Grasp
+
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf")
+
+
+@dataclass(frozen=True)
+class AcronymGrasps:
+    """The contents of an ACRONYM-style file that matter to us."""
+
+    grasps: list[Grasp]
+    object_scale: float = 1.0  # multiply raw mesh vertices by this to get the frame the poses are in
+    object_file: str | None = None
+    gripper_type: str | None = None
+    success: np.ndarray | None = field(default=None, repr=False)  # (N,) 0/1 from object_in_gripper, if present
+
+
+def is_hdf5(path: str | Path) -> bool:
+    """True if the file starts with the HDF5 signature."""
+    with open(path, "rb") as fh:
+        return fh.read(8) == HDF5_SIGNATURE
+
+
+def _grasp_from_entry(entry: object, where: str) -> Grasp:
+    if not isinstance(entry, dict) or "pose" not in entry:
+        raise InvalidGrasp(f"{where}: expected an object with a 'pose' (4×4) and optional 'joints'")
+    joints = entry.get("joints") or {}
+    if not isinstance(joints, dict):
+        raise InvalidGrasp(f"{where}: 'joints' must be an object mapping preshape DOF names to numbers")
+    try:
+        values = {str(k): float(v) for k, v in joints.items()}
+    except (TypeError, ValueError) as exc:
+        raise InvalidGrasp(f"{where}: joint values must be numbers ({exc})") from exc
+    if not all(math.isfinite(v) for v in values.values()):
+        raise InvalidGrasp(f"{where}: joint values must be finite")
+    try:
+        pose = np.asarray(entry["pose"], dtype=float)
+        return Grasp(pose=pose, joints=values)
+    except (TypeError, ValueError) as exc:
+        raise InvalidGrasp(f"{where}: bad pose: {exc}") from exc
+
+
+def read_json_grasps(path: str | Path) -> list[Grasp]:
+    """Grasps from our JSON grasp file (a list of grasp objects, or one grasp object)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidGrasp(f"cannot read grasp file {path}: {exc}") from exc
+    if isinstance(data, dict):
+        return [_grasp_from_entry(data, f"{path}")]
+    if not isinstance(data, list):
+        raise InvalidGrasp(f"{path}: expected a JSON list of grasps or one grasp object")
+    return [_grasp_from_entry(entry, f"{path}[{i}]") for i, entry in enumerate(data)]
+
+
+def _text(value: object) -> str:
+    if isinstance(value, np.ndarray):
+        value = value.item() if value.shape == () else value.tolist()
+    if isinstance(value, (bytes, np.bytes_)):
+        return bytes(value).decode("utf-8", "replace")
+    return str(value)
+
+
+def read_acronym(path: str | Path) -> AcronymGrasps:
+    """Read an ACRONYM-style HDF5 grasp file (``grasps/transforms``, ``object/scale``, ``gripper/configuration``)."""
+    import h5py
+
+    try:
+        fh = h5py.File(path, "r")
+    except OSError as exc:
+        raise InvalidGrasp(f"cannot open HDF5 grasp file {path}: {exc}") from exc
+    with fh:
+        if "grasps/transforms" not in fh:
+            raise InvalidGrasp(f"{path}: no 'grasps/transforms' dataset (not an ACRONYM-style grasp file)")
+        transforms = np.asarray(fh["grasps/transforms"][()], dtype=float)
+        if transforms.ndim != 3 or transforms.shape[1:] != (4, 4):
+            raise InvalidGrasp(f"{path}: grasps/transforms has shape {transforms.shape}, expected (N, 4, 4)")
+        scale = float(np.asarray(fh["object/scale"][()]).reshape(-1)[0]) if "object/scale" in fh else 1.0
+        if not math.isfinite(scale) or scale <= 0:
+            raise InvalidGrasp(f"{path}: object/scale must be a positive number, not {scale}")
+        object_file = _text(fh["object/file"][()]) if "object/file" in fh else None
+        gripper_type = _text(fh["gripper/type"][()]) if "gripper/type" in fh else None
+        joints: dict[str, float] = {}
+        if "gripper/configuration" in fh:
+            cfg = np.asarray(fh["gripper/configuration"][()], dtype=float).reshape(-1)
+            if cfg.size:
+                joints["opening"] = 2.0 * float(cfg[0])
+        key = "grasps/qualities/flex/object_in_gripper"
+        success = np.asarray(fh[key][()]).astype(int) if key in fh else None
+    grasps = []
+    for i, T in enumerate(transforms):
+        try:
+            grasps.append(Grasp(pose=T, joints=joints))
+        except ValueError as exc:
+            raise InvalidGrasp(f"{path}: grasps/transforms[{i}]: {exc}") from exc
+    return AcronymGrasps(grasps=grasps, object_scale=scale, object_file=object_file, gripper_type=gripper_type,
+                         success=success)
+
+
+def read_grasps(path: str | Path) -> list[Grasp]:
+    """Grasps from our JSON file or an ACRONYM-style HDF5 file (detected by its signature), in file order."""
+    path = Path(path)
+    if not path.exists():
+        raise InvalidGrasp(f"grasp file {path} does not exist")
+    if is_hdf5(path):
+        return read_acronym(path).grasps
+    return read_json_grasps(path)
+
+
+def write_grasps(path: str | Path, grasps: list[Grasp], *, format: str | None = None, object_file: str | None = None,
+                 object_scale: float = 1.0, success: np.ndarray | list[int] | None = None) -> None:
+    """Write grasps as our JSON file, or (``format="acronym"`` or an .h5/.hdf5 name) as ACRONYM-style HDF5.
+
+    The ACRONYM writer stores ``grasps/transforms``, ``object/scale``, ``object/file`` (if given), ``gripper/type``
+    ``panda`` and ``gripper/configuration`` (half the first grasp's ``opening``, default 0.04 m), and
+    ``grasps/qualities/flex/object_in_gripper`` when ``success`` is given.
+    """
+    path = Path(path)
+    fmt = format or ("acronym" if path.suffix.lower() in HDF5_SUFFIXES else "json")
+    if fmt == "json":
+        path.write_text(json.dumps([g.to_json() for g in grasps], indent=1) + "\n")
+        return
+    if fmt != "acronym":
+        raise ValueError(f"unknown grasp file format {fmt!r} (json | acronym)")
+    import h5py
+
+    openings = {g.joints.get("opening") for g in grasps} - {None}
+    if len(openings) > 1:
+        raise InvalidGrasp("ACRONYM files hold one gripper configuration; the grasps have different openings")
+    opening = openings.pop() if openings else 0.08
+    with h5py.File(path, "w") as fh:
+        fh.create_dataset("grasps/transforms", data=np.array([g.pose for g in grasps], dtype=np.float64).reshape(-1, 4, 4))
+        if success is not None:
+            flags = np.asarray(success, dtype=np.int64)
+            if flags.shape != (len(grasps),):
+                raise ValueError("success must have one flag per grasp")
+            fh.create_dataset("grasps/qualities/flex/object_in_gripper", data=flags)
+        fh["gripper/type"] = np.bytes_("panda")
+        fh["gripper/configuration"] = np.array([opening / 2.0])
+        fh["object/scale"] = float(object_scale)
+        if object_file is not None:
+            fh["object/file"] = np.bytes_(object_file)
