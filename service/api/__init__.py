@@ -1,0 +1,1 @@
+"""The REST API: routes per resource (``routes/``), schemas, problem+json errors, API keys, upload limits."""

@@ -1,0 +1,39 @@
+"""Candidate rows → API grasp representations (JSON model and CSV rows)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Iterable
+
+from db.models import Candidate
+from service.api.schemas import GraspPose, GraspPublic, GraspScores
+
+SCORE_FIELDS = tuple(GraspScores.model_fields)
+
+CSV_COLUMNS = ("rank", "candidate_id", "job_id", "candidate_index", "px", "py", "pz", "qw", "qx", "qy", "qz",
+               *SCORE_FIELDS, "trials_run", "stopped_early", "joints")
+
+
+def grasp_public(c: Candidate, rank: int | None = None) -> GraspPublic:
+    return GraspPublic(
+        rank=rank, candidate_id=c.id, job_id=c.job_id, candidate_index=c.index,
+        pose=GraspPose(position_m=[c.px, c.py, c.pz], quaternion_wxyz=[c.qw, c.qx, c.qy, c.qz], matrix=c.pose),
+        joints=c.joints or {}, scores=GraspScores(**{f: getattr(c, f) for f in SCORE_FIELDS}),
+        trials_run=c.trials_run, stopped_early=c.stopped_early,
+    )
+
+
+def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
+    """One row per grasp; position in m, quaternion (w, x, y, z), joints as a JSON object."""
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for g in grasps:
+        p, q = g.pose.position_m, g.pose.quaternion_wxyz
+        scores = g.scores.model_dump()
+        w.writerow([g.rank, g.candidate_id, g.job_id, g.candidate_index, *p, *q,
+                    *("" if scores[f] is None else scores[f] for f in SCORE_FIELDS), g.trials_run,
+                    g.stopped_early or "", json.dumps(g.joints, sort_keys=True)])
+    return out.getvalue()

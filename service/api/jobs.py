@@ -1,0 +1,190 @@
+"""``/v1/jobs``: submit (202 + Location, ``Idempotency-Key``), list, status, cancel.
+
+The SQL row is written first (status ``queued``) and committed; then the job is handed to the executor. If the
+hand-off fails the row stays ``queued`` and the worker side's reconciler enqueues it later (outbox rule).
+"""
+
+from __future__ import annotations
+
+import logging
+from datetime import datetime, timezone
+from typing import Annotated
+
+import sqlalchemy as sa
+from fastapi import APIRouter, Header, Query, Request, Response
+from sqlalchemy.exc import IntegrityError
+
+from db.models import GraspSet, Hand, Job, JobStatus, Object
+from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
+from service.api.problems import ProblemError, problem_responses
+from service.api.schemas import JobCounts, JobCreate, JobPublic, JobsPublic
+from service.api.security import ReadAccess, SubmitAccess
+
+log = logging.getLogger(__name__)
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+
+
+def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime | None = None) -> JobPublic:
+    """The job's JSON; rates are from its timestamps: trials/s over the running time, ETA from the candidate rate."""
+    now = now or datetime.now(timezone.utc)
+    rate = eta = None
+    if job.started_at is not None:
+        end = job.finished_at or now
+        elapsed = (end - job.started_at).total_seconds()
+        if elapsed > 0 and job.trials_done:
+            rate = job.trials_done / elapsed
+        if job.status == JobStatus.running and job.candidates_done and job.candidates_planned and elapsed > 0:
+            remaining = max(job.candidates_planned - job.candidates_done, 0)
+            eta = remaining * elapsed / job.candidates_done
+        elif JobStatus(job.status).is_terminal:
+            eta = 0.0
+    links = {"self": f"/v1/jobs/{job.id}", "object": f"/v1/objects/{job.object_id}"}
+    if grasp_set_id is not None:
+        links["grasp_set"] = f"/v1/grasp-sets/{grasp_set_id}"
+    return JobPublic(
+        id=job.id, status=JobStatus(job.status).value, object_id=job.object_id, hand=hand_name, settings=job.settings,
+        seed=job.seed,
+        counts=JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
+                         stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2,
+                         ran_full=job.ran_full, candidates_failed=job.candidates_failed),
+        trials_done=job.trials_done, trials_planned=job.trials_planned, progress=job.progress, trials_per_s=rate,
+        eta_s=eta, error=job.error, grasp_set_id=grasp_set_id, executor=job.executor, created_at=job.created_at,
+        started_at=job.started_at, finished_at=job.finished_at, links=links,
+    )
+
+
+def load_job_public(session, job_id: str) -> JobPublic:
+    row = session.execute(
+        sa.select(Job, Hand.name, GraspSet.id).join(Hand, Hand.id == Job.hand_id)
+        .outerjoin(GraspSet, GraspSet.job_id == Job.id).where(Job.id == job_id)
+    ).first()
+    if row is None:
+        raise ProblemError(404, "not-found", f"no job {job_id}")
+    return job_public(*row)
+
+
+def _same_request(job: Job, body: JobCreate, hand_id: int) -> bool:
+    return job.object_id == body.object_id and job.hand_id == hand_id and job.settings == body.settings_json()
+
+
+@router.post("", status_code=202, response_model=JobPublic, dependencies=[SubmitAccess],
+             responses=problem_responses(401, 403, 409, 422))
+def create_job(
+    body: JobCreate, request: Request, response: Response, db: DatabaseDep, executor: ExecutorDep,
+    idempotency_key: Annotated[str | None, Header(alias="Idempotency-Key", max_length=200, min_length=1)] = None,
+) -> JobPublic:
+    """Submit a grasp-set job. The same ``Idempotency-Key`` with the same body returns the first job (no new one);
+    with a different body it is a 409 problem."""
+    with db.session() as s:
+        hand = s.scalars(sa.select(Hand).where(Hand.name == body.hand)).first()
+        if hand is None:
+            names = ", ".join(s.scalars(sa.select(Hand.name).order_by(Hand.name)).all())
+            raise ProblemError(422, "unknown-hand", f"no hand named {body.hand!r}; known: {names}")
+        if s.get(Object, body.object_id) is None:
+            raise ProblemError(422, "unknown-object", f"no object {body.object_id}; upload it with POST /v1/objects")
+        hand_id = hand.id
+    replay = _replay(db, idempotency_key, body, hand_id)
+    if replay is not None:
+        return _accepted(db, replay, response)
+    job = Job(object_id=body.object_id, hand_id=hand_id, settings=body.settings_json(), seed=body.sampling.seed,
+              status=JobStatus.queued, idempotency_key=idempotency_key,
+              executor="rq" if getattr(executor, "kind", None) == "rq" else getattr(executor, "kind", None),
+              software_versions=_versions())
+    try:
+        with db.write() as s:
+            s.add(job)
+    except IntegrityError:
+        # A concurrent request with the same Idempotency-Key won the insert.
+        replay = _replay(db, idempotency_key, body, hand_id)
+        if replay is None:
+            raise
+        return _accepted(db, replay, response)
+    try:
+        executor.submit_job(job.id)
+    except Exception:  # the row stays queued; the reconciler enqueues it (outbox rule)
+        log.exception("enqueue of job %s failed; left queued for the reconciler", job.id)
+    return _accepted(db, job.id, response)
+
+
+def _replay(db, key: str | None, body: JobCreate, hand_id: int) -> str | None:
+    if key is None:
+        return None
+    with db.session() as s:
+        prior = s.scalars(sa.select(Job).where(Job.idempotency_key == key)).first()
+        if prior is None:
+            return None
+        if not _same_request(prior, body, hand_id):
+            raise ProblemError(409, "idempotency-key-reused",
+                               "this Idempotency-Key was used for a different job body", job_id=prior.id)
+        return prior.id
+
+
+def _accepted(db, job_id: str, response: Response) -> JobPublic:
+    response.headers["Location"] = f"/v1/jobs/{job_id}"
+    with db.session() as s:
+        return load_job_public(s, job_id)
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for dist in ("graspset", "dartpy", "trimesh", "numpy", "scipy"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+@router.get("", response_model=JobsPublic, dependencies=[ReadAccess])
+def list_jobs(
+    session: SessionDep,
+    status: Annotated[list[JobStatus] | None, Query(description="filter by status (repeatable)")] = None,
+    object_id: Annotated[int | None, Query(ge=1)] = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> JobsPublic:
+    """Jobs, newest first."""
+    q = (sa.select(Job, Hand.name, GraspSet.id).join(Hand, Hand.id == Job.hand_id)
+         .outerjoin(GraspSet, GraspSet.job_id == Job.id))
+    count_q = sa.select(sa.func.count()).select_from(Job)
+    if status:
+        q = q.where(Job.status.in_(status))
+        count_q = count_q.where(Job.status.in_(status))
+    if object_id is not None:
+        q = q.where(Job.object_id == object_id)
+        count_q = count_q.where(Job.object_id == object_id)
+    rows = session.execute(q.order_by(Job.created_at.desc(), Job.id).limit(limit).offset(offset)).all()
+    now = datetime.now(timezone.utc)
+    return JobsPublic(data=[job_public(j, h, g, now) for j, h, g in rows], count=session.scalar(count_q) or 0)
+
+
+@router.get("/{job_id}", response_model=JobPublic, dependencies=[ReadAccess], responses=problem_responses(404))
+def get_job(job_id: str, session: SessionDep) -> JobPublic:
+    """Status, per-stage counts, trials done/planned, trials/s, ETA, errors; ``grasp_set_id`` once succeeded."""
+    return load_job_public(session, job_id)
+
+
+@router.delete("/{job_id}", response_model=JobPublic, dependencies=[SubmitAccess],
+               responses=problem_responses(401, 403, 404, 409))
+def cancel_job(job_id: str, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
+    """Cancel a queued or running job: status ``canceled`` at once; queued work is dropped and running chunks stop
+    at their next candidate. A finished job is a 409 problem."""
+    now = datetime.now(timezone.utc)
+    with db.write() as s:
+        job = s.get(Job, job_id)
+        if job is None:
+            raise ProblemError(404, "not-found", f"no job {job_id}")
+        if JobStatus(job.status).is_terminal:
+            raise ProblemError(409, "job-finished", f"job {job_id} is already {JobStatus(job.status).value}",
+                               job_status=JobStatus(job.status).value)
+        job.cancel_requested = True
+        job.status = JobStatus.canceled
+        job.finished_at = now
+    try:
+        executor.cancel_job(job_id)
+    except Exception:  # the DB flag is authoritative; chunks check it before each candidate
+        log.exception("dropping queued work of job %s failed", job_id)
+    with db.session() as s:
+        return load_job_public(s, job_id)

@@ -1,0 +1,137 @@
+"""``/v1/objects``: mesh upload (multipart), object metadata, the canonical mesh, and the planner query."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Annotated, Literal
+
+import sqlalchemy as sa
+from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
+
+from db.models import Candidate, CandidateStatus, Hand, Object
+from service.api.deps import DatabaseDep, SessionDep, SettingsDep
+from service.api.grasp_views import grasp_public
+from service.api.ingest import file_type_from_name, ingest_object
+from service.api.problems import ProblemError, problem_responses
+from service.api.schemas import GraspsPublic, ObjectPublic, ObjectsPublic
+from service.api.security import ReadAccess, SubmitAccess
+
+router = APIRouter(prefix="/v1/objects", tags=["objects"])
+
+#: Score columns the planner query may order by (all descending: higher is better for every measure).
+ORDERABLE = ("dbu", "dcu", "dau", "sau", "db", "dc", "da", "sa")
+
+
+def object_public(obj: Object) -> ObjectPublic:
+    base = f"/v1/objects/{obj.id}"
+    return ObjectPublic(
+        id=obj.id, name=obj.name, sha256=obj.sha256, source_sha256=obj.source_sha256, units_in=obj.units_in,
+        n_vertices=obj.n_vertices, n_faces=obj.n_faces, volume_m3=obj.volume_m3, extents_m=obj.extents_m,
+        mass_kg=obj.mass_kg, mu_hand=obj.mu_hand, mu_table=obj.mu_table, com_m=obj.com_m,
+        inertia_kgm2=obj.inertia_kgm2, T_world_obj=obj.T_world_obj, is_convex=obj.is_convex,
+        created_at=obj.created_at, links={"self": base, "mesh": f"{base}/mesh", "grasps": f"{base}/grasps"},
+    )
+
+
+def _get_object(session, object_id: int) -> Object:
+    obj = session.get(Object, object_id)
+    if obj is None:
+        raise ProblemError(404, "not-found", f"no object {object_id}")
+    return obj
+
+
+@router.post("", status_code=201, response_model=ObjectPublic, dependencies=[SubmitAccess],
+             responses={200: {"description": "the same mesh was uploaded before: the existing object",
+                              "model": ObjectPublic}, **problem_responses(401, 403, 413, 422)})
+def create_object(
+    request: Request, response: Response, db: DatabaseDep, settings: SettingsDep,
+    file: Annotated[UploadFile, File(description="mesh file: STL, OBJ, PLY, OFF, GLB, GLTF (embedded), DAE")],
+    units: Annotated[Literal["m", "cm", "mm", "in"], Form(description="unit of the file's coordinates")],
+    mass_kg: Annotated[float, Form(gt=0, le=1000, description="object mass, kg")],
+    mu_hand: Annotated[float, Form(ge=0, le=10, description="hand–object Coulomb friction (seed Table II: 0.5)")] = 0.5,
+    mu_table: Annotated[float, Form(ge=0, le=10, description="object–table Coulomb friction (seed Table II: 0.3)")] = 0.3,
+    name: Annotated[str | None, Form(max_length=200)] = None,
+    format: Annotated[str | None, Form(description="file type when the file name has no suffix")] = None,
+) -> ObjectPublic:
+    """Upload a mesh. 201 + ``Location`` for a new object, 200 with the existing object for a known mesh,
+    413 past the upload limit, 422 problem+json naming the defect for an invalid mesh (nothing is stored)."""
+    file_type = file_type_from_name(file.filename, format)
+    data = file.file.read()
+    cache_dir = _cache_dir(settings)
+    result = ingest_object(db, data, file_type=file_type, units=units, mass_kg=mass_kg, mu_hand=mu_hand,
+                           mu_table=mu_table, name=name or Path(file.filename or "object").stem, cache_dir=cache_dir)
+    response.headers["Location"] = f"/v1/objects/{result.object.id}"
+    if not result.created:
+        response.status_code = 200
+    return object_public(result.object)
+
+
+def _cache_dir(settings) -> Path | None:
+    data_dir = getattr(settings, "data_dir", None)
+    return Path(data_dir) / "cache" if data_dir else None
+
+
+@router.get("", response_model=ObjectsPublic, dependencies=[ReadAccess])
+def list_objects(session: SessionDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+                 offset: Annotated[int, Query(ge=0)] = 0) -> ObjectsPublic:
+    rows = session.scalars(sa.select(Object).order_by(Object.id.desc()).limit(limit).offset(offset)).all()
+    total = session.scalar(sa.select(sa.func.count()).select_from(Object)) or 0
+    return ObjectsPublic(data=[object_public(o) for o in rows], count=total)
+
+
+@router.get("/{object_id}", response_model=ObjectPublic, dependencies=[ReadAccess],
+            responses=problem_responses(404))
+def get_object(object_id: int, session: SessionDep) -> ObjectPublic:
+    return object_public(_get_object(session, object_id))
+
+
+@router.get("/{object_id}/mesh", dependencies=[ReadAccess], response_class=Response,
+            responses={200: {"content": {"application/octet-stream": {}}}, **problem_responses(404)})
+def get_object_mesh(object_id: int, session: SessionDep,
+                    format: Annotated[Literal["ply", "stl", "obj", "glb"], Query()] = "ply") -> Response:
+    """The canonical mesh (metres, object mesh frame); ``format`` converts it on the way out."""
+    obj = _get_object(session, object_id)
+    data = obj.mesh_bytes
+    if format != obj.mesh_format:
+        import trimesh
+
+        mesh = trimesh.load_mesh(io.BytesIO(data), file_type=obj.mesh_format, process=False)
+        exported = mesh.export(file_type=format)
+        data = exported.encode() if isinstance(exported, str) else exported
+    return Response(data, media_type="model/gltf-binary" if format == "glb" else "application/octet-stream",
+                    headers={"Content-Disposition": f'attachment; filename="object-{obj.id}.{format}"'})
+
+
+@router.get("/{object_id}/grasps", response_model=GraspsPublic, dependencies=[ReadAccess],
+            responses=problem_responses(404, 422))
+def planner_query(
+    object_id: int, session: SessionDep,
+    hand: Annotated[str, Query(description="hand name, e.g. barrett")],
+    min_dbu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DbU ≥ this")] = None,
+    min_dcu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DcU ≥ this")] = None,
+    order_by: Annotated[Literal[ORDERABLE], Query(description="score to order by, best first")] = "dcu",  # type: ignore[valid-type]
+    limit: Annotated[int, Query(ge=1, le=10_000)] = 30,
+) -> GraspsPublic:
+    """The planner query: the best evaluated grasps of an object for a hand over all its jobs, best first."""
+    _get_object(session, object_id)
+    hand_row = session.scalars(sa.select(Hand).where(Hand.name == hand)).first()
+    if hand_row is None:
+        raise ProblemError(422, "unknown-hand", f"no hand named {hand!r}; see GET /v1/hands")
+    rows = _query_candidates(session, object_id, hand_row.id, min_dbu=min_dbu, min_dcu=min_dcu, order_by=order_by,
+                             limit=limit)
+    return GraspsPublic(data=[grasp_public(c) for c in rows], count=len(rows))
+
+
+def _query_candidates(session, object_id: int, hand_id: int, *, min_dbu: float | None, min_dcu: float | None,
+                      order_by: str, limit: int) -> list[Candidate]:
+    col = getattr(Candidate, order_by)
+    q = (sa.select(Candidate)
+         .where(Candidate.object_id == object_id, Candidate.hand_id == hand_id,
+                Candidate.status == CandidateStatus.done, col.is_not(None)))
+    if min_dbu is not None:
+        q = q.where(Candidate.dbu >= min_dbu)
+    if min_dcu is not None:
+        q = q.where(Candidate.dcu >= min_dcu)
+    q = q.order_by(col.desc(), Candidate.id).limit(limit)
+    return list(session.scalars(q).all())

@@ -1,0 +1,125 @@
+"""RFC 9457 "problem details" for every error the API returns (``application/problem+json``).
+
+One exception type (:class:`ProblemError`) for our own errors, and handlers that turn Starlette/FastAPI HTTP
+errors (404, 405, 413, …), request-validation errors and :class:`sim.errors.InvalidMesh` into problem bodies.
+Problem ``type`` URIs are URNs (``urn:graspset:problem:<slug>``): stable identifiers, not links.
+"""
+
+from __future__ import annotations
+
+from http import HTTPStatus
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.encoders import jsonable_encoder
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ConfigDict
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from sim.errors import InvalidMesh
+
+PROBLEM_MEDIA_TYPE = "application/problem+json"
+TYPE_PREFIX = "urn:graspset:problem:"
+
+
+class Problem(BaseModel):
+    """The RFC 9457 body. Extension members (``defect``, ``errors``, …) are allowed."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str | None = None
+    instance: str | None = None
+
+
+class ProblemError(Exception):
+    """An error that the API reports as a problem document.
+
+    ``slug`` names the problem type (``invalid-mesh``, ``not-found``, …); ``extra`` holds extension members.
+    """
+
+    def __init__(self, status: int, slug: str, detail: str, *, title: str | None = None,
+                 headers: dict[str, str] | None = None, **extra: Any) -> None:
+        super().__init__(detail)
+        self.status = status
+        self.slug = slug
+        self.detail = detail
+        self.title = title or HTTPStatus(status).phrase
+        self.headers = headers
+        self.extra = extra
+
+
+def problem_response(request: Request, status: int, *, title: str | None = None, detail: str | None = None,
+                     type_: str = "about:blank", headers: dict[str, str] | None = None, **extra: Any) -> JSONResponse:
+    """Build the ``application/problem+json`` response; ``instance`` is the request path."""
+    body: dict[str, Any] = {
+        "type": type_,
+        "title": title or _phrase(status),
+        "status": status,
+        "detail": detail,
+        "instance": request.url.path,
+    }
+    body.update(extra)
+    return JSONResponse(jsonable_encoder(body), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
+
+
+def _phrase(status: int) -> str:
+    try:
+        return HTTPStatus(status).phrase
+    except ValueError:
+        return "Error"
+
+
+async def _problem_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, ProblemError)
+    return problem_response(request, exc.status, title=exc.title, detail=exc.detail,
+                            type_=TYPE_PREFIX + exc.slug, headers=exc.headers, **exc.extra)
+
+
+async def _http_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    detail = exc.detail if isinstance(exc.detail, str) else None
+    extra = {} if isinstance(exc.detail, str) or exc.detail is None else {"errors": exc.detail}
+    if detail == _phrase(exc.status_code):
+        detail = None
+    # HTTP errors raised below the routing layer (e.g. the upload limit) may carry a problem slug and extensions.
+    slug = getattr(exc, "slug", None)
+    extra.update(getattr(exc, "extra", None) or {})
+    return problem_response(request, exc.status_code, detail=detail, headers=getattr(exc, "headers", None),
+                            type_=TYPE_PREFIX + slug if slug else "about:blank", **extra)
+
+
+async def _validation_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    errors = [
+        {"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")}
+        for e in exc.errors()
+    ]
+    summary = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in errors[:5])
+    return problem_response(request, 422, title="Request validation failed", detail=summary,
+                            type_=TYPE_PREFIX + "validation", errors=errors)
+
+
+async def _invalid_mesh_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, InvalidMesh)
+    return problem_response(request, 422, title="Invalid mesh", detail=exc.message,
+                            type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
+
+
+def install_problem_handlers(app: FastAPI) -> None:
+    """Register the handlers so no error leaves the API as anything but problem+json."""
+    app.add_exception_handler(ProblemError, _problem_error_handler)
+    app.add_exception_handler(StarletteHTTPException, _http_error_handler)
+    app.add_exception_handler(RequestValidationError, _validation_error_handler)
+    app.add_exception_handler(InvalidMesh, _invalid_mesh_handler)
+
+
+# For route decorators: `responses=problem_responses(404, 422)` documents the problem bodies in OpenAPI.
+def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
+    return {
+        s: {"description": _phrase(s), "content": {PROBLEM_MEDIA_TYPE: {"schema": Problem.model_json_schema()}}}
+        for s in statuses
+    }
