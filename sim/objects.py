@@ -157,20 +157,24 @@ def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bod
 
 
 def load_mesh(source: str | Path | bytes, *, file_type: str | None = None, units: str = "m",
-              allow_multiple_bodies: bool = False, max_faces: int = 500_000) -> trimesh.Trimesh:
+              allow_multiple_bodies: bool = False, max_faces: int = 500_000, scale: float = 1.0) -> trimesh.Trimesh:
     """Load and validate a mesh file (STL, OBJ, PLY, OFF, GLB, GLTF with embedded buffers, DAE).
 
     ``units`` is the unit of the file's coordinates (``m``, ``cm``, ``mm``, ``in``); it is never guessed and unit
-    metadata inside the file is ignored. The result is in metres, in the object mesh frame, and encloses a volume.
+    metadata inside the file is ignored. ``scale`` further multiplies the coordinates (e.g. ACRONYM's ``object/scale``,
+    whose grasp poses are in the scaled mesh frame). The result is in metres, in the object mesh frame, and encloses
+    a volume.
     Raises :class:`~sim.errors.InvalidMesh` with ``defect`` in ``unreadable``, ``bad-units``, ``empty``,
     ``non-finite``, ``too-many-faces``, ``absurd-size``, ``not-a-volume``, ``several-bodies``.
     """
     if units not in UNIT_SCALE_M:
         raise InvalidMesh("bad-units", f"unknown units {units!r}; expected one of {', '.join(UNIT_SCALE_M)}")
+    if not (math.isfinite(scale) and scale > 0):
+        raise InvalidMesh("bad-units", f"scale must be a positive number, not {scale}")
     data, file_type = _read_source(source, file_type)
     vertices, faces = _raw_arrays(data, file_type)
     if vertices.size and np.all(np.isfinite(vertices)):
-        vertices = vertices * UNIT_SCALE_M[units]
+        vertices = vertices * (UNIT_SCALE_M[units] * float(scale))
     mesh = validate_mesh(vertices, faces, allow_multiple_bodies=allow_multiple_bodies, max_faces=max_faces)
     mesh.units = "m"
     return mesh

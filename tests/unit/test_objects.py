@@ -59,6 +59,14 @@ def test_units_scale_to_metres(units, scale):
     np.testing.assert_allclose(mesh.extents, make_box().extents, rtol=1e-6)
 
 
+def test_extra_scale_multiplies_after_units():
+    box = make_box()
+    box.apply_scale(1000.0 / 0.5)  # millimetres, and half the raw size of what is wanted
+    mesh = load_mesh(_export(box, "stl"), file_type="stl", units="mm", scale=0.5)
+    np.testing.assert_allclose(mesh.extents, make_box().extents, rtol=1e-6)
+    assert _defect(source=_export(box, "stl"), file_type="stl", scale=0.0) == "bad-units"
+
+
 def test_bad_units_and_unknown_type_and_missing_file(tmp_path):
     data = _export(make_box(), "stl")
     assert _defect(source=data, file_type="stl", units="furlong") == "bad-units"
