@@ -1,0 +1,450 @@
+"""Reads and idempotent writes on the grasp-set store, shared by the API, the workers and the dashboard.
+
+Every write that a retried worker may repeat is keyed: ``INSERT … ON CONFLICT DO NOTHING`` on the natural
+unique key, or a guarded ``UPDATE … WHERE status = 'pending'`` whose row count says whether this caller did the
+work (and so may bump the job's counters in the same transaction).
+
+Functions take a ``Session`` and never commit, except where the name says so; callers own the transaction
+(``with database.write() as s: ...``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from datetime import datetime
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session, selectinload
+
+from .models import (
+    SCORE_COLUMNS,
+    TERMINAL_STATUSES,
+    Candidate,
+    CandidateStatus,
+    Chunk,
+    ChunkStatus,
+    GraspSet,
+    GraspSetMember,
+    Hand,
+    Job,
+    JobStatus,
+    Object,
+    Trial,
+    utcnow,
+)
+
+#: Columns the planner query may order or filter by (the eight methods, their SEs, trials run).
+ORDERABLE = SCORE_COLUMNS + ("sau_se", "dau_se", "dbu_se", "dcu_se", "trials_run")
+
+
+def _insert(session: Session, table):
+    """A dialect-specific INSERT that supports ``on_conflict_do_nothing`` (SQLite and PostgreSQL)."""
+    name = session.get_bind().dialect.name
+    if name == "postgresql":
+        return postgresql.insert(table)
+    if name == "sqlite":
+        return sqlite.insert(table)
+    raise NotImplementedError(f"unsupported database dialect {name!r}")
+
+
+# ----------------------------------------------------------------------------------------------------- objects
+def get_or_create_object(session: Session, *, sha256: str, mesh_bytes: bytes, mass_kg: float,
+                         mesh_format: str = "ply", **fields: Any) -> tuple[Object, bool]:
+    """The object with this canonical-mesh ``sha256``, inserting it if new. Returns ``(object, created)``.
+
+    ``fields`` are other :class:`db.models.Object` columns (``name``, ``units_in``, ``mu_hand``, ``com_m`` …).
+    """
+    values = {"sha256": sha256, "mesh_bytes": mesh_bytes, "mass_kg": float(mass_kg), "mesh_format": mesh_format,
+              "created_at": utcnow(), **fields}
+    stmt = _insert(session, Object).values(**values).on_conflict_do_nothing(index_elements=["sha256"])
+    created = session.execute(stmt).rowcount == 1
+    obj = session.scalars(sa.select(Object).where(Object.sha256 == sha256)).one()
+    return obj, created
+
+
+def get_object(session: Session, object_id: int) -> Object | None:
+    return session.get(Object, object_id)
+
+
+def object_by_sha256(session: Session, sha256: str) -> Object | None:
+    return session.scalars(sa.select(Object).where(Object.sha256 == sha256)).one_or_none()
+
+
+def list_objects(session: Session, *, limit: int = 100, offset: int = 0) -> list[Object]:
+    """Objects, newest first; ``mesh_bytes`` is deferred (not loaded) for listing."""
+    stmt = (sa.select(Object).options(sa.orm.defer(Object.mesh_bytes))
+            .order_by(Object.id.desc()).limit(limit).offset(offset))
+    return list(session.scalars(stmt))
+
+
+# ------------------------------------------------------------------------------------------------------- hands
+def get_hand(session: Session, name: str) -> Hand | None:
+    return session.scalars(sa.select(Hand).where(Hand.name == name)).one_or_none()
+
+
+def list_hands(session: Session) -> list[Hand]:
+    return list(session.scalars(sa.select(Hand).order_by(Hand.name)))
+
+
+def ensure_hand(session: Session, name: str, **fields: Any) -> Hand:
+    """The hand row named ``name``, created if missing; given ``fields`` (``joint_names``, ``spec`` …) are set."""
+    stmt = _insert(session, Hand).values(name=name, version=fields.get("version", "1"), created_at=utcnow(),
+                                         description=fields.get("description"))
+    session.execute(stmt.on_conflict_do_nothing(index_elements=["name"]))
+    hand = session.scalars(sa.select(Hand).where(Hand.name == name)).one()
+    for key, value in fields.items():
+        if value is not None and getattr(hand, key) != value:
+            setattr(hand, key, value)
+    return hand
+
+
+# -------------------------------------------------------------------------------------------------------- jobs
+def create_job(session: Session, *, object_id: int, hand_id: int, settings: Mapping[str, Any], seed: int,
+               idempotency_key: str | None = None, chunk_size: int = 10, n_candidates: int,
+               n_samples: int, software_versions: Mapping[str, Any] | None = None,
+               executor: str | None = None, job_id: str | None = None) -> tuple[Job, bool]:
+    """Insert a queued job; with an ``idempotency_key`` already used, return that job instead.
+
+    Returns ``(job, created)``. ``trials_planned`` = ``n_candidates × (1 + n_samples)`` (the worst case).
+    """
+    from .models import new_job_id
+
+    values = {
+        "id": job_id or new_job_id(), "idempotency_key": idempotency_key, "object_id": object_id,
+        "hand_id": hand_id, "settings": dict(settings), "seed": int(seed), "chunk_size": int(chunk_size),
+        "status": JobStatus.queued.value, "candidates_planned": int(n_candidates),
+        "trials_planned": int(n_candidates) * (1 + int(n_samples)),
+        "software_versions": dict(software_versions or {}), "executor": executor,
+        "created_at": utcnow(), "updated_at": utcnow(),
+        "n_chunks": 0, "candidates_done": 0, "stopped_nominal": 0, "stopped_stage2": 0, "ran_full": 0,
+        "candidates_failed": 0, "trials_done": 0, "progress": 0.0, "cancel_requested": False,
+    }
+    stmt = _insert(session, Job).values(**values)
+    if idempotency_key is not None:
+        stmt = stmt.on_conflict_do_nothing(index_elements=["idempotency_key"])
+    created = session.execute(stmt).rowcount == 1
+    if created:
+        job = session.get(Job, values["id"])
+    else:
+        job = session.scalars(sa.select(Job).where(Job.idempotency_key == idempotency_key)).one()
+    return job, created
+
+
+def get_job(session: Session, job_id: str) -> Job | None:
+    return session.get(Job, job_id)
+
+
+def list_jobs(session: Session, *, status: JobStatus | str | Sequence[JobStatus | str] | None = None,
+              object_id: int | None = None, limit: int = 100, offset: int = 0) -> list[Job]:
+    """Jobs, newest first, optionally filtered by status (one or several) and object."""
+    stmt = sa.select(Job)
+    if status is not None:
+        statuses = [status] if isinstance(status, (str, JobStatus)) else list(status)
+        stmt = stmt.where(Job.status.in_([JobStatus(s) for s in statuses]))
+    if object_id is not None:
+        stmt = stmt.where(Job.object_id == object_id)
+    return list(session.scalars(stmt.order_by(Job.created_at.desc(), Job.id).limit(limit).offset(offset)))
+
+
+def job_counts(job: Job) -> dict[str, int]:
+    """The per-stage counts of a job as a JSON-ready dict (the API's ``counts``)."""
+    return {
+        "candidates_planned": job.candidates_planned,
+        "candidates_done": job.candidates_done,
+        "stopped_nominal": job.stopped_nominal,
+        "stopped_stage2": job.stopped_stage2,
+        "ran_full": job.ran_full,
+        "failed": job.candidates_failed,
+        "trials_done": job.trials_done,
+        "trials_planned": job.trials_planned,
+    }
+
+
+def job_rate(job: Job, now: datetime | None = None) -> tuple[float | None, float | None]:
+    """``(trials_per_s, eta_s)`` from the job's counters and timestamps (None when not computable).
+
+    The ETA assumes the remaining candidates cost as much per candidate as the finished ones did.
+    """
+    if job.started_at is None or job.trials_done <= 0:
+        return None, None
+    end = job.finished_at or now or utcnow()
+    elapsed = (end - job.started_at).total_seconds()
+    if elapsed <= 0:
+        return None, None
+    rate = job.trials_done / elapsed
+    if job.status in TERMINAL_STATUSES or job.candidates_done <= 0:
+        return rate, (0.0 if job.status in TERMINAL_STATUSES else None)
+    remaining = max(job.candidates_planned - job.candidates_done, 0)
+    eta = remaining * (elapsed / job.candidates_done)
+    return rate, eta
+
+
+def request_cancel(session: Session, job_id: str) -> Job | None:
+    """Mark a job canceled (if not already terminal) and flag it so running chunks stop at the next check.
+
+    Returns the job (None if unknown). Queued queue entries are dropped by the executor (``worker.enqueue``).
+    """
+    session.execute(sa.update(Job).where(Job.id == job_id).values(cancel_requested=True, updated_at=utcnow()))
+    session.execute(
+        sa.update(Job).where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
+        .values(status=JobStatus.canceled, finished_at=utcnow(), updated_at=utcnow())
+    )
+    session.execute(
+        sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.status == ChunkStatus.queued)
+        .values(status=ChunkStatus.canceled)
+    )
+    job = session.get(Job, job_id)
+    if job is not None:
+        session.refresh(job)
+    return job
+
+
+def is_cancel_requested(session: Session, job_id: str) -> bool:
+    return bool(session.scalar(sa.select(Job.cancel_requested).where(Job.id == job_id)))
+
+
+def mark_job_running(session: Session, job_id: str) -> bool:
+    """queued → running (sets ``started_at``); True if this call made the transition."""
+    res = session.execute(
+        sa.update(Job).where(Job.id == job_id, Job.status == JobStatus.queued)
+        .values(status=JobStatus.running, started_at=utcnow(), updated_at=utcnow())
+    )
+    return res.rowcount == 1
+
+
+def mark_job_failed(session: Session, job_id: str, error: Mapping[str, Any]) -> bool:
+    """Any non-terminal status → failed with a problem-style ``error``; True if this call did it."""
+    res = session.execute(
+        sa.update(Job).where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
+        .values(status=JobStatus.failed, error=dict(error), finished_at=utcnow(), updated_at=utcnow())
+    )
+    return res.rowcount == 1
+
+
+# ------------------------------------------------------------------------------------------------------ chunks
+def create_chunks(session: Session, job_id: str, n_candidates: int, chunk_size: int) -> int:
+    """Insert the chunk rows ``[0, n)`` of a job (idempotent); returns the number of chunks."""
+    n_chunks = (n_candidates + chunk_size - 1) // chunk_size
+    rows = [{"job_id": job_id, "index": i, "start": i * chunk_size,
+             "stop": min((i + 1) * chunk_size, n_candidates), "status": ChunkStatus.queued.value, "attempts": 0}
+            for i in range(n_chunks)]
+    if rows:
+        session.execute(_insert(session, Chunk).on_conflict_do_nothing(index_elements=["job_id", "index"]), rows)
+    session.execute(sa.update(Job).where(Job.id == job_id).values(n_chunks=n_chunks))
+    return n_chunks
+
+
+def get_chunk(session: Session, job_id: str, index: int) -> Chunk | None:
+    return session.scalars(sa.select(Chunk).where(Chunk.job_id == job_id, Chunk.index == index)).one_or_none()
+
+
+def list_chunks(session: Session, job_id: str) -> list[Chunk]:
+    return list(session.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index)))
+
+
+def claim_chunk(session: Session, job_id: str, index: int, worker: str | None,
+                queue_job_id: str | None = None) -> Chunk | None:
+    """Mark a chunk running for this attempt (attempts += 1). None if it is already finished/canceled."""
+    res = session.execute(
+        sa.update(Chunk)
+        .where(Chunk.job_id == job_id, Chunk.index == index,
+               Chunk.status.in_([ChunkStatus.queued, ChunkStatus.running, ChunkStatus.failed]))
+        .values(status=ChunkStatus.running, attempts=Chunk.attempts + 1, worker=worker, started_at=utcnow(),
+                heartbeat_at=utcnow(), queue_job_id=queue_job_id, error=None)
+    )
+    if res.rowcount != 1:
+        return None
+    return get_chunk(session, job_id, index)
+
+
+def finish_chunk(session: Session, job_id: str, index: int, status: ChunkStatus,
+                 error: Mapping[str, Any] | None = None) -> None:
+    session.execute(
+        sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.index == index, Chunk.status != ChunkStatus.succeeded)
+        .values(status=status, finished_at=utcnow(), error=dict(error) if error else None)
+    )
+
+
+def touch_chunk(session: Session, job_id: str, index: int) -> None:
+    session.execute(sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.index == index)
+                    .values(heartbeat_at=utcnow()))
+
+
+def chunk_status_counts(session: Session, job_id: str) -> dict[str, int]:
+    rows = session.execute(sa.select(Chunk.status, sa.func.count()).where(Chunk.job_id == job_id)
+                           .group_by(Chunk.status)).all()
+    return {ChunkStatus(s).value: int(n) for s, n in rows}
+
+
+# -------------------------------------------------------------------------------------------------- candidates
+def insert_candidates(session: Session, job_id: str, rows: Iterable[Mapping[str, Any]]) -> int:
+    """Insert planned candidates (idempotent on ``(job_id, index)``); returns how many rows were new.
+
+    Each row: ``index, chunk_index, object_id, hand_id, px…qz, pose (4×4 list), joints (dict)``.
+    """
+    rows = [{**r, "job_id": job_id, "status": CandidateStatus.pending.value, "trials_run": 0, "n_diverged": 0}
+            for r in rows]
+    if not rows:
+        return 0
+    before = count_candidates(session, job_id)
+    session.execute(_insert(session, Candidate).on_conflict_do_nothing(index_elements=["job_id", "index"]), rows)
+    return count_candidates(session, job_id) - before
+
+
+def count_candidates(session: Session, job_id: str, status: CandidateStatus | None = None) -> int:
+    stmt = sa.select(sa.func.count()).select_from(Candidate).where(Candidate.job_id == job_id)
+    if status is not None:
+        stmt = stmt.where(Candidate.status == status)
+    return int(session.scalar(stmt))
+
+
+def chunk_candidates(session: Session, job_id: str, start: int, stop: int) -> list[Candidate]:
+    stmt = (sa.select(Candidate).where(Candidate.job_id == job_id, Candidate.index >= start, Candidate.index < stop)
+            .order_by(Candidate.index))
+    return list(session.scalars(stmt))
+
+
+def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, status: CandidateStatus,
+                           scores: Mapping[str, float | None], trials_run: int, stopped_early: str | None,
+                           n_diverged: int = 0, failure_reason: str | None = None,
+                           result: Mapping[str, Any] | None = None, wall_time_s: float | None = None,
+                           worker: str | None = None, trials: Sequence[Mapping[str, Any]] = ()) -> bool:
+    """Record a candidate's evaluation once. Returns False (and changes nothing) if it was already recorded.
+
+    ``scores`` maps method columns (``sa`` … ``dcu``, ``*_se``) to values; ``trials`` are optional per-trial rows
+    (``trial_index, perturbation, b, c, c_max, a, diverged, infeasible``). The job's counters are bumped in the
+    same transaction, so they stay exact under retries.
+    """
+    bad = set(scores) - set(ORDERABLE)
+    if bad:
+        raise ValueError(f"unknown score columns {sorted(bad)}")
+    res = session.execute(
+        sa.update(Candidate)
+        .where(Candidate.id == candidate_id, Candidate.status == CandidateStatus.pending)
+        .values(status=status, trials_run=int(trials_run), stopped_early=stopped_early, n_diverged=int(n_diverged),
+                failure_reason=failure_reason, result=dict(result) if result is not None else None,
+                wall_time_s=wall_time_s, worker=worker, evaluated_at=utcnow(),
+                **{k: (None if v is None else float(v)) for k, v in scores.items()})
+    )
+    if res.rowcount != 1:
+        return False
+    if trials:
+        trial_rows = [{"candidate_id": candidate_id, "infeasible": False, **t} for t in trials]
+        session.execute(_insert(session, Trial).on_conflict_do_nothing(
+            index_elements=["candidate_id", "trial_index"]), trial_rows)
+    failed = status == CandidateStatus.failed or stopped_early == "infeasible"
+    session.execute(
+        sa.update(Job).where(Job.id == job_id).values(
+            candidates_done=Job.candidates_done + 1,
+            trials_done=Job.trials_done + int(trials_run),
+            stopped_nominal=Job.stopped_nominal + int(stopped_early == "nominal" and not failed),
+            stopped_stage2=Job.stopped_stage2 + int(stopped_early == "stage2" and not failed),
+            ran_full=Job.ran_full + int(stopped_early is None and not failed),
+            candidates_failed=Job.candidates_failed + int(failed),
+            progress=sa.case((Job.candidates_planned > 0,
+                              sa.cast(Job.candidates_done + 1, sa.Float) / Job.candidates_planned), else_=1.0),
+            updated_at=utcnow(),
+        )
+    )
+    return True
+
+
+def get_candidate(session: Session, candidate_id: int) -> Candidate | None:
+    return session.get(Candidate, candidate_id)
+
+
+def list_candidates(session: Session, job_id: str) -> list[Candidate]:
+    return list(session.scalars(sa.select(Candidate).where(Candidate.job_id == job_id).order_by(Candidate.index)))
+
+
+def count_trials(session: Session, job_id: str) -> int:
+    stmt = (sa.select(sa.func.count()).select_from(Trial).join(Candidate, Trial.candidate_id == Candidate.id)
+            .where(Candidate.job_id == job_id))
+    return int(session.scalar(stmt))
+
+
+def candidate_public(c: Candidate) -> dict[str, Any]:
+    """A candidate as a JSON-ready dict (pose as position + quaternion w,x,y,z and 4×4, all scores)."""
+    return {
+        "id": c.id, "job_id": c.job_id, "index": c.index, "status": CandidateStatus(c.status).value,
+        "position_m": [c.px, c.py, c.pz], "quaternion_wxyz": [c.qw, c.qx, c.qy, c.qz], "pose": c.pose,
+        "joints": c.joints,
+        "scores": {k: getattr(c, k) for k in SCORE_COLUMNS},
+        "standard_errors": {k: getattr(c, f"{k}_se") for k in ("sau", "dau", "dbu", "dcu")},
+        "trials_run": c.trials_run, "stopped_early": c.stopped_early, "n_diverged": c.n_diverged,
+        "failure_reason": c.failure_reason,
+    }
+
+
+# -------------------------------------------------------------------------------------------------- grasp sets
+def write_grasp_set(session: Session, job_id: str, rule: Mapping[str, Any], candidate_ids: Sequence[int]) -> GraspSet:
+    """The job's grasp set with members ranked 1…n in the given order; the first writer wins (idempotent)."""
+    job = session.get(Job, job_id)
+    if job is None:
+        raise LookupError(f"no job {job_id}")
+    session.execute(_insert(session, GraspSet).values(
+        job_id=job_id, object_id=job.object_id, hand_id=job.hand_id, rule=dict(rule),
+        n_members=len(candidate_ids), created_at=utcnow()).on_conflict_do_nothing(index_elements=["job_id"]))
+    gs = session.scalars(sa.select(GraspSet).where(GraspSet.job_id == job_id)).one()
+    if candidate_ids:
+        rows = [{"grasp_set_id": gs.id, "rank": r, "candidate_id": int(cid)}
+                for r, cid in enumerate(candidate_ids, start=1)]
+        session.execute(_insert(session, GraspSetMember).on_conflict_do_nothing(
+            index_elements=["grasp_set_id", "rank"]), rows)
+    return gs
+
+
+def get_grasp_set(session: Session, grasp_set_id: int) -> GraspSet | None:
+    """A grasp set with its ranked members and their candidates loaded."""
+    stmt = (sa.select(GraspSet).where(GraspSet.id == grasp_set_id)
+            .options(selectinload(GraspSet.members).selectinload(GraspSetMember.candidate)))
+    return session.scalars(stmt).one_or_none()
+
+
+def grasp_set_for_job(session: Session, job_id: str) -> GraspSet | None:
+    stmt = (sa.select(GraspSet).where(GraspSet.job_id == job_id)
+            .options(selectinload(GraspSet.members).selectinload(GraspSetMember.candidate)))
+    return session.scalars(stmt).one_or_none()
+
+
+def grasp_set_id_for_job(session: Session, job_id: str) -> int | None:
+    return session.scalar(sa.select(GraspSet.id).where(GraspSet.job_id == job_id))
+
+
+def mark_job_succeeded(session: Session, job_id: str) -> bool:
+    """running/queued → succeeded; True if this call made the transition."""
+    res = session.execute(
+        sa.update(Job).where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
+        .values(status=JobStatus.succeeded, finished_at=utcnow(), updated_at=utcnow(), progress=1.0)
+    )
+    return res.rowcount == 1
+
+
+# ----------------------------------------------------------------------------------------------- planner query
+def top_grasps(session: Session, object_id: int, hand: int | str, *, order_by: str = "dcu",
+               min_scores: Mapping[str, float] | None = None, limit: int = 30, job_id: str | None = None,
+               descending: bool = True) -> list[Candidate]:
+    """The best evaluated grasps of an object for a hand: filter ``column >= value`` for each of ``min_scores``
+    (e.g. ``{"dbu": 0.9}``), order by ``order_by`` (a method column such as ``"dcu"``), at most ``limit`` rows.
+
+    Backed by the ``(object_id, hand_id, dbu|dcu)`` indexes. ``hand`` is a hand id or name; ``job_id`` restricts
+    the search to one job. Candidates whose ordering score is NULL are left out.
+    """
+    if order_by not in ORDERABLE:
+        raise ValueError(f"order_by must be one of {ORDERABLE}")
+    hand_id = hand if isinstance(hand, int) else session.scalar(sa.select(Hand.id).where(Hand.name == hand))
+    if hand_id is None:
+        return []
+    col = getattr(Candidate, order_by)
+    stmt = sa.select(Candidate).where(Candidate.object_id == object_id, Candidate.hand_id == hand_id,
+                                      Candidate.status == CandidateStatus.done, col.is_not(None))
+    for name, value in (min_scores or {}).items():
+        if name not in ORDERABLE:
+            raise ValueError(f"filter column must be one of {ORDERABLE}")
+        stmt = stmt.where(getattr(Candidate, name) >= float(value))
+    if job_id is not None:
+        stmt = stmt.where(Candidate.job_id == job_id)
+    stmt = stmt.order_by(col.desc() if descending else col.asc(), Candidate.id).limit(int(limit))
+    return list(session.scalars(stmt))

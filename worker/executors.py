@@ -1,0 +1,309 @@
+"""Two executors behind one interface: RQ on Redis (distributed) and a local process pool (embedded, no Redis).
+
+Both run the same job functions of :mod:`worker.jobs` (``plan_job`` → ``run_chunk`` × n; the last chunk
+finalizes). This module never imports ``sim``: job functions are referenced by dotted path and imported in
+the process that runs them, so the API can enqueue without dartpy.
+
+The SQL database is the source of truth; an executor only carries work. Cancel = the DB flag (set by
+``db.queries.request_cancel``) plus dropping queued entries here; running chunks see the flag between
+candidates (and between trials) and stop.
+"""
+
+from __future__ import annotations
+
+import abc
+import concurrent.futures as cf
+import importlib
+import logging
+import multiprocessing as mp
+import queue as queue_mod
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from .settings import Settings
+
+log = logging.getLogger(__name__)
+
+PLAN = "worker.jobs.plan_job"
+CHUNK = "worker.jobs.run_chunk"
+FINALIZE = "worker.jobs.finalize_job"
+
+
+def call_by_path(path: str, *args: Any, **kwargs: Any) -> Any:
+    """Import ``module.func`` and call it (what a pool process runs; keeps the parent free of ``sim``)."""
+    module, _, name = path.rpartition(".")
+    return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+
+class Executor(abc.ABC):
+    """Runs jobs that already have a DB row (status ``queued``)."""
+
+    kind: str
+
+    @abc.abstractmethod
+    def submit_job(self, job_id: str) -> None:
+        """Queue the job's plan step; the rest (chunks, finalize) follows from it."""
+
+    @abc.abstractmethod
+    def cancel_job(self, job_id: str) -> None:
+        """Drop the job's queued work (its DB row must already be flagged canceled)."""
+
+    def close(self) -> None:
+        """Release resources (pool processes, connections)."""
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ------------------------------------------------------------------------------------------------------- RQ
+def rq_job_id(job_id: str, what: str | int) -> str:
+    """Deterministic RQ ids: ``gs-<job>-plan``, ``gs-<job>-c00003``, ``gs-<job>-final``."""
+    return f"gs-{job_id}-c{what:05d}" if isinstance(what, int) else f"gs-{job_id}-{what}"
+
+
+class RQExecutor(Executor):
+    """RQ on Redis with the JSON serializer, explicit timeouts/TTLs, ``Retry`` and deterministic job ids.
+
+    Workers are ``graspset worker`` processes (:func:`worker.rq_worker.run`); the entry points they run are in
+    :mod:`worker.rq_tasks`.
+    """
+
+    kind = "rq"
+
+    def __init__(self, settings: Settings, connection=None) -> None:
+        from redis import Redis
+        from rq import Queue
+        from rq.serializers import JSONSerializer
+
+        if not settings.redis_url and connection is None:
+            raise ValueError("RQExecutor needs settings.redis_url")
+        self.settings = settings
+        self.connection = connection or Redis.from_url(settings.redis_url, socket_timeout=30,
+                                                       health_check_interval=30)
+        self.queue = Queue(settings.queue_name, connection=self.connection, serializer=JSONSerializer)
+
+    def _options(self, rq_id: str, retry: bool = True) -> dict[str, Any]:
+        from rq import Retry
+
+        return {"job_id": rq_id, "job_timeout": self.settings.job_timeout_s, "result_ttl": self.settings.result_ttl_s,
+                "failure_ttl": self.settings.failure_ttl_s,
+                "retry": Retry(max=self.settings.retry_max) if retry and self.settings.retry_max > 0 else None,
+                "description": rq_id}
+
+    def submit_job(self, job_id: str) -> None:
+        self.queue.enqueue("worker.rq_tasks.plan", job_id, **self._options(rq_job_id(job_id, "plan")))
+
+    def enqueue_chunks(self, job_id: str, indices: list[int]) -> None:
+        from rq import Queue
+
+        datas = [Queue.prepare_data("worker.rq_tasks.chunk", (job_id, int(i)),
+                                    **{k: v for k, v in self._options(rq_job_id(job_id, int(i))).items()
+                                       if k != "description"}, description=rq_job_id(job_id, int(i)))
+                 for i in indices]
+        with self.connection.pipeline() as pipe:
+            self.queue.enqueue_many(datas, pipeline=pipe)
+            pipe.execute()
+
+    def enqueue_finalize(self, job_id: str) -> None:
+        self.queue.enqueue("worker.rq_tasks.finalize", job_id, **self._options(rq_job_id(job_id, "final")))
+
+    def fetch(self, rq_id: str):
+        from rq.exceptions import NoSuchJobError
+        from rq.job import Job as RQJob
+        from rq.serializers import JSONSerializer
+
+        try:
+            return RQJob.fetch(rq_id, connection=self.connection, serializer=JSONSerializer)
+        except NoSuchJobError:
+            return None
+
+    def cancel_job(self, job_id: str, n_chunks: int | None = None) -> None:
+        from rq.job import JobStatus as RQStatus
+
+        if n_chunks is None:
+            n_chunks = _db_n_chunks(self.settings.database_url, job_id)
+        ids = [rq_job_id(job_id, "plan"), rq_job_id(job_id, "final")] + [rq_job_id(job_id, i) for i in range(n_chunks)]
+        for rq_id in ids:
+            job = self.fetch(rq_id)
+            if job is None:
+                continue
+            status = job.get_status(refresh=True)
+            if status in (RQStatus.QUEUED, RQStatus.SCHEDULED, RQStatus.DEFERRED):
+                job.cancel()
+            # Started entries stop by themselves at the next cancel check (DB flag).
+
+    def ping(self) -> bool:
+        try:
+            return bool(self.connection.ping())
+        except Exception:  # noqa: BLE001 - any connection error means "unreachable"
+            return False
+
+    def close(self) -> None:
+        self.connection.close()
+
+
+def _db_n_chunks(database_url: str, job_id: str) -> int:
+    from db.queries import get_job
+
+    from .runtime import get_database
+
+    with get_database(database_url).session() as s:
+        job = get_job(s, job_id)
+        return job.n_chunks if job is not None else 0
+
+
+# ---------------------------------------------------------------------------------------------------- local
+@dataclass
+class _Task:
+    job_id: str
+    path: str
+    args: tuple
+    attempts: int = 0
+    future: cf.Future | None = field(default=None, repr=False)
+
+
+class LocalExecutor(Executor):
+    """A local process pool (embedded mode). Pool processes are started by a fork server (safe with threads in
+    the parent) and recycled after ``local_max_tasks_per_child`` tasks; a crashed process (e.g. SIGKILL) breaks
+    the pool, which is rebuilt and the lost tasks resubmitted (chunks skip candidates already written)."""
+
+    kind = "local"
+
+    def __init__(self, settings: Settings, *, database_url: str | None = None, n_workers: int | None = None) -> None:
+        self.settings = settings
+        self.database_url = database_url or settings.database_url
+        self.n_workers = n_workers or settings.local_workers
+        self._ctx = mp.get_context("forkserver")
+        self._pool = self._new_pool()
+        self._inbox: queue_mod.Queue[_Task | None] = queue_mod.Queue()
+        self._tasks: list[_Task] = []
+        self._canceled: set[str] = set()
+        self._lock = threading.Lock()
+        self._closed = False
+        self._driver = threading.Thread(target=self._drive, name="graspset-local-executor", daemon=True)
+        self._driver.start()
+
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(self.n_workers, mp_context=self._ctx,
+                                      max_tasks_per_child=self.settings.local_max_tasks_per_child)
+
+    # -- interface
+    def submit_job(self, job_id: str) -> None:
+        with self._lock:
+            self._canceled.discard(job_id)
+        self._inbox.put(_Task(job_id, PLAN, (job_id, self.database_url)))
+
+    def cancel_job(self, job_id: str) -> None:
+        with self._lock:
+            self._canceled.add(job_id)
+            for t in self._tasks:
+                if t.job_id == job_id and t.future is not None:
+                    t.future.cancel()
+
+    def pending(self) -> int:
+        """Tasks submitted or running (for tests and the progress display)."""
+        with self._lock:
+            return len(self._tasks) + self._inbox.qsize()
+
+    def close(self, wait: bool = True) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._inbox.put(None)
+        self._driver.join(timeout=10)
+        self._pool.shutdown(wait=wait, cancel_futures=True)
+
+    # -- the driver thread: submits, collects results, fans out, retries
+    def _submit(self, task: _Task) -> None:
+        task.attempts += 1
+        task.future = self._pool.submit(call_by_path, task.path, *task.args)
+        with self._lock:
+            self._tasks.append(task)
+
+    def _drive(self) -> None:
+        while True:
+            try:
+                while True:
+                    item = self._inbox.get_nowait()
+                    if item is None:
+                        return
+                    if item.job_id not in self._canceled:
+                        self._submit(item)
+            except queue_mod.Empty:
+                pass
+            with self._lock:
+                futures = [t.future for t in self._tasks if t.future is not None]
+            if not futures:
+                try:
+                    item = self._inbox.get(timeout=0.2)
+                except queue_mod.Empty:
+                    continue
+                if item is None:
+                    return
+                if item.job_id not in self._canceled:
+                    self._submit(item)
+                continue
+            cf.wait(futures, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+            with self._lock:
+                done = [t for t in self._tasks if t.future is not None and t.future.done()]
+                self._tasks = [t for t in self._tasks if t not in done]
+            broken = False
+            for task in done:
+                broken |= self._collect(task)
+            if broken:
+                self._rebuild_pool()
+
+    def _collect(self, task: _Task) -> bool:
+        """Handle a finished task; True if the pool broke (a process died)."""
+        fut = task.future
+        if fut.cancelled():
+            return False
+        exc = fut.exception()
+        if exc is None:
+            self._on_success(task, fut.result())
+            return False
+        broken = isinstance(exc, cf.process.BrokenProcessPool)
+        if task.job_id in self._canceled:
+            return broken
+        if task.attempts <= self.settings.retry_max:
+            log.warning("local task %s%s failed (%s); retry %d", task.path, task.args[:2], exc, task.attempts)
+            self._inbox.put(task)
+        else:
+            self._fail_job(task, exc)
+        return broken
+
+    def _on_success(self, task: _Task, result: Any) -> None:
+        if task.path == PLAN and task.job_id not in self._canceled:
+            for index in (result or {}).get("chunks", []):
+                self._inbox.put(_Task(task.job_id, CHUNK, (task.job_id, int(index), self.database_url)))
+        # run_chunk finalizes the job itself when it is the last chunk.
+
+    def _fail_job(self, task: _Task, exc: BaseException) -> None:
+        from db.queries import mark_job_failed
+
+        from .runtime import get_database
+
+        error = {"type": "about:blank", "title": "job step failed", "status": 500,
+                 "detail": f"{task.path}{task.args[:2]}: {type(exc).__name__}: {exc}"}
+        with get_database(self.database_url).write() as s:
+            mark_job_failed(s, task.job_id, error)
+
+    def _rebuild_pool(self) -> None:
+        old = self._pool
+        self._pool = self._new_pool()
+        with self._lock:
+            survivors = list(self._tasks)
+            self._tasks = []
+        for t in survivors:  # tasks of the broken pool fail too; resubmit them on the new pool
+            if t.future is not None and t.future.done() and not t.future.cancelled() and t.future.exception() is None:
+                self._on_success(t, t.future.result())
+            elif t.job_id not in self._canceled:
+                t.attempts -= 1  # not this task's fault
+                self._inbox.put(t)
+        old.shutdown(wait=False, cancel_futures=True)
+        time.sleep(0.05)

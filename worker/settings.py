@@ -1,0 +1,85 @@
+"""THE settings object of every graspset process (API, CLI, workers): pydantic-settings, env prefix ``GRASPSET_``.
+
+``sim`` and ``db`` never read the environment; they receive values from here. Build it with
+:func:`get_settings` (cached) or ``Settings(**overrides)`` in tests and CLI commands.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def _default_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "graspset"
+
+
+class Settings(BaseSettings):
+    """Configuration; each field is read from ``GRASPSET_<FIELD>`` (e.g. ``GRASPSET_DATABASE_URL``)."""
+
+    model_config = SettingsConfigDict(env_prefix="GRASPSET_", env_file=".env", extra="ignore")
+
+    # --- stores
+    data_dir: Path = Field(Path("./graspset-data"),
+                           description="directory shared by API and workers (artefacts; the default SQLite file)")
+    database_url: str = Field("", description="SQLAlchemy URL: postgresql+psycopg://… or a SQLite file; "
+                                              "empty = sqlite:///<data_dir>/graspset.db")
+    redis_url: str | None = Field(None, description="Redis for the RQ executor; unset = embedded local processes")
+    auto_migrate: bool = Field(True, description="apply the Alembic migrations when a process opens the DB")
+
+    # --- jobs and queueing
+    queue_name: str = "graspset"
+    chunk_size: int = Field(10, ge=1, description="candidates per queue entry")
+    job_timeout_s: int = Field(3600, ge=10, description="RQ job_timeout of one chunk (s)")
+    result_ttl_s: int = Field(600, ge=0, description="how long RQ keeps a finished entry (s); results live in SQL")
+    failure_ttl_s: int = Field(7 * 24 * 3600, ge=60, description="how long RQ keeps a failed entry (s)")
+    retry_max: int = Field(3, ge=0, description="RQ retries of a chunk (crash, lost worker)")
+    reaper_interval_s: float = Field(10.0, gt=0, description="StartedJobRegistry.cleanup() period (s)")
+    reconcile_interval_s: float = Field(30.0, gt=0, description="DB ↔ queue reconciliation period (s)")
+    job_monitoring_interval_s: int = Field(10, ge=1,
+                                           description="RQ heartbeat period; a dead worker's chunk expires "
+                                                       "after this + 60 s, then the reaper re-queues it")
+    worker_max_jobs: int = Field(100, ge=1, description="a `graspset worker` process exits (and is restarted) "
+                                                        "after this many chunks")
+    keep_trials: bool = Field(True, description="store per-trial rows")
+    cancel_check_interval_s: float = Field(1.0, ge=0, description="how often a running chunk polls the cancel flag")
+
+    # --- embedded mode
+    local_workers: int = Field(default_factory=lambda: max(1, os.cpu_count() or 1), ge=1)
+    local_max_tasks_per_child: int = Field(50, ge=1, description="local pool processes are recycled after this")
+
+    # --- sim caches
+    cache_dir: Path = Field(default_factory=_default_cache_dir,
+                            description="local disk cache (convex decompositions of objects)")
+
+    # --- API (used by service/)
+    max_upload_bytes: int = Field(50 * 1024 * 1024, ge=1024)
+    api_keys_read: list[str] = Field(default_factory=list, description="X-API-Key values allowed to read")
+    api_keys_submit: list[str] = Field(default_factory=list, description="keys allowed to submit and read; "
+                                                                          "both lists empty = open API")
+    host: str = "127.0.0.1"
+    port: int = 8000
+
+    @model_validator(mode="after")
+    def _fill_defaults(self) -> "Settings":
+        if not self.database_url:
+            self.database_url = f"sqlite:///{Path(self.data_dir).resolve() / 'graspset.db'}"
+        if self.redis_url == "":
+            self.redis_url = None
+        return self
+
+    @property
+    def embedded(self) -> bool:
+        """True when no Redis is configured (local process pool executor)."""
+        return not self.redis_url
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process-wide settings (read once from the environment / ``.env``)."""
+    return Settings()
