@@ -44,9 +44,11 @@ def _make_executor(settings: Any) -> Any:
     return make_executor(settings)
 
 
-def create_app(settings: Any | None = None, *, executor: Any | None = None, database: Any | None = None) -> FastAPI:
+def create_app(settings: Any | None = None, *, executor: Any | None = None, database: Any | None = None,
+               dashboard: bool = True) -> FastAPI:
     """Build the API. ``settings`` defaults to :func:`worker.settings.get_settings`; ``executor``/``database`` may be
-    given (tests, the embedded CLI) and are then not closed by the app."""
+    given (tests, the embedded CLI) and are then not closed by the app; ``dashboard=False`` leaves the HTML
+    dashboard out (API-only deployments and tests)."""
     if settings is None:
         from worker.settings import get_settings
 
@@ -90,7 +92,8 @@ def create_app(settings: Any | None = None, *, executor: Any | None = None, data
     for module in (health, objects, jobs, grasp_sets, hands):
         app.include_router(module.router)
     _install_docs(app)
-    _install_dashboard(app)
+    if dashboard:
+        _install_dashboard(app)
     return app
 
 

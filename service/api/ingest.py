@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import sqlalchemy as sa
-from sqlalchemy.exc import IntegrityError
 
+from db import queries
 from db.models import Object
 from db.session import Database
 from sim.errors import InvalidMesh
@@ -70,21 +70,14 @@ def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass
 
     buf = io.BytesIO()
     model.mesh.export(buf, file_type=CANONICAL_FORMAT)
-    row = Object(
-        sha256=model.sha256, name=(name or "object")[:200], units_in=units, mesh_format=CANONICAL_FORMAT,
-        mesh_bytes=buf.getvalue(), source_sha256=source_sha, n_vertices=len(model.mesh.vertices),
-        n_faces=len(model.mesh.faces), volume_m3=float(model.mesh.volume),
-        extents_m=[float(v) for v in model.mesh.extents], mass_kg=model.mass_kg, mu_hand=model.mu_hand,
-        mu_table=model.mu_table, com_m=[float(v) for v in model.com], inertia_kgm2=model.inertia.tolist(),
-        rest="as-is", T_world_obj=model.T_world_obj.tolist(), is_convex=model.is_convex,
-        info={"source_format": file_type, "collision_pieces": len(model.collision_pieces)},
-    )
-    try:
-        with db.write() as s:
-            s.add(row)
-        return IngestResult(row, True)
-    except IntegrityError:
-        # Another request stored the same mesh between our check and our insert.
-        with db.session() as s:
-            known = s.scalars(sa.select(Object).where(Object.sha256 == sha)).one()
-            return IngestResult(known, False)
+    with db.write() as s:
+        obj, created = queries.get_or_create_object(
+            s, sha256=model.sha256, mesh_bytes=buf.getvalue(), mass_kg=model.mass_kg, mesh_format=CANONICAL_FORMAT,
+            name=(name or "object")[:200], units_in=units, source_sha256=source_sha,
+            n_vertices=len(model.mesh.vertices), n_faces=len(model.mesh.faces), volume_m3=float(model.mesh.volume),
+            extents_m=[float(v) for v in model.mesh.extents], mu_hand=model.mu_hand, mu_table=model.mu_table,
+            com_m=[float(v) for v in model.com], inertia_kgm2=model.inertia.tolist(), rest="as-is",
+            T_world_obj=model.T_world_obj.tolist(), is_convex=model.is_convex,
+            info={"source_format": file_type, "collision_pieces": len(model.collision_pieces)},
+        )
+    return IngestResult(obj, created)

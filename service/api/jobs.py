@@ -14,11 +14,13 @@ import sqlalchemy as sa
 from fastapi import APIRouter, Header, Query, Request, Response
 from sqlalchemy.exc import IntegrityError
 
-from db.models import GraspSet, Hand, Job, JobStatus, Object
+from db import queries
+from db.models import GraspSet, Hand, Job, JobStatus
 from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
 from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import JobCounts, JobCreate, JobPublic, JobsPublic
 from service.api.security import ReadAccess, SubmitAccess
+from worker import enqueue
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
@@ -26,18 +28,7 @@ router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
 def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime | None = None) -> JobPublic:
     """The job's JSON; rates are from its timestamps: trials/s over the running time, ETA from the candidate rate."""
-    now = now or datetime.now(timezone.utc)
-    rate = eta = None
-    if job.started_at is not None:
-        end = job.finished_at or now
-        elapsed = (end - job.started_at).total_seconds()
-        if elapsed > 0 and job.trials_done:
-            rate = job.trials_done / elapsed
-        if job.status == JobStatus.running and job.candidates_done and job.candidates_planned and elapsed > 0:
-            remaining = max(job.candidates_planned - job.candidates_done, 0)
-            eta = remaining * elapsed / job.candidates_done
-        elif JobStatus(job.status).is_terminal:
-            eta = 0.0
+    rate, eta = queries.job_rate(job, now)
     links = {"self": f"/v1/jobs/{job.id}", "object": f"/v1/objects/{job.object_id}"}
     if grasp_set_id is not None:
         links["grasp_set"] = f"/v1/grasp-sets/{grasp_set_id}"
@@ -63,78 +54,38 @@ def load_job_public(session, job_id: str) -> JobPublic:
     return job_public(*row)
 
 
-def _same_request(job: Job, body: JobCreate, hand_id: int) -> bool:
-    return job.object_id == body.object_id and job.hand_id == hand_id and job.settings == body.settings_json()
-
-
 @router.post("", status_code=202, response_model=JobPublic, dependencies=[SubmitAccess],
              responses=problem_responses(401, 403, 409, 422))
 def create_job(
     body: JobCreate, request: Request, response: Response, db: DatabaseDep, executor: ExecutorDep,
     idempotency_key: Annotated[str | None, Header(alias="Idempotency-Key", max_length=200, min_length=1)] = None,
 ) -> JobPublic:
-    """Submit a grasp-set job. The same ``Idempotency-Key`` with the same body returns the first job (no new one);
-    with a different body it is a 409 problem."""
-    with db.session() as s:
-        hand = s.scalars(sa.select(Hand).where(Hand.name == body.hand)).first()
-        if hand is None:
-            names = ", ".join(s.scalars(sa.select(Hand.name).order_by(Hand.name)).all())
-            raise ProblemError(422, "unknown-hand", f"no hand named {body.hand!r}; known: {names}")
-        if s.get(Object, body.object_id) is None:
-            raise ProblemError(422, "unknown-object", f"no object {body.object_id}; upload it with POST /v1/objects")
-        hand_id = hand.id
-    replay = _replay(db, idempotency_key, body, hand_id)
-    if replay is not None:
-        return _accepted(db, replay, response)
-    job = Job(object_id=body.object_id, hand_id=hand_id, settings=body.settings_json(), seed=body.sampling.seed,
-              status=JobStatus.queued, idempotency_key=idempotency_key,
-              executor="rq" if getattr(executor, "kind", None) == "rq" else getattr(executor, "kind", None),
-              software_versions=_versions())
+    """Submit a grasp-set job → 202 + ``Location``. The same ``Idempotency-Key`` with the same body returns the first
+    job (nothing new is created or enqueued); with a different body it is a 409 problem."""
+    settings = request.app.state.settings
     try:
-        with db.write() as s:
-            s.add(job)
-    except IntegrityError:
-        # A concurrent request with the same Idempotency-Key won the insert.
-        replay = _replay(db, idempotency_key, body, hand_id)
-        if replay is None:
-            raise
-        return _accepted(db, replay, response)
-    try:
-        executor.submit_job(job.id)
-    except Exception:  # the row stays queued; the reconciler enqueues it (outbox rule)
-        log.exception("enqueue of job %s failed; left queued for the reconciler", job.id)
-    return _accepted(db, job.id, response)
-
-
-def _replay(db, key: str | None, body: JobCreate, hand_id: int) -> str | None:
-    if key is None:
-        return None
-    with db.session() as s:
-        prior = s.scalars(sa.select(Job).where(Job.idempotency_key == key)).first()
-        if prior is None:
-            return None
-        if not _same_request(prior, body, hand_id):
-            raise ProblemError(409, "idempotency-key-reused",
-                               "this Idempotency-Key was used for a different job body", job_id=prior.id)
-        return prior.id
-
-
-def _accepted(db, job_id: str, response: Response) -> JobPublic:
-    response.headers["Location"] = f"/v1/jobs/{job_id}"
-    with db.session() as s:
-        return load_job_public(s, job_id)
-
-
-def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {}
-    for dist in ("graspset", "dartpy", "trimesh", "numpy", "scipy"):
         try:
-            out[dist] = version(dist)
-        except PackageNotFoundError:
-            pass
-    return out
+            job, created = enqueue.create_job(db, body, idempotency_key=idempotency_key, settings=settings,
+                                              executor_kind=getattr(executor, "kind", None))
+        except IntegrityError:
+            # A concurrent request with the same Idempotency-Key committed first: this one is its replay.
+            job, created = enqueue.create_job(db, body, idempotency_key=idempotency_key, settings=settings,
+                                              executor_kind=getattr(executor, "kind", None))
+    except enqueue.UnknownHand as exc:
+        raise ProblemError(422, "unknown-hand", f"{exc}; see GET /v1/hands") from exc
+    except enqueue.UnknownObject as exc:
+        raise ProblemError(422, "unknown-object", f"{exc}; upload it with POST /v1/objects") from exc
+    if not created and job.settings != body.stored_settings():
+        raise ProblemError(409, "idempotency-key-reused", "this Idempotency-Key was used for a different job body",
+                           job_id=job.id)
+    if created:
+        try:
+            executor.submit_job(job.id)
+        except Exception:  # the row stays queued; the reconciler enqueues it (outbox rule)
+            log.exception("enqueue of job %s failed; left queued for the reconciler", job.id)
+    response.headers["Location"] = f"/v1/jobs/{job.id}"
+    with db.session() as s:
+        return load_job_public(s, job.id)
 
 
 @router.get("", response_model=JobsPublic, dependencies=[ReadAccess])
@@ -171,20 +122,18 @@ def get_job(job_id: str, session: SessionDep) -> JobPublic:
 def cancel_job(job_id: str, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
     """Cancel a queued or running job: status ``canceled`` at once; queued work is dropped and running chunks stop
     at their next candidate. A finished job is a 409 problem."""
-    now = datetime.now(timezone.utc)
-    with db.write() as s:
+    with db.session() as s:
         job = s.get(Job, job_id)
         if job is None:
             raise ProblemError(404, "not-found", f"no job {job_id}")
         if JobStatus(job.status).is_terminal:
             raise ProblemError(409, "job-finished", f"job {job_id} is already {JobStatus(job.status).value}",
                                job_status=JobStatus(job.status).value)
-        job.cancel_requested = True
-        job.status = JobStatus.canceled
-        job.finished_at = now
     try:
-        executor.cancel_job(job_id)
+        enqueue.cancel(db, executor, job_id)
     except Exception:  # the DB flag is authoritative; chunks check it before each candidate
-        log.exception("dropping queued work of job %s failed", job_id)
+        log.exception("cancel of job %s: dropping queued work failed", job_id)
+        with db.write() as s:
+            queries.request_cancel(s, job_id)
     with db.session() as s:
         return load_job_public(s, job_id)

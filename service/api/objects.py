@@ -9,7 +9,8 @@ from typing import Annotated, Literal
 import sqlalchemy as sa
 from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
 
-from db.models import Candidate, CandidateStatus, Hand, Object
+from db import queries
+from db.models import Hand, Object
 from service.api.deps import DatabaseDep, SessionDep, SettingsDep
 from service.api.grasp_views import grasp_public
 from service.api.ingest import file_type_from_name, ingest_object
@@ -19,8 +20,8 @@ from service.api.security import ReadAccess, SubmitAccess
 
 router = APIRouter(prefix="/v1/objects", tags=["objects"])
 
-#: Score columns the planner query may order by (all descending: higher is better for every measure).
-ORDERABLE = ("dbu", "dcu", "dau", "sau", "db", "dc", "da", "sa")
+#: Score columns the planner query may order by (descending: higher is better for every measure).
+ORDERABLE = tuple(queries.ORDERABLE)
 
 
 def object_public(obj: Object) -> ObjectPublic:
@@ -118,20 +119,6 @@ def planner_query(
     hand_row = session.scalars(sa.select(Hand).where(Hand.name == hand)).first()
     if hand_row is None:
         raise ProblemError(422, "unknown-hand", f"no hand named {hand!r}; see GET /v1/hands")
-    rows = _query_candidates(session, object_id, hand_row.id, min_dbu=min_dbu, min_dcu=min_dcu, order_by=order_by,
-                             limit=limit)
+    mins = {k: v for k, v in (("dbu", min_dbu), ("dcu", min_dcu)) if v is not None}
+    rows = queries.top_grasps(session, object_id, hand_row.id, order_by=order_by, min_scores=mins, limit=limit)
     return GraspsPublic(data=[grasp_public(c) for c in rows], count=len(rows))
-
-
-def _query_candidates(session, object_id: int, hand_id: int, *, min_dbu: float | None, min_dcu: float | None,
-                      order_by: str, limit: int) -> list[Candidate]:
-    col = getattr(Candidate, order_by)
-    q = (sa.select(Candidate)
-         .where(Candidate.object_id == object_id, Candidate.hand_id == hand_id,
-                Candidate.status == CandidateStatus.done, col.is_not(None)))
-    if min_dbu is not None:
-        q = q.where(Candidate.dbu >= min_dbu)
-    if min_dcu is not None:
-        q = q.where(Candidate.dcu >= min_dcu)
-    q = q.order_by(col.desc(), Candidate.id).limit(limit)
-    return list(session.scalars(q).all())

@@ -11,62 +11,30 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from worker.job_settings import JobRequest
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class JobCreate(JobRequest):
+    """``POST /v1/jobs``: every group is optional but ``object_id`` and ``hand`` (the worker's :class:`JobRequest`,
+    plus an early check of the selection rule's grammar)."""
 
-
-class SamplingSettings(_Strict):
-    n_candidates: int = Field(1000, ge=1, le=100_000, description="grasp candidates to sample (seed VI: 1000)")
-    seed: int = Field(0, ge=0, le=2**63 - 1, description="job seed; candidate i uses default_rng([seed, i])")
-
-
-class UncertaintySettings(_Strict):
-    e_p_mm: float = Field(5.0, ge=0.0, le=100.0, description="expected positional error, mm (seed III-C: 5)")
-    e_r_deg: float = Field(5.0, ge=0.0, le=90.0, description="expected rotational error, degrees (seed III-C: 5)")
-    n_samples: int = Field(100, ge=1, le=10_000, description="perturbed trials per candidate (seed III-C: 100)")
-
-
-class EarlyTerminationSettings(_Strict):
-    enabled: bool = True
-    stage2_samples: int = Field(10, ge=1, le=10_000, description="perturbed trials before the stage-2 check (seed VI: 10)")
-    stage2_threshold: float = Field(0.9, ge=0.0, le=1.0, description="drop if their mean B is below this (seed VI: 0.9)")
-
-
-class SelectionSettings(_Strict):
-    rule: str = Field("DcU|DbU>=0.9", min_length=1, max_length=200,
-                      description='"ORDER|FILTER": top_n by ORDER among candidates passing FILTER (seed VI "DcU+DbU")')
-    top_n: int = Field(30, ge=1, le=100_000)
-
-    @field_validator("rule")
-    @classmethod
-    def _parse_rule(cls, rule: str) -> str:
+    @model_validator(mode="after")
+    def _check_rule(self) -> "JobCreate":
         try:
-            from sim.selection import SelectionRule  # pure; the grammar lives with the science
+            from sim.selection import SelectionRule  # pure Python; the grammar lives with the science
         except ImportError:
-            return rule
+            return self
         try:
-            SelectionRule.parse(rule, top_n=1)
-        except Exception as exc:  # the parser's own error type; the message says what is wrong
+            SelectionRule.parse(self.selection.rule, top_n=self.selection.top_n)
+        except Exception as exc:  # the parser's own error; its message says what is wrong
             raise ValueError(f"invalid selection rule: {exc}") from exc
-        return rule
+        return self
 
-
-class JobCreate(_Strict):
-    """``POST /v1/jobs``: every group is optional but ``object_id`` and ``hand``."""
-
-    object_id: int = Field(ge=1)
-    hand: str = Field(min_length=1, max_length=100, examples=["barrett"])
-    sampling: SamplingSettings = Field(default_factory=SamplingSettings)
-    uncertainty: UncertaintySettings = Field(default_factory=UncertaintySettings)
-    early_termination: EarlyTerminationSettings = Field(default_factory=EarlyTerminationSettings)
-    selection: SelectionSettings = Field(default_factory=SelectionSettings)
-
-    def settings_json(self) -> dict[str, Any]:
-        """The groups as stored in ``jobs.settings`` (defaults filled)."""
-        return self.model_dump(mode="json", exclude={"object_id", "hand"})
+    def stored_settings(self) -> dict[str, Any]:
+        """What ``jobs.settings`` holds for this body (see :func:`worker.enqueue.create_job`)."""
+        return {"object_id": self.object_id, "hand": self.hand, **self.settings().model_dump(mode="json")}
 
 
 class Links(BaseModel):
