@@ -1,0 +1,271 @@
+"""``graspset trial`` (one dynamic grasping trial) and ``graspset score`` (score a grasp file under uncertainty).
+
+Both load the mesh with explicit units, place it on the table and build the hand as the library does; ``sim`` is
+imported inside the handlers so ``graspset --help`` stays fast. Invalid input (mesh, grasp, settings) prints one
+line naming the defect and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HANDS = ("barrett", "parallel_jaw")
+EXIT_INVALID_INPUT = 2
+DEFAULT_CACHE_DIR = Path("~/.cache/graspset/decompositions")
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, not {text}")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a number ≥ 0, not {text}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, not {text}")
+    return value
+
+
+def _add_object_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("mesh", type=Path, help="object mesh file (STL, OBJ, PLY, OFF, GLB/GLTF, DAE)")
+    p.add_argument("--mass", type=_positive_float, required=True, metavar="KG", help="object mass in kg")
+    p.add_argument("--hand", choices=HANDS, required=True, help="robot hand")
+    p.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m", help="unit of the mesh file (default m)")
+    p.add_argument("--mu-hand", type=_nonneg_float, default=0.5, metavar="MU",
+                   help="hand–object friction (default 0.5, seed Table II)")
+    p.add_argument("--mu-table", type=_nonneg_float, default=0.3, metavar="MU",
+                   help="object–table friction (default 0.3, seed Table II)")
+    p.add_argument("--rest", choices=("as-is", "stable"), default="as-is",
+                   help="resting pose: the mesh as given (+Z up) or its most probable stable pose")
+    p.add_argument("--allow-multiple-bodies", action="store_true", help="accept a mesh made of several bodies")
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE_DIR,
+                   help=f"where convex decompositions are cached (default {DEFAULT_CACHE_DIR})")
+    p.add_argument("--e-p-mm", type=_nonneg_float, default=5.0,
+                   help="expected position error in mm (half-normal, default 5, seed III-C)")
+    p.add_argument("--e-r-deg", type=_nonneg_float, default=5.0,
+                   help="expected rotation error in degrees (half-normal, default 5, seed III-C)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    trial = subparsers.add_parser("trial", help="run one dynamic grasping trial and print its result",
+                                  description="Run one dynamic grasping trial (seed Section III-A) of a grasp.")
+    _add_object_arguments(trial)
+    trial.add_argument("--grasp", type=Path, required=True, metavar="GRASP.json",
+                       help='one grasp: {"pose": 4×4 hand in the object mesh frame, "joints": {...}}')
+    trial.add_argument("--perturb-seed", type=_nonneg_int, default=None, metavar="S",
+                       help="perturb the relative pose by one random pose error drawn with this seed")
+    trial.set_defaults(handler=run_trial_command)
+
+    score = subparsers.add_parser("score", help="score every grasp of a file under pose uncertainty",
+                                  description="Score grasps by Monte Carlo dynamic trials with early termination "
+                                              "(seed Sections III-C and VI): DbU, DcU and their standard errors.")
+    _add_object_arguments(score)
+    score.add_argument("--grasps", type=Path, required=True, metavar="FILE",
+                       help="our JSON grasp file or an ACRONYM-style HDF5 file")
+    score.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials per grasp (default 100)")
+    score.add_argument("--seed", type=int, default=0, metavar="S", help="seed; grasp i uses default_rng([S, i])")
+    score.add_argument("--limit", type=_nonneg_int, default=None, metavar="K", help="score only the first K grasps")
+    score.add_argument("--mesh-scale", type=_positive_float, default=None, metavar="FACTOR",
+                       help="multiply the mesh by this after --units (default: an ACRONYM file's object/scale, else 1)")
+    score.add_argument("--no-early-termination", action="store_true", help="always run all N perturbed trials")
+    score.add_argument("--stage2-threshold", type=float, default=0.9,
+                       help="stop a grasp whose first 10 perturbed trials average B below this (default 0.9)")
+    score.set_defaults(handler=run_score_command)
+
+
+# ----------------------------------------------------------------------------------------------------------- shared
+def _fail(command: str, exc: Exception) -> int:
+    from sim.errors import InvalidMesh
+
+    if isinstance(exc, InvalidMesh):
+        text = f"invalid mesh ({exc.defect}): {exc.message}"
+    else:
+        kind = {"InvalidGrasp": "invalid grasp", "InvalidSettings": "invalid settings", "InvalidHand": "invalid hand"}
+        text = f"{kind.get(type(exc).__name__, type(exc).__name__)}: {exc}"
+    print(f"graspset {command}: error: {text}", file=sys.stderr)
+    return EXIT_INVALID_INPUT
+
+
+def _load_object(args: argparse.Namespace, scale: float = 1.0):
+    from sim.objects import load_mesh, prepare_object
+
+    mesh = load_mesh(args.mesh, units=args.units, scale=scale, allow_multiple_bodies=args.allow_multiple_bodies)
+    return prepare_object(mesh, mass_kg=args.mass, mu_hand=args.mu_hand, mu_table=args.mu_table, rest=args.rest,
+                          cache_dir=args.cache_dir.expanduser(), name=args.mesh.stem)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if hasattr(value, "to_json"):
+        return _jsonable(value.to_json())
+    return value
+
+
+def _print_json(data: Any) -> None:
+    sys.stdout.write(json.dumps(_jsonable(data), allow_nan=False) + "\n")
+
+
+def _fmt(value: Any, digits: int = 3) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+# ------------------------------------------------------------------------------------------------------------ trial
+def run_trial_command(args: argparse.Namespace) -> int:
+    from sim.errors import SimError
+    from sim.grasp_io import read_json_grasps
+
+    try:
+        grasps = read_json_grasps(args.grasp)
+        if len(grasps) != 1:
+            from sim.errors import InvalidGrasp
+
+            raise InvalidGrasp(f"{args.grasp}: expected exactly one grasp, found {len(grasps)}")
+        from sim.hands import get_hand
+
+        hand = get_hand(args.hand)
+        hand.resolve_joints(grasps[0].joints)
+        obj = _load_object(args)
+    except (SimError, ValueError) as exc:
+        return _fail("trial", exc)
+
+    from sim.trial import run_trial
+    from sim.trial_settings import TrialSettings
+    from sim.uncertainty import sample_error, perturbation_matrix
+
+    perturbation, error = None, None
+    if args.perturb_seed is not None:
+        dp, dr = sample_error(np.random.default_rng(args.perturb_seed), args.e_p_mm / 1000.0, math.radians(args.e_r_deg))
+        perturbation = perturbation_matrix(dp, dr, obj.com)
+        error = {"seed": args.perturb_seed, "translation_m": dp.tolist(), "rotvec_rad": dr.tolist()}
+    result = run_trial(obj, hand, grasps[0], TrialSettings(), perturbation=perturbation)
+    out = dict(result.to_json())
+    out["perturbation"] = error
+    out["object"] = {"name": obj.name, "sha256": obj.sha256, "mass_kg": obj.mass_kg, "is_convex": obj.is_convex,
+                     "collision_pieces": len(obj.collision_pieces)}
+    if args.json:
+        _print_json(out)
+    else:
+        _print_trial_table(out)
+    return 0
+
+
+def _print_trial_table(out: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="graspset trial", show_header=False)
+    table.add_column("field", style="bold")
+    table.add_column("value")
+    for key in ("measure_b", "measure_c", "measure_c_max", "lifted", "infeasible", "infeasible_reason", "diverged",
+                "backoff_m", "sim_time_s", "wall_time_s"):
+        if key in out:
+            table.add_row(key, _fmt(_jsonable(out[key])))
+    table.add_row("contact_links", ", ".join(out.get("contact_links") or []) or "—")
+    if out.get("perturbation"):
+        p = out["perturbation"]
+        table.add_row("perturbation", f"seed {p['seed']}: |Δp| = {np.linalg.norm(p['translation_m']) * 1e3:.2f} mm, "
+                                      f"|ΔR| = {math.degrees(np.linalg.norm(p['rotvec_rad'])):.2f}°")
+    Console().print(table)
+
+
+# ------------------------------------------------------------------------------------------------------------ score
+SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "db", "dc", "dcu_max")
+
+
+def run_score_command(args: argparse.Namespace) -> int:
+    from sim.errors import InvalidGrasp, SimError
+    from sim.evaluation import EvaluationPolicy
+    from sim.grasp_io import is_hdf5, read_acronym, read_json_grasps
+
+    try:
+        if not args.grasps.exists():
+            raise InvalidGrasp(f"grasp file {args.grasps} does not exist")
+        scale = 1.0
+        if is_hdf5(args.grasps):
+            data = read_acronym(args.grasps)
+            grasps, scale = data.grasps, data.object_scale
+        else:
+            grasps = read_json_grasps(args.grasps)
+        if args.mesh_scale is not None:
+            scale = args.mesh_scale
+        if args.limit is not None:
+            grasps = grasps[: args.limit]
+        from sim.hands import get_hand
+
+        hand = get_hand(args.hand)
+        for i, g in enumerate(grasps):
+            try:
+                hand.resolve_joints(g.joints)
+            except SimError as exc:
+                raise InvalidGrasp(f"grasp {i}: {exc}") from exc
+        policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0, e_r_rad=math.radians(args.e_r_deg),
+                                  early_termination=not args.no_early_termination,
+                                  stage2_threshold=args.stage2_threshold, keep_trials=False)
+        obj = _load_object(args, scale=scale)
+    except (SimError, ValueError) as exc:
+        return _fail("score", exc)
+
+    from sim.evaluation import candidate_rng, evaluate_grasp
+    from sim.trial_settings import TrialSettings
+
+    settings = TrialSettings()
+    rows = []
+    for i, grasp in enumerate(grasps):
+        score = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=candidate_rng(args.seed, i))
+        row = {"index": i}
+        row.update({k: getattr(score, k) for k in SCORE_KEYS})
+        rows.append(row)
+        if not args.json:
+            print(f"grasp {i + 1}/{len(grasps)}: DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
+                  f"({row['trials_run']} trials)", file=sys.stderr)
+    if args.json:
+        _print_json(rows)
+    else:
+        _print_score_table(rows)
+    return 0
+
+
+def _print_score_table(rows: list[dict]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="graspset score")
+    for col in ("#", "Db", "Dc", "DbU", "± SE", "DcU", "± SE", "trials", "stopped"):
+        table.add_column(col, justify="right" if col != "stopped" else "left")
+    for r in rows:
+        table.add_row(str(r["index"]), _fmt(r["db"], 2), _fmt(r["dc"], 3), _fmt(r["dbu"]), _fmt(r["dbu_se"]),
+                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), str(r["trials_run"]), r["stopped_early"] or "")
+    Console().print(table)
