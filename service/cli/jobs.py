@@ -1,0 +1,393 @@
+"""``graspset generate | serve | worker | jobs | db``: the service from the command line.
+
+``generate`` runs one whole job embedded (the SQLite file and local worker processes by default; RQ when a Redis
+URL is configured, then ``graspset worker`` processes must be running) and prints the grasp set. Heavy imports
+(sim, the web stack, rq) happen inside the handlers so ``graspset --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+EXIT_INVALID_INPUT = 2
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    _register_generate(subparsers)
+    _register_serve(subparsers)
+    _register_worker(subparsers)
+    _register_jobs(subparsers)
+    _register_db(subparsers)
+
+
+# ------------------------------------------------------------------------------------------------ shared helpers
+def _add_store_args(p: argparse.ArgumentParser, redis: bool = True) -> None:
+    p.add_argument("--db", metavar="URL", help="SQLAlchemy database URL (default: GRASPSET_DATABASE_URL or "
+                                               "sqlite:///./graspset.db)")
+    if redis:
+        p.add_argument("--redis", metavar="URL", help="Redis URL for the RQ executor (default: GRASPSET_REDIS_URL; "
+                                                      "unset = embedded local processes)")
+
+
+def _settings(args: argparse.Namespace, **extra: Any):
+    """The process settings (environment / .env), with command-line overrides."""
+    from worker.settings import Settings
+
+    overrides = {k: v for k, v in extra.items() if v is not None}
+    if getattr(args, "db", None):
+        overrides["database_url"] = args.db
+    if getattr(args, "redis", None):
+        overrides["redis_url"] = args.redis
+    return Settings(**overrides)
+
+
+def _err(message: str) -> None:
+    print(f"graspset: error: {message}", file=sys.stderr)
+
+
+# ------------------------------------------------------------------------------------------------------ generate
+def _register_generate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("generate", help="generate a grasp set for one mesh (embedded: SQLite + local processes)",
+                       description="Ingest MESH, run a whole grasp-set job and print the ranked grasp set.")
+    p.add_argument("mesh", metavar="MESH", type=Path, help="mesh file (STL, OBJ, PLY, OFF, GLB, DAE)")
+    p.add_argument("--mass", type=float, required=True, metavar="KG", help="object mass, kg")
+    p.add_argument("--hand", required=True, help="hand name (barrett, parallel_jaw)")
+    p.add_argument("--units", default="m", choices=("m", "cm", "mm", "in"), help="unit of the mesh file (default m)")
+    p.add_argument("--mu-hand", type=float, default=0.5, help="hand–object friction (seed Table II: 0.5)")
+    p.add_argument("--mu-table", type=float, default=0.3, help="object–table friction (seed Table II: 0.3)")
+    p.add_argument("--name", help="object name (default: the file name)")
+    p.add_argument("--candidates", type=int, default=1000, metavar="N", help="candidates (seed VI: 1000)")
+    p.add_argument("--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (seed: 100)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="job seed (default 0)")
+    p.add_argument("--e-p-mm", type=float, default=5.0, help="expected position error, mm (seed III-C: 5)")
+    p.add_argument("--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (seed III-C: 5)")
+    p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
+    p.add_argument("--rule", default="DcU|DbU>=0.9", help='selection rule (default "DcU|DbU>=0.9")')
+    p.add_argument("--top-n", type=int, default=30, help="grasp-set size (default 30)")
+    p.add_argument("--chunk-size", type=int, metavar="N", help="candidates per work item (default: settings)")
+    p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: CPU count)")
+    _add_store_args(p)
+    p.add_argument("--json", action="store_true",
+                   help='print {"job_id", "grasp_set", "counts", "wall_time_s"} as JSON instead of a table')
+    p.add_argument("--timeout", type=float, metavar="S", help="give up (and cancel the job) after S seconds")
+    p.set_defaults(handler=cmd_generate)
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from sim.errors import InvalidMesh
+
+    from service.api.ingest import file_type_from_name, ingest_object
+    from worker import enqueue
+    from worker.runtime import get_database
+
+    t0 = time.monotonic()
+    if not args.mesh.is_file():
+        _err(f"no such mesh file: {args.mesh}")
+        return EXIT_INVALID_INPUT
+    settings = _settings(args, local_workers=args.workers)
+    db = get_database(settings.database_url, migrate=settings.auto_migrate)
+    try:
+        obj = ingest_object(db, args.mesh.read_bytes(), file_type=file_type_from_name(args.mesh.name),
+                            units=args.units, mass_kg=args.mass, mu_hand=args.mu_hand, mu_table=args.mu_table,
+                            name=args.name or args.mesh.stem, cache_dir=settings.cache_dir).object
+    except InvalidMesh as exc:
+        _err(f"invalid mesh {args.mesh} ({exc.defect}): {exc.message}")
+        return EXIT_INVALID_INPUT
+    request = {
+        "object_id": obj.id, "hand": args.hand,
+        "sampling": {"n_candidates": args.candidates, "seed": args.seed},
+        "uncertainty": {"e_p_mm": args.e_p_mm, "e_r_deg": args.e_r_deg, "n_samples": args.samples},
+        "early_termination": {"enabled": not args.no_early_termination},
+        "selection": {"rule": args.rule, "top_n": args.top_n},
+    }
+    if args.chunk_size:
+        request["chunk_size"] = args.chunk_size
+    try:
+        from service.api.schemas import JobCreate
+
+        body = JobCreate.model_validate(request)
+    except Exception as exc:  # pydantic.ValidationError: say which setting is wrong
+        _err(f"invalid job settings: {exc}")
+        return EXIT_INVALID_INPUT
+
+    executor = enqueue.make_executor(settings, database_url=settings.database_url, n_workers=args.workers)
+    try:
+        try:
+            job, _ = enqueue.submit(db, executor, body, settings=settings)
+        except (enqueue.UnknownHand, enqueue.UnknownObject) as exc:
+            _err(str(exc))
+            return EXIT_INVALID_INPUT
+        job = _wait_with_progress(db, enqueue, executor, job.id, quiet=args.json, timeout_s=args.timeout)
+    finally:
+        executor.close()
+    return _report(db, job, args, wall_time_s=time.monotonic() - t0, settings=settings)
+
+
+def _wait_with_progress(db, enqueue, executor, job_id: str, *, quiet: bool, timeout_s: float | None):
+    """Poll the job to a terminal state with a rich progress bar on stderr; Ctrl-C cancels the job."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    progress = Progress(TextColumn("[bold]job {task.fields[job]}[/] {task.fields[status]}"), BarColumn(),
+                        MofNCompleteColumn(), TextColumn("candidates · {task.fields[trials]} trials · "
+                                                         "{task.fields[rate]}"), TimeElapsedColumn(),
+                        console=console, disable=quiet or not console.is_terminal, transient=False)
+    from db.queries import job_rate
+
+    with progress:
+        task = progress.add_task("job", total=None, job=job_id[:8], status="queued", trials=0, rate="")
+
+        def on_progress(job) -> None:
+            rate, eta = job_rate(job)
+            text = f"{rate:.1f} trials/s" + (f", ETA {eta:.0f} s" if eta else "") if rate else ""
+            progress.update(task, total=job.candidates_planned or None, completed=job.candidates_done,
+                            status=str(getattr(job.status, "value", job.status)), trials=job.trials_done, rate=text)
+
+        try:
+            return enqueue.wait_for_job(db, job_id, timeout_s=timeout_s, poll_s=0.5, on_progress=on_progress)
+        except (KeyboardInterrupt, TimeoutError) as exc:
+            console.print(f"[yellow]{'interrupted' if isinstance(exc, KeyboardInterrupt) else exc}: "
+                          f"canceling job {job_id}[/]")
+            enqueue.cancel(db, executor, job_id)
+            with db.session() as s:
+                from db.queries import get_job
+
+                return get_job(s, job_id)
+
+
+def _report(db, job, args, *, wall_time_s: float, settings) -> int:
+    from db.models import JobStatus
+    from db.queries import grasp_set_id_for_job, job_counts
+    from service.api.grasp_sets import load_grasp_set
+
+    with db.session() as s:
+        gs_id = grasp_set_id_for_job(s, job.id)
+        grasp_set = load_grasp_set(s, gs_id) if gs_id is not None else None
+    status = JobStatus(job.status)
+    counts = {**job_counts(job), "trials_done": job.trials_done, "trials_planned": job.trials_planned}
+    grasps = [g.model_dump(mode="json") for g in grasp_set.grasps] if grasp_set else []
+    if args.json:
+        print(json.dumps({"job_id": job.id, "status": status.value, "grasp_set_id": gs_id, "grasp_set": grasps,
+                          "counts": counts, "wall_time_s": round(wall_time_s, 3),
+                          "database_url": _safe_url(settings.database_url), "error": job.error}))
+    else:
+        _print_table(job, grasp_set, counts, wall_time_s, settings)
+    return 0 if status == JobStatus.succeeded else 1
+
+
+def _safe_url(url: str) -> str:
+    import sqlalchemy as sa
+
+    return sa.engine.make_url(url).render_as_string(hide_password=True)
+
+
+def _ci95(se: float | None) -> str:
+    return "" if se is None or not math.isfinite(se) else f" ± {1.96 * se:.3f}"
+
+
+def _fmt(v: float | None) -> str:
+    return "—" if v is None else f"{v:.3f}"
+
+
+def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    status = getattr(job.status, "value", job.status)
+    if grasp_set is not None:
+        table = Table(title=f"grasp set {grasp_set.id} — rule {grasp_set.rule.get('rule', grasp_set.rule)}, "
+                            f"{grasp_set.n_members} grasps (hand {grasp_set.hand})")
+        for col in ("rank", "cand.", "DbU ± 95% CI", "DcU ± 95% CI", "Db", "Dc", "position (mm)", "quaternion (w,x,y,z)"):
+            table.add_column(col, justify="right" if col not in ("position (mm)", "quaternion (w,x,y,z)") else "left")
+        for g in grasp_set.grasps:
+            sc = g.scores
+            pos = ", ".join(f"{1000 * v:.1f}" for v in g.pose.position_m)
+            quat = ", ".join(f"{v:.3f}" for v in g.pose.quaternion_wxyz)
+            table.add_row(str(g.rank), str(g.candidate_index), _fmt(sc.dbu) + _ci95(sc.dbu_se),
+                          _fmt(sc.dcu) + _ci95(sc.dcu_se), _fmt(sc.db), _fmt(sc.dc), pos, quat)
+        console.print(table)
+    console.print(f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
+                  f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "
+                  f"(worst case {counts['trials_planned']}); early termination: {counts['stopped_nominal']} at the "
+                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples")
+    if job.error:
+        console.print(f"[red]error:[/] {job.error.get('detail', job.error)}")
+    where = _safe_url(settings.database_url)
+    console.print(f"stored in {where} (job {job.id}" + (f", grasp set {grasp_set.id})" if grasp_set else ")"))
+
+
+# ------------------------------------------------------------------------------------------------------- serve
+def _register_serve(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("serve", help="run the REST API (uvicorn); embedded executor when no Redis is configured")
+    p.add_argument("--host", help="bind address (default: GRASPSET_HOST or 127.0.0.1)")
+    p.add_argument("--port", type=int, help="port (default: GRASPSET_PORT or 8000)")
+    p.add_argument("--workers", type=int, metavar="N", help="local worker processes in embedded mode")
+    p.add_argument("--no-dashboard", action="store_true", help="serve the API only")
+    p.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))
+    _add_store_args(p)
+    p.set_defaults(handler=cmd_serve)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from service.app import create_app
+
+    settings = _settings(args, local_workers=args.workers)
+    app = create_app(settings, dashboard=not args.no_dashboard)
+    mode = f"RQ on {_safe_url(settings.redis_url)}" if settings.redis_url else "embedded local processes"
+    print(f"graspset API on http://{args.host or settings.host}:{args.port or settings.port} "
+          f"(db {_safe_url(settings.database_url)}, executor: {mode})", file=sys.stderr)
+    uvicorn.run(app, host=args.host or settings.host, port=args.port or settings.port, log_level=args.log_level)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------------ worker
+def _register_worker(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("worker", help="run an RQ worker (needs a Redis URL); restarts its process every K jobs")
+    p.add_argument("--max-jobs", type=int, metavar="K", help="recycle the worker process after K jobs "
+                                                             "(default: GRASPSET_WORKER_MAX_JOBS)")
+    p.add_argument("--burst", action="store_true", help="exit when the queue is empty")
+    p.add_argument("--name", help="worker name prefix (default: <hostname>)")
+    p.add_argument("--check", action="store_true",
+                   help="health check: exit 0 if a worker of this host is registered in Redis, else 1")
+    _add_store_args(p)
+    p.set_defaults(handler=cmd_worker)
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    settings = _settings(args)
+    if not settings.redis_url:
+        _err("graspset worker needs a Redis URL (--redis or GRASPSET_REDIS_URL); "
+             "without one, `graspset serve` / `generate` run the work in local processes")
+        return EXIT_INVALID_INPUT
+    if args.check:
+        return _worker_check(settings, args.name)
+    max_jobs = args.max_jobs or settings.worker_max_jobs
+    return _supervise(settings, max_jobs=max_jobs, burst=args.burst, name=args.name)
+
+
+def _worker_name_prefix(name: str | None) -> str:
+    import socket
+
+    return name or socket.gethostname()
+
+
+def _worker_check(settings, name: str | None) -> int:
+    from redis import Redis
+    from rq import Worker
+
+    prefix = _worker_name_prefix(name)
+    conn = Redis.from_url(settings.redis_url, socket_timeout=5, socket_connect_timeout=5)
+    try:
+        names = [w.name for w in Worker.all(connection=conn)]
+    except Exception as exc:  # noqa: BLE001 - unreachable Redis = unhealthy
+        _err(f"cannot list workers: {exc}")
+        return 1
+    finally:
+        conn.close()
+    return 0 if any(n.startswith(prefix) for n in names) else 1
+
+
+def _supervise(settings, *, max_jobs: int, burst: bool, name: str | None) -> int:
+    """Run the RQ worker in a child process and start a fresh one each time it exits after ``max_jobs`` jobs
+    (memory held by native code is returned to the OS). SIGTERM/SIGINT are passed on (warm shutdown)."""
+    import subprocess
+
+    stopping = False
+    child: subprocess.Popen | None = None
+
+    def forward(signum, _frame) -> None:
+        nonlocal stopping
+        stopping = True
+        if child is not None and child.poll() is None:
+            child.send_signal(signum)
+
+    signal.signal(signal.SIGTERM, forward)
+    signal.signal(signal.SIGINT, forward)
+    prefix = _worker_name_prefix(name)
+    generation = 0
+    while True:
+        generation += 1
+        cmd = [sys.executable, "-m", "service.cli.rq_worker_process", "--max-jobs", str(max_jobs),
+               "--name", f"{prefix}.{os.getpid()}.{generation}"]
+        if burst:
+            cmd.append("--burst")
+        env = {**os.environ, "GRASPSET_REDIS_URL": settings.redis_url, "GRASPSET_DATABASE_URL": settings.database_url}
+        child = subprocess.Popen(cmd, env=env)
+        rc = child.wait()
+        if stopping or burst or rc != 0:
+            return 0 if stopping else rc
+        # rc 0 without burst: the worker reached max_jobs → start the next generation.
+
+
+# -------------------------------------------------------------------------------------------------------- jobs
+def _register_jobs(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("jobs", help="list jobs (newest first)")
+    p.add_argument("--status", action="append", choices=("queued", "running", "succeeded", "failed", "canceled"),
+                   help="only jobs in this status (repeatable)")
+    p.add_argument("--limit", type=int, default=20)
+    p.add_argument("--json", action="store_true")
+    _add_store_args(p, redis=False)
+    p.set_defaults(handler=cmd_jobs)
+
+
+def cmd_jobs(args: argparse.Namespace) -> int:
+    import sqlalchemy as sa
+
+    from db.models import GraspSet, Hand, Job
+    from service.api.jobs import job_public
+    from worker.runtime import get_database
+
+    settings = _settings(args)
+    db = get_database(settings.database_url, migrate=settings.auto_migrate)
+    q = (sa.select(Job, Hand.name, GraspSet.id).join(Hand, Hand.id == Job.hand_id)
+         .outerjoin(GraspSet, GraspSet.job_id == Job.id))
+    if args.status:
+        q = q.where(Job.status.in_(args.status))
+    with db.session() as s:
+        rows = [job_public(j, h, g) for j, h, g in s.execute(q.order_by(Job.created_at.desc()).limit(args.limit))]
+    if args.json:
+        print(json.dumps([r.model_dump(mode="json") for r in rows]))
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"jobs in {_safe_url(settings.database_url)}")
+    for col in ("id", "status", "object", "hand", "candidates", "trials", "trials/s", "grasp set", "created"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r.id, r.status, str(r.object_id), r.hand, f"{r.counts.candidates_done}/{r.counts.candidates_planned}",
+                      str(r.trials_done), "" if r.trials_per_s is None else f"{r.trials_per_s:.1f}",
+                      "" if r.grasp_set_id is None else str(r.grasp_set_id), r.created_at.strftime("%Y-%m-%d %H:%M:%S"))
+    Console().print(table)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------------------- db
+def _register_db(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("db", help="database maintenance")
+    dsub = p.add_subparsers(dest="db_command", metavar="ACTION")
+    dsub.required = True
+    up = dsub.add_parser("upgrade", help="apply the Alembic migrations (idempotent)")
+    _add_store_args(up, redis=False)
+    up.set_defaults(handler=cmd_db_upgrade)
+
+
+def cmd_db_upgrade(args: argparse.Namespace) -> int:
+    from db.migrate import upgrade
+
+    settings = _settings(args)
+    revision = upgrade(settings.database_url)
+    print(f"{_safe_url(settings.database_url)} is at revision {revision}")
+    return 0
