@@ -61,7 +61,7 @@ def grasp_scene(object_mesh: trimesh.Trimesh, pregrasp_links: LinkMeshes | None 
                 with_table: bool = True) -> trimesh.Scene:
     """The object, the hand at the pre-grasp (translucent green) and at the final configuration (blue).
 
-    Node names: ``object``, ``table``, ``pregrasp/<link>``, ``final/<link>`` — the browser viewer toggles the two
+    Node names: ``object``, ``table``, ``pregrasp__<link>``, ``final__<link>`` — the browser viewer toggles the two
     hand groups by these prefixes. All geometry in the world frame, metres.
     """
     T = np.eye(4) if T_world_obj is None else np.asarray(T_world_obj, float)
@@ -81,7 +81,7 @@ def grasp_scene(object_mesh: trimesh.Trimesh, pregrasp_links: LinkMeshes | None 
         for name, mesh in links or []:
             if mesh is None or len(mesh.faces) == 0:
                 continue
-            add(mesh, rgba, f"{prefix}/{name}")
+            add(mesh, rgba, f"{prefix}__{name}")
     return scene
 
 

@@ -1,0 +1,259 @@
+"""Dashboard HTML endpoints on a real SQLite database (and PostgreSQL when the test command started one) for empty,
+queued, running, failed, canceled and succeeded jobs, with rows written directly. The live stream, the JSON polling
+endpoint, artefact files and the object page are checked against the same rows."""
+
+from __future__ import annotations
+
+import json
+import re
+import uuid
+from datetime import datetime, timedelta, timezone
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+
+from db.migrate import upgrade
+from db.models import (Candidate, CandidateStatus, Chunk, ChunkStatus, GraspSet, GraspSetMember, Hand, Job,
+                       JobStatus, Object)
+from db.session import Database
+from service.dashboard import install
+from worker.artefacts import write_artefact
+
+from tests.conftest import make_box
+
+
+def _app(db: Database, data_dir) -> FastAPI:
+    app = FastAPI()
+    app.state.db = db
+    app.state.settings = SimpleNamespace(data_dir=data_dir, redis_url=None, queue_name="graspset")
+    install(app)
+    return app
+
+
+@pytest.fixture(params=["sqlite", "postgres"])
+def database(request, tmp_path):
+    """A fresh, migrated database per test (on PostgreSQL: a database of our own next to the session's one)."""
+    if request.param == "sqlite":
+        url, drop = f"sqlite:///{tmp_path}/dash.db", None
+    else:
+        import sqlalchemy as sa
+
+        admin = sa.create_engine(sa.engine.make_url(request.getfixturevalue("postgres_url")).set(database="postgres"),
+                                 isolation_level="AUTOCOMMIT")
+        name = f"graspset_dash_{uuid.uuid4().hex[:10]}"
+        with admin.connect() as conn:
+            conn.execute(sa.text(f'CREATE DATABASE "{name}"'))
+        url = admin.url.set(database=name).render_as_string(hide_password=False)
+
+        def drop() -> None:
+            with admin.connect() as conn:
+                conn.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+            admin.dispose()
+    upgrade(url)
+    db = Database(url)
+    yield db
+    db.dispose()
+    if drop:
+        drop()
+
+
+def _object(s, name="box") -> Object:
+    mesh = make_box()
+    T = np.eye(4)
+    T[2, 3] = 0.07
+    obj = Object(sha256=f"{name:0<64}"[:64], name=name, mesh_format="ply", mesh_bytes=mesh.export(file_type="ply"),
+                 n_vertices=len(mesh.vertices), n_faces=len(mesh.faces), volume_m3=float(mesh.volume),
+                 extents_m=mesh.extents.tolist(), mass_kg=0.2, com_m=[0.0, 0.0, 0.0],
+                 inertia_kgm2=np.eye(3).tolist(), T_world_obj=T.tolist(), is_convex=True,
+                 info={"n_collision_pieces": 1})
+    s.add(obj)
+    s.flush()
+    return obj
+
+
+def _hand(s) -> Hand:
+    h = s.query(Hand).filter_by(name="barrett").first()
+    if h is None:
+        h = Hand(name="barrett", joint_names=["spread"])
+        s.add(h)
+        s.flush()
+    return h
+
+
+def _job(s, obj, hand, status, **kw) -> Job:
+    now = datetime.now(timezone.utc)
+    job = Job(object_id=obj.id, hand_id=hand.id, status=status, seed=7,
+              settings={"uncertainty": {"n_samples": 20, "e_p_mm": 5.0}, "early_termination": {"stage2_samples": 10},
+                        "selection": {"rule": "DcU|DbU>=0.9", "top_n": 3}},
+              created_at=now - timedelta(seconds=60), **kw)
+    s.add(job)
+    s.flush()
+    return job
+
+
+def _candidate(s, job, i, **kw) -> Candidate:
+    c = Candidate(job_id=job.id, index=i, chunk_index=0, object_id=job.object_id, hand_id=job.hand_id,
+                  px=0.0, py=0.0, pz=0.1 + 0.001 * i, qw=1.0, qx=0.0, qy=0.0, qz=0.0, pose=np.eye(4).tolist(),
+                  joints={"spread": 0.0}, **kw)
+    s.add(c)
+    s.flush()
+    return c
+
+
+def test_empty_dashboard(database, tmp_path):
+    with TestClient(_app(database, tmp_path)) as client:
+        for path in ("/", "/dashboard"):
+            r = client.get(path)
+            assert r.status_code == 200
+            assert "text/html" in r.headers["content-type"]
+            assert "No jobs yet" in r.text
+            assert 'id="jobs-body"' in r.text
+        assert client.get("/dashboard/api/jobs").json()["jobs"] == []
+        assert client.get("/dashboard/jobs/nope").status_code == 404
+        assert client.get("/dashboard/objects/999").status_code == 404
+        # The vendored three.js is served locally and the pages reference no other host.
+        r = client.get("/dashboard/static/vendor/three/build/three.module.js")
+        assert r.status_code == 200 and "REVISION" in client.get("/dashboard/static/vendor/three/build/three.core.js").text
+        assert not re.search(r"(src|href)=\"https?://", client.get("/").text)
+
+
+def test_jobs_in_every_state(database, tmp_path):
+    now = datetime.now(timezone.utc)
+    with database.write() as s:
+        obj, hand = _object(s), _hand(s)
+        queued = _job(s, obj, hand, JobStatus.queued, candidates_planned=40, trials_planned=840)
+        running = _job(s, obj, hand, JobStatus.running, candidates_planned=40, candidates_done=10, stopped_nominal=4,
+                       stopped_stage2=3, ran_full=2, candidates_failed=1, trials_planned=840, trials_done=95,
+                       started_at=now - timedelta(seconds=50), n_chunks=4, chunk_size=10)
+        failed = _job(s, obj, hand, JobStatus.failed, candidates_planned=40, started_at=now - timedelta(seconds=30),
+                      finished_at=now - timedelta(seconds=20),
+                      error={"title": "plan failed", "detail": "sampler found no collision-free candidate"})
+        s.add(Chunk(job_id=failed.id, index=0, start=0, stop=10, status=ChunkStatus.failed, attempts=3,
+                    error={"title": "SimulationDiverged", "detail": "object flung"}))
+        canceled = _job(s, obj, hand, JobStatus.canceled, candidates_planned=40, candidates_done=5,
+                        cancel_requested=True)
+        ids = {k: j.id for k, j in dict(queued=queued, running=running, failed=failed, canceled=canceled).items()}
+
+    with TestClient(_app(database, tmp_path)) as client:
+        page = client.get("/dashboard").text
+        for status, jid in ids.items():
+            row = re.search(rf'<tr data-job-id="{jid}" data-status="(\w+)"', page)
+            assert row and row.group(1) == status
+        # Running job: stage split of the bar (of 40 planned) and its rate/ETA.
+        jobs = {j["id"]: j for j in client.get("/dashboard/api/jobs").json()["jobs"]}
+        r = jobs[ids["running"]]
+        assert [s["count"] for s in r["segments"]] == [4, 3, 2, 1]
+        assert r["segments"][0]["pct"] == pytest.approx(10.0)
+        assert r["trials_per_s"] == pytest.approx(95 / 50, rel=0.1)
+        assert r["eta_s"] == pytest.approx(50 / 10 * 30, rel=0.1)
+        assert "95 / 840" in page
+        assert page.count('class="cancel"') == 2  # queued and running jobs can be canceled; terminal ones not
+        # Each job page renders in its state.
+        q = client.get(f"/dashboard/jobs/{ids['queued']}")
+        assert q.status_code == 200 and "The grasp set appears when the job finishes" in q.text
+        f = client.get(f"/dashboard/jobs/{ids['failed']}")
+        assert f.status_code == 200
+        assert "plan failed" in f.text and "sampler found no collision-free candidate" in f.text
+        assert "SimulationDiverged: object flung" in f.text and "ended as <b>failed</b>" in f.text
+        c = client.get(f"/dashboard/jobs/{ids['canceled']}")
+        assert c.status_code == 200 and "ended as <b>canceled</b>" in c.text
+        run = client.get(f"/dashboard/jobs/{ids['running']}").text
+        assert "uncertainty.n_samples" in run and "4 × 10 candidates" in run
+        # Object page lists every job on it.
+        o = client.get(f"/dashboard/objects/{obj.id}")
+        assert o.status_code == 200 and all(jid[:8] in o.text for jid in ids.values())
+        assert "No grasp sets yet" in o.text
+
+
+def test_finished_job_page(database, tmp_path):
+    rng = np.random.default_rng(3)
+    now = datetime.now(timezone.utc)
+    with database.write() as s:
+        obj, hand = _object(s, "mugx"), _hand(s)
+        job = _job(s, obj, hand, JobStatus.succeeded, candidates_planned=12, candidates_done=12, stopped_nominal=5,
+                   stopped_stage2=3, ran_full=3, candidates_failed=1, trials_planned=12 * 21, trials_done=12 + 7 * 10 + 30,
+                   started_at=now - timedelta(seconds=40), finished_at=now - timedelta(seconds=10))
+        cands = []
+        for i in range(12):
+            if i < 5:
+                kw = dict(stopped_early="nominal", db=0.0, dc=0.0, trials_run=1)
+            elif i < 8:
+                kw = dict(stopped_early="stage2", dbu=0.5, dbu_se=0.1, dcu=0.4, dcu_se=0.1, trials_run=11)
+            elif i < 11:
+                kw = dict(dbu=0.95 + 0.01 * (i - 8), dbu_se=0.02, dcu=float(rng.uniform(0.6, 0.9)), dcu_se=0.03,
+                          dau=0.01, sa=0.02, trials_run=21)
+            else:
+                kw = dict(stopped_early="infeasible", failure_reason="infeasible: hand intersects table", trials_run=1)
+            cands.append(_candidate(s, job, i, status=CandidateStatus.done, wall_time_s=1.5, **kw))
+        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU|DbU>=0.9", "top_n": 3},
+                      n_members=3)
+        s.add(gs)
+        s.flush()
+        order = sorted(cands[8:11], key=lambda c: -c.dcu)
+        for rank, c in enumerate(order, start=1):
+            s.add(GraspSetMember(grasp_set_id=gs.id, rank=rank, candidate_id=c.id))
+        job_id, gs_id, best = job.id, gs.id, order[0]
+        best_index, best_dbu = best.index, best.dbu
+
+    with TestClient(_app(database, tmp_path)) as client:
+        page = client.get(f"/dashboard/jobs/{job_id}")
+        assert page.status_code == 200
+        html = page.text
+        # Ranked table with DbU ± 1.96·SE (0.02 → 0.039) and links to the grasp-set downloads.
+        assert f"{best_dbu:.3f} ± 0.039" in html
+        assert f'href="/v1/grasp-sets/{gs_id}?format=json"' in html and f'href="/v1/grasp-sets/{gs_id}?format=csv"' in html
+        table = html[html.index('id="grasp-table"'):]
+        assert [int(x) for x in re.findall(r'<tr data-rank="(\d+)"', table)] == [1, 2, 3]
+        # Scatter: one dot per evaluated candidate, the 3 selected marked with ranks; funnel counts from the job row.
+        assert len(re.findall(r'<circle class="pt[ "]', html)) == 12
+        assert sorted(int(x) for x in re.findall(r'data-rank="(\d+)" cx=', html)) == [1, 2, 3]
+        assert re.findall(r'class="stage" data-candidates="(\d+)"', html) == ["12", "12", "6", "3"]
+        assert "early termination saved" in html
+        assert "infeasible: hand intersects table" in html
+        # Without artefacts the page says so instead of failing.
+        assert 'id="no-3d"' in html and "no picture" in html
+        assert client.get(f"/dashboard/artefacts/{job_id}/1.glb").status_code == 404
+
+        # With artefacts (as the worker writes them) the viewer and thumbnails appear and the files are served.
+        write_artefact(tmp_path, job_id, 1, "glb", b"glTF-test-bytes")
+        write_artefact(tmp_path, job_id, 1, "png", b"\x89PNG-test")
+        html = client.get(f"/dashboard/jobs/{job_id}").text
+        assert f'data-glb="/dashboard/artefacts/{job_id}/1.glb"' in html and "viewer.js" in html
+        assert f'src="/dashboard/artefacts/{job_id}/1.png"' in html
+        r = client.get(f"/dashboard/artefacts/{job_id}/1.glb")
+        assert r.status_code == 200 and r.content == b"glTF-test-bytes" and r.headers["content-type"] == "model/gltf-binary"
+        g = client.get(f"/dashboard/jobs/{job_id}/grasps/1")
+        assert g.status_code == 200 and f"candidate {best_index}" in g.text and 'id="viewer"' in g.text
+        assert client.get(f"/dashboard/jobs/{job_id}/grasps/9").status_code == 404
+
+        # All-candidates CSV: 12 rows, ranks on the selected ones.
+        csv_rows = client.get(f"/dashboard/jobs/{job_id}/candidates.csv").text.strip().splitlines()
+        assert len(csv_rows) == 13 and csv_rows[0].endswith(",rank")
+        assert sorted(r.rsplit(",", 1)[1] for r in csv_rows[1:] if not r.endswith(",")) == ["1", "2", "3"]
+
+        # Object page: properties and this grasp set; its mesh as GLB.
+        o = client.get(f"/dashboard/objects/{obj.id}").text
+        assert "0.2 kg" in o and "decomposition pieces" in o and f'/dashboard/jobs/{job_id}"' in o
+        glb = client.get(f"/dashboard/objects/{obj.id}/mesh.glb")
+        assert glb.status_code == 200 and glb.content[:4] == b"glTF"
+
+
+def test_event_stream_sends_snapshots(database, tmp_path):
+    with database.write() as s:
+        obj, hand = _object(s), _hand(s)
+        job = _job(s, obj, hand, JobStatus.running, candidates_planned=10, candidates_done=2, trials_done=5,
+                   started_at=datetime.now(timezone.utc))
+        job_id = job.id
+    with TestClient(_app(database, tmp_path)) as client:
+        with client.stream("GET", "/dashboard/events?max_events=1") as r:
+            assert r.status_code == 200 and r.headers["content-type"].startswith("text/event-stream")
+            text = "".join(r.iter_text())
+        data = json.loads(next(line[5:] for line in text.splitlines() if line.startswith("data:")))
+        assert data["jobs"][0]["id"] == job_id and data["jobs"][0]["candidates_done"] == 2
+        assert f'data-job-id="{job_id}"' in data["rows_html"]
+        assert data["executor"]["kind"] == "none"
+        one = client.get(f"/dashboard/api/jobs?job={job_id}&html=1").json()
+        assert len(one["jobs"]) == 1 and "2 / 10 candidates" in one["progress_html"]

@@ -1,0 +1,81 @@
+"""Where the per-grasp pictures live: ``<data_dir>/artefacts/<job_id>/grasp-<rank:03d>.glb|.png``.
+
+Written by the worker (:mod:`worker.visual_jobs`, which needs ``sim``/dartpy), read by the API's dashboard. This
+module imports nothing of ours so the API process can use it without dartpy.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from pathlib import Path
+
+KINDS = ("glb", "png")
+_JOB_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+def artefact_dir(data_dir: str | Path, job_id: str) -> Path:
+    """The directory holding one job's artefacts (job ids are checked so no path can escape ``data_dir``)."""
+    if not _JOB_ID.match(job_id):
+        raise ValueError(f"not a job id: {job_id!r}")
+    return Path(data_dir) / "artefacts" / job_id
+
+
+def artefact_path(data_dir: str | Path, job_id: str, rank: int, kind: str) -> Path:
+    """The file of grasp ``rank`` (1-based) of ``job_id``'s grasp set; ``kind`` is ``"glb"`` or ``"png"``."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown artefact kind {kind!r}; expected one of {KINDS}")
+    if int(rank) < 1:
+        raise ValueError("rank is 1-based")
+    return artefact_dir(data_dir, job_id) / f"grasp-{int(rank):03d}.{kind}"
+
+
+def write_artefact(data_dir: str | Path, job_id: str, rank: int, kind: str, data: bytes) -> Path:
+    """Write atomically (temp file + rename) so a reader never sees a half-written GLB."""
+    path = artefact_path(data_dir, job_id, rank, kind)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=f".{kind}")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_artefact(data_dir: str | Path, job_id: str, rank: int, kind: str) -> bytes | None:
+    """The artefact's bytes, or None if it was never made."""
+    try:
+        return artefact_path(data_dir, job_id, rank, kind).read_bytes()
+    except (FileNotFoundError, ValueError):
+        return None
+
+
+def available_ranks(data_dir: str | Path, job_id: str, kind: str) -> set[int]:
+    """Ranks of ``job_id`` that have a ``kind`` artefact."""
+    try:
+        d = artefact_dir(data_dir, job_id)
+    except ValueError:
+        return set()
+    if not d.is_dir():
+        return set()
+    out = set()
+    for p in d.glob(f"grasp-*.{kind}"):
+        try:
+            out.add(int(p.stem.split("-", 1)[1]))
+        except ValueError:
+            continue
+    return out
+
+
+def data_dir_of(settings) -> Path:
+    """The directory shared by the API and the workers: ``settings.data_dir`` if the settings have one, else the
+    settings' ``cache_dir`` (which is per host: fine for the embedded executor and for a shared volume)."""
+    d = getattr(settings, "data_dir", None) or getattr(settings, "cache_dir", None)
+    if d is None:
+        raise ValueError("settings have neither data_dir nor cache_dir")
+    return Path(d)
