@@ -29,6 +29,29 @@ from .contact import Contact
 DEFAULT_CONE_EDGES = 8
 #: Singular values below this fraction of the largest are treated as a missing wrench direction.
 RANK_TOL = 1e-9
+#: ε below this (dimensionless) is reported as 0: the origin is on the hull boundary up to Qhull's joggle.
+EPS_ZERO_TOL = 1e-9
+#: Qhull options. "QJ" joggles the input by ~1e-11 relative instead of merging the many coplanar facets that
+#: structured contact sets (box corners × cone edges) produce; it is ~2× faster here and changes ε by < 1e-9.
+QHULL_OPTIONS = "QJ"
+#: Contacts closer than this (m) with normals within ~8° are one contact: collision engines report the same
+#: touching point several times (ODE gave 6 copies of 2 points per Barrett link), and every copy costs Qhull time.
+MERGE_DISTANCE_M = 5e-4
+MERGE_NORMAL_COS = 0.99
+
+
+def merge_duplicate_contacts(points: np.ndarray, normals: np.ndarray,
+                             distance_m: float = MERGE_DISTANCE_M,
+                             normal_cos: float = MERGE_NORMAL_COS) -> tuple[np.ndarray, np.ndarray]:
+    """Drop contacts that repeat an earlier one (within ``distance_m`` and with a near-parallel normal)."""
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    N = np.asarray(normals, dtype=float).reshape(-1, 3)
+    keep: list[int] = []
+    for i in range(len(P)):
+        if not any(np.linalg.norm(P[i] - P[k]) < distance_m and float(N[i] @ N[k]) > normal_cos
+                   * np.linalg.norm(N[i]) * np.linalg.norm(N[k]) for k in keep):
+            keep.append(i)
+    return P[keep], N[keep]
 
 
 def characteristic_length(vertices: np.ndarray, center: np.ndarray) -> float:
@@ -100,13 +123,13 @@ def epsilon_from_wrenches(W: np.ndarray) -> float:
     # A 6-D hull needs affinely independent points; rank(W) = 6 with the origin inside implies that, and if the
     # origin is outside the hull the result is 0 anyway, so Qhull errors (flat hulls) mean no force closure.
     try:
-        hull = ConvexHull(W)
+        hull = ConvexHull(W, qhull_options=QHULL_OPTIONS)
     except (QhullError, ValueError):
         return 0.0
     # Qhull facets: normal·x + offset ≤ 0 inside, unit normals, so the origin's distance to facet i is -offset_i.
     distances = -hull.equations[:, -1]
     eps = float(np.min(distances))
-    return eps if eps > 0 else 0.0
+    return eps if eps > EPS_ZERO_TOL else 0.0
 
 
 def ferrari_canny(contacts: Sequence[Contact], mu: float, char_length: float, n_edges: int = DEFAULT_CONE_EDGES,
@@ -117,11 +140,11 @@ def ferrari_canny(contacts: Sequence[Contact], mu: float, char_length: float, n_
     :func:`characteristic_length`), ``center`` the COM in the object mesh frame (default the origin). Only
     contacts whose ``other`` equals ``other`` count (hand–table contacts do not hold the object); pass
     ``other=None`` to use every contact. Returns 0 for fewer than two contacts, degenerate hulls and grasps
-    without force closure.
+    without force closure. Repeated contacts are merged first (:func:`merge_duplicate_contacts`).
     """
     used = [c for c in contacts if other is None or c.other == other]
     if len(used) < 2:
         return 0.0
-    P = np.array([c.point for c in used], dtype=float)
-    N = np.array([c.normal for c in used], dtype=float)
+    P, N = merge_duplicate_contacts(np.array([c.point for c in used], dtype=float),
+                                    np.array([c.normal for c in used], dtype=float))
     return epsilon_from_wrenches(contact_wrenches(P, N, mu, char_length, center=center, n_edges=n_edges))
