@@ -160,10 +160,10 @@ def load_mesh(source: str | Path | bytes, *, file_type: str | None = None, units
               allow_multiple_bodies: bool = False, max_faces: int = 500_000, scale: float = 1.0) -> trimesh.Trimesh:
     """Load and validate a mesh file (STL, OBJ, PLY, OFF, GLB, GLTF with embedded buffers, DAE).
 
-    ``units`` is the unit of the file's coordinates (``m``, ``cm``, ``mm``, ``in``); it is never guessed and unit
-    metadata inside the file is ignored. ``scale`` further multiplies the coordinates (e.g. ACRONYM's ``object/scale``,
-    whose grasp poses are in the scaled mesh frame). The result is in metres, in the object mesh frame, and encloses
-    a volume.
+    ``units`` is the unit of the file's coordinates (``m``, ``cm``, ``mm``, ``in``); it is never guessed, and unit
+    and up-axis metadata inside the file are ignored (trimesh does not apply them either). ``scale`` further
+    multiplies the coordinates (e.g. ACRONYM's ``object/scale``: its grasp poses are in the scaled mesh frame).
+    The result is in metres, in the object mesh frame, and encloses a volume.
     Raises :class:`~sim.errors.InvalidMesh` with ``defect`` in ``unreadable``, ``bad-units``, ``empty``,
     ``non-finite``, ``too-many-faces``, ``absurd-size``, ``not-a-volume``, ``several-bodies``.
     """
