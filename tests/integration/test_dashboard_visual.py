@@ -1,0 +1,92 @@
+"""sim.visual and the dashboard's SVG charts: the GLB holds the object, the table and every hand link at the
+pre-grasp and final poses (checked against the kinematic scene), the PNG is a real picture, the SVGs count right.
+Needs dartpy (the hand geometry comes from sim.engine.KinematicScene); no services."""
+
+from __future__ import annotations
+
+import io
+import re
+
+import numpy as np
+import pytest
+import trimesh
+from PIL import Image
+from scipy.spatial.transform import Rotation
+
+from service.dashboard.svg import FunnelStage, ScatterPoint, funnel_svg, scatter_svg
+from sim.geometry import make_pose
+from sim.grasp import Grasp
+from sim.visual import grasp_artefacts, grasp_scene, render_thumbnail, scene_to_glb
+from tests.conftest import make_box
+
+
+def _nonwhite_fraction(png: bytes) -> float:
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+    return float(np.mean(np.any(img < 240, axis=2)))
+
+
+def test_plain_scene_png_and_glb():
+    box = make_box()
+    T = make_pose([0, 0, 0.07])
+    finger = trimesh.creation.box(extents=(0.02, 0.02, 0.08))
+    finger.apply_translation([0.0, 0.06, 0.05])
+    scene = grasp_scene(box, [("f1", finger)], [("f1", finger.copy())], T_world_obj=T)
+    png = render_thumbnail(scene, size_px=120)
+    img = Image.open(io.BytesIO(png))
+    assert img.format == "PNG" and img.size == (120, 120)
+    assert 0.05 < _nonwhite_fraction(png) < 0.95
+    back = trimesh.load(io.BytesIO(scene_to_glb(scene)), file_type="glb")
+    assert sorted(back.graph.nodes_geometry) == ["final__f1", "object", "pregrasp__f1", "table"]
+    # The object sits on the table: world z from 0 to its height, 0.14 m.
+    obj_world = back.dump(concatenate=False)
+    zs = {m.metadata.get("name", ""): m.bounds[:, 2] for m in obj_world}
+    assert any(np.allclose(b, [0.0, 0.14], atol=1e-6) for b in zs.values())
+
+
+def test_grasp_artefacts_match_kinematic_scene():
+    pytest.importorskip("dartpy")
+    from sim.engine import KinematicScene
+    from sim.hands import get_hand
+    from sim.objects import prepare_object
+
+    obj = prepare_object(make_box(), mass_kg=0.2)
+    hand = get_hand("barrett")
+    pre = make_pose([0.12, 0.0, 0.0], Rotation.from_euler("y", -90, degrees=True))
+    final = make_pose([0.09, 0.0, 0.01], Rotation.from_euler("y", -90, degrees=True))
+    art = grasp_artefacts(obj, hand, Grasp(pose=pre, joints={}), final_T_obj_hand=final, final_joints={})
+    assert Image.open(io.BytesIO(art.png)).size == (200, 200) and _nonwhite_fraction(art.png) > 0.05
+
+    glb = trimesh.load(io.BytesIO(art.glb), file_type="glb")
+    names = set(glb.graph.nodes_geometry)
+    ks = KinematicScene(obj, hand)
+    ks.set_hand(pre, {})
+    links = dict(ks.link_meshes())
+    assert {f"pregrasp__{n}" for n in links} | {f"final__{n}" for n in links} | {"object", "table"} == names
+    # Every pre-grasp link lands where the kinematic scene puts it, moved into the world by T_world_obj.
+    for name, mesh in links.items():
+        T, geom = glb.graph[f"pregrasp__{name}"]
+        got = trimesh.transform_points(glb.geometry[geom].vertices, T)
+        want = trimesh.transform_points(mesh.vertices, obj.T_world_obj)
+        assert np.allclose(np.sort(got, axis=0), np.sort(want, axis=0), atol=1e-5), name
+    # The final hand is 3 cm closer along the approach (−X of the object) and 1 cm higher than the pre-grasp one.
+    Tp, gp = glb.graph["pregrasp__palm"]
+    Tf, gf = glb.graph["final__palm"]
+    cp = trimesh.transform_points(glb.geometry[gp].vertices, Tp).mean(axis=0)
+    cf = trimesh.transform_points(glb.geometry[gf].vertices, Tf).mean(axis=0)
+    assert np.allclose(cf - cp, [-0.03, 0.0, 0.01], atol=1e-6)
+
+
+def test_scatter_and_funnel_svg():
+    pts = [ScatterPoint(i, i / 10, 1 - i / 10, stopped_early=("nominal" if i < 3 else None),
+                        rank=(1 if i == 9 else None)) for i in range(10)]
+    svg = scatter_svg(pts)
+    assert svg.startswith("<svg") and svg.endswith("</svg>")
+    assert len(re.findall(r'<circle class="pt', svg)) == 10
+    sel = re.search(r'class="pt selected"[^>]*cx="([\d.]+)" cy="([\d.]+)"', svg)
+    # rank 1 at DbU 0.9, DcU 0.1: right and low in the plot area (x from 48 to 408, y from 12 to 338).
+    assert float(sel.group(1)) == pytest.approx(48 + 0.9 * 360, abs=0.2)
+    assert float(sel.group(2)) == pytest.approx(12 + 0.9 * 326, abs=0.2)
+    f = funnel_svg([FunnelStage("planned", 100), FunnelStage("b", 50), FunnelStage("c", 10)], note="saved 80 %")
+    widths = [float(w) for w in re.findall(r'<rect x="[\d.]+" y="\d+" width="([\d.]+)"', f)]
+    assert widths[0] == pytest.approx(404) and widths[1] == pytest.approx(202) and widths[2] == pytest.approx(40.4)
+    assert "saved 80 %" in f
