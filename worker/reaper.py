@@ -1,0 +1,153 @@
+"""Recovering work that RQ alone would lose or find late (see docs: service field notes A.2).
+
+* **Reaper** — ``StartedJobRegistry.cleanup()`` on the job queue every ``reaper_interval_s`` (10 s): an entry whose
+  worker died (heartbeat TTL = ``job_monitoring_interval_s`` + 60 s expired) is retried at once (``Retry``)
+  instead of waiting for RQ's own maintenance (up to ~10 min).
+* **Reconciler** — every ``reconcile_interval_s`` (30 s), for each non-terminal RQ job in SQL: a plan/chunk whose
+  queue entry is gone (Redis restarted, an enqueue lost between commit and enqueue) is enqueued again; one whose
+  entry failed for good marks the job failed; a job whose chunks all succeeded but has no grasp set gets a
+  finalize entry.
+
+A Redis lock makes one process per period do the work, whichever of the fleet's workers (or the API) runs it.
+Never imports ``sim``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from datetime import timedelta
+from typing import Any
+
+from db import queries
+from db.models import ChunkStatus, JobStatus, utcnow
+
+from .executors import RQExecutor, rq_job_id
+from .runtime import get_database
+from .settings import Settings
+
+log = logging.getLogger(__name__)
+
+_LOCK_REAP = "graspset:lock:reap:{queue}"
+_LOCK_RECONCILE = "graspset:lock:reconcile:{queue}"
+
+
+def reap(executor: RQExecutor) -> int:
+    """Run ``StartedJobRegistry.cleanup()`` on the job queue; returns how many expired entries it handled."""
+    from rq.registry import StartedJobRegistry
+
+    registry = StartedJobRegistry(queue=executor.queue)
+    before = registry.get_job_count(cleanup=False)
+    registry.cleanup()
+    return max(before - registry.get_job_count(cleanup=False), 0)
+
+
+def _entry_state(executor: RQExecutor, rq_id: str) -> tuple[str, Any]:
+    """``("missing"|"live"|"failed"|"finished", job)`` for a queue entry."""
+    from rq.job import JobStatus as RQStatus
+
+    job = executor.fetch(rq_id)
+    if job is None:
+        return "missing", None
+    status = job.get_status(refresh=True)
+    if status in (RQStatus.FAILED, RQStatus.STOPPED, RQStatus.CANCELED):
+        return "failed", job
+    if status == RQStatus.FINISHED:
+        return "finished", job
+    return "live", job
+
+
+def _failure_detail(job) -> str:
+    exc = (job.latest_result().exc_string if job.latest_result() else None) or job.exc_info or "unknown error"
+    return str(exc).strip().splitlines()[-1][:500]
+
+
+def reconcile(executor: RQExecutor, database_url: str, grace_s: float = 30.0) -> dict[str, int]:
+    """One reconciliation pass (see the module docstring). Returns counts of what it did."""
+    done = {"requeued": 0, "failed": 0, "finalize": 0}
+    db = get_database(database_url)
+    cutoff = utcnow() - timedelta(seconds=grace_s)
+    with db.session() as s:
+        jobs = [j for j in queries.list_jobs(s, status=[JobStatus.queued, JobStatus.running], limit=10_000)
+                if j.executor == "rq" and not j.cancel_requested and j.updated_at <= cutoff]
+        plans = {j.id: (j.n_chunks, [c for c in queries.list_chunks(s, j.id)]) for j in jobs}
+    for job_id, (n_chunks, chunks) in plans.items():
+        if n_chunks == 0:
+            state, entry = _entry_state(executor, rq_job_id(job_id, "plan"))
+            if state == "missing":
+                executor.submit_job(job_id)
+                done["requeued"] += 1
+            elif state == "failed":
+                _fail(db, job_id, f"planning failed: {_failure_detail(entry)}")
+                done["failed"] += 1
+            continue
+        open_chunks = [c for c in chunks if ChunkStatus(c.status) not in (ChunkStatus.succeeded, ChunkStatus.canceled)]
+        if not open_chunks:
+            with db.session() as s:
+                has_set = queries.grasp_set_id_for_job(s, job_id) is not None
+            if not has_set and _entry_state(executor, rq_job_id(job_id, "final"))[0] != "live":
+                executor.enqueue_finalize(job_id)
+                done["finalize"] += 1
+            continue
+        lost: list[int] = []
+        for c in open_chunks:
+            state, entry = _entry_state(executor, rq_job_id(job_id, c.index))
+            if state in ("missing", "finished"):
+                lost.append(c.index)
+            elif state == "failed":
+                _fail(db, job_id, f"chunk {c.index} failed: {_failure_detail(entry)}")
+                done["failed"] += 1
+                lost = []
+                break
+        if lost:
+            executor.enqueue_chunks(job_id, lost)
+            done["requeued"] += len(lost)
+    return done
+
+
+def _fail(db, job_id: str, detail: str) -> None:
+    with db.write() as s:
+        queries.mark_job_failed(s, job_id, {"type": "about:blank", "title": "job failed", "status": 500,
+                                            "detail": detail})
+
+
+def maintain_once(settings: Settings, executor: RQExecutor | None = None, *, reconcile_too: bool = True,
+                  force: bool = False) -> dict[str, int]:
+    """Reap (and reconcile) once, if no other process did within the period (``force`` skips the lock)."""
+    executor = executor or RQExecutor(settings)
+    out: dict[str, int] = {}
+    conn = executor.connection
+    name = settings.queue_name
+    if force or conn.set(_LOCK_REAP.format(queue=name), "1", nx=True, px=int(settings.reaper_interval_s * 900)):
+        out["reaped"] = reap(executor)
+    if reconcile_too and (force or conn.set(_LOCK_RECONCILE.format(queue=name), "1", nx=True,
+                                            px=int(settings.reconcile_interval_s * 900))):
+        out.update(reconcile(executor, settings.database_url, grace_s=settings.reconcile_interval_s))
+    return out
+
+
+class Reaper:
+    """A daemon thread running :func:`maintain_once` every ``reaper_interval_s`` (the API lifespan or a worker)."""
+
+    def __init__(self, settings: Settings, connection=None) -> None:
+        self.settings = settings
+        self._executor = RQExecutor(settings, connection=connection)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="graspset-reaper", daemon=True)
+
+    def start(self) -> "Reaper":
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout)
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.settings.reaper_interval_s):
+            try:
+                maintain_once(self.settings, self._executor)
+            except Exception:  # noqa: BLE001 - keep the thread alive across Redis/DB hiccups
+                log.exception("reaper pass failed")
+
+
