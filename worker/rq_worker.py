@@ -23,8 +23,12 @@ log = logging.getLogger(__name__)
 
 
 def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: bool = True,
-        name: str | None = None) -> int:
-    """Serve chunks until stopped (or, with ``burst``, until the queue is empty). Returns an exit code."""
+        name: str | None = None, max_jobs: int | None = None, once: bool = False) -> int:
+    """Serve chunks until stopped (or, with ``burst``, until the queue is empty). Returns an exit code.
+
+    After ``max_jobs`` (default ``settings.worker_max_jobs``) chunks the RQ worker re-registers in this process, or,
+    with ``once``, returns 0 so a supervisor (``graspset worker``) can start a fresh process.
+    """
     from redis import Redis
     from rq import Queue, Worker
     from rq.serializers import JSONSerializer
@@ -47,11 +51,11 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
             w = Worker([queue], connection=conn, serializer=JSONSerializer,
                        name=f"{base}-{uuid.uuid4().hex[:6]}",
                        job_monitoring_interval=settings.job_monitoring_interval_s)
-            w.work(burst=burst, max_jobs=settings.worker_max_jobs, logging_level="WARNING",
+            w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
                    with_scheduler=False)
-            if burst or w._stop_requested:  # noqa: SLF001 - RQ exposes no public flag for "stopped by a signal"
+            if burst or once or w._stop_requested:  # noqa: SLF001 - RQ has no public "stopped by a signal" flag
                 return 0
-            log.info("worker %s served %d jobs; re-registering", w.name, settings.worker_max_jobs)
+            log.info("worker %s reached its job limit; re-registering", w.name)
     finally:
         if reaper is not None:
             reaper.stop()
@@ -62,9 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--burst", action="store_true", help="exit when the queue is empty")
     parser.add_argument("--no-reaper", action="store_true", help="do not run the reaper/reconciler thread")
     parser.add_argument("--name", default=None)
+    parser.add_argument("--max-jobs", type=int, default=None, help="exit 0 after this many chunks (a supervisor "
+                                                                   "restarts the process)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    return run(burst=args.burst, with_reaper=not args.no_reaper, name=args.name)
+    return run(burst=args.burst, with_reaper=not args.no_reaper, name=args.name, max_jobs=args.max_jobs,
+               once=args.max_jobs is not None)
 
 
 if __name__ == "__main__":
