@@ -1,0 +1,98 @@
+"""The OpenRAVE-style candidate sampler: determinism, coverage of faces and rolls, collision-free pre-grasps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.engine import KinematicScene
+from sim.errors import InvalidSettings
+from sim.hands import get_hand
+from sim.objects import prepare_object
+from sim.sampler import SamplerSettings, approach_rays, sample_candidate_pool, sample_candidates
+from tests.conftest import make_box
+
+COARSE = SamplerSettings(grid_spacing_m=0.03)
+
+
+@pytest.fixture(scope="module")
+def box():
+    return prepare_object(make_box(), mass_kg=0.3)
+
+
+@pytest.fixture(scope="module")
+def barrett():
+    return get_hand("barrett")
+
+
+@pytest.fixture(scope="module")
+def pool(box, barrett):
+    return sample_candidate_pool(box, barrett, None, np.random.default_rng(1), COARSE)
+
+
+def test_rays_follow_the_openrave_grid_and_hit_every_face(box):
+    rays = approach_rays(box.mesh, SamplerSettings())
+    faces = {r.face for r in rays}
+    assert faces == {"+x", "-x", "+y", "-y", "+z", "-z"}
+    # +z face of the 5 × 9 cm top, padded by 1 cm: grid over ±0.035 × ±0.055 at 2 cm, hits only inside ±0.025 × ±0.045.
+    top = [r for r in rays if r.face == "+z"]
+    assert len(top) == 3 * 5
+    for r in top:
+        assert r.point[2] == pytest.approx(0.07) and np.allclose(r.normal, [0, 0, 1])
+
+
+def test_same_seed_same_candidates_and_prefix_property(box, barrett, pool):
+    a = sample_candidates(box, barrett, 25, np.random.default_rng(1), COARSE)
+    b = sample_candidates(box, barrett, 25, np.random.default_rng(1), COARSE)
+    c = sample_candidates(box, barrett, 25, np.random.default_rng(2), COARSE)
+    assert len(a) == 25
+    assert all(np.array_equal(x.pose, y.pose) and x.joints == y.joints for x, y in zip(a, b))
+    assert any(not np.array_equal(x.pose, y.pose) for x, y in zip(a, c))
+    # Asking for fewer gives the first ones of the same shuffled pool.
+    assert all(np.array_equal(x.pose, p.grasp.pose) for x, p in zip(a, pool))
+
+
+def test_every_free_face_and_roll_produces_candidates(pool):
+    faces = {c.face for c in pool}
+    assert faces == {"+x", "-x", "+y", "-y", "+z"}       # −z rests on the table: no hand fits below it
+    for face in faces:
+        rolls = {round(c.roll_rad, 6) for c in pool if c.face == face}
+        assert rolls == {round(r, 6) for r in COARSE.rolls_rad}, face
+    assert {c.standoff_m for c in pool} == set(COARSE.standoffs_m)
+    assert sorted({round(c.preshape["spread"], 9) for c in pool}) == [0.0, round(math.pi / 3, 9)]
+
+
+def test_no_candidate_starts_in_collision_or_below_the_table(box, barrett, pool):
+    scene = KinematicScene(box, barrett)
+    for c in pool:
+        scene.set_hand(c.grasp.pose, c.grasp.joints)
+        assert not scene.in_collision()
+        assert (box.T_world_obj @ c.grasp.pose)[2, 3] >= 0.0
+
+
+def test_approach_is_the_inward_normal_and_standoff_is_the_gap(box, barrett, pool):
+    scene = KinematicScene(box, barrett)
+    rays = approach_rays(box.mesh, COARSE)
+    for c in pool[:40]:
+        ray = rays[c.ray_index]
+        z = c.grasp.pose[:3, 2]
+        assert np.allclose(z, -ray.normal, atol=1e-12)
+        offset = ray.point - c.grasp.pose[:3, 3]                 # the hit point lies on the approach axis
+        assert np.linalg.norm(np.cross(offset, z)) < 1e-9
+        # Moving forward by the standoff plus 1 mm touches the object (or table); by standoff − 1 mm does not.
+        for extra, expect in ((0.001, True), (-0.001, False)):
+            T = c.grasp.pose.copy()
+            T[:3, 3] += (c.standoff_m + extra) * z
+            scene.set_hand(T, c.grasp.joints)
+            assert scene.in_collision() is expect
+
+
+def test_settings_are_validated():
+    with pytest.raises(InvalidSettings):
+        SamplerSettings(standoffs_m=(0.0, 0.025))
+    with pytest.raises(InvalidSettings):
+        SamplerSettings(faces=("+w",))
+    with pytest.raises(InvalidSettings):
+        SamplerSettings(grid_spacing_m=0)
