@@ -257,3 +257,15 @@ def test_event_stream_sends_snapshots(database, tmp_path):
         assert data["executor"]["kind"] == "none"
         one = client.get(f"/dashboard/api/jobs?job={job_id}&html=1").json()
         assert len(one["jobs"]) == 1 and "2 / 10 candidates" in one["progress_html"]
+
+
+def test_dashboard_never_imports_the_simulator():
+    """The API process must run without dartpy: the dashboard modules it loads pull in neither sim.engine nor dartpy."""
+    import subprocess
+    import sys
+
+    code = ("import sys, service.dashboard.routes, worker.status, worker.artefacts; "
+            "bad = [m for m in sys.modules if m in ('dartpy', 'sim.engine', 'sim.visual', 'sim.trial')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
