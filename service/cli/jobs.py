@@ -10,8 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -254,11 +252,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------------------------------ worker
 def _register_worker(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("worker", help="run an RQ worker (needs a Redis URL); restarts its process every K jobs")
-    p.add_argument("--max-jobs", type=int, metavar="K", help="recycle the worker process after K jobs "
+    p = sub.add_parser("worker", help="run an RQ worker (needs a Redis URL); re-registers every K jobs")
+    p.add_argument("--max-jobs", type=int, metavar="K", help="re-register the worker after K chunks "
                                                              "(default: GRASPSET_WORKER_MAX_JOBS)")
     p.add_argument("--burst", action="store_true", help="exit when the queue is empty")
-    p.add_argument("--name", help="worker name prefix (default: <hostname>)")
+    p.add_argument("--name", help="worker name prefix (default: graspset-<hostname>-<pid>)")
     p.add_argument("--check", action="store_true",
                    help="health check: exit 0 if a worker of this host is registered in Redis, else 1")
     _add_store_args(p)
@@ -266,21 +264,27 @@ def _register_worker(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_worker(args: argparse.Namespace) -> int:
-    settings = _settings(args)
+    """An RQ worker on the project's queue (JSON serializer, reaper thread); every chunk runs in a freshly forked
+    work-horse process and the worker re-registers every ``--max-jobs`` chunks (:func:`worker.rq_worker.run`)."""
+    settings = _settings(args, worker_max_jobs=args.max_jobs)
     if not settings.redis_url:
         _err("graspset worker needs a Redis URL (--redis or GRASPSET_REDIS_URL); "
              "without one, `graspset serve` / `generate` run the work in local processes")
         return EXIT_INVALID_INPUT
     if args.check:
         return _worker_check(settings, args.name)
-    max_jobs = args.max_jobs or settings.worker_max_jobs
-    return _supervise(settings, max_jobs=max_jobs, burst=args.burst, name=args.name)
+    import logging
+
+    from worker.rq_worker import run
+
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    return run(settings, burst=args.burst, name=args.name)
 
 
 def _worker_name_prefix(name: str | None) -> str:
     import socket
 
-    return name or socket.gethostname()
+    return name or f"graspset-{socket.gethostname()}"  # worker.rq_worker's default naming
 
 
 def _worker_check(settings, name: str | None) -> int:
@@ -297,38 +301,6 @@ def _worker_check(settings, name: str | None) -> int:
     finally:
         conn.close()
     return 0 if any(n.startswith(prefix) for n in names) else 1
-
-
-def _supervise(settings, *, max_jobs: int, burst: bool, name: str | None) -> int:
-    """Run the RQ worker in a child process and start a fresh one each time it exits after ``max_jobs`` jobs
-    (memory held by native code is returned to the OS). SIGTERM/SIGINT are passed on (warm shutdown)."""
-    import subprocess
-
-    stopping = False
-    child: subprocess.Popen | None = None
-
-    def forward(signum, _frame) -> None:
-        nonlocal stopping
-        stopping = True
-        if child is not None and child.poll() is None:
-            child.send_signal(signum)
-
-    signal.signal(signal.SIGTERM, forward)
-    signal.signal(signal.SIGINT, forward)
-    prefix = _worker_name_prefix(name)
-    generation = 0
-    while True:
-        generation += 1
-        cmd = [sys.executable, "-m", "service.cli.rq_worker_process", "--max-jobs", str(max_jobs),
-               "--name", f"{prefix}.{os.getpid()}.{generation}"]
-        if burst:
-            cmd.append("--burst")
-        env = {**os.environ, "GRASPSET_REDIS_URL": settings.redis_url, "GRASPSET_DATABASE_URL": settings.database_url}
-        child = subprocess.Popen(cmd, env=env)
-        rc = child.wait()
-        if stopping or burst or rc != 0:
-            return 0 if stopping else rc
-        # rc 0 without burst: the worker reached max_jobs → start the next generation.
 
 
 # -------------------------------------------------------------------------------------------------------- jobs
