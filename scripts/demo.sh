@@ -3,11 +3,11 @@
 # Redis). Creates .venv if needed, installs graspset, writes a generated mug (80 g, seed Table I) as an STL, and runs
 #   graspset generate mug.stl --mass 0.08 --hand barrett
 # with small numbers so it finishes in minutes on two cores, printing the grasp set and where it is stored.
-# Environment: DEMO_DIR (default ./demo), DEMO_CANDIDATES, DEMO_SAMPLES, DEMO_WORKERS, PYTHON.
+# Environment: DEMO_DIR (default graspset-data/demo), DEMO_CANDIDATES, DEMO_SAMPLES, DEMO_WORKERS, PYTHON.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
-DEMO_DIR=${DEMO_DIR:-demo}
+DEMO_DIR=${DEMO_DIR:-graspset-data/demo}
 CANDIDATES=${DEMO_CANDIDATES:-40}
 SAMPLES=${DEMO_SAMPLES:-20}
 WORKERS=${DEMO_WORKERS:-2}
