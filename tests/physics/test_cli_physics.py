@@ -1,0 +1,133 @@
+"""`graspset trial` / `graspset score` and `evaluate_grasp` with the real dynamic trial (fixed seeds).
+
+Grasps: a Barrett side power grasp on the 595 g cylinder (seed Table I's Fuze bottle) and a hand closing on air.
+"""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+import trimesh
+
+from service.cli import main
+from sim.evaluation import EvaluationCanceled, EvaluationPolicy, candidate_rng, evaluate_grasp
+from sim.geometry import invert, make_pose
+from sim.grasp import Grasp
+from sim.hands import get_hand
+from sim.objects import prepare_object
+from sim.uncertainty import perturbation_matrix
+from tests.conftest import make_cylinder
+
+SIDE_ON_Y_CLOSING = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], float)  # hand +Z = object −X, hand Y = object Y
+RADIUS = 0.0365
+SIDE_GRASP = {"pose": make_pose([RADIUS + 0.005, 0, 0], SIDE_ON_Y_CLOSING).tolist(), "joints": {"spread": 0.0}}
+AIR_GRASP = {"pose": make_pose([0, 0, 0.4], np.diag([1.0, -1.0, -1.0])).tolist(), "joints": {}}
+TRIAL_KEYS = {"measure_b", "measure_c", "contact_links", "lifted", "diverged", "infeasible",
+              "object_pose_in_hand_initial", "object_pose_in_hand_final", "sim_time_s", "wall_time_s"}
+SCORE_KEYS = {"dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early"}
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    make_cylinder().export(d / "cyl.stl")
+    mm = make_cylinder()
+    mm.apply_scale(1000.0)
+    mm.export(d / "cyl_mm.stl")
+    (d / "side.json").write_text(json.dumps(SIDE_GRASP))
+    (d / "side_list.json").write_text(json.dumps([SIDE_GRASP]))
+    (d / "air_list.json").write_text(json.dumps([AIR_GRASP, AIR_GRASP]))
+    return d
+
+
+def _run(capsys, argv) -> object:
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_trial_json_and_frames(files, capsys):
+    argv = ["trial", str(files / "cyl.stl"), "--mass", "0.595", "--hand", "barrett", "--grasp", str(files / "side.json"),
+            "--json", "--cache-dir", str(files / "cache")]
+    out = _run(capsys, argv)
+    assert TRIAL_KEYS <= out.keys()
+    assert out["measure_b"] in (0.0, 0.5, 1.0) and 0.0 <= out["measure_c"] <= 1.0
+    assert isinstance(out["lifted"], bool) and isinstance(out["infeasible"], bool) and out["diverged"] is None
+    assert all(isinstance(x, str) for x in out["contact_links"]) and out["perturbation"] is None
+    assert out["sim_time_s"] > 0 and out["wall_time_s"] > 0
+    # The initial object pose in the hand frame is the inverse of the grasp pose (no back-off was needed).
+    assert out["backoff_m"] == 0.0
+    np.testing.assert_allclose(out["object_pose_in_hand_initial"], invert(np.array(SIDE_GRASP["pose"])), atol=1e-9)
+    assert np.array(out["object_pose_in_hand_final"]).shape == (4, 4)
+    # This grasp holds the bottle with palm and fingers (issue 2: B = 1, C close to 1).
+    assert out["measure_b"] == 1.0 and out["lifted"] and out["measure_c"] > 0.8
+
+    perturbed = _run(capsys, argv + ["--perturb-seed", "7"])
+    p = perturbed["perturbation"]
+    assert p["seed"] == 7
+    obj = prepare_object(make_cylinder(), mass_kg=0.595)
+    delta = perturbation_matrix(p["translation_m"], p["rotvec_rad"], obj.com)
+    if perturbed["backoff_m"] == 0.0:
+        np.testing.assert_allclose(perturbed["object_pose_in_hand_initial"],
+                                   invert(delta @ np.array(SIDE_GRASP["pose"])), atol=1e-9)
+    assert 0.0 < np.linalg.norm(p["translation_m"]) < 0.05
+
+
+def test_score_stops_an_air_grasp_after_the_nominal_trial(files, capsys):
+    rows = _run(capsys, ["score", str(files / "cyl.stl"), "--mass", "0.595", "--hand", "barrett",
+                         "--grasps", str(files / "air_list.json"), "--samples", "50", "--seed", "3", "--limit", "1",
+                         "--json"])
+    assert len(rows) == 1 and SCORE_KEYS <= rows[0].keys()
+    assert rows[0]["db"] == 0.0 and rows[0]["stopped_early"] == "nominal" and rows[0]["trials_run"] == 1
+    assert rows[0]["dbu"] is None and rows[0]["dcu"] is None
+
+
+def test_score_is_bit_identical_and_reads_acronym_with_its_scale(files, capsys):
+    base = ["--mass", "0.595", "--hand", "barrett", "--samples", "2", "--seed", "11", "--json"]
+    first = _run(capsys, ["score", str(files / "cyl.stl"), "--grasps", str(files / "side_list.json")] + base)
+    again = _run(capsys, ["score", str(files / "cyl.stl"), "--grasps", str(files / "side_list.json")] + base)
+    assert first == again
+    (row,) = first
+    assert SCORE_KEYS <= row.keys() and row["trials_run"] == 3 and row["stopped_early"] is None
+    assert row["dbu"] in (0.0, 0.25, 0.5, 0.75, 1.0) and 0.0 <= row["dcu"] <= 1.0
+    assert row["dbu_se"] is not None and row["dbu_se"] >= 0.0
+
+    # The same grasp as an ACRONYM-style file whose mesh is in millimetres (object/scale 0.001).
+    h5 = files / "side.h5"
+    with h5py.File(h5, "w") as fh:
+        fh["grasps/transforms"] = np.array([SIDE_GRASP["pose"]])
+        fh["object/scale"] = 0.001
+    acr = _run(capsys, ["score", str(files / "cyl_mm.stl"), "--grasps", str(h5)] + base)
+    assert acr[0]["trials_run"] == row["trials_run"] and acr[0]["db"] == row["db"] and acr[0]["dbu"] == row["dbu"]
+    assert acr[0]["dcu"] == pytest.approx(row["dcu"], abs=0.02)
+
+
+def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
+    obj = prepare_object(make_cylinder(), mass_kg=0.595)
+    hand = get_hand("barrett")
+    grasp = Grasp.from_json(SIDE_GRASP)
+    seen = []
+    with pytest.raises(EvaluationCanceled) as info:
+        evaluate_grasp(obj, hand, grasp, policy=EvaluationPolicy(n_samples=5), rng=candidate_rng(1, 0),
+                       should_stop=lambda: len(seen) >= 1, on_trial=lambda i, r: seen.append((i, r)))
+    assert [i for i, _ in seen] == [0] and info.value.trials_run == 1
+    assert info.value.partial.db == seen[0][1].measure_b == 1.0
+
+
+@pytest.mark.slow
+def test_full_score_follows_the_policy_with_the_real_trial(files):
+    obj = prepare_object(make_cylinder(), mass_kg=0.595)
+    hand = get_hand("barrett")
+    score = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), policy=EvaluationPolicy(n_samples=20),
+                           rng=candidate_rng(5, 0))
+    bs = [t.measure_b for t in score.trials]
+    if score.stopped_early == "stage2":
+        assert score.trials_run == 11 and np.mean(bs) < 0.9
+    else:
+        assert score.stopped_early is None and score.trials_run == 21 and np.mean(bs[:10]) >= 0.9
+    assert score.dbu == pytest.approx(np.mean(bs))
+    again = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), policy=EvaluationPolicy(n_samples=20),
+                           rng=candidate_rng(5, 0))
+    assert again.to_json()["trials"] == score.to_json()["trials"] and again.dbu == score.dbu
