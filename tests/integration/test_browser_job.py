@@ -42,8 +42,8 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir):
     from service.app import create_app
     from worker.settings import Settings
 
-    settings = Settings(database_url=f"sqlite:///{tmp_path}/serve.db", redis_url=None, cache_dir=tmp_path / "data",
-                        local_workers=2)
+    settings = Settings(database_url=f"sqlite:///{tmp_path}/serve.db", redis_url=None, data_dir=tmp_path / "data",
+                        cache_dir=tmp_path / "cache", local_workers=2)
     app = create_app(settings)
     browser = Browser()
     try:

@@ -90,3 +90,60 @@ def test_scatter_and_funnel_svg():
     widths = [float(w) for w in re.findall(r'<rect x="[\d.]+" y="\d+" width="([\d.]+)"', f)]
     assert widths[0] == pytest.approx(404) and widths[1] == pytest.approx(202) and widths[2] == pytest.approx(40.4)
     assert "saved 80 %" in f
+
+
+def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
+    """The finalize hook on a real SQLite store: one GLB + PNG per member, readable through worker.artefacts."""
+    pytest.importorskip("dartpy")
+    pytest.importorskip("sim.trial")
+    from db.migrate import upgrade
+    from db.models import Candidate, CandidateStatus, GraspSet, GraspSetMember, Hand, Job, JobStatus, Object
+    from db.session import Database
+    from sim.hands import get_hand
+    from sim.objects import prepare_object
+    from sim.sampler import sample_candidates
+    from worker.artefacts import available_ranks, read_artefact
+    from worker.settings import Settings
+    from worker.visual_jobs import final_configuration, render_grasp_set_artefacts
+
+    url = f"sqlite:///{tmp_path}/v.db"
+    upgrade(url)
+    db = Database(url)
+    settings = Settings(database_url=url, data_dir=tmp_path / "data", cache_dir=tmp_path / "cache")
+    box = make_box()
+    model = prepare_object(box, mass_kg=0.2)
+    hand = get_hand("barrett")
+    grasps = sample_candidates(model, hand, 2, np.random.default_rng(0))
+    assert len(grasps) == 2
+    with db.write() as s:
+        obj = Object(sha256=model.sha256, name="box", mesh_bytes=box.export(file_type="ply"), mass_kg=0.2)
+        h = s.query(Hand).filter_by(name="barrett").first() or Hand(name="barrett")
+        s.add_all([obj, h])
+        s.flush()
+        job = Job(object_id=obj.id, hand_id=h.id, status=JobStatus.succeeded, settings={})
+        s.add(job)
+        s.flush()
+        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=h.id, rule={"rule": "DcU"}, n_members=2)
+        s.add(gs)
+        s.flush()
+        for i, g in enumerate(grasps):
+            c = Candidate(job_id=job.id, index=i, chunk_index=0, object_id=obj.id, hand_id=h.id,
+                          status=CandidateStatus.done, px=0, py=0, pz=0, qw=1, qx=0, qy=0, qz=0,
+                          pose=g.pose.tolist(), joints=g.joints)
+            s.add(c)
+            s.flush()
+            s.add(GraspSetMember(grasp_set_id=gs.id, rank=i + 1, candidate_id=c.id))
+        job_id = job.id
+    try:
+        assert render_grasp_set_artefacts(job_id, db, settings) == 2
+        assert available_ranks(settings.data_dir, job_id, "glb") == {1, 2}
+        assert available_ranks(settings.data_dir, job_id, "png") == {1, 2}
+        for rank, g in enumerate(grasps, start=1):
+            scene = trimesh.load(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "glb")), file_type="glb")
+            names = set(scene.graph.nodes_geometry)
+            assert "object" in names and "pregrasp__palm" in names
+            has_final = final_configuration(model, hand, g, {}) is not None
+            assert ("final__palm" in names) == has_final
+            assert Image.open(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "png"))).size == (200, 200)
+    finally:
+        db.dispose()
