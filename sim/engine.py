@@ -135,6 +135,23 @@ def _build_object(obj, mu: float, mobile: bool):
     return skel, joint, bn
 
 
+def _link_inertia(link) -> object:
+    """Mass properties of a hand link: its mass spread uniformly over its boxes (the default BodyNode inertia is
+    1 kg·m², which makes a 1 N·m finger motor accelerate at 1 rad/s²)."""
+    mass = max(link.mass_kg, 1e-3)
+    if not link.geoms:
+        return dart.dynamics.Inertia(mass, np.zeros(3), np.eye(3) * 1e-6)
+    meshes = [g.mesh() for g in link.geoms]
+    vol = np.array([m.volume for m in meshes])
+    com = sum(v * m.center_mass for v, m in zip(vol, meshes)) / vol.sum()
+    I = np.zeros((3, 3))
+    for v, m in zip(vol, meshes):
+        mi = mass * v / vol.sum()
+        d = m.center_mass - com
+        I += m.moment_inertia / m.mass * mi + mi * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+    return dart.dynamics.Inertia(mass, com, I)
+
+
 @dataclass
 class _HandModel:
     skel: object
@@ -171,7 +188,7 @@ def _build_hand(hand: HandSpec, mu: float, T_world_hand: np.ndarray, q: dict[str
         joints[js.name] = joint
     for name, bn in bodies.items():
         link = links[name]
-        bn.setMass(max(link.mass_kg, 1e-3))
+        bn.setInertia(_link_inertia(link))
         bn.setGravityMode(False)  # the hand is kinematic in the seed's model (III-A): no hand dynamics
         for i, g in enumerate(link.geoms):
             _add_shape(bn, dart.dynamics.BoxShape(np.asarray(g.extents, float)), f"{name}#{i}", mu, T=g.T_link_geom)
@@ -180,6 +197,9 @@ def _build_hand(hand: HandSpec, mu: float, T_world_hand: np.ndarray, q: dict[str
         if name in joints:
             joints[name].setPosition(0, float(value))
     return _HandModel(skel, root_joint, bodies, joints)
+
+
+_ENV = {"object", "table"}
 
 
 def _shape_owner(contact_object) -> str:
@@ -294,3 +314,181 @@ class KinematicScene:
     def link_poses(self) -> dict[str, np.ndarray]:
         """``T_obj_link`` of every hand link at the current configuration."""
         return {name: self._T_obj_world @ bn.getWorldTransform().matrix() for name, bn in self._hand.bodies.items()}
+
+
+@dataclass(frozen=True)
+class ContactReading:
+    """One contact of a dynamic step in the world frame: ``force`` (N) is the force *on* ``a`` (by ``b``)."""
+
+    a: str
+    b: str
+    point: np.ndarray
+    normal: np.ndarray
+    depth: float
+    force: np.ndarray
+
+
+class DynamicScene:
+    """The dynamic trial's DART world (see the module docstring). All poses and vectors are in the world frame.
+
+    ``dt`` (s) is the integration step. ``matrix_free`` turns on the constraint solver's matrix-free contact option
+    (field notes: much faster with many contacts, at the price of slow creep at rest).
+    """
+
+    def __init__(self, obj, hand: HandSpec, T_obj_hand: np.ndarray, q0: dict[str, float], *, dt: float,
+                 detector: str = "ode", matrix_free: bool = False, mu_hand: float | None = None,
+                 mu_table: float | None = None):
+        if not (1e-5 <= dt <= 0.05):
+            raise InvalidSettings(f"dt={dt} s is outside [1e-5, 0.05]")
+        mu_hand = obj.mu_hand if mu_hand is None else mu_hand
+        mu_table = obj.mu_table if mu_table is None else mu_table
+        self.hand = hand
+        self.dt = dt
+        w = dart.simulation.World()
+        w.setCollisionDetector(_detector(detector))  # before adding skeletons (field notes)
+        w.setTimeStep(dt)
+        w.setGravity(np.array([0.0, 0.0, -GRAVITY_M_S2]))
+        deact = w.getDeactivationOptions()
+        deact.mEnabled = False  # a sleeping body reports zero contact force (field notes)
+        w.setDeactivationOptions(deact)
+        solver = w.getConstraintSolver()
+        if matrix_free:
+            opts = solver.getMatrixFreeContactSolverOptions()
+            opts.mEnabled = True
+            solver.setMatrixFreeContactSolverOptions(opts)
+        # Pairs combine friction by min(μ): object shapes get max(μ_hand, μ_table) so that hand–object pairs see
+        # μ_hand and object–table pairs μ_table.
+        self._table = _build_table(mu_table)
+        self._object, self._obj_joint, self._obj_body = _build_object(obj, max(mu_hand, mu_table), mobile=True)
+        T_world_obj = np.asarray(obj.T_world_obj, float)
+        self._hand = _build_hand(hand, mu_hand, T_world_obj @ np.asarray(T_obj_hand, float), q0)
+        for skel in (self._table, self._object, self._hand.skel):
+            w.addSkeleton(skel)
+        self.world = w
+        A = dart.dynamics.ActuatorType
+        self._hand.root_joint.setActuatorType(A.VELOCITY)
+        self.finger_joints = hand.finger_joint_names()
+        self._finger = [self._hand.joints[n] for n in self.finger_joints]
+        for name, joint in self._hand.joints.items():
+            joint.setActuatorType(A.SERVO if name in self.finger_joints else A.VELOCITY)
+            joint.setCommand(0, 0.0)
+        self._twist = np.zeros(6)
+        self._hand.root_joint.setCommands(self._twist)
+        # Which finger joints lie between each link and the palm (for the Jacobian transpose).
+        self._chain: dict[str, list[int]] = {}
+        parent_joint = {j.child: j for j in hand.joints}
+        for link in hand.links:
+            idx, name = [], link.name
+            while name in parent_joint:
+                j = parent_joint[name]
+                if j.name in self.finger_joints:
+                    idx.append(self.finger_joints.index(j.name))
+                name = j.parent
+            self._chain[link.name] = idx
+        self._prismatic = np.array([hand.joint(n).kind == "prismatic" for n in self.finger_joints])
+        self._axes_local = np.array([hand.joint(n).axis for n in self.finger_joints], float)
+
+    # --- state ---------------------------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.world.getTime())
+
+    def object_pose(self) -> np.ndarray:
+        """``T_world_obj`` (the object body frame is the mesh frame)."""
+        return self._obj_body.getWorldTransform().matrix()
+
+    def object_com(self) -> np.ndarray:
+        return np.asarray(self._obj_body.getCOM(), float)
+
+    def object_velocity(self) -> np.ndarray:
+        """The object's generalized velocity [ω; v] (rad/s, m/s)."""
+        return np.asarray(self._obj_joint.getVelocities(), float)
+
+    def hand_pose(self) -> np.ndarray:
+        """``T_world_hand``."""
+        return self._hand.bodies[self.hand.links[0].name].getWorldTransform().matrix()
+
+    def finger_positions(self) -> np.ndarray:
+        return np.array([j.getPosition(0) for j in self._finger])
+
+    def finger_velocities(self) -> np.ndarray:
+        return np.array([j.getVelocity(0) for j in self._finger])
+
+    def joint_positions(self) -> dict[str, float]:
+        return {n: float(j.getPosition(0)) for n, j in self._hand.joints.items()}
+
+    def finger_joint_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """World origins (n, 3) and unit axes (n, 3) of the finger joints."""
+        origins = np.empty((len(self._finger), 3))
+        axes = np.empty((len(self._finger), 3))
+        for i, j in enumerate(self._finger):
+            T = j.getChildBodyNode().getWorldTransform().matrix()  # link frame = joint frame
+            origins[i] = T[:3, 3]
+            axes[i] = T[:3, :3] @ self._axes_local[i]
+        return origins, axes
+
+    def link_chain(self, link: str) -> list[int]:
+        """Indices (into :attr:`finger_joints`) of the finger joints that move ``link``."""
+        return self._chain.get(link, [])
+
+    # --- commands ------------------------------------------------------------------------------------------------
+    def set_finger_servo(self, velocities: np.ndarray, force_limits: np.ndarray) -> None:
+        """Servo command per finger joint: target velocity (rad/s or m/s) and symmetric force limit (N·m or N)."""
+        for j, v, f in zip(self._finger, velocities, force_limits):
+            j.setForceUpperLimit(0, float(f))
+            j.setForceLowerLimit(0, -float(f))
+            j.setCommand(0, float(v))
+
+    def set_finger_limits(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Position limits per finger joint (rad or m), enforced as hard constraints (ratchet, targets, locks)."""
+        for j, lo, hi in zip(self._finger, lower, upper):
+            j.setPositionLowerLimit(0, float(lo))
+            j.setPositionUpperLimit(0, float(hi))
+
+    def set_hand_velocity(self, linear_world: np.ndarray) -> None:
+        """Command the wrist's linear velocity (m/s, world frame) with zero angular velocity."""
+        self._twist[3:] = linear_world
+        self._hand.root_joint.setCommands(self._twist)
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps keeping the actuator commands (``step(False)``: field notes)."""
+        for _ in range(n):
+            self.world.step(False)
+
+    # --- contacts ------------------------------------------------------------------------------------------------
+    def hand_contacts(self) -> list[tuple[str, str, np.ndarray, np.ndarray, np.ndarray, float]]:
+        """Contacts of the last step that involve a hand link: (link, other, point, normal, force on the link, depth).
+
+        ``other`` is ``"object"`` or ``"table"``; world frame; the normal points out of ``other`` toward the link.
+        DART applies ``contact.force`` to collisionObject1's body and its normal points from collisionObject2 toward
+        collisionObject1 (both checked by tests/physics/test_engine_facts.py).
+        """
+        out = []
+        for c in self.world.getLastCollisionResult().getContacts():
+            a = _shape_owner(c.collisionObject1)
+            b = _shape_owner(c.collisionObject2)
+            if a in _ENV:
+                if b in _ENV:
+                    continue
+                out.append((b, a, np.asarray(c.point), -np.asarray(c.normal), -np.asarray(c.force), c.penetrationDepth))
+            else:
+                out.append((a, b, np.asarray(c.point), np.asarray(c.normal), np.asarray(c.force), c.penetrationDepth))
+        return out
+
+    def object_table_contact(self) -> bool:
+        """True if the object touched the table in the last step."""
+        for c in self.world.getLastCollisionResult().getContacts():
+            pair = {_shape_owner(c.collisionObject1), _shape_owner(c.collisionObject2)}
+            if pair == _ENV:
+                return True
+        return False
+
+    def contacts(self) -> list[ContactReading]:
+        """The contacts of the last step. ``force`` acts on ``a`` (DART applies it to collisionObject1's body)."""
+        out = []
+        for c in self.world.getLastCollisionResult().getContacts():
+            out.append(ContactReading(
+                _shape_owner(c.collisionObject1), _shape_owner(c.collisionObject2),
+                np.asarray(c.point, float), np.asarray(c.normal, float), float(c.penetrationDepth),
+                np.asarray(c.force, float)))
+        return out

@@ -43,6 +43,7 @@ DISTAL_RATIO = 1.0 / 3.0                 # libbarrett hand.cpp / [GRASPIT]: dist
 CLOSING_SPEED_RAD_S = 2.0   # [ORAVE] maxvel 2 rad/s ("140° in ~1.2 s")
 TORQUE_LIMIT_NM = 1.0       # [BWIKI] fingertip torque sensor range ±1 N·m ("about 20 N at 5 cm")
 BREAKAWAY_TORQUE_NM = 0.5   # [GRASPIT] break-away torque 0.5 (its units, taken as N·m)
+BREAKAWAY_SPEEDUP = 4.0 / 3.0  # [BWIKI] TorqueSwitch: after break-away the distal closes at ~4/3 its earlier rate
 
 MASS_PALM_KG, MASS_KNUCKLE_KG, MASS_PROXIMAL_KG, MASS_DISTAL_KG = 0.609, 0.141, 0.062, 0.042  # [HERB]
 
@@ -97,7 +98,8 @@ def barrett_bh8_280() -> HandSpec:
     motors = tuple(
         MotorSpec(f"{f}_motor", f, ((f"{f}_proximal_joint", 1.0), (f"{f}_distal_joint", DISTAL_RATIO)),
                   v0=CLOSING_SPEED_RAD_S, tau_m=TORQUE_LIMIT_NM,
-                  breakaway_joint=f"{f}_proximal_joint", breakaway_torque=BREAKAWAY_TORQUE_NM)
+                  breakaway_joint=f"{f}_proximal_joint", breakaway_torque=BREAKAWAY_TORQUE_NM,
+                  breakaway_speedup=BREAKAWAY_SPEEDUP)
         for f in ("f1", "f2", "f3"))
     return HandSpec(
         name="barrett",

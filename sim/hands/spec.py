@@ -69,7 +69,8 @@ class MotorSpec:
     The motor torque is τ = Σ ratio·τ_joint (virtual work), with τ_joint the load torque (N·m) or force (N) of the
     contact forces on the joint's subtree through the Jacobian transpose. ``v0`` (rad/s or m/s of θ) and ``tau_m``
     (N·m or N) are the hand's nominal values; ``breakaway_joint`` names the joint that a TorqueSwitch-style clutch
-    stops when its own load exceeds the break-away torque (the other joints then keep closing alone).
+    stops when its own load exceeds the break-away torque; the other joints then keep closing alone with their ratios
+    multiplied by ``breakaway_speedup``.
     """
 
     name: str
@@ -79,6 +80,7 @@ class MotorSpec:
     tau_m: float
     breakaway_joint: str | None = None
     breakaway_torque: float | None = None
+    breakaway_speedup: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,350 @@
+"""The dynamic grasping trial of the seed (Section III-A) and its result record.
+
+Object on the table, hand at the pre-grasp; the fingers close with v = v0 (1 − τ/τm), τ being each motor's load
+from the contact forces on its links through the Jacobian transpose (honouring the finger's coupling); fingers never
+open (v ≥ 0; a joint pushed open holds still with ``hold_torque_factor`` × τm, a bounded stand-in for the
+non-back-drivable worm drive — an infinitely stiff ratchet gives unbounded internal forces between rigid LCP contacts); optional TorqueSwitch
+break-away and target joint angles; when every motor has stopped (τ ≥ τm, joint limits/targets, or no motion for
+``stall_time_s``) or ``close_timeout_s`` passes, the wrist lifts ``lift_height_m`` along a trapezoidal velocity
+profile while the closing law keeps running, then holds. Measures B and C are taken from the monitored states.
+
+Modelling note: DART's contacts are rigid (LCP), not penalty-based as in the seed. A stalled motor is therefore
+modelled as a SERVO that keeps a small closing command (``squeeze_fraction`` × v0) under a force limit, so that it
+pushes with its torque limit as a stalled DC motor does; its speed command is otherwise exactly eq. (1).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact import Contact
+from .engine import DynamicScene, KinematicScene
+from .errors import SimulationDiverged
+from .geometry import invert
+from .grasp import Grasp
+from .hands.spec import HandSpec
+from .measures import measure_b, measure_c, pose_deviation
+from .trial_settings import TrialSettings
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """The outcome of one dynamic trial (see docs/CONTRACTS.md). Poses are ``T_hand_obj`` (m)."""
+
+    measure_b: float
+    measure_c: float
+    measure_c_max: float
+    contact_links: list[str]
+    lifted: bool
+    diverged: str | None
+    infeasible: bool
+    infeasible_reason: str | None
+    object_pose_in_hand_initial: np.ndarray
+    object_pose_in_hand_final: np.ndarray
+    final_contacts: list[Contact] = field(default_factory=list)
+    final_joints: dict[str, float] = field(default_factory=dict)
+    backoff_m: float = 0.0
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    delta_p_m: float = 0.0            # final position deviation of the COM in the hand frame
+    delta_r_rad: float = 0.0          # final orientation deviation
+    phase_times_s: dict[str, float] = field(default_factory=dict)   # sim time at which each phase started
+    breakaway_fingers: list[str] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        return self.diverged is not None or self.infeasible
+
+    def to_json(self) -> dict:
+        """JSON-ready dict with the keys ``graspset trial --json`` prints."""
+        return {
+            "measure_b": float(self.measure_b),
+            "measure_c": float(self.measure_c),
+            "measure_c_max": float(self.measure_c_max),
+            "contact_links": list(self.contact_links),
+            "lifted": bool(self.lifted),
+            "diverged": self.diverged,
+            "infeasible": bool(self.infeasible),
+            "infeasible_reason": self.infeasible_reason,
+            "object_pose_in_hand_initial": np.asarray(self.object_pose_in_hand_initial, float).tolist(),
+            "object_pose_in_hand_final": np.asarray(self.object_pose_in_hand_final, float).tolist(),
+            "final_contacts": [c.to_json() for c in self.final_contacts],
+            "final_joints": {k: float(v) for k, v in self.final_joints.items()},
+            "backoff_m": float(self.backoff_m),
+            "sim_time_s": float(self.sim_time_s),
+            "wall_time_s": float(self.wall_time_s),
+            "delta_p_m": float(self.delta_p_m),
+            "delta_r_rad": float(self.delta_r_rad),
+            "phase_times_s": {k: float(v) for k, v in self.phase_times_s.items()},
+            "breakaway_fingers": list(self.breakaway_fingers),
+        }
+
+
+def closing_speed(tau: float, v0: float, tau_m: float) -> float:
+    """Seed eq. (1): v = v0 (1 − τ/τm) for τ < τm, else 0 (never negative: the fingers never open)."""
+    if tau >= tau_m:
+        return 0.0
+    return v0 * (1.0 - max(tau, 0.0) / tau_m)
+
+
+def lift_velocity(t: float, height: float, v_max: float, accel: float) -> float:
+    """Trapezoidal (or triangular, for short lifts) velocity profile (m/s) at time ``t`` (s) after the lift starts."""
+    if height <= 0 or t <= 0:
+        return 0.0
+    if height < v_max * v_max / accel:       # triangle: never reaches v_max
+        t_acc = math.sqrt(height / accel)
+        v_peak, t_flat = accel * t_acc, 0.0
+    else:
+        t_acc = v_max / accel
+        v_peak, t_flat = v_max, (height - v_max * t_acc) / v_max
+    if t < t_acc:
+        return accel * t
+    if t < t_acc + t_flat:
+        return v_peak
+    if t < 2 * t_acc + t_flat:
+        return v_peak - accel * (t - t_acc - t_flat)
+    return 0.0
+
+
+def lift_duration(height: float, v_max: float, accel: float) -> float:
+    """Duration (s) of :func:`lift_velocity`'s profile."""
+    if height <= 0:
+        return 0.0
+    if height < v_max * v_max / accel:
+        return 2 * math.sqrt(height / accel)
+    return 2 * v_max / accel + (height - v_max * v_max / accel) / v_max
+
+
+_scene_cache: dict[tuple, KinematicScene] = {}
+
+
+def _kinematic_scene(obj, hand: HandSpec, detector: str) -> KinematicScene:
+    key = (obj.sha256, tuple(np.round(np.asarray(obj.T_world_obj).ravel(), 12)), hand.name, detector, id(obj))
+    scene = _scene_cache.get(key)
+    if scene is None:
+        if len(_scene_cache) > 8:
+            _scene_cache.clear()
+        scene = _scene_cache[key] = KinematicScene(obj, hand, detector=detector)
+    return scene
+
+
+def _clear_start(obj, hand, T_obj_hand, pre, settings) -> tuple[np.ndarray, float, str | None]:
+    """Back the hand off along its −Z until the open hand is clear of object and table (or give the reason)."""
+    scene = _kinematic_scene(obj, hand, settings.detector)
+    steps = int(round(settings.backoff_max_m / settings.backoff_step_m)) if settings.backoff else 0
+    for k in range(steps + 1):
+        d = k * settings.backoff_step_m
+        T = T_obj_hand.copy()
+        T[:3, 3] -= d * T_obj_hand[:3, 2]
+        scene.set_hand(T, pre)
+        if not scene.in_collision():
+            return T, d, None
+    links = sorted({f"{c.link}-{c.other}" for c in scene.contacts()})
+    return T_obj_hand, 0.0, "initial interpenetration: " + ", ".join(links)
+
+
+@dataclass
+class _Motor:
+    idx: list[int]               # finger joint indices driven
+    ratio: np.ndarray            # dq/dθ per driven joint
+    v0: float
+    tau_m: float
+    breakaway_idx: int | None
+    breakaway_torque: float | None
+    speedup: float
+    name: str
+    broken: bool = False
+    still_since: float | None = None
+    stopped: bool = False
+
+
+def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Motor]:
+    motors = []
+    for m in hand.motors:
+        idx = [names.index(j) for j, _ in m.couplings]
+        ba = names.index(m.breakaway_joint) if (s.breakaway and m.breakaway_joint) else None
+        motors.append(_Motor(
+            idx=idx, ratio=np.array([r for _, r in m.couplings], float),
+            v0=s.v0 if s.v0 is not None else m.v0, tau_m=s.tau_m if s.tau_m is not None else m.tau_m,
+            breakaway_idx=ba,
+            breakaway_torque=(s.breakaway_torque if s.breakaway_torque is not None else m.breakaway_torque),
+            speedup=m.breakaway_speedup, name=m.finger))
+    return motors
+
+
+def _failed(reason_diverged, reason_infeasible, T0, backoff, t_sim, wall0, joints=None) -> TrialResult:
+    return TrialResult(
+        measure_b=0.0, measure_c=0.0, measure_c_max=0.0, contact_links=[], lifted=False,
+        diverged=reason_diverged, infeasible=reason_infeasible is not None, infeasible_reason=reason_infeasible,
+        object_pose_in_hand_initial=T0, object_pose_in_hand_final=T0, final_joints=joints or {}, backoff_m=backoff,
+        sim_time_s=t_sim, wall_time_s=time.perf_counter() - wall0)
+
+
+def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = TrialSettings(),
+              perturbation: np.ndarray | None = None) -> TrialResult:
+    """Simulate one grasp (seed III-A). ``perturbation`` Δ moves the hand: ``T_obj_hand' = Δ @ grasp.pose``.
+
+    Never raises for physics reasons: divergence → ``diverged="reason"``; a pre-grasp that interpenetrates the
+    object or the table even after the back-off → ``infeasible=True``. An invalid grasp (unknown joint, value out of
+    range) raises :class:`~sim.errors.InvalidGrasp`.
+    """
+    wall0 = time.perf_counter()
+    pre = hand.resolve_joints(grasp.joints)
+    T_obj_hand = np.asarray(grasp.pose, float)
+    if perturbation is not None:
+        T_obj_hand = np.asarray(perturbation, float) @ T_obj_hand
+    T_world_obj = np.asarray(obj.T_world_obj, float)
+    T_obj_hand, backoff, why = _clear_start(obj, hand, T_obj_hand, pre, settings)
+    T0 = invert(T_obj_hand)
+    if why is not None:
+        return _failed(None, why, T0, 0.0, 0.0, wall0, hand.initial_joint_positions(pre))
+    scene = DynamicScene(obj, hand, T_obj_hand, hand.initial_joint_positions(pre), dt=settings.dt,
+                         detector=settings.detector, matrix_free=settings.matrix_free,
+                         mu_hand=settings.mu_hand, mu_table=settings.mu_table)
+    try:
+        return _simulate(scene, obj, hand, settings, T0, backoff, wall0, T_world_obj)
+    except SimulationDiverged as e:
+        return _failed(e.reason, None, T0, backoff, scene.time, wall0, scene.joint_positions())
+
+
+def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand_obj0: np.ndarray,
+              backoff: float, wall0: float, T_world_obj0: np.ndarray) -> TrialResult:
+    names = scene.finger_joints
+    n = len(names)
+    motors = _make_motors(hand, names, s)
+    spec_lo = np.array([hand.joint(j).lower for j in names])
+    spec_hi = np.array([hand.joint(j).upper for j in names])
+    targets = dict(s.target_joints)
+    hi = np.array([min(spec_hi[i], targets.get(j, spec_hi[i])) for i, j in enumerate(names)])
+    lo = spec_lo.copy()
+    prismatic = np.array([hand.joint(j).kind == "prismatic" for j in names])
+    com = np.asarray(obj.com, float)
+    z0 = (T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3])[2]
+
+    phase, t_lift0, t_hold0 = "close", None, None
+    phases = {"close": 0.0}
+    t_lift_len = lift_duration(s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)
+    all_stopped_since = None
+    max_dp = max_dr = 0.0
+    window = deque(maxlen=max(1, int(round(s.contact_window_s / s.control_dt))))
+    table_window = deque(maxlen=window.maxlen)
+    last_contacts = []
+    dt_c = s.control_dt
+    vel = np.zeros(n)
+    limits = np.zeros(n)
+
+    while True:
+        scene.step(s.control_every)
+        t = scene.time
+        T_wo = scene.object_pose()
+        T_wh = scene.hand_pose()
+        if not (np.all(np.isfinite(T_wo)) and np.all(np.isfinite(T_wh))):
+            raise SimulationDiverged(f"non-finite object state at t={t:.3f} s")
+        v_obj = scene.object_velocity()
+        speed = float(np.linalg.norm(v_obj[3:]))
+        if not np.isfinite(speed) or speed > s.max_object_speed_m_s:
+            raise SimulationDiverged(f"object flung: {speed:.2f} m/s at t={t:.3f} s")
+        T_ho = invert(T_wh) @ T_wo
+        p_com_hand = T_ho[:3, :3] @ com + T_ho[:3, 3]
+        if np.linalg.norm(p_com_hand) > s.max_object_distance_m:
+            raise SimulationDiverged(f"object flung: {np.linalg.norm(p_com_hand):.2f} m from the palm at t={t:.3f} s")
+        dp, dr = pose_deviation(T_hand_obj0, T_ho, com)
+        max_dp, max_dr = max(max_dp, dp), max(max_dr, dr)
+
+        # Loads: generalized forces of the contact forces on the finger joints (Jacobian transpose).
+        contacts = scene.hand_contacts()
+        origins, axes = scene.finger_joint_frames()
+        g = np.zeros(n)
+        touching = set()
+        for link, other, p, _nrm, f, depth in contacts:
+            if depth > s.max_penetration_m:
+                raise SimulationDiverged(f"penetration {depth * 1e3:.1f} mm of {link} into the {other} at t={t:.3f} s")
+            for i in scene.link_chain(link):
+                g[i] += axes[i] @ f if prismatic[i] else axes[i] @ np.cross(p - origins[i], f)
+            if other == "object":
+                touching.add(link)
+        window.append(touching)
+        table_window.append(scene.object_table_contact())
+        last_contacts = contacts
+        q = scene.finger_positions()
+        qd = scene.finger_velocities()
+
+        # The closing law per motor.
+        stopped_all = True
+        for m in motors:
+            if m.breakaway_idx is not None and not m.broken:
+                if -g[m.breakaway_idx] >= m.breakaway_torque:
+                    m.broken = True
+            active = [(i, r * (m.speedup if m.broken else 1.0)) for i, r in zip(m.idx, m.ratio)
+                      if not (m.broken and i == m.breakaway_idx)]
+            tau = -sum(r * g[i] for i, r in active)
+            v = closing_speed(tau, m.v0, m.tau_m)
+            cmd = max(v, s.squeeze_fraction * m.v0)
+            at_limit = all((q[i] >= hi[i] - 1e-4) if r > 0 else (q[i] <= lo_spec + 1e-4)
+                           for (i, r), lo_spec in zip(active, [spec_lo[i] for i, _ in active]))
+            theta_dot = max((qd[i] / r for i, r in active), default=0.0)
+            if v <= 0.0 or at_limit or theta_dot < s.stall_speed * m.v0:
+                m.still_since = t if m.still_since is None else m.still_since
+            else:
+                m.still_since = None
+            m.stopped = m.still_since is not None and (t - m.still_since >= s.stall_time_s or v <= 0.0 or at_limit)
+            stopped_all &= m.stopped
+            for i, r in active:
+                vel[i] = r * cmd
+                limits[i] = m.tau_m / abs(r)   # the motor's τm through the transmission (virtual work)
+            if m.broken:
+                vel[m.breakaway_idx] = 0.0
+                limits[m.breakaway_idx] = s.hold_torque_factor * m.tau_m
+        # Not back-drivable: a joint being pushed open is commanded to hold still with the holding torque.
+        for m in motors:
+            for i, r in zip(m.idx, m.ratio):
+                if qd[i] * r < -s.backdrive_speed * m.v0 * abs(r):
+                    vel[i] = 0.0
+                    limits[i] = s.hold_torque_factor * m.tau_m / abs(r)
+        scene.set_finger_limits(lo, hi)
+        scene.set_finger_servo(vel, limits)
+
+        # Phases.
+        if phase == "close":
+            all_stopped_since = (all_stopped_since if all_stopped_since is not None else t) if stopped_all else None
+            if (all_stopped_since is not None and t - all_stopped_since >= s.settle_s) or t >= s.close_timeout_s:
+                phase, t_lift0 = "lift", t
+                phases["lift"] = t
+        if phase == "lift":
+            tl = t - t_lift0
+            if tl >= t_lift_len:
+                phase, t_hold0 = "hold", t
+                phases["hold"] = t
+                scene.set_hand_velocity(np.zeros(3))
+            else:
+                scene.set_hand_velocity(np.array([0.0, 0.0, lift_velocity(tl + 0.5 * dt_c, s.lift_height_m,
+                                                                         s.lift_speed_m_s, s.lift_accel_m_s2)]))
+        if phase == "hold" and t - t_hold0 >= s.hold_s:
+            break
+
+    T_wo = scene.object_pose()
+    T_wh = scene.hand_pose()
+    T_ho = invert(T_wh) @ T_wo
+    dp, dr = pose_deviation(T_hand_obj0, T_ho, com)
+    z1 = (T_wo[:3, :3] @ com + T_wo[:3, 3])[2]
+    lifted = (not any(table_window)) and (z1 - z0 >= 0.5 * s.lift_height_m)
+    links = sorted(set().union(*window)) if window else []
+    T_obj_world = invert(T_wo)
+    final_contacts = [
+        Contact(link=link, other=other, point=(T_obj_world @ np.append(p, 1.0))[:3], normal=T_obj_world[:3, :3] @ nrm,
+                depth=float(depth), force=T_obj_world[:3, :3] @ (-f))
+        for link, other, p, nrm, f, depth in last_contacts if other == "object"]
+    return TrialResult(
+        measure_b=measure_b(len(links), held=lifted),
+        measure_c=measure_c(dp, dr, s.c_limit_m, s.c_limit_rad),
+        measure_c_max=measure_c(max_dp, max_dr, s.c_limit_m, s.c_limit_rad),
+        contact_links=links, lifted=bool(lifted), diverged=None, infeasible=False, infeasible_reason=None,
+        object_pose_in_hand_initial=T_hand_obj0, object_pose_in_hand_final=T_ho, final_contacts=final_contacts,
+        final_joints=scene.joint_positions(), backoff_m=backoff, sim_time_s=scene.time,
+        wall_time_s=time.perf_counter() - wall0, delta_p_m=dp, delta_r_rad=dr, phase_times_s=phases,
+        breakaway_fingers=[m.name for m in motors if m.broken])

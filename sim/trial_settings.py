@@ -1,0 +1,100 @@
+"""Every parameter of the dynamic grasping trial (seed Section III-A), in one frozen, documented object.
+
+Units are SI: s, m, rad, N, N·m. Motor quantities (``v0``, ``tau_m``, ``breakaway_torque``) are in the motor's own
+unit — rad/s and N·m for revolute fingers (Barrett), m/s and N for prismatic fingers (parallel jaw) — and ``None``
+means "the hand's published nominal value" (see :mod:`sim.hands`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+from .errors import InvalidSettings
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """Dynamic-trial parameters; the defaults pass ``tests/physics`` and are benchmarked in ``benchmarks/trial_speed.py``."""
+
+    # Integration.
+    dt: float = 0.001                 # s; thin walls (the 80 g mug's 4 mm) need ≤ 1 ms (field notes)
+    control_every: int = 5            # integration steps per closing-law update (controller at 1/(dt·N) Hz)
+    detector: str = "ode"             # "ode" | "fcl" | "bullet" | "dart"; ODE is the one that handles every pair
+    matrix_free: bool = False         # DART's matrix-free contact solver option (fast, creeps at rest)
+
+    # Closing law v = v0 (1 − τ/τm) (seed eq. 1).
+    v0: float | None = None           # nominal closing speed of each motor (None: hand's value)
+    tau_m: float | None = None        # torque limit of each motor (None: hand's value)
+    squeeze_fraction: float = 0.02    # command at stall, × v0: a stalled motor keeps pushing with τm (servo limit)
+    hold_torque_factor: float = 2.0   # × τm: torque a joint resists being pushed open with (not back-drivable)
+    backdrive_speed: float = 0.01     # × v0: opening speed at which a joint switches to holding
+    breakaway: bool = True            # Barrett TorqueSwitch: proximal stops when blocked, distal keeps closing
+    breakaway_torque: float | None = None   # load on the break-away joint that trips the clutch (None: hand's)
+    target_joints: tuple[tuple[str, float], ...] = ()   # optional (joint name, target) pairs: closing stops there
+    close_timeout_s: float = 2.0      # s of closing before the lift starts anyway
+    stall_speed: float = 0.05         # motor speed (× v0) below which a motor counts as not moving
+    stall_time_s: float = 0.10        # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
+    settle_s: float = 0.05            # s every motor must stay stopped before the lift starts
+
+    # Lift (trapezoidal velocity profile along world +Z) and hold.
+    lift_height_m: float = 0.10
+    lift_speed_m_s: float = 0.20
+    lift_accel_m_s2: float = 2.0
+    hold_s: float = 0.30
+
+    # Contact and friction (None: the object's values, seed Table II defaults).
+    mu_hand: float | None = None
+    mu_table: float | None = None
+
+    # Initial interpenetration: back off along −Z of the hand before declaring the trial infeasible.
+    backoff: bool = True
+    backoff_step_m: float = 0.002
+    backoff_max_m: float = 0.02
+
+    # Divergence bounds.
+    max_object_speed_m_s: float = 3.0       # faster than this: flung
+    max_object_distance_m: float = 0.5      # object COM farther than this from the palm: flung
+    max_penetration_m: float = 0.01         # deeper contact than this: the solver lost it
+
+    # Measures (seed III-B).
+    c_limit_m: float = 0.05                 # L for position
+    c_limit_rad: float = math.radians(30.0)  # L for orientation
+    contact_window_s: float = 0.03          # B counts links touching the object during the final window
+
+    def __post_init__(self) -> None:
+        checks = [
+            (1e-5 <= self.dt <= 0.01, "dt must be in [1e-5, 0.01] s"),
+            (self.control_every >= 1, "control_every must be ≥ 1"),
+            (self.detector in ("ode", "fcl", "bullet", "dart"), "detector must be ode|fcl|bullet|dart"),
+            (self.v0 is None or self.v0 > 0, "v0 must be > 0"),
+            (self.tau_m is None or self.tau_m > 0, "tau_m must be > 0"),
+            (0 <= self.squeeze_fraction < 1, "squeeze_fraction must be in [0, 1)"),
+            (self.close_timeout_s > 0 and self.hold_s >= 0, "timeouts must be positive"),
+            (self.lift_height_m >= 0 and self.lift_speed_m_s > 0 and self.lift_accel_m_s2 > 0, "bad lift profile"),
+            (self.mu_hand is None or self.mu_hand >= 0, "mu_hand must be ≥ 0"),
+            (self.mu_table is None or self.mu_table >= 0, "mu_table must be ≥ 0"),
+            (self.backoff_step_m > 0 and self.backoff_max_m >= 0, "bad back-off"),
+            (self.c_limit_m > 0 and self.c_limit_rad > 0, "C limits must be > 0"),
+        ]
+        for ok, msg in checks:
+            if not ok:
+                raise InvalidSettings(msg)
+
+    @property
+    def control_dt(self) -> float:
+        """Controller period (s)."""
+        return self.dt * self.control_every
+
+    def replace(self, **changes) -> "TrialSettings":
+        return replace(self, **changes)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["target_joints"] = [list(p) for p in self.target_joints]
+        return d
+
+    @classmethod
+    def reference(cls, **changes) -> "TrialSettings":
+        """The slow reference setting of the issue: dt 0.5 ms, controller every step (seed V-C used 0.2–0.5 ms)."""
+        return cls(**{"dt": 0.0005, "control_every": 1, "matrix_free": False, **changes})
