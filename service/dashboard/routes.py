@@ -13,7 +13,6 @@ import io
 import json
 import time
 from collections.abc import AsyncIterator
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -274,8 +273,15 @@ def object_page(request: Request, object_id: int) -> HTMLResponse:
                                       {"obj": view, "props": props, "grasp_sets": grasp_sets, "jobs": jobs})
 
 
-@lru_cache(maxsize=32)
+_MESH_GLB_CACHE: dict[tuple[str, tuple | None], bytes] = {}
+_MESH_GLB_CACHE_SIZE = 32
+
+
 def _mesh_glb(sha256: str, mesh_format: str, mesh_bytes: bytes, T_world_obj: tuple | None) -> bytes:
+    """The canonical mesh (metres) moved to its resting pose, as a one-node GLB; cached by content hash."""
+    key = (sha256, T_world_obj)
+    if key in _MESH_GLB_CACHE:
+        return _MESH_GLB_CACHE[key]
     import numpy as np
     import trimesh
 
@@ -286,7 +292,11 @@ def _mesh_glb(sha256: str, mesh_format: str, mesh_bytes: bytes, T_world_obj: tup
         baseColorFactor=[200 / 255, 170 / 255, 120 / 255, 1.0], metallicFactor=0.1, roughnessFactor=0.8))
     scene = trimesh.Scene()
     scene.add_geometry(mesh, node_name="object", geom_name="object")
-    return scene.export(file_type="glb")
+    data = scene.export(file_type="glb")
+    if len(_MESH_GLB_CACHE) >= _MESH_GLB_CACHE_SIZE:
+        _MESH_GLB_CACHE.pop(next(iter(_MESH_GLB_CACHE)))
+    _MESH_GLB_CACHE[key] = data
+    return data
 
 
 @router.get("/dashboard/objects/{object_id}/mesh.glb")

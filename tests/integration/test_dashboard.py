@@ -269,3 +269,43 @@ def test_dashboard_never_imports_the_simulator():
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_mounted_in_the_real_app(tmp_path):
+    """Through ``service.app.create_app`` (what ``graspset serve`` runs): pages, static files, the executor line, and
+    the grasp-set download links of a finished job resolve on the API; the cancel button's DELETE works."""
+    from service.app import create_app
+    from worker.settings import Settings
+
+    settings = Settings(database_url=f"sqlite:///{tmp_path}/app.db", data_dir=tmp_path / "data",
+                        cache_dir=tmp_path / "cache", redis_url=None, local_workers=1)
+    upgrade(settings.database_url)
+    db = Database(settings.database_url)
+    with db.write() as s:
+        obj, hand = _object(s), _hand(s)
+        job = _job(s, obj, hand, JobStatus.succeeded, candidates_planned=1, candidates_done=1, ran_full=1)
+        c = _candidate(s, job, 0, status=CandidateStatus.done, dbu=1.0, dbu_se=0.0, dcu=0.8, dcu_se=0.01,
+                       trials_run=21)
+        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU", "top_n": 1}, n_members=1)
+        s.add(gs)
+        s.flush()
+        s.add(GraspSetMember(grasp_set_id=gs.id, rank=1, candidate_id=c.id))
+        queued = _job(s, obj, hand, JobStatus.queued, candidates_planned=5)
+        job_id, queued_id = job.id, queued.id
+    try:
+        with TestClient(create_app(settings, database=db)) as client:
+            home = client.get("/")
+            assert home.status_code == 200 and f'data-job-id="{job_id}"' in home.text
+            assert 'data-kind="local"' in home.text  # the embedded executor reports itself
+            assert client.get("/dashboard/static/dashboard.css").status_code == 200
+            page = client.get(f"/dashboard/jobs/{job_id}").text
+            for href in re.findall(r'href="(/v1/grasp-sets/[^"]+)"', page):
+                r = client.get(href.replace("&amp;", "&"))
+                assert r.status_code == 200, href
+            assert client.get(f"/v1/grasp-sets/{gs.id}?format=csv").text.count("\n") >= 2
+            # What the cancel button does.
+            assert client.delete(f"/v1/jobs/{queued_id}").status_code in (200, 202)
+            row = client.get("/dashboard/api/jobs").json()["jobs"]
+            assert {j["id"]: j for j in row}[queued_id]["status"] == "canceled"
+    finally:
+        db.dispose()
