@@ -44,7 +44,8 @@ REST_MODES = ("as-is", "stable")
 COACD_PARAMS = {"threshold": 0.05, "max_convex_hull": 32, "preprocess_mode": "auto", "resolution": 2000,
                 "mcts_iterations": 150, "seed": 0}
 
-_DECOMPOSITION_MEMO: dict[str, tuple[trimesh.Trimesh, ...]] = {}
+_DECOMPOSITION_MEMO: dict[str, tuple[trimesh.Trimesh, ...]] = {}  # per-process, most recent last
+_DECOMPOSITION_MEMO_SIZE = 16
 
 
 # ----------------------------------------------------------------------------------------------------------- loading
@@ -247,6 +248,7 @@ def convex_decomposition(mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | N
     """
     key = _decomposition_key(sha256)
     if key in _DECOMPOSITION_MEMO:
+        _DECOMPOSITION_MEMO[key] = _DECOMPOSITION_MEMO.pop(key)
         return _DECOMPOSITION_MEMO[key]
     path = Path(cache_dir) / f"coacd-{key}.npz" if cache_dir is not None else None
     pieces: tuple[trimesh.Trimesh, ...] | None = None
@@ -278,6 +280,8 @@ def convex_decomposition(mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | N
                     os.unlink(tmp)
                 raise
     _DECOMPOSITION_MEMO[key] = pieces
+    while len(_DECOMPOSITION_MEMO) > _DECOMPOSITION_MEMO_SIZE:
+        _DECOMPOSITION_MEMO.pop(next(iter(_DECOMPOSITION_MEMO)))
     return pieces
 
 
