@@ -216,3 +216,16 @@ def test_non_convex_mesh_is_decomposed_once_and_cached_on_disk(tmp_path, monkeyp
         np.testing.assert_array_equal(p.vertices, q.vertices)
         np.testing.assert_array_equal(p.faces, q.faces)
     objects._DECOMPOSITION_MEMO.clear()
+
+
+def test_garbage_and_external_references_are_unreadable_not_followed(tmp_path):
+    assert _defect(source=b"glTF\x02\x00\x00\x00garbage", file_type="glb") in ("unreadable", "empty")
+    # A .gltf whose buffer lives in a side file: with no resolver it is never opened, even if it exists.
+    parts = make_box().export(file_type="gltf")
+    for name, blob in parts.items():
+        (tmp_path / name).write_bytes(blob if isinstance(blob, bytes) else blob.encode())
+    assert _defect(source=tmp_path / "model.gltf") in ("unreadable", "empty")
+    # An OBJ naming a material library that is not there still loads its geometry (nothing is resolved).
+    obj_text = _export(make_box(), "obj").decode()
+    mesh = load_mesh(("mtllib missing_materials.mtl\n" + obj_text).encode(), file_type="obj")
+    assert mesh.is_volume
