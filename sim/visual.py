@@ -182,4 +182,22 @@ def grasp_artefacts(obj: "ObjectModel", hand, grasp: "Grasp", *, final_T_obj_han
         final = hand_link_meshes(obj, hand, final_T_obj_hand, final_joints or grasp.joints,
                                  scene=kinematic_scene)
     scene = grasp_scene(obj.mesh, pre, final, T_world_obj=obj.T_world_obj)
-    return GraspArtefacts(glb=scene_to_glb(scene), png=render_thumbnail(scene, size_px=thumbnail_px))
+    approach_world = np.asarray(obj.T_world_obj, float)[:3, :3] @ np.asarray(grasp.pose, float)[:3, 2]
+    elev, azim = side_view(approach_world)
+    return GraspArtefacts(glb=scene_to_glb(scene),
+                          png=render_thumbnail(scene, size_px=thumbnail_px, elev_deg=elev, azim_deg=azim))
+
+
+def side_view(approach_world: np.ndarray, elev_deg: float = 25.0) -> tuple[float, float]:
+    """Camera (elevation, azimuth) in degrees that looks at a grasp from the side: the camera sits perpendicular
+    to the hand's approach direction (world frame) and ``elev_deg`` above the table, so the gap between palm and
+    object is visible. A vertical approach (top grasp) gets a fixed azimuth of −60°."""
+    a = np.asarray(approach_world, float)
+    horizontal = np.array([a[0], a[1]])
+    if np.linalg.norm(horizontal) < 0.2 * max(np.linalg.norm(a), 1e-12):
+        return elev_deg, -60.0
+    # Perpendicular in the table plane, turned a little toward the hand's side so the palm is not hidden.
+    perp = np.array([-horizontal[1], horizontal[0]]) / np.linalg.norm(horizontal)
+    toward_hand = -horizontal / np.linalg.norm(horizontal)
+    d = perp + 0.5 * toward_hand
+    return elev_deg, float(np.degrees(np.arctan2(d[1], d[0])))
