@@ -211,6 +211,19 @@ def mesh_sha256(mesh: trimesh.Trimesh) -> str:
     return h.hexdigest()
 
 
+def canonical_mesh_bytes(mesh: trimesh.Trimesh) -> bytes:
+    """The mesh as OFF text with 17 significant digits: ``load_mesh(b, file_type="off")`` gives back the same
+    vertices and faces bit for bit (hence the same :func:`mesh_sha256` and decomposition-cache key).
+
+    trimesh's own PLY/STL/GLB exports store float32 and its OFF export 10 digits, so they do not round-trip.
+    """
+    out = io.StringIO()
+    out.write(f"OFF\n{len(mesh.vertices)} {len(mesh.faces)} 0\n")
+    np.savetxt(out, np.asarray(mesh.vertices, dtype=np.float64), fmt="%.17g")
+    np.savetxt(out, np.column_stack([np.full(len(mesh.faces), 3), np.asarray(mesh.faces, dtype=np.int64)]), fmt="%d")
+    return out.getvalue().encode("ascii")
+
+
 def _rest_rotation(mesh: trimesh.Trimesh, com: np.ndarray, rest: str) -> np.ndarray:
     """Rotation part (4×4) of the resting pose: identity for ``as-is``; the most probable stable pose otherwise."""
     if rest == "as-is":

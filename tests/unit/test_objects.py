@@ -229,3 +229,21 @@ def test_garbage_and_external_references_are_unreadable_not_followed(tmp_path):
     obj_text = _export(make_box(), "obj").decode()
     mesh = load_mesh(("mtllib missing_materials.mtl\n" + obj_text).encode(), file_type="obj")
     assert mesh.is_volume
+
+
+def test_canonical_bytes_round_trip_bit_for_bit():
+    from scipy.spatial.transform import Rotation
+
+    from sim.objects import canonical_mesh_bytes, mesh_sha256
+
+    raw = trimesh.creation.icosphere(subdivisions=2, radius=0.0437)
+    raw.apply_transform(trimesh.transformations.compose_matrix(angles=Rotation.random(random_state=3).as_euler("xyz"),
+                                                                 translate=[0.0123, -0.0456, 0.0789]))
+    mesh = objects.validate_mesh(raw.vertices, raw.faces)  # full float64 coordinates, no text round trip
+    again = load_mesh(canonical_mesh_bytes(mesh), file_type="off")
+    np.testing.assert_array_equal(again.vertices, mesh.vertices)
+    np.testing.assert_array_equal(again.faces, mesh.faces)
+    assert mesh_sha256(again) == mesh_sha256(mesh)
+    # trimesh's own exports do not (float32 PLY, 10-digit OFF): the test mesh really needs all 17 digits.
+    assert mesh_sha256(load_mesh(_export(mesh, "ply"), file_type="ply")) != mesh_sha256(mesh)
+    assert mesh_sha256(load_mesh(_export(mesh, "off"), file_type="off")) != mesh_sha256(mesh)
