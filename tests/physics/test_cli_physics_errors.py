@@ -74,3 +74,19 @@ def test_bad_grasps_exit_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:  # argparse: a negative mass never reaches the library
         main(["trial", str(mesh), "--mass", "-1", "--hand", "barrett", "--grasp", str(two)])
     assert info.value.code == 2
+
+
+def test_tables_without_json(capsys):
+    from service.cli.physics import _print_score_table, _print_trial_table
+
+    _print_score_table([{"index": 0, "db": 1.0, "dc": 0.9, "dbu": 0.95, "dbu_se": 0.02, "dcu": 0.81, "dcu_se": 0.01,
+                         "trials_run": 101, "stopped_early": None},
+                        {"index": 1, "db": 0.0, "dc": 0.5, "dbu": None, "dbu_se": None, "dcu": None, "dcu_se": None,
+                         "trials_run": 1, "stopped_early": "nominal"}])
+    out = capsys.readouterr().out
+    assert "0.950" in out and "101" in out and "nominal" in out and "—" in out
+    _print_trial_table({"measure_b": 0.5, "measure_c": 0.7, "lifted": True, "diverged": None,
+                        "contact_links": ["f1_distal", "f3_distal"],
+                        "perturbation": {"seed": 3, "translation_m": [0.003, 0, 0.004], "rotvec_rad": [0, 0, 0.1]}})
+    out = capsys.readouterr().out
+    assert "f1_distal, f3_distal" in out and "5.00 mm" in out and "5.73°" in out
