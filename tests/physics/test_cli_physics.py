@@ -1,16 +1,15 @@
 """`graspset trial` / `graspset score` and `evaluate_grasp` with the real dynamic trial (fixed seeds).
 
-Grasps: a Barrett side power grasp on the 595 g cylinder (seed Table I's Fuze bottle) and a hand closing on air.
+Grasps: a Barrett side power grasp on the 595 g cylinder (seed Table I's Fuze bottle), a hand closing on air, and a
+parallel-jaw top grasp on the 175 g box.
 """
 
 from __future__ import annotations
 
 import json
 
-import h5py
 import numpy as np
 import pytest
-import trimesh
 
 from service.cli import main
 from sim.evaluation import EvaluationCanceled, EvaluationPolicy, candidate_rng, evaluate_grasp
@@ -84,7 +83,7 @@ def test_score_stops_an_air_grasp_after_the_nominal_trial(files, capsys):
     assert rows[0]["dbu"] is None and rows[0]["dcu"] is None
 
 
-def test_score_is_bit_identical_and_reads_acronym_with_its_scale(files, capsys):
+def test_score_is_bit_identical(files, capsys):
     base = ["--mass", "0.595", "--hand", "barrett", "--samples", "2", "--seed", "11", "--json"]
     first = _run(capsys, ["score", str(files / "cyl.stl"), "--grasps", str(files / "side_list.json")] + base)
     again = _run(capsys, ["score", str(files / "cyl.stl"), "--grasps", str(files / "side_list.json")] + base)
@@ -94,14 +93,30 @@ def test_score_is_bit_identical_and_reads_acronym_with_its_scale(files, capsys):
     assert row["dbu"] in (0.0, 0.25, 0.5, 0.75, 1.0) and 0.0 <= row["dcu"] <= 1.0
     assert row["dbu_se"] is not None and row["dbu_se"] >= 0.0
 
-    # The same grasp as an ACRONYM-style file whose mesh is in millimetres (object/scale 0.001).
-    h5 = files / "side.h5"
-    with h5py.File(h5, "w") as fh:
-        fh["grasps/transforms"] = np.array([SIDE_GRASP["pose"]])
-        fh["object/scale"] = 0.001
-    acr = _run(capsys, ["score", str(files / "cyl_mm.stl"), "--grasps", str(h5)] + base)
-    assert acr[0]["trials_run"] == row["trials_run"] and acr[0]["db"] == row["db"] and acr[0]["dbu"] == row["dbu"]
-    assert acr[0]["dcu"] == pytest.approx(row["dcu"], abs=0.02)
+
+
+def test_score_reads_acronym_with_its_scale_and_gripper_configuration(files, capsys):
+    """A parallel-jaw top grasp on the 175 g box: our JSON file (metres) vs an ACRONYM file (mesh in mm, scale 0.001)."""
+    from sim.grasp_io import write_grasps
+    from tests.conftest import make_box
+
+    make_box().export(files / "box.stl")
+    mm = make_box()
+    mm.apply_scale(1000.0)
+    mm.export(files / "box_mm.stl")
+    grasp = Grasp(make_pose([0, 0, 0.16], np.diag([1.0, -1.0, -1.0])), {"opening": 0.08})  # fingers close along X
+    write_grasps(files / "top.json", [grasp])
+    write_grasps(files / "top.h5", [grasp], object_file="box_mm.stl", object_scale=0.001)
+    base = ["--mass", "0.175", "--hand", "parallel_jaw", "--samples", "3", "--seed", "4", "--json"]
+    ours = _run(capsys, ["score", str(files / "box.stl"), "--grasps", str(files / "top.json")] + base)
+    acr = _run(capsys, ["score", str(files / "box_mm.stl"), "--grasps", str(files / "top.h5")] + base)
+    assert ours[0]["db"] == 0.5  # two finger pads: the seed's half credit
+    assert acr[0]["trials_run"] == ours[0]["trials_run"] == 4
+    assert acr[0]["db"] == ours[0]["db"] and acr[0]["dbu"] == ours[0]["dbu"]
+    assert acr[0]["dcu"] == pytest.approx(ours[0]["dcu"], abs=0.02)
+    # Without the scale the millimetre mesh is 1000× too big for the hand frame: rejected as absurd.
+    assert main(["score", str(files / "box_mm.stl"), "--grasps", str(files / "top.h5"), "--mesh-scale", "1"] + base) == 2
+    assert "absurd-size" in capsys.readouterr().err
 
 
 def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
