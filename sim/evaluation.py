@@ -38,6 +38,9 @@ class EvaluationPolicy:
     stage2_samples: int = 10  # perturbed trials after which the stage-2 check runs
     stage2_threshold: float = 0.9  # stop if the mean B of those trials is below this
     keep_trials: bool = True  # keep per-trial records (and their TrialResults) in the GraspScore
+    # A perturbed trial whose start interpenetrates (after the trial's back-off) counts as a failure, B = C = 0
+    # (True), or is left out of the means and the stage-2 check (False; it is still counted in n_infeasible).
+    infeasible_as_failure: bool = True
 
     def __post_init__(self) -> None:
         if int(self.n_samples) != self.n_samples or self.n_samples < 0:
@@ -96,6 +99,8 @@ class GraspScore:
     stopped_early: str | None  # None | "nominal" | "stage2" | "infeasible"
     nominal: Any  # TrialResult of the nominal trial
     trials: list[TrialRecord] = field(default_factory=list)
+    n_infeasible: int = 0  # perturbed trials whose start interpenetrated
+    n_diverged: int = 0  # perturbed trials that diverged
 
     @property
     def perturbed_run(self) -> int:
@@ -107,6 +112,7 @@ class GraspScore:
             "db": self.db, "dc": self.dc,
             "dbu": self.dbu, "dbu_se": self.dbu_se, "dcu": self.dcu, "dcu_se": self.dcu_se, "dcu_max": self.dcu_max,
             "trials_run": self.trials_run, "stopped_early": self.stopped_early,
+            "n_infeasible": self.n_infeasible, "n_diverged": self.n_diverged,
             "nominal": nominal, "trials": [t.to_json() for t in self.trials],
         }
 
@@ -166,17 +172,19 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
         on_trial(0, nominal)
     db, dc, _ = _measures(nominal)
     records: list[TrialRecord] = []
-    bs: list[float] = []
+    bs: list[float] = []  # the measures that count toward the means
     cs: list[float] = []
     cms: list[float] = []
+    counts = {"run": 0, "infeasible": 0, "diverged": 0}  # perturbed trials
 
     def score(stopped: str | None) -> GraspScore:
         dbu, dbu_se = _mean_se(bs)
         dcu, dcu_se = _mean_se(cs)
         dcu_max, _ = _mean_se(cms)
         return GraspScore(db=db, dc=dc, dbu=dbu, dbu_se=dbu_se, dcu=dcu, dcu_se=dcu_se, dcu_max=dcu_max,
-                          trials_run=1 + len(bs), stopped_early=stopped, nominal=nominal,
-                          trials=list(records) if policy.keep_trials else [])
+                          trials_run=1 + counts["run"], stopped_early=stopped, nominal=nominal,
+                          trials=list(records) if policy.keep_trials else [], n_infeasible=counts["infeasible"],
+                          n_diverged=counts["diverged"])
 
     if policy.early_termination:
         if nominal.infeasible:
@@ -188,19 +196,23 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
     for i in range(1, policy.n_samples + 1):
         dp, dr = sample_error(rng, policy.e_p_m, policy.e_r_rad)
         if should_stop is not None and should_stop():
-            raise EvaluationCanceled(1 + len(bs), score(None))
+            raise EvaluationCanceled(1 + counts["run"], score(None))
         result = trial_fn(obj, hand, grasp, settings, perturbation=perturbation_matrix(dp, dr, com))
         if on_trial is not None:
             on_trial(i, result)
         b, c, cm = _measures(result)
-        bs.append(b)
-        cs.append(c)
-        cms.append(cm)
+        counts["run"] += 1
+        counts["infeasible"] += bool(result.infeasible)
+        counts["diverged"] += result.diverged is not None
+        if policy.infeasible_as_failure or not result.infeasible:
+            bs.append(b)
+            cs.append(c)
+            cms.append(cm)
         if policy.keep_trials:
             records.append(TrialRecord(index=i, translation_m=dp, rotvec_rad=dr, measure_b=b, measure_c=c,
                                        measure_c_max=cm, diverged=result.diverged, infeasible=bool(result.infeasible),
                                        result=result))
         if (policy.early_termination and i == policy.stage2_samples and i < policy.n_samples
-                and float(np.mean(bs)) < policy.stage2_threshold):
+                and (not bs or float(np.mean(bs)) < policy.stage2_threshold)):
             return score(STOP_STAGE2)
     return score(None)

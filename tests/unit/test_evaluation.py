@@ -181,3 +181,19 @@ def test_policy_validation(kwargs):
 
 def test_candidate_rng_is_default_rng_of_seed_and_index():
     assert np.array_equal(candidate_rng(5, 2).random(4), np.random.default_rng([5, 2]).random(4))
+
+
+def test_infeasible_perturbed_trials_count_as_failures_or_are_left_out():
+    perturbed = [Scripted(1.0, 0.9, infeasible=True)] * 3 + [Scripted(1.0, 0.9)] * 7 + [Scripted(1.0, 0.7)] * 5
+    failure = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15))
+    assert failure.stopped_early == "stage2" and failure.trials_run == 11  # 7/10 < 0.9
+    assert failure.n_infeasible == 3 and failure.dbu == pytest.approx(0.7)
+    left_out = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15, infeasible_as_failure=False))
+    assert left_out.stopped_early is None and left_out.trials_run == 16 and left_out.n_infeasible == 3
+    assert left_out.dbu == 1.0 and left_out.dcu == pytest.approx((7 * 0.9 + 5 * 0.7) / 12)
+    # With every one of the first ten left out there is no evidence of success: stage 2 stops.
+    none = _evaluate(Script(Scripted(1, 1), [Scripted(1, 1, infeasible=True)] * 10),
+                     EvaluationPolicy(n_samples=15, infeasible_as_failure=False))
+    assert none.stopped_early == "stage2" and none.dbu is None and none.n_infeasible == 10
+    diverged = _evaluate(Script(Scripted(1, 1), [Scripted(1, 1, diverged="flung")]), EvaluationPolicy(n_samples=1))
+    assert diverged.n_diverged == 1 and diverged.to_json()["n_diverged"] == 1
