@@ -5,10 +5,13 @@
    (OpenRAVE ``grasping.py: computeBoxApproachRays``, defaults delta = 0.02 m, extents + 0.01 m,
    normalanglerange = 0). Each first hit gives a surface point and its outward face normal.
 2. For each hit, roll angle and preshape, the hand's +Z (approach) is the inward normal and the roll turns the hand
-   about it. As OpenRAVE's grasper does, the open hand starts outside the padded box, moves along the approach
-   until it first touches the object or the table (coarse steps, then bisection), then backs off by the standoff.
-   Standoffs are positive (the seed's Section VI: "positive values for the distance between the palm and the
-   object ... to avoid unwanted collision at the pre-grasp stage"); OpenRAVE's default list is (0, 0.025) m.
+   about it. Standoffs are positive (the seed's Section VI: "positive values for the distance between the palm and
+   the object ... to avoid unwanted collision at the pre-grasp stage"; OpenRAVE's default list is (0, 0.025) m).
+   ``standoff_mode="palm"`` (default, the seed's wording): the palm surface (:func:`palm_offset_m`) sits
+   ``standoff`` back from the hit point along the approach, and the open fingers straddle whatever fits between them. ``"first-contact"``
+   (OpenRAVE grasper's move-until-contact): the open hand starts outside the padded box, moves along the approach
+   until it first touches the object or the table (coarse steps, then bisection) and backs off by the standoff —
+   with the Barrett's converging fingertips this leaves the object in front of the tips, so closing rarely touches.
 3. Candidates whose open hand collides with the object or the table at the pre-grasp, or whose hand origin lies
    below the table top, are dropped. A seeded random subset of the requested size is kept: the pool is shuffled
    with the generator and walked until enough valid candidates are found (same distribution as subsetting all
@@ -44,7 +47,8 @@ class SamplerSettings:
     ``standoffs_m`` (0.01, 0.025): OpenRAVE's (0, 0.025) without the zero (seed Section VI wants a positive palm
     distance). ``rolls_rad``: OpenRAVE's four rolls. ``preshapes``: None → :data:`DEFAULT_PRESHAPES` for the hand
     (or its default preshape). ``approach_step_m`` / ``approach_fine_iterations``: the move-until-contact search.
-    ``faces``: which bounding-box faces cast rays (``+x -x +y -y +z -z``).
+    ``faces``: which bounding-box faces cast rays (``+x -x +y -y +z -z``). ``standoff_mode``: ``"palm"`` or
+    ``"first-contact"`` (module docstring).
     """
 
     grid_spacing_m: float = 0.02
@@ -55,8 +59,11 @@ class SamplerSettings:
     approach_step_m: float = 0.01
     approach_fine_iterations: int = 8
     faces: tuple[str, ...] = ("+x", "-x", "+y", "-y", "+z", "-z")
+    standoff_mode: str = "palm"
 
     def __post_init__(self) -> None:
+        if self.standoff_mode not in ("palm", "first-contact"):
+            raise InvalidSettings(f"standoff_mode must be 'palm' or 'first-contact', got {self.standoff_mode!r}")
         if not self.grid_spacing_m > 0 or self.box_padding_m < 0 or not self.approach_step_m > 0:
             raise InvalidSettings("grid_spacing_m and approach_step_m must be > 0 and box_padding_m >= 0")
         if not self.standoffs_m or any(s <= 0 for s in self.standoffs_m):
@@ -142,6 +149,14 @@ def hand_rotation(approach: np.ndarray, roll_rad: float) -> np.ndarray:
     return np.column_stack([x, y, z])
 
 
+def palm_offset_m(hand) -> float:
+    """Height (m, along hand +Z) of the palm surface: the top of the root link's geometry (0 for the Barrett,
+    whose hand frame is on the palm surface; the finger-joint plane for a parallel gripper whose frame is its base)."""
+    root = hand.links[0]
+    tops = [float(g.mesh().vertices[:, 2].max()) for g in root.geoms]
+    return max(tops) if tops else 0.0
+
+
 def _pose(R: np.ndarray, point: np.ndarray, back_m: float) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = R
@@ -194,6 +209,7 @@ def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
     half_diag = 0.5 * float(np.linalg.norm(obj.mesh.bounds[1] - obj.mesh.bounds[0])) + settings.box_padding_m
     start_m = 2 * half_diag + hand.approach_depth_m + settings.approach_step_m
     T_world_obj = np.asarray(obj.T_world_obj, float)
+    palm_z = palm_offset_m(hand)
     shape = (len(rays), len(settings.rolls_rad), len(preshapes), len(settings.standoffs_m))
     order = rng.permutation(int(np.prod(shape))) if rays else np.array([], dtype=int)
     contact_cache: dict[tuple[int, int, int], float | None] = {}
@@ -204,12 +220,15 @@ def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
         ri, oi, pi, si = np.unravel_index(int(flat), shape)
         ray, roll, pre, standoff = rays[ri], settings.rolls_rad[oi], preshapes[pi], settings.standoffs_m[si]
         R = hand_rotation(-ray.normal, roll)
-        key = (int(ri), int(oi), int(pi))
-        if key not in contact_cache:
-            contact_cache[key] = _contact_distance(scene, R, ray, pre, start_m, settings)
-        h = contact_cache[key]
-        if h is None:
-            continue
+        if settings.standoff_mode == "palm":
+            h = palm_z
+        else:
+            key = (int(ri), int(oi), int(pi))
+            if key not in contact_cache:
+                contact_cache[key] = _contact_distance(scene, R, ray, pre, start_m, settings)
+            h = contact_cache[key]
+            if h is None:
+                continue
         T = _pose(R, ray.point, h + standoff)
         if (T_world_obj @ T)[2, 3] < 0.0:          # hand origin below the table top
             continue

@@ -41,6 +41,8 @@ def _add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--limit", type=_nonneg_int, default=None, metavar="K", help="use only the first K grasps")
     p.add_argument("--breakaway", choices=("on", "off"), default=None,
                    help="dynamic trials: Barrett break-away (default: the trial settings' default)")
+    p.add_argument("--matrix-free", action="store_true",
+                   help="dynamic trials: DART's matrix-free contact solver (~10x faster on meshes, slight creep)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -56,6 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cand.add_argument("--padding-mm", type=float, default=10.0, help="bounding-box padding in mm (OpenRAVE 10)")
     cand.add_argument("--standoffs-mm", type=_floats, default=(10.0, 25.0), help="comma-separated, > 0 (default 10,25)")
     cand.add_argument("--rolls-deg", type=_floats, default=(0.0, 90.0, 180.0, 270.0), help="default 0,90,180,270")
+    cand.add_argument("--standoff-mode", choices=("palm", "first-contact"), default="palm",
+                      help="standoff from the palm surface to the ray hit (default, seed VI) or back-off after the "
+                           "open hand first touches (OpenRAVE grasper)")
     cand.add_argument("--preshapes", type=str, default=None, metavar="JSON",
                       help='list of preshape dicts, e.g. \'[{"spread": 0}, {"spread": 1.047}]\' (default per hand)')
     cand.set_defaults(handler=run_candidates_command)
@@ -133,7 +138,8 @@ def run_candidates_command(args: argparse.Namespace) -> int:
                 hand.resolve_joints(p)
         settings = SamplerSettings(grid_spacing_m=args.grid_mm / 1000.0, box_padding_m=args.padding_mm / 1000.0,
                                    standoffs_m=tuple(s / 1000.0 for s in args.standoffs_mm),
-                                   rolls_rad=tuple(math.radians(r) for r in args.rolls_deg), preshapes=preshapes)
+                                   rolls_rad=tuple(math.radians(r) for r in args.rolls_deg), preshapes=preshapes,
+                                   standoff_mode=args.standoff_mode)
         obj = _load_object(args)
     except (SimError, ValueError) as exc:
         return _fail("candidates", exc)
@@ -182,10 +188,10 @@ def _load_grasps_for(args: argparse.Namespace):
             hand.resolve_joints(g.joints)
         except SimError as exc:
             raise InvalidGrasp(f"grasp {i}: {exc}") from exc
-    settings = TrialSettings()
-    if args.breakaway is not None:
-        import dataclasses
+    import dataclasses
 
+    settings = TrialSettings(matrix_free=bool(args.matrix_free))
+    if args.breakaway is not None:
         settings = dataclasses.replace(settings, breakaway=args.breakaway == "on")
     return _load_object(args, scale=scale), hand, grasps, settings
 

@@ -11,10 +11,11 @@ from sim.engine import KinematicScene
 from sim.errors import InvalidSettings
 from sim.hands import get_hand
 from sim.objects import prepare_object
-from sim.sampler import SamplerSettings, approach_rays, sample_candidate_pool, sample_candidates
+from sim.sampler import SamplerSettings, approach_rays, palm_offset_m, sample_candidate_pool, sample_candidates
 from tests.conftest import make_box
 
 COARSE = SamplerSettings(grid_spacing_m=0.03)
+FIRST_CONTACT = SamplerSettings(grid_spacing_m=0.03, standoff_mode="first-contact")
 
 
 @pytest.fixture(scope="module")
@@ -23,13 +24,28 @@ def box():
 
 
 @pytest.fixture(scope="module")
+def cube():
+    return prepare_object(make_box((0.04, 0.04, 0.04)), mass_kg=0.1)
+
+
+@pytest.fixture(scope="module")
 def barrett():
     return get_hand("barrett")
 
 
 @pytest.fixture(scope="module")
+def jaw():
+    return get_hand("parallel_jaw")
+
+
+@pytest.fixture(scope="module")
 def pool(box, barrett):
-    return sample_candidate_pool(box, barrett, None, np.random.default_rng(1), COARSE)
+    return sample_candidate_pool(box, barrett, None, np.random.default_rng(1), FIRST_CONTACT)
+
+
+@pytest.fixture(scope="module")
+def jaw_pool(cube, jaw):
+    return sample_candidate_pool(cube, jaw, None, np.random.default_rng(1), SamplerSettings())
 
 
 def test_rays_follow_the_openrave_grid_and_hit_every_face(box):
@@ -44,9 +60,9 @@ def test_rays_follow_the_openrave_grid_and_hit_every_face(box):
 
 
 def test_same_seed_same_candidates_and_prefix_property(box, barrett, pool):
-    a = sample_candidates(box, barrett, 25, np.random.default_rng(1), COARSE)
-    b = sample_candidates(box, barrett, 25, np.random.default_rng(1), COARSE)
-    c = sample_candidates(box, barrett, 25, np.random.default_rng(2), COARSE)
+    a = sample_candidates(box, barrett, 25, np.random.default_rng(1), FIRST_CONTACT)
+    b = sample_candidates(box, barrett, 25, np.random.default_rng(1), FIRST_CONTACT)
+    c = sample_candidates(box, barrett, 25, np.random.default_rng(2), FIRST_CONTACT)
     assert len(a) == 25
     assert all(np.array_equal(x.pose, y.pose) and x.joints == y.joints for x, y in zip(a, b))
     assert any(not np.array_equal(x.pose, y.pose) for x, y in zip(a, c))
@@ -54,7 +70,8 @@ def test_same_seed_same_candidates_and_prefix_property(box, barrett, pool):
     assert all(np.array_equal(x.pose, p.grasp.pose) for x, p in zip(a, pool))
 
 
-def test_every_free_face_and_roll_produces_candidates(pool):
+def test_every_free_face_and_roll_produces_candidates(pool, jaw_pool):
+    # First-contact mode, Barrett on the 5 × 9 × 14 cm box: every face but the one on the table, every roll.
     faces = {c.face for c in pool}
     assert faces == {"+x", "-x", "+y", "-y", "+z"}       # −z rests on the table: no hand fits below it
     for face in faces:
@@ -62,17 +79,36 @@ def test_every_free_face_and_roll_produces_candidates(pool):
         assert rolls == {round(r, 6) for r in COARSE.rolls_rad}, face
     assert {c.standoff_m for c in pool} == set(COARSE.standoffs_m)
     assert sorted({round(c.preshape["spread"], 9) for c in pool}) == [0.0, round(math.pi / 3, 9)]
+    # Palm mode, parallel jaw on a 4 cm cube: the top face in every roll; the side faces in the rolls that close
+    # horizontally (closing vertically would put one jaw below the table top).
+    by_face = {}
+    for c in jaw_pool:
+        by_face.setdefault(c.face, set()).add(round(math.degrees(c.roll_rad)))
+    assert by_face == {"+z": {0, 90, 180, 270}, "+x": {0, 180}, "-x": {0, 180}, "+y": {0, 180}, "-y": {0, 180}}
 
 
-def test_no_candidate_starts_in_collision_or_below_the_table(box, barrett, pool):
-    scene = KinematicScene(box, barrett)
-    for c in pool:
-        scene.set_hand(c.grasp.pose, c.grasp.joints)
-        assert not scene.in_collision()
-        assert (box.T_world_obj @ c.grasp.pose)[2, 3] >= 0.0
+def test_no_candidate_starts_in_collision_or_below_the_table(box, cube, barrett, jaw, pool, jaw_pool):
+    for obj, hand, cands in ((box, barrett, pool), (cube, jaw, jaw_pool)):
+        scene = KinematicScene(obj, hand)
+        for c in cands:
+            scene.set_hand(c.grasp.pose, c.grasp.joints)
+            assert not scene.in_collision()
+            assert (obj.T_world_obj @ c.grasp.pose)[2, 3] >= 0.0
 
 
-def test_approach_is_the_inward_normal_and_standoff_is_the_gap(box, barrett, pool):
+def test_palm_mode_puts_the_palm_surface_at_the_standoff(cube, jaw, jaw_pool):
+    rays = approach_rays(cube.mesh, SamplerSettings())
+    palm = palm_offset_m(jaw)
+    assert palm == pytest.approx(0.0584)                       # franka_hand.xacro finger joints above the base
+    for c in jaw_pool:
+        ray = rays[c.ray_index]
+        z = c.grasp.pose[:3, 2]
+        assert np.allclose(z, -ray.normal, atol=1e-12)
+        palm_point = c.grasp.pose[:3, 3] + palm * z
+        assert np.allclose(ray.point - palm_point, c.standoff_m * z, atol=1e-12)
+
+
+def test_first_contact_mode_standoff_is_the_gap_to_first_touch(box, barrett, pool):
     scene = KinematicScene(box, barrett)
     rays = approach_rays(box.mesh, COARSE)
     for c in pool[:40]:
@@ -96,3 +132,5 @@ def test_settings_are_validated():
         SamplerSettings(faces=("+w",))
     with pytest.raises(InvalidSettings):
         SamplerSettings(grid_spacing_m=0)
+    with pytest.raises(InvalidSettings):
+        SamplerSettings(standoff_mode="touch")
