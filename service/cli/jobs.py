@@ -164,14 +164,19 @@ def _wait_with_progress(db, enqueue, executor, job_id: str, *, quiet: bool, time
 
 def _report(db, job, args, *, wall_time_s: float, settings) -> int:
     from db.models import JobStatus
-    from db.queries import grasp_set_id_for_job, job_counts
+    from db.queries import grasp_set_id_for_job
     from service.api.grasp_sets import load_grasp_set
+    from service.api.schemas import JobCounts
 
     with db.session() as s:
         gs_id = grasp_set_id_for_job(s, job.id)
         grasp_set = load_grasp_set(s, gs_id) if gs_id is not None else None
     status = JobStatus(job.status)
-    counts = {**job_counts(job), "trials_done": job.trials_done, "trials_planned": job.trials_planned}
+    # The same keys as the API's job "counts", plus the trial totals.
+    counts = {**JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
+                          stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2, ran_full=job.ran_full,
+                          candidates_failed=job.candidates_failed).model_dump(),
+              "trials_done": job.trials_done, "trials_planned": job.trials_planned}
     grasps = [g.model_dump(mode="json") for g in grasp_set.grasps] if grasp_set else []
     if args.json:
         print(json.dumps({"job_id": job.id, "status": status.value, "grasp_set_id": gs_id, "grasp_set": grasps,
@@ -217,11 +222,12 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> 
     console.print(f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
                   f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "
                   f"(worst case {counts['trials_planned']}); early termination: {counts['stopped_nominal']} at the "
-                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples")
+                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples", soft_wrap=True)
     if job.error:
-        console.print(f"[red]error:[/] {job.error.get('detail', job.error)}")
+        console.print(f"[red]error:[/] {job.error.get('detail', job.error)}", soft_wrap=True)
     where = _safe_url(settings.database_url)
-    console.print(f"stored in {where} (job {job.id}" + (f", grasp set {grasp_set.id})" if grasp_set else ")"))
+    console.print(f"stored in {where} (job {job.id}" + (f", grasp set {grasp_set.id})" if grasp_set else ")"),
+                  soft_wrap=True)
 
 
 # ------------------------------------------------------------------------------------------------------- serve

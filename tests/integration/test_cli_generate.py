@@ -1,0 +1,79 @@
+"""`graspset generate` as a subprocess on a SQLite file with local worker processes (no Redis): a small whole job
+with --json, the table output, and invalid meshes (one line naming the defect, exit 2, nothing stored)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import sqlalchemy as sa
+
+from db.models import Candidate, GraspSetMember, Job, Object
+
+
+def _run(args, cwd, timeout=600):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
+    env["GRASPSET_CACHE_DIR"] = str(cwd / "cache")
+    return subprocess.run([sys.executable, "-m", "service", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_generate_json_on_sqlite(tmp_path, mug_mesh):
+    mesh = tmp_path / "mug.stl"
+    mug_mesh.export(mesh)
+    url = f"sqlite:///{tmp_path}/gen.db"
+    out = _run(["generate", str(mesh), "--mass", "0.08", "--hand", "barrett", "--candidates", "3", "--samples", "2",
+                "--seed", "5", "--workers", "2", "--chunk-size", "2", "--db", url, "--json"], tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads(out.stdout)
+    assert set(result) >= {"job_id", "grasp_set", "counts", "wall_time_s"}
+    assert result["status"] == "succeeded" and result["wall_time_s"] > 0
+    counts = result["counts"]
+    assert counts["candidates_planned"] == 3 and counts["candidates_done"] == 3
+    assert counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"] + counts["candidates_failed"] == 3
+    assert 3 <= counts["trials_done"] <= counts["trials_planned"] == 3 * (1 + 2)
+    ranks = [g["rank"] for g in result["grasp_set"]]
+    assert ranks == list(range(1, len(ranks) + 1)) and len(ranks) <= 30
+    for g in result["grasp_set"]:
+        assert len(g["pose"]["position_m"]) == 3 and len(g["pose"]["quaternion_wxyz"]) == 4
+
+    # What it printed is what is stored: one job, one candidate row per index, the members it listed.
+    engine = sa.create_engine(url)
+    with engine.connect() as conn:
+        assert conn.scalar(sa.select(sa.func.count()).select_from(Job)) == 1
+        assert conn.scalar(sa.select(sa.func.count()).select_from(Object)) == 1
+        idx = conn.scalars(sa.select(Candidate.index).where(Candidate.job_id == result["job_id"])).all()
+        assert sorted(idx) == list(range(3))
+        assert conn.scalar(sa.select(sa.func.count()).select_from(GraspSetMember)) == len(ranks)
+    engine.dispose()
+
+    # The same command again reuses the object and prints the table form.
+    table = _run(["generate", str(mesh), "--mass", "0.08", "--hand", "barrett", "--candidates", "1", "--samples",
+                  "1", "--workers", "1", "--db", url], tmp_path)
+    assert table.returncode == 0, table.stderr[-3000:]
+    assert "stored in sqlite:///" in table.stdout and "succeeded" in table.stdout and "grasp set" in table.stdout
+    listed = _run(["jobs", "--db", url, "--json"], tmp_path)
+    assert len(json.loads(listed.stdout)) == 2
+
+
+def test_generate_invalid_mesh_exits_2(tmp_path):
+    url = f"sqlite:///{tmp_path}/bad.db"
+    cases = {"empty.stl": b"", "garbage.stl": b"\x00not a mesh\x01" * 30,
+             "nan.obj": b"v nan 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"}
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+        out = _run(["generate", str(tmp_path / name), "--mass", "0.1", "--hand", "barrett", "--db", url], tmp_path,
+                   timeout=120)
+        assert out.returncode == 2, (name, out.stderr)
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("graspset: error: invalid mesh") and "(" in lines[0], lines
+    engine = sa.create_engine(url)
+    with engine.connect() as conn:
+        assert conn.scalar(sa.select(sa.func.count()).select_from(Object)) == 0
+        assert conn.scalar(sa.select(sa.func.count()).select_from(Job)) == 0
+    engine.dispose()
+    out = _run(["generate", str(tmp_path / "missing.stl"), "--mass", "0.1", "--hand", "barrett", "--db", url],
+               tmp_path, timeout=60)
+    assert out.returncode == 2 and "no such mesh file" in out.stderr
