@@ -58,8 +58,9 @@ def get_or_create_object(session: Session, *, sha256: str, mesh_bytes: bytes, ma
     """
     values = {"sha256": sha256, "mesh_bytes": mesh_bytes, "mass_kg": float(mass_kg), "mesh_format": mesh_format,
               "created_at": utcnow(), **fields}
-    stmt = _insert(session, Object).values(**values).on_conflict_do_nothing(index_elements=["sha256"])
-    created = session.execute(stmt).rowcount == 1
+    stmt = (_insert(session, Object).values(**values).on_conflict_do_nothing(index_elements=["sha256"])
+            .returning(Object.id))
+    created = session.execute(stmt).scalar() is not None
     obj = session.scalars(sa.select(Object).where(Object.sha256 == sha256)).one()
     return obj, created
 
@@ -124,7 +125,7 @@ def create_job(session: Session, *, object_id: int, hand_id: int, settings: Mapp
     stmt = _insert(session, Job).values(**values)
     if idempotency_key is not None:
         stmt = stmt.on_conflict_do_nothing(index_elements=["idempotency_key"])
-    created = session.execute(stmt).rowcount == 1
+    created = session.execute(stmt.returning(Job.id)).scalar() is not None
     if created:
         job = session.get(Job, values["id"])
     else:

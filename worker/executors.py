@@ -101,10 +101,11 @@ class RQExecutor(Executor):
     def enqueue_chunks(self, job_id: str, indices: list[int]) -> None:
         from rq import Queue
 
-        datas = [Queue.prepare_data("worker.rq_tasks.chunk", (job_id, int(i)),
-                                    **{k: v for k, v in self._options(rq_job_id(job_id, int(i))).items()
-                                       if k != "description"}, description=rq_job_id(job_id, int(i)))
-                 for i in indices]
+        datas = []
+        for i in indices:
+            opts = self._options(rq_job_id(job_id, int(i)))
+            opts["timeout"] = opts.pop("job_timeout")  # prepare_data's name for it
+            datas.append(Queue.prepare_data("worker.rq_tasks.chunk", (job_id, int(i)), **opts))
         with self.connection.pipeline() as pipe:
             self.queue.enqueue_many(datas, pipeline=pipe)
             pipe.execute()

@@ -183,9 +183,11 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
         job = queries.get_job(s, job_id)
         if job is None:
             return {"status": "missing", "evaluated": 0, "finalized": False}
-        if job.cancel_requested or JobStatus(job.status).is_terminal:
+        if job.cancel_requested or JobStatus(job.status) == JobStatus.canceled:
             queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled)
             return {"status": "canceled", "evaluated": 0, "finalized": False}
+        if JobStatus(job.status).is_terminal:  # succeeded/failed: a late duplicate of this entry has nothing to do
+            return {"status": "skipped", "evaluated": 0, "finalized": False}
         chunk = queries.claim_chunk(s, job_id, chunk_index, worker)
         if chunk is None:
             return {"status": "already-done", "evaluated": 0, "finalized": False}

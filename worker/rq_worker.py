@@ -53,7 +53,8 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
                        job_monitoring_interval=settings.job_monitoring_interval_s)
             w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
                    with_scheduler=False)
-            if burst or once or w._stop_requested:  # noqa: SLF001 - RQ has no public "stopped by a signal" flag
+            # RQ has no public "stopped by a signal" flag; a warm shutdown sets the request date.
+            if burst or once or w._stop_requested or getattr(w, "_shutdown_requested_date", None):  # noqa: SLF001
                 return 0
             log.info("worker %s reached its job limit; re-registering", w.name)
     finally:
