@@ -87,6 +87,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     score.add_argument("--no-early-termination", action="store_true", help="always run all N perturbed trials")
     score.add_argument("--stage2-threshold", type=float, default=0.9,
                        help="stop a grasp whose first 10 perturbed trials average B below this (default 0.9)")
+    score.add_argument("--skip-infeasible", action="store_true",
+                       help="leave perturbed trials whose start interpenetrates out of the means (default: B = C = 0)")
     score.set_defaults(handler=run_score_command)
 
 
@@ -202,7 +204,8 @@ def _print_trial_table(out: dict) -> None:
 
 
 # ------------------------------------------------------------------------------------------------------------ score
-SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "db", "dc", "dcu_max")
+SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "db", "dc", "dcu_max", "n_infeasible",
+              "n_diverged")
 
 
 def run_score_command(args: argparse.Namespace) -> int:
@@ -233,7 +236,8 @@ def run_score_command(args: argparse.Namespace) -> int:
                 raise InvalidGrasp(f"grasp {i}: {exc}") from exc
         policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0, e_r_rad=math.radians(args.e_r_deg),
                                   early_termination=not args.no_early_termination,
-                                  stage2_threshold=args.stage2_threshold, keep_trials=False)
+                                  stage2_threshold=args.stage2_threshold, keep_trials=False,
+                                  infeasible_as_failure=not args.skip_infeasible)
         obj = _load_object(args, scale=scale)
     except (SimError, ValueError) as exc:
         return _fail("score", exc)
@@ -262,10 +266,13 @@ def _print_score_table(rows: list[dict]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title="graspset score")
-    for col in ("#", "Db", "Dc", "DbU", "± SE", "DcU", "± SE", "trials", "stopped"):
-        table.add_column(col, justify="right" if col != "stopped" else "left")
+    from rich import box
+
+    table = Table(title="graspset score", box=box.SIMPLE_HEAD, pad_edge=False)
+    for col in ("#", "Db", "Dc", "DbU", "±SE", "DcU", "±SE", "trials", "infeas", "stopped"):
+        table.add_column(col, justify="right" if col != "stopped" else "left", min_width=10 if col == "stopped" else None)
     for r in rows:
         table.add_row(str(r["index"]), _fmt(r["db"], 2), _fmt(r["dc"], 3), _fmt(r["dbu"]), _fmt(r["dbu_se"]),
-                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), str(r["trials_run"]), r["stopped_early"] or "")
+                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), str(r["trials_run"]), str(r.get("n_infeasible", "")),
+                      r["stopped_early"] or "")
     Console().print(table)
