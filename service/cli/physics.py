@@ -218,6 +218,9 @@ def run_score_command(args: argparse.Namespace) -> int:
             raise InvalidGrasp(f"grasp file {args.grasps} does not exist")
         scale = 1.0
         if is_hdf5(args.grasps):
+            if args.hand != "parallel_jaw":
+                raise InvalidGrasp(f"{args.grasps} is an ACRONYM file: its poses are Franka gripper base frames, "
+                                   "use --hand parallel_jaw")
             data = read_acronym(args.grasps)
             grasps, scale = data.grasps, data.object_scale
         else:

@@ -117,6 +117,9 @@ def test_score_reads_acronym_with_its_scale_and_gripper_configuration(files, cap
     # Without the scale the millimetre mesh is 1000× too big for the hand frame: rejected as absurd.
     assert main(["score", str(files / "box_mm.stl"), "--grasps", str(files / "top.h5"), "--mesh-scale", "1"] + base) == 2
     assert "absurd-size" in capsys.readouterr().err
+    assert main(["score", str(files / "box.stl"), "--grasps", str(files / "top.h5"), "--mass", "0.2", "--hand",
+                 "barrett"]) == 2
+    assert "use --hand parallel_jaw" in capsys.readouterr().err
 
 
 def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
