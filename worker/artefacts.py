@@ -39,6 +39,7 @@ def write_artefact(data_dir: str | Path, job_id: str, rank: int, kind: str, data
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; the API may run as another user on a shared volume
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

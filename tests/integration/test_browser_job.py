@@ -1,7 +1,7 @@
 """End to end in headless Chromium: what a new user of ``graspset serve`` sees.
 
 The real app (``service.app.create_app``, embedded executor: SQLite + local worker processes, as ``graspset serve``
-runs without Redis) serves on a loopback port; a generated mug is uploaded and a small job submitted through the
+runs without Redis) serves on a loopback port; a generated box is uploaded and a small job submitted through the
 REST API. The jobs page must show the job's progress rising without a reload, the job page the grasp table and a
 rendered 3-D view made by the worker at finalize time, and the cancel button must cancel a second job — all with
 no console errors. Screenshots: test-artifacts/e2e-*.png, copied to docs/screenshots/.
@@ -14,15 +14,15 @@ import time
 import httpx
 import pytest
 
-from tests.conftest import make_mug
+from tests.conftest import make_box
 from tests.integration.test_browser_dashboard import Browser, ServerThread, canvas_nonwhite_fraction, chromium_or_skip
 
 pytestmark = pytest.mark.browser
 
-# Small enough for 2 shared cores: each candidate costs at most 1 + N dynamic trials.
-JOB = {"hand": "barrett", "sampling": {"n_candidates": 8, "seed": 3}, "uncertainty": {"n_samples": 4},
-       "early_termination": {"enabled": True, "stage2_samples": 2, "stage2_threshold": 0.5},
-       "selection": {"rule": "DcU|DbU>=0", "top_n": 3}, "chunk_size": 1}
+# Small enough for 2 shared cores: 8 candidates × (1 nominal + 2 perturbed) dynamic trials on a convex box (no
+# decomposition). Early termination is off and the rule has no filter, so the set has 3 members whatever the scores.
+JOB = {"hand": "barrett", "sampling": {"n_candidates": 8, "seed": 3}, "uncertainty": {"n_samples": 2},
+       "early_termination": {"enabled": False}, "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1}
 
 
 def _wait(predicate, timeout_s: float, what: str, poll_s: float = 0.5):
@@ -35,8 +35,11 @@ def _wait(predicate, timeout_s: float, what: str, poll_s: float = 0.5):
     raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
 
 
-def test_real_job_end_to_end(tmp_path, artifacts_dir):
+def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
     chromium_or_skip()
+    # The local pool's processes read their settings from the environment: point them at this test's directories.
+    monkeypatch.setenv("GRASPSET_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.setenv("GRASPSET_CACHE_DIR", str(tmp_path / "cache"))
     for module in ("sim.trial", "sim.methods", "sim.sampler"):
         pytest.importorskip(module, reason=f"{module} is not in this build yet: no job can run")
     from service.app import create_app
@@ -48,9 +51,9 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir):
     browser = Browser()
     try:
         with ServerThread(app) as server, httpx.Client(base_url=server.url, timeout=60) as api:
-            stl = make_mug().export(file_type="stl")
-            r = api.post("/v1/objects", files={"file": ("mug.stl", stl, "model/stl")},
-                         data={"units": "m", "mass_kg": "0.08", "name": "mug"})
+            stl = make_box().export(file_type="stl")
+            r = api.post("/v1/objects", files={"file": ("box.stl", stl, "model/stl")},
+                         data={"units": "m", "mass_kg": "0.2", "name": "box"})
             assert r.status_code in (200, 201), r.text
             object_id = r.json()["id"]
             r = api.post("/v1/jobs", json={"object_id": object_id, **JOB})
@@ -76,7 +79,7 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir):
             job = api.get(f"/v1/jobs/{job_id}").json()
             gs_id = job["grasp_set_id"]
             n_members = api.get(f"/v1/grasp-sets/{gs_id}").json()["n_members"]
-            assert n_members >= 1, "the permissive rule must select something"
+            assert n_members == 3
             # The worker renders the pictures right after it marks the job succeeded.
             _wait(lambda: api.get(f"/dashboard/artefacts/{job_id}/1.glb").status_code == 200, 180, "the rank-1 GLB")
             _wait(lambda: api.get(f"/dashboard/artefacts/{job_id}/{n_members}.png").status_code == 200, 180,
