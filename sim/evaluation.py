@@ -95,6 +95,7 @@ class GraspScore:
     dcu: float | None  # mean Measure C (final) over the perturbed trials run
     dcu_se: float | None
     dcu_max: float | None  # mean Measure C (max-deviation variant)
+    dcu_max_se: float | None
     trials_run: int  # including the nominal trial
     stopped_early: str | None  # None | "nominal" | "stage2" | "infeasible"
     nominal: Any  # TrialResult of the nominal trial
@@ -111,6 +112,7 @@ class GraspScore:
         return {
             "db": self.db, "dc": self.dc,
             "dbu": self.dbu, "dbu_se": self.dbu_se, "dcu": self.dcu, "dcu_se": self.dcu_se, "dcu_max": self.dcu_max,
+            "dcu_max_se": self.dcu_max_se,
             "trials_run": self.trials_run, "stopped_early": self.stopped_early,
             "n_infeasible": self.n_infeasible, "n_diverged": self.n_diverged,
             "nominal": nominal, "trials": [t.to_json() for t in self.trials],
@@ -180,9 +182,9 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
     def score(stopped: str | None) -> GraspScore:
         dbu, dbu_se = _mean_se(bs)
         dcu, dcu_se = _mean_se(cs)
-        dcu_max, _ = _mean_se(cms)
+        dcu_max, dcu_max_se = _mean_se(cms)
         return GraspScore(db=db, dc=dc, dbu=dbu, dbu_se=dbu_se, dcu=dcu, dcu_se=dcu_se, dcu_max=dcu_max,
-                          trials_run=1 + counts["run"], stopped_early=stopped, nominal=nominal,
+                          dcu_max_se=dcu_max_se, trials_run=1 + counts["run"], stopped_early=stopped, nominal=nominal,
                           trials=list(records) if policy.keep_trials else [], n_infeasible=counts["infeasible"],
                           n_diverged=counts["diverged"])
 

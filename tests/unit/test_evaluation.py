@@ -68,6 +68,7 @@ def test_full_run_means_and_standard_errors():
     assert score.dbu_se == pytest.approx(b.std(ddof=1) / math.sqrt(20))
     assert score.dcu_se == pytest.approx(c.std(ddof=1) / math.sqrt(20))
     assert score.dcu_max == pytest.approx((c / 2).mean())
+    assert score.dcu_max_se == pytest.approx((c / 2).std(ddof=1) / math.sqrt(20))
     assert [t.index for t in score.trials] == list(range(1, 21))
     js = score.to_json()
     assert js["trials_run"] == 21 and len(js["trials"]) == 20 and js["nominal"]["measure_b"] == 1.0
