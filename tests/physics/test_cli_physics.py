@@ -68,10 +68,10 @@ def test_trial_json_and_frames(files, capsys):
     assert p["seed"] == 7
     obj = prepare_object(make_cylinder(), mass_kg=0.595)
     delta = perturbation_matrix(p["translation_m"], p["rotvec_rad"], obj.com)
-    if perturbed["backoff_m"] == 0.0:
-        np.testing.assert_allclose(perturbed["object_pose_in_hand_initial"],
-                                   invert(delta @ np.array(SIDE_GRASP["pose"])), atol=1e-9)
-    assert 0.0 < np.linalg.norm(p["translation_m"]) < 0.05
+    assert perturbed["backoff_m"] == 0.0 and not perturbed["infeasible"]  # this seed's pose error clears the bottle
+    np.testing.assert_allclose(perturbed["object_pose_in_hand_initial"],
+                               invert(delta @ np.array(SIDE_GRASP["pose"])), atol=1e-9)
+    assert 0.0 < np.linalg.norm(p["translation_m"]) < 0.05 and np.linalg.norm(p["rotvec_rad"]) > 0.01
 
 
 def test_score_stops_an_air_grasp_after_the_nominal_trial(files, capsys):
