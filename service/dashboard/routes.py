@@ -154,9 +154,10 @@ def job_page(request: Request, job_id: str) -> HTMLResponse:
         stages, note = views.funnel(job)
         failure_counts, failures = views.candidate_failures(s, job_id)
         mean_wall = s.scalar(sa.select(sa.func.avg(Candidate.wall_time_s)).where(Candidate.job_id == job_id))
+        # A JSON null is not SQL NULL on every dialect, so empty errors are dropped here rather than in SQL.
         chunk_errors = [{"index": c.index, "attempts": c.attempts, "error": _error_text(c.error)}
-                        for c in s.scalars(sa.select(Chunk).where(Chunk.job_id == job_id, Chunk.error.is_not(None))
-                                           .order_by(Chunk.index).limit(50))]
+                        for c in s.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index))
+                        if c.error][:50]
     data_dir = _data_dir(request)
     glb_ranks = available_ranks(data_dir, job_id, "glb") if data_dir and members else set()
     png_ranks = available_ranks(data_dir, job_id, "png") if data_dir and members else set()

@@ -170,7 +170,15 @@ def funnel(job: Job) -> tuple[list[FunnelStage], str | None]:
     full = int(job.ran_full or 0)
     settings = job.settings or {}
     n = int((settings.get("uncertainty") or {}).get("n_samples") or 0)
-    k = int((settings.get("early_termination") or {}).get("stage2_samples") or 10)
+    et = settings.get("early_termination") or {}
+    k = int(et.get("stage2_samples") or 10)
+    if n:
+        k = min(k, n)
+    if et.get("enabled", True) is False:
+        stages = [FunnelStage("planned", int(job.candidates_planned or 0)),
+                  FunnelStage("evaluated", done, int(job.trials_done or 0)),
+                  FunnelStage("ran full N" + (f" = {n}" if n else ""), full)]
+        return stages, f"early termination off: {int(job.trials_done or 0)} trials run"
     stages = [
         FunnelStage("planned", int(job.candidates_planned or 0)),
         FunnelStage("nominal trial run", done, done),

@@ -309,3 +309,24 @@ def test_mounted_in_the_real_app(tmp_path):
             assert {j["id"]: j for j in row}[queued_id]["status"] == "canceled"
     finally:
         db.dispose()
+
+
+def test_funnel_without_early_termination_and_empty_chunk_errors(tmp_path):
+    db_url = f"sqlite:///{tmp_path}/f.db"
+    upgrade(db_url)
+    db = Database(db_url)
+    with db.write() as s:
+        obj, hand = _object(s), _hand(s)
+        job = _job(s, obj, hand, JobStatus.succeeded, candidates_planned=8, candidates_done=8, ran_full=8,
+                   trials_planned=24, trials_done=24)
+        job.settings = {"uncertainty": {"n_samples": 2}, "early_termination": {"enabled": False}}
+        s.add(Chunk(job_id=job.id, index=0, start=0, stop=8, status=ChunkStatus.succeeded, attempts=1, error=None))
+        job_id = job.id
+    try:
+        with TestClient(_app(db, tmp_path)) as client:
+            html = client.get(f"/dashboard/jobs/{job_id}").text
+            assert re.findall(r'class="stage" data-candidates="(\d+)"', html) == ["8", "8", "8"]
+            assert "early termination off: 24 trials run" in html
+            assert "Chunk errors" not in html
+    finally:
+        db.dispose()
