@@ -58,7 +58,8 @@ def _entry_state(executor: RQExecutor, rq_id: str) -> tuple[str, Any]:
 
 
 def _failure_detail(job) -> str:
-    exc = (job.latest_result().exc_string if job.latest_result() else None) or job.exc_info or "unknown error"
+    result = job.latest_result()
+    exc = (result.exc_string if result is not None else None) or "no error recorded (entry lost or abandoned)"
     return str(exc).strip().splitlines()[-1][:500]
 
 
