@@ -24,7 +24,9 @@ RUN pip install .
 RUN useradd --create-home --uid 10001 graspset && mkdir -p /data && chown graspset /data
 USER graspset
 WORKDIR /data
-ENV GRASPSET_DATABASE_URL=sqlite:////data/graspset.db
+# Default store without PostgreSQL: the SQLite file /data/graspset.db; artefacts and caches live in /data too.
+ENV GRASPSET_DATA_DIR=/data \
+    GRASPSET_CACHE_DIR=/data/cache
 
 EXPOSE 8000
 ENTRYPOINT ["graspset"]

@@ -7,6 +7,9 @@
 x-graspset-env: &graspset-env
   GRASPSET_DATABASE_URL: postgresql+psycopg://graspset:${POSTGRES_PASSWORD:-graspset}@postgres:5432/graspset
   GRASPSET_REDIS_URL: redis://redis:6379/0
+  # Shared by the API and the workers on this host: rendered grasp pictures (dashboard) and decomposition caches.
+  GRASPSET_DATA_DIR: /data
+  GRASPSET_CACHE_DIR: /data/cache
 
 services:
   redis:
@@ -56,6 +59,8 @@ services:
     environment: *graspset-env
     ports:
       - "${GRASPSET_API_PORT:-8000}:8000"
+    volumes:
+      - graspset-data:/data
     depends_on:
       migrate:
         condition: service_completed_successfully
@@ -75,6 +80,8 @@ services:
     environment: *graspset-env
     deploy:
       replicas: ${GRASPSET_WORKERS:-2}
+    volumes:
+      - graspset-data:/data
     # SIGTERM = warm shutdown (the current chunk finishes); after the grace period the chunk is retried elsewhere.
     stop_grace_period: 2m
     depends_on:
@@ -93,3 +100,4 @@ services:
 volumes:
   redis-data:
   pg-data:
+  graspset-data:

@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 # ------------------------------------------------------------------------------------------------ shared helpers
 def _add_store_args(p: argparse.ArgumentParser, redis: bool = True) -> None:
     p.add_argument("--db", metavar="URL", help="SQLAlchemy database URL (default: GRASPSET_DATABASE_URL or "
-                                               "sqlite:///./graspset.db)")
+                                               "sqlite:///<GRASPSET_DATA_DIR>/graspset.db)")
     if redis:
         p.add_argument("--redis", metavar="URL", help="Redis URL for the RQ executor (default: GRASPSET_REDIS_URL; "
                                                       "unset = embedded local processes)")
