@@ -223,17 +223,25 @@ def run_methods_command(args: argparse.Namespace) -> int:
         if not args.trials:
             row.pop("trials")
         rows.append(row)
+        if args.out is not None:     # rewritten after every grasp so a long run leaves its partial results
+            _write_rows(args.out, rows)
         print(f"grasp {i + 1}/{len(grasps)}: Sa {_fmt(row['sa'])} DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
               f"({row['trials_run']} dynamic, {row['static_trials']} static, {row['wall_time_s']:.1f} s)",
               file=sys.stderr)
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(_jsonable(rows), allow_nan=False) + "\n")
+        _write_rows(args.out, rows)
     if args.json:
         _print_json(rows)
     else:
         _print_methods_table(rows)
     return 0
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(rows), allow_nan=False) + "\n")
+    tmp.replace(path)
 
 
 def _print_methods_table(rows: list[dict]) -> None:
