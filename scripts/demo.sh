@@ -16,6 +16,7 @@ if [ ! -x .venv/bin/python ]; then "$PY" -m venv .venv; fi
 .venv/bin/pip install -q --disable-pip-version-check -e .
 
 mkdir -p "$DEMO_DIR"
+DEMO_DIR=$(cd "$DEMO_DIR" && pwd)   # absolute, for the SQLite URL
 # A thin-walled mug with a handle (outer radius 40 mm, height 95 mm), one watertight body, metres.
 .venv/bin/python - "$DEMO_DIR/mug.stl" <<'PYEOF'
 import sys
@@ -37,4 +38,4 @@ PYEOF
 
 exec .venv/bin/graspset generate "$DEMO_DIR/mug.stl" --mass 0.08 --hand barrett \
   --candidates "$CANDIDATES" --samples "$SAMPLES" --seed 1 --workers "$WORKERS" \
-  --db "sqlite:///$PWD/$DEMO_DIR/graspset.db" "$@"
+  --db "sqlite:///$DEMO_DIR/graspset.db" "$@"
