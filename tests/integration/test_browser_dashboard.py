@@ -52,8 +52,9 @@ class ServerThread:
         import uvicorn
 
         self.port = free_port()
+        # Open event streams would hold a graceful shutdown for their whole lifetime: cap the wait.
         self.server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=self.port, log_level="warning",
-                                                    lifespan="on"))
+                                                    lifespan="on", timeout_graceful_shutdown=2))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
     @property
@@ -236,6 +237,7 @@ def test_live_progress_and_job_page(tmp_path, artifacts_dir):
             page.wait_for_function("() => document.getElementById('viewer').dataset.rendered === '1'", timeout=30000)
             assert page.get_attribute("#viewer", "data-meshes") == "1"
             browser.screenshot(artifacts_dir, "dashboard-object.png")
+            page.goto("about:blank")  # close the event stream before the server stops
         assert browser.errors == [], browser.errors
     finally:
         browser.close()

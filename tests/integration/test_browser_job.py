@@ -19,9 +19,9 @@ from tests.integration.test_browser_dashboard import Browser, ServerThread, canv
 
 pytestmark = pytest.mark.browser
 
-# Small enough for 2 shared cores: 8 candidates × (1 nominal + 2 perturbed) dynamic trials on a convex box (no
+# Small enough for 2 shared cores: 6 candidates × (1 nominal + 2 perturbed) dynamic trials on a convex box (no
 # decomposition). Early termination is off and the rule has no filter, so the set has 3 members whatever the scores.
-JOB = {"hand": "barrett", "sampling": {"n_candidates": 8, "seed": 3}, "uncertainty": {"n_samples": 2},
+JOB = {"hand": "barrett", "sampling": {"n_candidates": 6, "seed": 3}, "uncertainty": {"n_samples": 2},
        "early_termination": {"enabled": False}, "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1}
 
 
@@ -61,6 +61,7 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
             job_id = r.json()["id"]
 
             page = browser.page
+            t0 = time.monotonic()
             page.goto(server.url + "/")
             row = f'tr[data-job-id="{job_id}"]'
             page.wait_for_selector(row)
@@ -73,8 +74,9 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
             page.wait_for_function(f"() => document.querySelector('{row}').dataset.status === 'succeeded'",
                                    timeout=600_000)
             assert page.evaluate("() => window.__noReload") == 1
-            assert page.get_attribute(row, "data-candidates-done") == "8"
+            assert page.get_attribute(row, "data-candidates-done") == "6"
             browser.screenshot(artifacts_dir, "e2e-jobs.png")
+            print(f"job {job_id} succeeded {time.monotonic() - t0:.1f} s after the jobs page opened")
 
             job = api.get(f"/v1/jobs/{job_id}").json()
             gs_id = job["grasp_set_id"]
@@ -96,9 +98,10 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
                 href = page.get_attribute(f"a.dl-{fmt}", "href")
                 assert api.get(href).status_code == 200
             browser.screenshot(artifacts_dir, "e2e-job.png")
+            print(f"job page checked at {time.monotonic() - t0:.1f} s")
 
             # Cancel from the jobs page: a bigger job, canceled while queued or running.
-            r = api.post("/v1/jobs", json={"object_id": object_id, **JOB, "sampling": {"n_candidates": 200, "seed": 4}})
+            r = api.post("/v1/jobs", json={"object_id": object_id, **JOB, "sampling": {"n_candidates": 40, "seed": 4}})
             big = r.json()["id"]
             page.goto(server.url + "/dashboard")
             page.click(f'button.cancel[data-job-id="{big}"]')
@@ -106,6 +109,8 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
                 f"() => document.querySelector('tr[data-job-id=\"{big}\"]').dataset.status === 'canceled'",
                 timeout=120_000)
             assert api.get(f"/v1/jobs/{big}").json()["status"] == "canceled"
+            print(f"second job canceled at {time.monotonic() - t0:.1f} s")
+            page.goto("about:blank")  # close the event stream before the server stops
         assert browser.errors == [], browser.errors
     finally:
         browser.close()
