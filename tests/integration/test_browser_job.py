@@ -71,6 +71,7 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
                 f"() => parseInt(document.querySelector('{row}').getAttribute('data-candidates-done')) > {first}",
                 timeout=300_000)
             assert page.evaluate("() => window.__noReload") == 1
+            browser.screenshot(artifacts_dir, "e2e-jobs-running.png")
             page.wait_for_function(f"() => document.querySelector('{row}').dataset.status === 'succeeded'",
                                    timeout=600_000)
             assert page.evaluate("() => window.__noReload") == 1

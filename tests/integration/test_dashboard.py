@@ -330,3 +330,34 @@ def test_funnel_without_early_termination_and_empty_chunk_errors(tmp_path):
             assert "Chunk errors" not in html
     finally:
         db.dispose()
+
+
+@pytest.mark.redis
+def test_rq_executor_status(redis_url):
+    """Workers online and queue depth straight from a real Redis, on a queue of this test's own."""
+    from redis import Redis
+    from rq import Queue, Worker
+    from rq.serializers import JSONSerializer
+
+    from worker.status import executor_status
+
+    name = f"dash-test-{uuid.uuid4().hex[:8]}"
+    conn = Redis.from_url(redis_url)
+    queue = Queue(name, connection=conn, serializer=JSONSerializer)
+    worker = Worker([queue], connection=conn, name=f"{name}-w", serializer=JSONSerializer)
+    try:
+        settings = SimpleNamespace(redis_url=redis_url, queue_name=name)
+        st = executor_status(settings)
+        assert (st.kind, st.workers_online, st.queue_depth) == ("rq", 0, 0)
+        for i in range(3):
+            queue.enqueue("json.dumps", i, job_id=f"{name}-{i}")
+        worker.register_birth()
+        st = executor_status(settings)
+        assert (st.workers_online, st.queue_depth) == (1, 3) and "0 running" in st.detail
+        down = executor_status(SimpleNamespace(redis_url="redis://127.0.0.1:1/0", queue_name=name))
+        assert down.kind == "rq" and down.workers_online is None and "unreachable" in down.detail
+    finally:
+        worker.register_death()
+        queue.delete(delete_jobs=True)
+        conn.delete(*conn.keys(f"rq:worker:{name}-w*") or [f"rq:worker:{name}-w"])
+        conn.close()
