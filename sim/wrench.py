@@ -40,6 +40,27 @@ MERGE_DISTANCE_M = 5e-4
 MERGE_NORMAL_COS = 0.99
 
 
+#: Contacts kept per hand link (farthest-point subset). The wrench of a point contact is linear in its position,
+#: so a flat patch with one normal is represented exactly by its corners; 4 matches a box-on-face patch. On curved
+#: patches this is an approximation: on sampled cylinder/mug grasps it changed no ε by more than 1e-3 relative and
+#: halved the Qhull time (benchmarks/static_speed.py); 3 per link changed ε by up to 0.8 %.
+MAX_CONTACTS_PER_LINK = 4
+
+
+def farthest_point_subset(points: np.ndarray, k: int) -> list[int]:
+    """Indices of ``k`` of ``points`` (N×3) chosen greedily far apart, starting from the one farthest from their mean."""
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(P) <= k:
+        return list(range(len(P)))
+    idx = [int(np.argmax(np.linalg.norm(P - P.mean(axis=0), axis=1)))]
+    d = np.linalg.norm(P - P[idx[0]], axis=1)
+    while len(idx) < k:
+        j = int(np.argmax(d))
+        idx.append(j)
+        d = np.minimum(d, np.linalg.norm(P - P[j], axis=1))
+    return idx
+
+
 def merge_duplicate_contacts(points: np.ndarray, normals: np.ndarray,
                              distance_m: float = MERGE_DISTANCE_M,
                              normal_cos: float = MERGE_NORMAL_COS) -> tuple[np.ndarray, np.ndarray]:
@@ -133,18 +154,31 @@ def epsilon_from_wrenches(W: np.ndarray) -> float:
 
 
 def ferrari_canny(contacts: Sequence[Contact], mu: float, char_length: float, n_edges: int = DEFAULT_CONE_EDGES,
-                  *, center: np.ndarray | None = None, other: str | None = "object") -> float:
+                  *, center: np.ndarray | None = None, other: str | None = "object",
+                  max_per_link: int | None = MAX_CONTACTS_PER_LINK) -> float:
     """Measure A (dimensionless): Ferrari–Canny ε of ``contacts`` on the object.
 
     ``mu`` is the hand–object Coulomb coefficient, ``char_length`` (m) the torque scale (see
     :func:`characteristic_length`), ``center`` the COM in the object mesh frame (default the origin). Only
     contacts whose ``other`` equals ``other`` count (hand–table contacts do not hold the object); pass
     ``other=None`` to use every contact. Returns 0 for fewer than two contacts, degenerate hulls and grasps
-    without force closure. Repeated contacts are merged first (:func:`merge_duplicate_contacts`).
+    without force closure. Per link, repeated contacts are merged (:func:`merge_duplicate_contacts`) and at most
+    ``max_per_link`` far-apart ones are kept (None: all; see :data:`MAX_CONTACTS_PER_LINK`).
     """
     used = [c for c in contacts if other is None or c.other == other]
     if len(used) < 2:
         return 0.0
-    P, N = merge_duplicate_contacts(np.array([c.point for c in used], dtype=float),
-                                    np.array([c.normal for c in used], dtype=float))
+    by_link: dict[str, list[Contact]] = {}
+    for c in used:
+        by_link.setdefault(c.link, []).append(c)
+    points, normals = [], []
+    for link_contacts in by_link.values():
+        p, n = merge_duplicate_contacts(np.array([c.point for c in link_contacts], dtype=float),
+                                        np.array([c.normal for c in link_contacts], dtype=float))
+        if max_per_link is not None:
+            keep = farthest_point_subset(p, max_per_link)
+            p, n = p[keep], n[keep]
+        points.append(p)
+        normals.append(n)
+    P, N = np.concatenate(points), np.concatenate(normals)
     return epsilon_from_wrenches(contact_wrenches(P, N, mu, char_length, center=center, n_edges=n_edges))

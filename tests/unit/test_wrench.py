@@ -186,3 +186,16 @@ def test_characteristic_length_and_argument_checks():
         contact_wrenches(np.zeros((1, 3)), np.array([[0, 0, 1.0]]), 0.5, 0.0)
     with pytest.raises(ValueError):
         contact_wrenches(np.zeros((1, 3)), np.array([[0, 0, 1.0]]), -0.1, 1.0)
+
+
+def test_per_link_cap_keeps_a_flat_patch_exact():
+    # One jaw pad touching a face with 9 contacts on a 3×3 grid, the other with its 4 corners: capping the 3×3 pad
+    # at its 4 farthest points keeps the corners, so ε is unchanged (wrenches are linear in the contact point).
+    grid = [(0.025, y, z) for y in (-0.01, 0.0, 0.01) for z in (-0.01, 0.0, 0.01)]
+    corners = [(-0.025, y, z) for y in (-0.01, 0.01) for z in (-0.01, 0.01)]
+    contacts = [Contact("left", "object", np.array(p), np.array([1.0, 0, 0])) for p in grid] + \
+               [Contact("right", "object", np.array(p), np.array([-1.0, 0, 0])) for p in corners]
+    full = ferrari_canny(contacts, mu=0.5, char_length=0.05, max_per_link=None)
+    capped = ferrari_canny(contacts, mu=0.5, char_length=0.05)
+    assert full > 0 and capped == pytest.approx(full, rel=1e-9)
+    assert ferrari_canny(contacts, mu=0.5, char_length=0.05, max_per_link=1) == 0.0   # two points: no closure
