@@ -1,0 +1,205 @@
+"""Job throughput: one grasp-set job (mug, Barrett, 200 candidates × 20 samples by default) through the real
+service path — SQL store + queue + worker processes — with 1 and 2 workers, against the same trials in a bare
+in-process loop in the same run.
+
+    .venv/bin/python benchmarks/job_throughput.py --json                    # RQ if GRASPSET_REDIS_URL is set
+    .venv/bin/python benchmarks/job_throughput.py --json --executor local   # embedded process pool, no Redis
+
+Reported: wall time and trials/s per worker count, the queue + DB overhead per trial relative to the bare loop
+(``(wall_1 − bare) / trials``; target ≤ 5 %), and the 2-worker speed-up (target ≥ 1.4×). The bare loop samples
+the same candidates and evaluates each with ``candidate_rng(seed, i)``, so it runs exactly the trials the job runs
+(checked). Timings are wall-clock on a shared machine: repeat with ``--repeats`` and read the medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def make_mug():
+    """The test suite's generated mug (seed Table I: plastic mug, 80 g): tests/conftest.make_mug."""
+    from tests.conftest import make_mug as _make_mug
+
+    return _make_mug()
+
+
+def bare_loop(obj, hand, body: dict) -> dict:
+    """Sample and evaluate the job's candidates in this process (no queue, no DB)."""
+    import numpy as np
+
+    from sim.evaluation import candidate_rng
+    from sim.methods import evaluate_candidate
+    from sim.sampler import SamplerSettings, sample_candidates
+    from worker.jobs import _policy, _trial_settings
+
+    t0 = time.perf_counter()
+    seed = body["sampling"]["seed"]
+    grasps = sample_candidates(obj, hand, body["sampling"]["n_candidates"], np.random.default_rng(seed),
+                               SamplerSettings(**body.get("sampler", {})))
+    policy = _policy(body, keep_trials=True)
+    trial_settings = _trial_settings(body)
+    trials = 0
+    for i, g in enumerate(grasps):
+        scores = evaluate_candidate(obj, hand, g, settings=trial_settings, policy=policy, rng=candidate_rng(seed, i))
+        trials += int(scores.to_json()["trials_run"])
+    return {"wall_s": time.perf_counter() - t0, "trials": trials, "candidates": len(grasps)}
+
+
+def _wait_workers(redis_url: str, queue: str, n: int, timeout_s: float = 120) -> None:
+    from redis import Redis
+    from rq import Queue, Worker
+    from rq.serializers import JSONSerializer
+
+    conn = Redis.from_url(redis_url)
+    q = Queue(queue, connection=conn, serializer=JSONSerializer)
+    deadline = time.monotonic() + timeout_s
+    while Worker.count(queue=q) < n:
+        if time.monotonic() > deadline:
+            raise TimeoutError("workers did not register")
+        time.sleep(0.2)
+    conn.close()
+
+
+def service_run(db, database_url: str, object_id: int, body: dict, n_workers: int, executor: str,
+                redis_url: str | None, cache_dir: str) -> dict:
+    """Submit the job and time it from submission to ``succeeded`` with ``n_workers`` workers."""
+    from db import queries
+    from worker import enqueue
+    from worker.executors import LocalExecutor, RQExecutor
+    from worker.settings import Settings
+
+    queue = f"gs-bench-{uuid.uuid4().hex[:8]}"
+    settings = Settings(database_url=database_url, redis_url=redis_url if executor == "rq" else None,
+                        queue_name=queue, local_workers=n_workers, cache_dir=Path(cache_dir))
+    procs = []
+    try:
+        if executor == "rq":
+            env = {**os.environ, "GRASPSET_REDIS_URL": redis_url, "GRASPSET_DATABASE_URL": database_url,
+                   "GRASPSET_QUEUE_NAME": queue, "GRASPSET_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT)}
+            for k in range(n_workers):
+                procs.append(subprocess.Popen([sys.executable, "-m", "worker.rq_worker", "--name", f"{queue}-{k}"],
+                                              env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            _wait_workers(redis_url, queue, n_workers)
+            ex = RQExecutor(settings)
+        else:
+            os.environ["GRASPSET_CACHE_DIR"] = cache_dir
+            ex = LocalExecutor(settings, database_url=database_url, n_workers=n_workers)
+        t0 = time.perf_counter()
+        job, _ = enqueue.submit(db, ex, {**body, "object_id": object_id})
+        job = enqueue.wait_for_job(db, job.id, timeout_s=24 * 3600, poll_s=0.2)
+        wall = time.perf_counter() - t0
+        ex.close()
+        with db.session() as s:
+            job = queries.get_job(s, job.id)
+        return {"wall_s": wall, "status": job.status.value, "trials": job.trials_done,
+                "candidates": job.candidates_done, "counts": queries.job_counts(job), "job_id": job.id}
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        if executor == "rq":
+            from redis import Redis
+
+            r = Redis.from_url(redis_url)
+            for key in r.scan_iter(match=f"rq:*{queue}*"):
+                r.delete(key)
+            r.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--candidates", type=int, default=200)
+    ap.add_argument("--samples", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--chunk-size", type=int, default=10)
+    ap.add_argument("--workers", default="1,2", help="comma-separated worker counts")
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--executor", choices=("rq", "local"), default=None,
+                    help="default: rq when GRASPSET_REDIS_URL is set, else local")
+    ap.add_argument("--db", default=None, help="database URL (default: a temporary SQLite file)")
+    ap.add_argument("--cache-dir", default=os.path.expanduser("~/.cache/graspset"))
+    ap.add_argument("--json", action="store_true", help="print one JSON document")
+    args = ap.parse_args(argv)
+
+    from db.migrate import upgrade
+    from sim.hands import get_hand
+    from sim.objects import mesh_sha256, prepare_object
+    from worker.runtime import get_database
+
+    redis_url = os.environ.get("GRASPSET_REDIS_URL")
+    executor = args.executor or ("rq" if redis_url else "local")
+    tmp = tempfile.mkdtemp(prefix="gs-bench-")
+    database_url = args.db or f"sqlite:///{tmp}/bench.db"
+    upgrade(database_url)
+    db = get_database(database_url)
+
+    mug = make_mug()
+    obj = prepare_object(mug, mass_kg=0.08, cache_dir=Path(args.cache_dir), name="mug")  # warms the CoACD cache
+    hand = get_hand("barrett")
+    from db import queries
+
+    with db.write() as s:
+        row, _ = queries.get_or_create_object(s, sha256=mesh_sha256(mug), mesh_bytes=mug.export(file_type="ply"),
+                                              mass_kg=0.08, name="mug", units_in="m")
+        object_id = row.id
+    body = {"hand": "barrett", "sampling": {"n_candidates": args.candidates, "seed": args.seed},
+            "uncertainty": {"n_samples": args.samples}, "chunk_size": args.chunk_size}
+    from worker.job_settings import JobSettings
+
+    full = JobSettings.model_validate({k: v for k, v in body.items() if k != "hand"}).model_dump(mode="json")
+    full["hand"] = "barrett"
+
+    load_before = os.getloadavg()
+    bare = [bare_loop(obj, hand, full) for _ in range(args.repeats)]
+    bare_wall = statistics.median(b["wall_s"] for b in bare)
+    trials = bare[0]["trials"]
+    result = {"object": "mug (generated, 80 g)", "hand": "barrett", "candidates": args.candidates,
+              "samples": args.samples, "chunk_size": args.chunk_size, "executor": executor,
+              "database": db.dialect, "cpu_count": os.cpu_count(), "loadavg_before": [round(x, 2) for x in load_before],
+              "repeats": args.repeats, "trials": trials,
+              "bare_loop": {"wall_s": round(bare_wall, 2), "trials_per_s": round(trials / bare_wall, 2)},
+              "workers": {}}
+    for n in [int(x) for x in args.workers.split(",")]:
+        runs = [service_run(db, database_url, object_id, full, n, executor, redis_url, args.cache_dir)
+                for _ in range(args.repeats)]
+        wall = statistics.median(r["wall_s"] for r in runs)
+        entry = {"wall_s": round(wall, 2), "trials_per_s": round(trials / wall, 2),
+                 "status": [r["status"] for r in runs], "same_trials_as_bare": all(r["trials"] == trials for r in runs),
+                 "counts": runs[0]["counts"]}
+        if n == 1:
+            entry["overhead_per_trial_ms"] = round(1000 * (wall - bare_wall) / max(trials, 1), 2)
+            entry["overhead_pct"] = round(100 * (wall - bare_wall) / bare_wall, 1)
+        result["workers"][str(n)] = entry
+    if "1" in result["workers"]:
+        for n, entry in result["workers"].items():
+            if n != "1":
+                entry["speedup_vs_1"] = round(result["workers"]["1"]["wall_s"] / entry["wall_s"], 2)
+    result["loadavg_after"] = [round(x, 2) for x in os.getloadavg()]
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for k, v in result.items():
+            print(f"{k}: {v}")
+    ok = all(s == "succeeded" for e in result["workers"].values() for s in e["status"])
+    return 0 if ok and not math.isnan(bare_wall) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
