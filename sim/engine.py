@@ -123,16 +123,81 @@ def _build_table(mu: float):
     return skel
 
 
-def _build_object(obj, mu: float, mobile: bool):
+def reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int = 256) -> trimesh.Trimesh:
+    """A convex hull through a subset of ``points`` that every point lies within ``tol_m`` of (or that has
+    ``max_vertices`` vertices): greedy — start from the extreme points, add the point farthest outside the current
+    hull until none is farther than ``tol_m``. Fewer hull vertices mean fewer contacts for the LCP."""
+    v = np.unique(np.asarray(points, float), axis=0)
+    full = trimesh.convex.convex_hull(v)
+    v = np.asarray(full.vertices)
+    if len(v) <= 8:
+        return full
+    chosen = {int(np.argmin(v[:, k])) for k in range(3)} | {int(np.argmax(v[:, k])) for k in range(3)}
+    c = v.mean(axis=0)
+    chosen.add(int(np.argmax(np.linalg.norm(v - c, axis=1))))
+    while len(chosen) < min(max_vertices, len(v)):
+        try:
+            hull = trimesh.convex.convex_hull(v[sorted(chosen)])
+        except Exception:  # degenerate (flat) seed set: add the farthest point from the seed centroid
+            rest = [i for i in range(len(v)) if i not in chosen]
+            chosen.add(rest[int(np.argmax(np.linalg.norm(v[rest] - v[sorted(chosen)].mean(0), axis=1)))])
+            continue
+        n = hull.face_normals
+        d = np.einsum("ij,ij->i", n, hull.triangles[:, 0, :])
+        outside = (v @ n.T - d).max(axis=1)
+        i = int(np.argmax(outside))
+        if outside[i] <= tol_m:
+            return hull
+        chosen.add(i)
+    return trimesh.convex.convex_hull(v[sorted(chosen)])
+
+
+def support_hull(mesh: trimesh.Trimesh, tol_m: float) -> trimesh.Trimesh:
+    """The object's geometry for the table: its convex hull reduced to within ``tol_m`` (:func:`reduce_hull`).
+    Contact of a rigid body with a plane only ever involves its convex hull."""
+    return reduce_hull(mesh.convex_hull.vertices, tol_m)
+
+
+_reduced_cache: dict[tuple[int, int], tuple] = {}
+
+
+def reduced_pieces(obj, tol_m: float | None) -> tuple[trimesh.Trimesh, ...]:
+    """``obj.collision_pieces`` with each convex piece's hull reduced to within ``tol_m`` (None: as is)."""
+    pieces = tuple(obj.collision_pieces)
+    if not tol_m:
+        return pieces
+    key = (obj.sha256, len(pieces), tol_m)
+    if key not in _reduced_cache:
+        if len(_reduced_cache) > 32:
+            _reduced_cache.clear()
+        _reduced_cache[key] = (obj.collision_pieces, tuple(reduce_hull(p.vertices, tol_m) for p in pieces))
+    return _reduced_cache[key][1]
+
+
+def _build_object(obj, mu: float, mobile: bool, support_tol_m: float | None = None,
+                  piece_tol_m: float | None = None):
+    """The object skeleton: body ``object`` (frame = mesh frame) carries the collision pieces (hulls reduced within
+    ``piece_tol_m``); with ``support_tol_m`` a welded body ``object_support`` carries the object's reduced convex
+    hull, used against the table instead of the pieces."""
     skel = dart.dynamics.Skeleton("object")
     joint, bn = skel.createFreeJointAndBodyNodePair()
     bn.setName("object")
     bn.setInertia(dart.dynamics.Inertia(float(obj.mass_kg), np.asarray(obj.com, float), np.asarray(obj.inertia, float)))
-    for i, shape in enumerate(mesh_shapes(tuple(obj.collision_pieces))):
+    for i, shape in enumerate(mesh_shapes(reduced_pieces(obj, piece_tol_m))):
         _add_shape(bn, shape, f"object#{i}", mu)
+    support = None
+    if support_tol_m is not None:
+        _, support = skel.createWeldJointAndBodyNodePair(bn)
+        support.setName("object_support")
+        support.setInertia(dart.dynamics.Inertia(1e-6, np.asarray(obj.com, float), np.eye(3) * 1e-12))
+        key = (obj.sha256, "support", support_tol_m)
+        if key not in _reduced_cache:
+            _reduced_cache[key] = (obj.mesh, (support_hull(obj.mesh, support_tol_m),))
+        shape = mesh_shapes(_reduced_cache[key][1])[0]
+        _add_shape(support, shape, "object#support", mu)
     joint.setPositions(dart.dynamics.FreeJoint.convertToPositions(_iso(obj.T_world_obj)))
     skel.setMobile(mobile)
-    return skel, joint, bn
+    return skel, joint, bn, support
 
 
 def _link_inertia(link) -> object:
@@ -220,7 +285,7 @@ class KinematicScene:
         self.T_world_obj = np.asarray(obj.T_world_obj, float)
         self._T_obj_world = invert(self.T_world_obj)
         self._table = _build_table(obj.mu_table)
-        self._object, _, _ = _build_object(obj, obj.mu_hand, mobile=False)
+        self._object, _, _, _ = _build_object(obj, obj.mu_hand, mobile=False)
         self._q = hand.initial_joint_positions({})
         self._T_obj_hand = np.eye(4)
         self._hand = _build_hand(hand, obj.mu_hand, self.T_world_obj, self._q)
@@ -331,13 +396,16 @@ class ContactReading:
 class DynamicScene:
     """The dynamic trial's DART world (see the module docstring). All poses and vectors are in the world frame.
 
-    ``dt`` (s) is the integration step. ``matrix_free`` turns on the constraint solver's matrix-free contact option
+    ``dt`` (s) is the integration step. ``support_tol_m`` (None: off) makes the object touch the table through
+    its convex hull reduced within that tolerance (:func:`support_hull`) instead of its collision pieces;
+    ``piece_tol_m`` reduces each collision piece's hull the same way for the hand contacts. ``matrix_free`` turns on the constraint solver's matrix-free contact option
     (field notes: much faster with many contacts, at the price of slow creep at rest).
     """
 
     def __init__(self, obj, hand: HandSpec, T_obj_hand: np.ndarray, q0: dict[str, float], *, dt: float,
                  detector: str = "ode", matrix_free: bool = False, mu_hand: float | None = None,
-                 mu_table: float | None = None):
+                 mu_table: float | None = None, support_tol_m: float | None = 0.001,
+                 piece_tol_m: float | None = None):
         if not (1e-5 <= dt <= 0.05):
             raise InvalidSettings(f"dt={dt} s is outside [1e-5, 0.05]")
         mu_hand = obj.mu_hand if mu_hand is None else mu_hand
@@ -355,16 +423,33 @@ class DynamicScene:
         if matrix_free:
             opts = solver.getMatrixFreeContactSolverOptions()
             opts.mEnabled = True
+            opts.mMinRows = 0  # the default (193 rows) leaves small contact sets to the dense solver
             solver.setMatrixFreeContactSolverOptions(opts)
         # Pairs combine friction by min(μ): object shapes get max(μ_hand, μ_table) so that hand–object pairs see
         # μ_hand and object–table pairs μ_table.
         self._table = _build_table(mu_table)
-        self._object, self._obj_joint, self._obj_body = _build_object(obj, max(mu_hand, mu_table), mobile=True)
+        self._object, self._obj_joint, self._obj_body, support = _build_object(
+            obj, max(mu_hand, mu_table), mobile=True, support_tol_m=support_tol_m, piece_tol_m=piece_tol_m)
         T_world_obj = np.asarray(obj.T_world_obj, float)
         self._hand = _build_hand(hand, mu_hand, T_world_obj @ np.asarray(T_obj_hand, float), q0)
         for skel in (self._table, self._object, self._hand.skel):
             w.addSkeleton(skel)
         self.world = w
+        if support is not None:
+            # Table ↔ reduced hull only; hand ↔ collision pieces only (the filter object is shared with the solver).
+            flt = solver.getCollisionOption().collisionFilter
+            table_body = self._table.getBodyNode(0)
+            flt.addBodyNodePairToBlackList(self._obj_body, table_body)
+            for hb in self._hand.bodies.values():
+                flt.addBodyNodePairToBlackList(support, hb)
+        # ShapeNode wrappers kept alive here, so the wrappers DART hands back for contacts are these very objects.
+        self._shape_nodes = []
+        self._owner: dict[int, str] = {}
+        for skel in (self._table, self._object, self._hand.skel):
+            for i in range(skel.getNumBodyNodes()):
+                for sn in skel.getBodyNode(i).getShapeNodes():
+                    self._shape_nodes.append(sn)
+                    self._owner[id(sn)] = sn.getName().split("#", 1)[0]
         A = dart.dynamics.ActuatorType
         self._hand.root_joint.setActuatorType(A.VELOCITY)
         self.finger_joints = hand.finger_joint_names()
@@ -386,6 +471,8 @@ class DynamicScene:
                 name = j.parent
             self._chain[link.name] = idx
         self._prismatic = np.array([hand.joint(n).kind == "prismatic" for n in self.finger_joints])
+        self._chain_mask = {link: np.isin(np.arange(len(self.finger_joints)), idx).astype(float)
+                            for link, idx in self._chain.items()}
         self._axes_local = np.array([hand.joint(n).axis for n in self.finger_joints], float)
 
     # --- state ---------------------------------------------------------------------------------------------------
@@ -427,6 +514,19 @@ class DynamicScene:
             axes[i] = T[:3, :3] @ self._axes_local[i]
         return origins, axes
 
+    def joint_loads(self, links: list[str], points: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        """Generalized forces (N·m or N, along each finger joint's +axis) of contact ``forces`` (world, on the links)
+        applied at ``points`` — the Jacobian transpose, one column per finger joint."""
+        n = len(self.finger_joints)
+        if len(links) == 0:
+            return np.zeros(n)
+        origins, axes = self.finger_joint_frames()
+        mask = np.array([self._chain_mask[link] for link in links])           # (k, n)
+        r = points[:, None, :] - origins[None, :, :]                          # (k, n, 3)
+        moment = np.cross(r, forces[:, None, :])                              # (k, n, 3)
+        lever = np.where(self._prismatic[None, :, None], forces[:, None, :], moment)
+        return np.einsum("kni,ni,kn->n", lever, axes, mask)
+
     def link_chain(self, link: str) -> list[int]:
         """Indices (into :attr:`finger_joints`) of the finger joints that move ``link``."""
         return self._chain.get(link, [])
@@ -456,32 +556,43 @@ class DynamicScene:
             self.world.step(False)
 
     # --- contacts ------------------------------------------------------------------------------------------------
-    def hand_contacts(self) -> list[tuple[str, str, np.ndarray, np.ndarray, np.ndarray, float]]:
-        """Contacts of the last step that involve a hand link: (link, other, point, normal, force on the link, depth).
+    def hand_contacts(self) -> tuple[list[str], list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Contacts of the last step that involve a hand link, as arrays in the world frame:
+        (links, others, points (k,3), normals (k,3), forces on the links (k,3), depths (k,), object_on_table).
 
-        ``other`` is ``"object"`` or ``"table"``; world frame; the normal points out of ``other`` toward the link.
-        DART applies ``contact.force`` to collisionObject1's body and its normal points from collisionObject2 toward
-        collisionObject1 (both checked by tests/physics/test_engine_facts.py).
+        ``others`` are ``"object"`` or ``"table"``; normals point out of the other body toward the link;
+        ``object_on_table`` says whether the object touched the table. DART applies ``contact.force`` to
+        collisionObject1's body and its normal points from collisionObject2 toward collisionObject1 (both checked by
+        tests/physics/test_engine_facts.py).
         """
-        out = []
+        owner = self._owner
+        links, others, pts, nrm, frc, dep = [], [], [], [], [], []
+        on_table = False
         for c in self.world.getLastCollisionResult().getContacts():
-            a = _shape_owner(c.collisionObject1)
-            b = _shape_owner(c.collisionObject2)
+            a = owner.get(id(c.collisionObject1.getShapeFrame()))
+            b = owner.get(id(c.collisionObject2.getShapeFrame()))
+            if a is None or b is None:
+                a = _shape_owner(c.collisionObject1)
+                b = _shape_owner(c.collisionObject2)
             if a in _ENV:
                 if b in _ENV:
+                    on_table = True
                     continue
-                out.append((b, a, np.asarray(c.point), -np.asarray(c.normal), -np.asarray(c.force), c.penetrationDepth))
+                links.append(b)
+                others.append(a)
+                nrm.append(-c.normal)
+                frc.append(-c.force)
             else:
-                out.append((a, b, np.asarray(c.point), np.asarray(c.normal), np.asarray(c.force), c.penetrationDepth))
-        return out
-
-    def object_table_contact(self) -> bool:
-        """True if the object touched the table in the last step."""
-        for c in self.world.getLastCollisionResult().getContacts():
-            pair = {_shape_owner(c.collisionObject1), _shape_owner(c.collisionObject2)}
-            if pair == _ENV:
-                return True
-        return False
+                links.append(a)
+                others.append(b)
+                nrm.append(c.normal)
+                frc.append(c.force)
+            pts.append(c.point)
+            dep.append(c.penetrationDepth)
+        if not links:
+            z = np.zeros((0, 3))
+            return [], [], z, z, z, np.zeros(0), on_table
+        return links, others, np.array(pts), np.array(nrm), np.array(frc), np.array(dep), on_table
 
     def contacts(self) -> list[ContactReading]:
         """The contacts of the last step. ``force`` acts on ``a`` (DART applies it to collisionObject1's body)."""

@@ -205,7 +205,8 @@ def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = Trial
         return _failed(None, why, T0, 0.0, 0.0, wall0, hand.initial_joint_positions(pre))
     scene = DynamicScene(obj, hand, T_obj_hand, hand.initial_joint_positions(pre), dt=settings.dt,
                          detector=settings.detector, matrix_free=settings.matrix_free,
-                         mu_hand=settings.mu_hand, mu_table=settings.mu_table)
+                         mu_hand=settings.mu_hand, mu_table=settings.mu_table,
+                         support_tol_m=settings.support_tol_m, piece_tol_m=settings.piece_tol_m)
     try:
         return _simulate(scene, obj, hand, settings, T0, backoff, wall0, T_world_obj)
     except SimulationDiverged as e:
@@ -222,7 +223,6 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     targets = dict(s.target_joints)
     hi = np.array([min(spec_hi[i], targets.get(j, spec_hi[i])) for i, j in enumerate(names)])
     lo = spec_lo.copy()
-    prismatic = np.array([hand.joint(j).kind == "prismatic" for j in names])
     com = np.asarray(obj.com, float)
     z0 = (T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3])[2]
 
@@ -233,7 +233,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     max_dp = max_dr = 0.0
     window = deque(maxlen=max(1, int(round(s.contact_window_s / s.control_dt))))
     table_window = deque(maxlen=window.maxlen)
-    last_contacts = []
+    last_contacts = ([], [], [], [], [], [])
     dt_c = s.control_dt
     vel = np.zeros(n)
     limits = np.zeros(n)
@@ -257,20 +257,15 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
         max_dp, max_dr = max(max_dp, dp), max(max_dr, dr)
 
         # Loads: generalized forces of the contact forces on the finger joints (Jacobian transpose).
-        contacts = scene.hand_contacts()
-        origins, axes = scene.finger_joint_frames()
-        g = np.zeros(n)
-        touching = set()
-        for link, other, p, _nrm, f, depth in contacts:
-            if depth > s.max_penetration_m:
-                raise SimulationDiverged(f"penetration {depth * 1e3:.1f} mm of {link} into the {other} at t={t:.3f} s")
-            for i in scene.link_chain(link):
-                g[i] += axes[i] @ f if prismatic[i] else axes[i] @ np.cross(p - origins[i], f)
-            if other == "object":
-                touching.add(link)
+        links, others, pts, nrms, frcs, deps, on_table = scene.hand_contacts()
+        if len(deps) and deps.max() > s.max_penetration_m:
+            k = int(np.argmax(deps))
+            raise SimulationDiverged(f"penetration {deps[k] * 1e3:.1f} mm of {links[k]} into the {others[k]} at t={t:.3f} s")
+        g = scene.joint_loads(links, pts, frcs)
+        touching = {link for link, other in zip(links, others) if other == "object"}
         window.append(touching)
-        table_window.append(scene.object_table_contact())
-        last_contacts = contacts
+        table_window.append(on_table)
+        last_contacts = (links, others, pts, nrms, frcs, deps)
         q = scene.finger_positions()
         qd = scene.finger_velocities()
 
@@ -338,7 +333,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     final_contacts = [
         Contact(link=link, other=other, point=(T_obj_world @ np.append(p, 1.0))[:3], normal=T_obj_world[:3, :3] @ nrm,
                 depth=float(depth), force=T_obj_world[:3, :3] @ (-f))
-        for link, other, p, nrm, f, depth in last_contacts if other == "object"]
+        for link, other, p, nrm, f, depth in zip(*last_contacts) if other == "object"]
     return TrialResult(
         measure_b=measure_b(len(links), held=lifted),
         measure_c=measure_c(dp, dr, s.c_limit_m, s.c_limit_rad),

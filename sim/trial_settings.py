@@ -19,9 +19,13 @@ class TrialSettings:
 
     # Integration.
     dt: float = 0.001                 # s; thin walls (the 80 g mug's 4 mm) need ≤ 1 ms (field notes)
-    control_every: int = 5            # integration steps per closing-law update (controller at 1/(dt·N) Hz)
+    control_every: int = 10           # integration steps per closing-law update (controller at 1/(dt·N) Hz)
     detector: str = "ode"             # "ode" | "fcl" | "bullet" | "dart"; ODE is the one that handles every pair
     matrix_free: bool = False         # DART's matrix-free contact solver option (fast, creeps at rest)
+    support_tol_m: float | None = 0.001   # object–table contact through the object's convex hull reduced within
+                                          # this tolerance (exact for a plane up to it; None: the collision pieces)
+    piece_tol_m: float | None = 0.001     # each collision piece's hull reduced within this for hand contacts
+                                          # (None: as is); fewer vertices → fewer contacts → cheaper LCP
 
     # Closing law v = v0 (1 − τ/τm) (seed eq. 1).
     v0: float | None = None           # nominal closing speed of each motor (None: hand's value)
@@ -39,9 +43,9 @@ class TrialSettings:
 
     # Lift (trapezoidal velocity profile along world +Z) and hold.
     lift_height_m: float = 0.10
-    lift_speed_m_s: float = 0.20
-    lift_accel_m_s2: float = 2.0
-    hold_s: float = 0.30
+    lift_speed_m_s: float = 0.30
+    lift_accel_m_s2: float = 3.0
+    hold_s: float = 0.20
 
     # Contact and friction (None: the object's values, seed Table II defaults).
     mu_hand: float | None = None
@@ -97,4 +101,5 @@ class TrialSettings:
     @classmethod
     def reference(cls, **changes) -> "TrialSettings":
         """The slow reference setting of the issue: dt 0.5 ms, controller every step (seed V-C used 0.2–0.5 ms)."""
-        return cls(**{"dt": 0.0005, "control_every": 1, "matrix_free": False, **changes})
+        return cls(**{"dt": 0.0005, "control_every": 1, "matrix_free": False, "support_tol_m": None,
+                      "piece_tol_m": None, **changes})
