@@ -40,6 +40,19 @@ def get_database(url: str, *, migrate: bool = False) -> Database:
         return db
 
 
+def _after_fork_in_child() -> None:
+    """A fresh lock (another thread may have held it at the fork) and the parent's engines dropped unclosed."""
+    global _lock
+    _lock = threading.Lock()
+    for (pid, u), other in list(_databases.items()):
+        if pid != os.getpid():
+            other.engine.dispose(close=False)
+            del _databases[(pid, u)]
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def reset() -> None:
     """Dispose every engine this process created (tests; worker shutdown)."""
     with _lock:

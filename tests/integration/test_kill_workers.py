@@ -100,6 +100,30 @@ def test_sigkill_the_work_horse_mid_chunk(rq_setup):
     assert_exact_rows(ctx["db"], job.id)
     assert _chunk_attempts(ctx["db"], job.id)[0] >= 2  # the killed chunk really ran again
     assert w.poll() is None  # the worker itself survived
+    _assert_same_as_in_process(ctx["db"], job.id)
+
+
+def _assert_same_as_in_process(db, job_id):
+    """The stored scores of the best candidate (largest DcU) equal a fresh in-process evaluation with candidate_rng(seed, i):
+    a killed-and-retried, distributed run gives bit-identical numbers."""
+    import numpy as np
+
+    from sim.evaluation import candidate_rng
+    from sim.grasp import Grasp
+    from sim.hands import get_hand
+    from sim.methods import evaluate_candidate
+    from worker.jobs import _policy, _trial_settings, load_object_model
+
+    with db.session() as s:
+        job = queries.get_job(s, job_id)
+        cand = max(queries.list_candidates(s, job_id), key=lambda c: c.dcu if c.dcu is not None else -1.0)
+        obj_row = queries.get_object(s, job.object_id)
+    obj = load_object_model(obj_row, Settings())
+    scores = evaluate_candidate(obj, get_hand("barrett"), Grasp(pose=np.asarray(cand.pose), joints=cand.joints),
+                                settings=_trial_settings(job.settings), policy=_policy(job.settings, True),
+                                rng=candidate_rng(job.seed, cand.index)).to_json()
+    for k in ("db", "dbu", "dc", "dcu", "da", "sa", "trials_run"):
+        assert scores.get(k) == getattr(cand, k), k
 
 
 def test_sigkill_the_whole_worker_mid_chunk(rq_setup):
