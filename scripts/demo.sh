@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 DEMO_DIR=${DEMO_DIR:-graspset-data/demo}
 CANDIDATES=${DEMO_CANDIDATES:-40}
-SAMPLES=${DEMO_SAMPLES:-20}
+SAMPLES=${DEMO_SAMPLES:-10}
 WORKERS=${DEMO_WORKERS:-2}
 
 if [ ! -x .venv/bin/python ]; then "$PY" -m venv .venv; fi

@@ -205,7 +205,7 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> 
     from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    console = Console(width=None if sys.stdout.isatty() else 140)  # no wrapping of the table in pipes and logs
     status = getattr(job.status, "value", job.status)
     if grasp_set is not None:
         table = Table(title=f"grasp set {grasp_set.id} — rule {grasp_set.rule.get('rule', grasp_set.rule)}, "
