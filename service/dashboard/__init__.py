@@ -17,7 +17,9 @@ STATIC_URL = "/dashboard/static"
 
 def install(app: FastAPI) -> None:
     """Add the dashboard routes and its static files to ``app``."""
-    from .routes import router
+    from .routes import DashboardAuthRequired, auth_required_handler, public_router, router
 
+    app.include_router(public_router)
     app.include_router(router)
+    app.add_exception_handler(DashboardAuthRequired, auth_required_handler)
     app.mount(STATIC_URL, StaticFiles(directory=STATIC_DIR), name="dashboard-static")

@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import sqlalchemy as sa
-from fastapi import APIRouter, Request
-from fastapi.responses import HTMLResponse, JSONResponse, Response
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
@@ -27,7 +27,7 @@ from db.models import Candidate, Chunk, GraspSetMember, Hand, Job, Object
 from worker.artefacts import available_ranks, data_dir_of, read_artefact
 from worker.status import ExecutorStatus, executor_status
 
-from . import STATIC_URL, views
+from . import STATIC_URL, auth, views
 from .svg import funnel_svg, scatter_svg
 
 TEMPLATES = Jinja2Templates(directory=str(Path(__file__).resolve().parent / "templates"))
@@ -37,7 +37,43 @@ TEMPLATES.env.globals["static_url"] = STATIC_URL
 SSE_PERIOD_S = 1.0
 SSE_MAX_AGE_S = 600.0
 
-router = APIRouter(include_in_schema=False)
+
+
+class DashboardAuthRequired(Exception):
+    """Raised by the guard when the API has keys and the caller sent none that is known."""
+
+    def __init__(self, html: bool) -> None:
+        self.html = html
+
+
+def _guard(request: Request) -> None:
+    sc = auth.scope(request)
+    if sc is None:
+        accept = request.headers.get("accept", "")
+        raise DashboardAuthRequired(html="text/html" in accept)
+    request.state.dashboard_scope = sc
+
+
+def auth_required_handler(request: Request, exc: DashboardAuthRequired) -> Response:
+    if exc.html:
+        return RedirectResponse(auth.login_url(request), status_code=303)
+    return Response("an API key is needed (X-API-Key header or the dashboard login)\n", status_code=401,
+                    media_type="text/plain", headers={"WWW-Authenticate": "APIKey"})
+
+
+def _cancel_mode(request: Request) -> str:
+    if not auth.keys_enabled(request):
+        return "api"
+    return "dashboard" if getattr(request.state, "dashboard_scope", None) == "submit" else "none"
+
+
+def _render(request: Request, name: str, ctx: dict[str, Any], status_code: int = 200) -> HTMLResponse:
+    ctx = {**ctx, "auth_enabled": auth.keys_enabled(request), "cancel_mode": _cancel_mode(request)}
+    return TEMPLATES.TemplateResponse(request, name, ctx, status_code=status_code)
+
+
+router = APIRouter(include_in_schema=False, dependencies=[Depends(_guard)])
+public_router = APIRouter(include_in_schema=False)
 
 
 def _db(request: Request):
@@ -63,7 +99,7 @@ def _data_dir(request: Request) -> Path | None:
 
 
 def _not_found(request: Request, message: str) -> HTMLResponse:
-    return TEMPLATES.TemplateResponse(request, "not_found.html", {"message": message}, status_code=404)
+    return _render(request, "not_found.html", {"message": message}, status_code=404)
 
 
 # ------------------------------------------------------------------------------------------------ jobs page
@@ -86,7 +122,7 @@ def _jobs_payload(request: Request, job_id: str | None, html: bool) -> dict[str,
                     f'<p class="small">trials {j["trials_done"]} / {j["trials_planned"]} · {j["trials_per_s_text"]} '
                     f'trials/s · ETA {j["eta_text"]}</p>')
         else:
-            payload["rows_html"] = str(macros.job_rows(jobs))
+            payload["rows_html"] = str(macros.job_rows(jobs, _cancel_mode(request)))
             payload["executor_html"] = str(macros.executor_box(ex))
     return payload
 
@@ -96,7 +132,7 @@ def _jobs_payload(request: Request, job_id: str | None, html: bool) -> dict[str,
 def jobs_page(request: Request) -> HTMLResponse:
     with _db(request).session() as s:
         jobs = views.list_jobs(s)
-    return TEMPLATES.TemplateResponse(request, "jobs.html", {"jobs": jobs, "executor": _executor_status(request)})
+    return _render(request, "jobs.html", {"jobs": jobs, "executor": _executor_status(request)})
 
 
 @router.get("/dashboard/api/jobs")
@@ -173,7 +209,7 @@ def job_page(request: Request, job_id: str) -> HTMLResponse:
         "failure_counts": failure_counts, "failures": failures, "chunk_errors": chunk_errors,
         "job_error": error, "job_error_extra": json.dumps(extra, indent=2) if extra else None,
     }
-    return TEMPLATES.TemplateResponse(request, "job.html", ctx)
+    return _render(request, "job.html", ctx)
 
 
 def _error_text(err: Any) -> str:
@@ -195,7 +231,7 @@ def grasp_page(request: Request, job_id: str, rank: int) -> HTMLResponse:
         return _not_found(request, f"Job {job_id} has no grasp of rank {rank}.")
     data_dir = _data_dir(request)
     has_glb = bool(data_dir) and rank in available_ranks(data_dir, job_id, "glb")
-    return TEMPLATES.TemplateResponse(request, "grasp_view.html", {"job": summary, "member": member, "has_glb": has_glb})
+    return _render(request, "grasp_view.html", {"job": summary, "member": member, "has_glb": has_glb})
 
 
 @router.get("/dashboard/jobs/{job_id}/candidates.csv")
@@ -270,8 +306,7 @@ def object_page(request: Request, object_id: int) -> HTMLResponse:
     props += [(f"info: {k}", v) for k, v in info.items()
               if k not in ("n_collision_pieces", "collision_pieces", "n_pieces") and not isinstance(v, (dict, list))]
     view = {"id": obj.id, "name": obj.name}
-    return TEMPLATES.TemplateResponse(request, "object.html",
-                                      {"obj": view, "props": props, "grasp_sets": grasp_sets, "jobs": jobs})
+    return _render(request, "object.html", {"obj": view, "props": props, "grasp_sets": grasp_sets, "jobs": jobs})
 
 
 _MESH_GLB_CACHE: dict[tuple[str, tuple | None], bytes] = {}
@@ -310,3 +345,50 @@ def object_mesh_glb(request: Request, object_id: int) -> Response:
         T = tuple(v for row in obj.T_world_obj for v in row) if obj.T_world_obj else None
         data = _mesh_glb(obj.sha256, obj.mesh_format, bytes(obj.mesh_bytes), T)
     return Response(data, media_type="model/gltf-binary", headers={"Cache-Control": "max-age=3600"})
+
+
+# ------------------------------------------------------------------------------------------- keys and cancel
+@router.post("/dashboard/jobs/{job_id}/cancel")
+def cancel_from_dashboard(request: Request, job_id: str) -> JSONResponse:
+    """Cancel for a dashboard session when the API has keys: needs a submit key and the dashboard's header."""
+    if request.headers.get(auth.CSRF_HEADER) is None:
+        return JSONResponse({"detail": f"missing {auth.CSRF_HEADER} header"}, status_code=403)
+    if getattr(request.state, "dashboard_scope", None) != "submit":
+        return JSONResponse({"detail": "this key may read but not cancel"}, status_code=403)
+    from worker.enqueue import cancel  # the enqueue side: no sim import
+
+    job = cancel(_db(request), getattr(request.app.state, "executor", None), job_id)
+    if job is None:
+        return JSONResponse({"detail": f"no job {job_id}"}, status_code=404)
+    return JSONResponse({"id": job_id, "status": getattr(job.status, "value", job.status)})
+
+
+def _safe_next(target: str | None) -> str:
+    return target if target and target.startswith("/") and not target.startswith("//") else "/dashboard"
+
+
+@public_router.get("/dashboard/login", response_class=HTMLResponse)
+def login_form(request: Request, next: str | None = None) -> HTMLResponse:
+    return _render(request, "login.html", {"next": _safe_next(next), "error": None})
+
+
+@public_router.post("/dashboard/login")
+async def login(request: Request) -> Response:
+    form = await request.form()
+    key, target = str(form.get("key") or ""), _safe_next(str(form.get("next") or ""))
+    keys = getattr(request.app.state, "api_keys", None)
+    if keys is None or not keys.enabled:
+        return RedirectResponse(target, status_code=303)
+    if not key or keys.scope_of(key) is None:
+        return _render(request, "login.html", {"next": target, "error": "That key is not known."}, status_code=401)
+    resp = RedirectResponse(target, status_code=303)
+    resp.set_cookie(auth.COOKIE, key, httponly=True, samesite="strict", secure=request.url.scheme == "https",
+                    path="/")
+    return resp
+
+
+@public_router.get("/dashboard/logout")
+def logout() -> Response:
+    resp = RedirectResponse("/dashboard/login", status_code=303)
+    resp.delete_cookie(auth.COOKIE, path="/")
+    return resp

@@ -361,3 +361,49 @@ def test_rq_executor_status(redis_url):
         queue.delete(delete_jobs=True)
         conn.delete(*conn.keys(f"rq:worker:{name}-w*") or [f"rq:worker:{name}-w"])
         conn.close()
+
+
+def test_api_keys_guard_the_dashboard(tmp_path):
+    """With API keys configured: pages redirect to the login form, data needs a key (cookie or header), a read key
+    shows no cancel button, cancelling needs a submit key and the dashboard's anti-CSRF header."""
+    from service.app import create_app
+    from worker.settings import Settings
+
+    settings = Settings(database_url=f"sqlite:///{tmp_path}/keys.db", data_dir=tmp_path / "data",
+                        cache_dir=tmp_path / "cache", redis_url=None, local_workers=1,
+                        api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"])
+    upgrade(settings.database_url)
+    db = Database(settings.database_url)
+    with db.write() as s:
+        obj, hand = _object(s), _hand(s)
+        job_id = _job(s, obj, hand, JobStatus.queued, candidates_planned=5).id
+    html = {"accept": "text/html"}
+    try:
+        with TestClient(create_app(settings, database=db)) as client:
+            r = client.get("/dashboard", headers=html, follow_redirects=False)
+            assert r.status_code == 303 and r.headers["location"].startswith("/dashboard/login?next=")
+            assert client.get("/dashboard/api/jobs").status_code == 401
+            assert client.get(f"/dashboard/artefacts/{job_id}/1.png").status_code == 401
+            assert client.get("/dashboard/static/dashboard.css").status_code == 200  # public assets
+            assert client.get("/dashboard/api/jobs", headers={"X-API-Key": "read-key-1"}).status_code == 200
+            bad = client.post("/dashboard/login", data={"key": "nope", "next": "/dashboard"}, follow_redirects=False)
+            assert bad.status_code == 401 and "not known" in bad.text
+
+            r = client.post("/dashboard/login", data={"key": "read-key-1", "next": "//evil.example/"},
+                            follow_redirects=False)
+            assert r.status_code == 303 and r.headers["location"] == "/dashboard"
+            page = client.get("/dashboard", headers=html)
+            assert page.status_code == 200 and f'data-job-id="{job_id}"' in page.text
+            assert 'class="cancel"' not in page.text
+            hdr = {"X-Graspset-Dashboard": "1"}
+            assert client.post(f"/dashboard/jobs/{job_id}/cancel", headers=hdr).status_code == 403
+
+            client.get("/dashboard/logout")
+            client.post("/dashboard/login", data={"key": "submit-key-1", "next": "/dashboard"})
+            page = client.get("/dashboard", headers=html).text
+            assert f'data-job-id="{job_id}" data-mode="dashboard"' in page
+            assert client.post(f"/dashboard/jobs/{job_id}/cancel").status_code == 403  # no anti-CSRF header
+            r = client.post(f"/dashboard/jobs/{job_id}/cancel", headers=hdr)
+            assert r.status_code == 200 and r.json()["status"] == "canceled"
+    finally:
+        db.dispose()

@@ -52,7 +52,12 @@
     if (!btn) return;
     btn.disabled = true;
     btn.textContent = "canceling…";
-    fetch("/v1/jobs/" + encodeURIComponent(btn.dataset.jobId), { method: "DELETE" }).then((r) => {
+    const id = encodeURIComponent(btn.dataset.jobId);
+    // "api": the open API's DELETE; "dashboard": the cookie-authenticated route (the API has keys).
+    const req = btn.dataset.mode === "dashboard"
+      ? fetch("/dashboard/jobs/" + id + "/cancel", { method: "POST", headers: { "X-Graspset-Dashboard": "1" } })
+      : fetch("/v1/jobs/" + id, { method: "DELETE" });
+    req.then((r) => {
       if (!r.ok) { btn.textContent = "cancel failed (" + r.status + ")"; btn.disabled = false; }
     }).catch(() => { btn.textContent = "cancel failed"; btn.disabled = false; });
   });
