@@ -16,6 +16,8 @@ COLOR_FULL = "#4c72b0"
 COLOR_DROPPED_NOMINAL = "#2ca02c"
 COLOR_DROPPED_STAGE2 = "#e377c2"
 COLOR_INFEASIBLE = "#7f7f7f"
+COLOR_SA_TOP = "#1f4fd6"
+COLOR_SAU_TOP = "#1a9850"
 STAGE_COLORS = {"nominal": "#8fb8de", "stage2": "#4c72b0", "full": "#1f3d7a"}
 
 
@@ -28,6 +30,8 @@ class ScatterPoint:
     dcu: float | None
     stopped_early: str | None = None  # None | "nominal" | "stage2" | "infeasible"
     rank: int | None = None  # position in the selected grasp set (1-based), None if not selected
+    sa_top: bool = False  # among the top-N by Sa (static, no uncertainty) — Fig. 13's blue circles
+    sau_top: bool = False  # among the top-N by SaU — Fig. 13's green squares
 
 
 def _clamp01(v: float) -> float:
@@ -71,17 +75,35 @@ def scatter_svg(points: list[ScatterPoint], *, width: int = 420, height: int = 3
         out.append(f'<circle class="pt" data-index="{p.index}" cx="{x:.1f}" cy="{y:.1f}" r="2.6" fill="{c}" '
                    f'fill-opacity="0.7"><title>#{p.index} {_fmt(p.dbu)} / {_fmt(p.dcu)}'
                    f'{" (" + escape(p.stopped_early) + ")" if p.stopped_early else ""}</title></circle>')
+    # Fig. 13 compares the chosen set with the top-N of the static methods: Sa blue rings, SaU green squares.
+    for p in points:
+        x, y = xy(p)
+        if p.sau_top:
+            out.append(f'<rect class="mark sau-top" data-index="{p.index}" x="{x - 5:.1f}" y="{y - 5:.1f}" width="10" '
+                       f'height="10" fill="none" stroke="{COLOR_SAU_TOP}" stroke-width="1.3"/>')
+        if p.sa_top:
+            out.append(f'<circle class="mark sa-top" data-index="{p.index}" cx="{x:.1f}" cy="{y:.1f}" r="6.5" '
+                       f'fill="none" stroke="{COLOR_SA_TOP}" stroke-width="1.3"/>')
     for p in sorted((p for p in points if p.rank is not None), key=lambda p: -(p.rank or 0)):
         x, y = xy(p)
         out.append(f'<circle class="pt selected" data-index="{p.index}" data-rank="{p.rank}" cx="{x:.1f}" '
                    f'cy="{y:.1f}" r="4.2" fill="{COLOR_SELECTED}" stroke="#600" stroke-width="0.8">'
                    f'<title>rank {p.rank}: #{p.index} {_fmt(p.dbu)} / {_fmt(p.dcu)}</title></circle>')
-    legend = [("full N trials", COLOR_FULL), ("dropped: nominal", COLOR_DROPPED_NOMINAL),
-              ("dropped: first 10", COLOR_DROPPED_STAGE2), ("selected", COLOR_SELECTED)]
-    for i, (name, c) in enumerate(legend):
+    legend = [("full N trials", COLOR_FULL, "dot"), ("dropped: nominal", COLOR_DROPPED_NOMINAL, "dot"),
+              ("dropped: first 10", COLOR_DROPPED_STAGE2, "dot"), ("selected", COLOR_SELECTED, "dot")]
+    if any(p.sa_top for p in points):
+        legend.append(("top-N by Sa", COLOR_SA_TOP, "ring"))
+    if any(p.sau_top for p in points):
+        legend.append(("top-N by SaU", COLOR_SAU_TOP, "square"))
+    for i, (name, c, shape) in enumerate(legend):
         lx, ly = ml + 8, mt + 12 + i * 13
-        out.append(f'<circle cx="{lx}" cy="{ly - 3}" r="3.5" fill="{c}"/>'
-                   f'<text x="{lx + 8}" y="{ly}" font-size="10">{name}</text>')
+        if shape == "dot":
+            out.append(f'<circle cx="{lx}" cy="{ly - 3}" r="3.5" fill="{c}"/>')
+        elif shape == "ring":
+            out.append(f'<circle cx="{lx}" cy="{ly - 3}" r="4" fill="none" stroke="{c}" stroke-width="1.3"/>')
+        else:
+            out.append(f'<rect x="{lx - 4}" y="{ly - 7}" width="8" height="8" fill="none" stroke="{c}"/>')
+        out.append(f'<text x="{lx + 8}" y="{ly}" font-size="10">{name}</text>')
     out.append("</svg>")
     return "".join(out)
 

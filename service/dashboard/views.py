@@ -143,22 +143,31 @@ def grasp_set_rows(session: Session, job_id: str) -> tuple[GraspSet | None, list
     return gs, out
 
 
+def _top_indices(values: list[tuple[int, float | None]], n: int) -> set[int]:
+    """Indices of the ``n`` largest non-null positive values (ties broken by candidate index)."""
+    ranked = sorted(((v, i) for i, v in values if v is not None and v > 0), key=lambda t: (-t[0], t[1]))
+    return {i for _, i in ranked[:n]}
+
+
 def scatter_points(session: Session, job_id: str, selected: dict[int, int]) -> list[ScatterPoint]:
-    """Every evaluated candidate's (DbU, DcU); ``selected`` maps candidate index → rank."""
+    """Every evaluated candidate's (DbU, DcU); ``selected`` maps candidate index → rank. The top-N by Sa and by
+    SaU (N = the selected set's size) are flagged, as Fig. 13 of the seed marks them."""
     rows = session.execute(
         sa.select(Candidate.index, Candidate.dbu, Candidate.dcu, Candidate.db, Candidate.dc, Candidate.stopped_early,
-                  Candidate.status)
+                  Candidate.status, Candidate.sa, Candidate.sau)
         .where(Candidate.job_id == job_id).order_by(Candidate.index)
     ).all()
+    rows = [r for r in rows if getattr(r[6], "value", r[6]) != "pending"]
+    n = len(selected)
+    sa_top = _top_indices([(r[0], r[7]) for r in rows], n) if n else set()
+    sau_top = _top_indices([(r[0], r[8]) for r in rows], n) if n else set()
     pts = []
-    for idx, dbu, dcu, db_, dc_, stopped, status in rows:
-        status = getattr(status, "value", status)
-        if status == "pending":
-            continue
+    for idx, dbu, dcu, db_, dc_, stopped, _status, _sa, _sau in rows:
         # A candidate dropped at the nominal trial has no perturbed mean; it is drawn at its nominal scores.
         x = dbu if dbu is not None else db_
         y = dcu if dcu is not None else dc_
-        pts.append(ScatterPoint(index=idx, dbu=x, dcu=y, stopped_early=stopped, rank=selected.get(idx)))
+        pts.append(ScatterPoint(index=idx, dbu=x, dcu=y, stopped_early=stopped, rank=selected.get(idx),
+                                sa_top=idx in sa_top, sau_top=idx in sau_top))
     return pts
 
 

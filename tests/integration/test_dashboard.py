@@ -181,7 +181,8 @@ def test_finished_job_page(database, tmp_path):
             if i < 5:
                 kw = dict(stopped_early="nominal", db=0.0, dc=0.0, trials_run=1)
             elif i < 8:
-                kw = dict(stopped_early="stage2", dbu=0.5, dbu_se=0.1, dcu=0.4, dcu_se=0.1, trials_run=11)
+                kw = dict(stopped_early="stage2", dbu=0.5, dbu_se=0.1, dcu=0.4, dcu_se=0.1, trials_run=11,
+                          sa=0.1 + 0.01 * i, sau=0.05)
             elif i < 11:
                 kw = dict(dbu=0.95 + 0.01 * (i - 8), dbu_se=0.02, dcu=float(rng.uniform(0.6, 0.9)), dcu_se=0.03,
                           dau=0.01, sa=0.02, trials_run=21)
@@ -211,6 +212,9 @@ def test_finished_job_page(database, tmp_path):
         assert len(re.findall(r'<circle class="pt[ "]', html)) == 12
         assert sorted(int(x) for x in re.findall(r'data-rank="(\d+)" cx=', html)) == [1, 2, 3]
         assert re.findall(r'class="stage" data-candidates="(\d+)"', html) == ["12", "12", "6", "3"]
+        # Fig. 13's comparison: the static method's top-3 are the stage-2 drop-outs 5–7 (highest Sa), not the set.
+        assert sorted(int(x) for x in re.findall(r'class="mark sa-top" data-index="(\d+)"', html)) == [5, 6, 7]
+        assert sorted(int(x) for x in re.findall(r'class="mark sau-top" data-index="(\d+)"', html)) == [5, 6, 7]
         assert "early termination saved" in html
         assert "infeasible: hand intersects table" in html
         # Without artefacts the page says so instead of failing.
