@@ -12,6 +12,9 @@
    (OpenRAVE grasper's move-until-contact): the open hand starts outside the padded box, moves along the approach
    until it first touches the object or the table (coarse steps, then bisection) and backs off by the standoff —
    with the Barrett's converging fingertips this leaves the object in front of the tips, so closing rarely touches.
+   ``"mixed"`` (default): all palm-mode pre-grasps first (in random order); if there are fewer than requested —
+   the Barrett's open fingertips converge to ~12 mm apart, so on the 8 cm mug only thin parts fit between them —
+   the rest are first-contact pre-grasps, so a job always gets the candidate count it asked for.
 3. Candidates whose open hand collides with the object or the table at the pre-grasp, or whose hand origin lies
    below the table top, are dropped. A seeded random subset of the requested size is kept: the pool is shuffled
    with the generator and walked until enough valid candidates are found (same distribution as subsetting all
@@ -20,6 +23,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -48,7 +52,7 @@ class SamplerSettings:
     distance). ``rolls_rad``: OpenRAVE's four rolls. ``preshapes``: None → :data:`DEFAULT_PRESHAPES` for the hand
     (or its default preshape). ``approach_step_m`` / ``approach_fine_iterations``: the move-until-contact search.
     ``faces``: which bounding-box faces cast rays (``+x -x +y -y +z -z``). ``standoff_mode``: ``"palm"`` or
-    ``"first-contact"`` (module docstring).
+    ``"first-contact"`` or ``"mixed"`` (module docstring).
     """
 
     grid_spacing_m: float = 0.02
@@ -59,11 +63,11 @@ class SamplerSettings:
     approach_step_m: float = 0.01
     approach_fine_iterations: int = 8
     faces: tuple[str, ...] = ("+x", "-x", "+y", "-y", "+z", "-z")
-    standoff_mode: str = "palm"
+    standoff_mode: str = "mixed"
 
     def __post_init__(self) -> None:
-        if self.standoff_mode not in ("palm", "first-contact"):
-            raise InvalidSettings(f"standoff_mode must be 'palm' or 'first-contact', got {self.standoff_mode!r}")
+        if self.standoff_mode not in ("palm", "first-contact", "mixed"):
+            raise InvalidSettings(f"standoff_mode must be 'palm', 'first-contact' or 'mixed', got {self.standoff_mode!r}")
         if not self.grid_spacing_m > 0 or self.box_padding_m < 0 or not self.approach_step_m > 0:
             raise InvalidSettings("grid_spacing_m and approach_step_m must be > 0 and box_padding_m >= 0")
         if not self.standoffs_m or any(s <= 0 for s in self.standoffs_m):
@@ -99,6 +103,7 @@ class Candidate:
     standoff_m: float
     preshape: dict[str, float]
     ray_index: int
+    standoff_mode: str = "palm"
 
 
 def approach_rays(mesh, settings: SamplerSettings = SamplerSettings()) -> list[ApproachRay]:
@@ -196,7 +201,8 @@ def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
                           settings: SamplerSettings = SamplerSettings(), scene=None) -> list[Candidate]:
     """Up to ``n`` valid candidates (all of them if ``n`` is None) in the generator's random order.
 
-    ``scene`` is a :class:`sim.engine.KinematicScene` for ``obj`` and ``hand`` (built if None).
+    ``scene`` is a :class:`sim.engine.KinematicScene` for ``obj`` and ``hand`` (built if None). In ``"mixed"`` mode
+    the palm-mode candidates come first, then (when short of ``n``) first-contact ones.
     """
     if n is not None and n < 0:
         raise InvalidSettings(f"number of candidates must be >= 0, got {n}")
@@ -204,6 +210,16 @@ def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
         from .engine import KinematicScene
 
         scene = KinematicScene(obj, hand)
+    if settings.standoff_mode != "mixed":
+        return _pool(obj, hand, n, rng, settings, scene)
+    out = _pool(obj, hand, n, rng, dataclasses.replace(settings, standoff_mode="palm"), scene)
+    if n is None or len(out) < n:
+        out += _pool(obj, hand, None if n is None else n - len(out), rng,
+                     dataclasses.replace(settings, standoff_mode="first-contact"), scene)
+    return out
+
+
+def _pool(obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerSettings, scene) -> list[Candidate]:
     preshapes = [hand.resolve_joints(p) for p in settings.preshapes_for(hand)]
     rays = approach_rays(obj.mesh, settings)
     half_diag = 0.5 * float(np.linalg.norm(obj.mesh.bounds[1] - obj.mesh.bounds[0])) + settings.box_padding_m
@@ -235,7 +251,8 @@ def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
         scene.set_hand(T, pre)
         if scene.in_collision():
             continue
-        out.append(Candidate(Grasp(T, pre), ray.face, float(roll), float(standoff), dict(pre), int(ri)))
+        out.append(Candidate(Grasp(T, pre), ray.face, float(roll), float(standoff), dict(pre), int(ri),
+                             settings.standoff_mode))
     return out
 
 

@@ -58,9 +58,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cand.add_argument("--padding-mm", type=float, default=10.0, help="bounding-box padding in mm (OpenRAVE 10)")
     cand.add_argument("--standoffs-mm", type=_floats, default=(10.0, 25.0), help="comma-separated, > 0 (default 10,25)")
     cand.add_argument("--rolls-deg", type=_floats, default=(0.0, 90.0, 180.0, 270.0), help="default 0,90,180,270")
-    cand.add_argument("--standoff-mode", choices=("palm", "first-contact"), default="palm",
-                      help="standoff from the palm surface to the ray hit (default, seed VI) or back-off after the "
-                           "open hand first touches (OpenRAVE grasper)")
+    cand.add_argument("--standoff-mode", choices=("mixed", "palm", "first-contact"), default="mixed",
+                      help="palm: standoff from the palm surface to the ray hit (seed VI); first-contact: back-off "
+                           "after the open hand first touches (OpenRAVE grasper); mixed (default): palm ones first, "
+                           "topped up with first-contact ones when the palm pool is short")
     cand.add_argument("--preshapes", type=str, default=None, metavar="JSON",
                       help='list of preshape dicts, e.g. \'[{"spread": 0}, {"spread": 1.047}]\' (default per hand)')
     cand.set_defaults(handler=run_candidates_command)

@@ -16,6 +16,7 @@ from tests.conftest import make_box
 
 COARSE = SamplerSettings(grid_spacing_m=0.03)
 FIRST_CONTACT = SamplerSettings(grid_spacing_m=0.03, standoff_mode="first-contact")
+PALM = SamplerSettings(standoff_mode="palm")
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,7 @@ def pool(box, barrett):
 
 @pytest.fixture(scope="module")
 def jaw_pool(cube, jaw):
-    return sample_candidate_pool(cube, jaw, None, np.random.default_rng(1), SamplerSettings())
+    return sample_candidate_pool(cube, jaw, None, np.random.default_rng(1), PALM)
 
 
 def test_rays_follow_the_openrave_grid_and_hit_every_face(box):
@@ -123,6 +124,16 @@ def test_first_contact_mode_standoff_is_the_gap_to_first_touch(box, barrett, poo
             T[:3, 3] += (c.standoff_m + extra) * z
             scene.set_hand(T, c.grasp.joints)
             assert scene.in_collision() is expect
+
+
+def test_mixed_mode_fills_up_with_first_contact_candidates(cube, jaw, jaw_pool):
+    n = len(jaw_pool) + 10
+    mixed = sample_candidate_pool(cube, jaw, n, np.random.default_rng(1), SamplerSettings())
+    assert len(mixed) == n
+    assert [c.standoff_mode for c in mixed] == ["palm"] * len(jaw_pool) + ["first-contact"] * 10
+    assert all(np.array_equal(a.grasp.pose, b.grasp.pose) for a, b in zip(mixed, jaw_pool))
+    few = sample_candidate_pool(cube, jaw, 5, np.random.default_rng(1), SamplerSettings())
+    assert [c.standoff_mode for c in few] == ["palm"] * 5
 
 
 def test_settings_are_validated():
