@@ -1,5 +1,5 @@
-"""`graspset serve` as a real uvicorn subprocess in embedded mode (no Redis configured): health, docs, upload,
-and a small job run by the local process pool through to its grasp set."""
+"""`graspset serve` as a real uvicorn subprocess in embedded mode (no Redis configured): health, docs, upload, a job
+canceled while it runs, then a small job run by the local process pool through to its grasp set."""
 
 from __future__ import annotations
 
@@ -69,8 +69,19 @@ def test_serve_embedded_runs_a_job_without_redis(served, mug_mesh):
     assert r.status_code == 201, r.text
     oid = r.json()["id"]
 
-    body = {"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": 2, "seed": 2},
-            "uncertainty": {"n_samples": 2}, "early_termination": {"stage2_samples": 1},
+    # A bigger job, canceled while it runs: status canceled at once, and the pool is free for the next job.
+    big = {"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": 40, "seed": 9},
+           "uncertainty": {"n_samples": 50}, "chunk_size": 2}
+    big_loc = c.post("/v1/jobs", json=big).headers["location"]
+    deadline = time.monotonic() + 180
+    while c.get(big_loc).json()["status"] == "queued" and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert c.get(big_loc).json()["status"] == "running"
+    r = c.delete(big_loc)
+    assert r.status_code == 200 and r.json()["status"] == "canceled"
+
+    body = {"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": 1, "seed": 2},
+            "uncertainty": {"n_samples": 1}, "early_termination": {"stage2_samples": 1},
             "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1}
     r = c.post("/v1/jobs", json=body)
     assert r.status_code == 202, r.text
@@ -82,7 +93,9 @@ def test_serve_embedded_runs_a_job_without_redis(served, mug_mesh):
             break
         time.sleep(1.0)
     assert job["status"] == "succeeded", (job, (tmp_path / "serve.log").read_text()[-3000:])
-    assert job["counts"]["candidates_done"] == 2 and job["trials_done"] >= 2
+    assert job["counts"]["candidates_done"] == 1 and job["trials_done"] >= 1
+    canceled = c.get(big_loc).json()
+    assert canceled["status"] == "canceled" and canceled["counts"]["candidates_done"] < 40
     gs = c.get(f"/v1/grasp-sets/{job['grasp_set_id']}").json()
     assert gs["job_id"] == job["id"] and len(gs["grasps"]) == gs["n_members"] <= 3
     assert [g["rank"] for g in gs["grasps"]] == list(range(1, len(gs["grasps"]) + 1))
