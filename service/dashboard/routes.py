@@ -33,9 +33,10 @@ from .svg import funnel_svg, scatter_svg
 TEMPLATES = Jinja2Templates(directory=str(Path(__file__).resolve().parent / "templates"))
 TEMPLATES.env.globals["static_url"] = STATIC_URL
 
-#: How often the live stream re-reads the jobs (s), and how long one stream lasts before the browser reconnects (s).
+#: How often the live stream re-reads the jobs (s), how long one stream lasts before the browser reconnects (s).
 SSE_PERIOD_S = 1.0
 SSE_MAX_AGE_S = 600.0
+SSE_PING_S = 10.0  # an unchanged stream still sends a "ping" event this often
 
 
 
@@ -143,14 +144,16 @@ def jobs_json(request: Request, job: str | None = None, html: bool = False) -> J
 
 @router.get("/dashboard/events", response_class=EventSourceResponse)
 async def job_events(request: Request, job: str | None = None, max_events: int | None = None) -> AsyncIterator[ServerSentEvent]:
-    """Server-Sent Events: a snapshot whenever the jobs change (checked every second), server-rendered rows included.
+    """Server-Sent Events: a snapshot whenever the jobs change (checked every second), server-rendered rows included;
+    a ``ping`` event after ``SSE_PING_S`` without change.
 
-    ``max_events`` ends the stream after that many events (tests); otherwise it ends after ``SSE_MAX_AGE_S`` and the
+    ``max_events`` ends the stream after that many events of either kind (tests); otherwise it ends after ``SSE_MAX_AGE_S`` and the
     browser's EventSource reconnects by itself.
     """
     started = time.monotonic()
     sent, last = 0, None
     seq = 0
+    last_sent = started
     while time.monotonic() - started < SSE_MAX_AGE_S:
         if await request.is_disconnected():
             break
@@ -160,6 +163,14 @@ async def job_events(request: Request, job: str | None = None, max_events: int |
             last = key
             seq += 1
             yield ServerSentEvent(data=payload, id=str(seq), retry=2000)
+            sent += 1
+            last_sent = time.monotonic()
+            if max_events is not None and sent >= max_events:
+                break
+        elif time.monotonic() - last_sent > SSE_PING_S:
+            # Nothing changed: a named "ping" event tells the page the stream is alive (no fallback to polling).
+            yield ServerSentEvent(event="ping", data={"time": payload["time"]})
+            last_sent = time.monotonic()
             sent += 1
             if max_events is not None and sent >= max_events:
                 break

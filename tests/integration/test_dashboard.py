@@ -259,6 +259,20 @@ def test_event_stream_sends_snapshots(database, tmp_path):
         assert data["jobs"][0]["id"] == job_id and data["jobs"][0]["candidates_done"] == 2
         assert f'data-job-id="{job_id}"' in data["rows_html"]
         assert data["executor"]["kind"] == "none"
+        # Unchanged jobs (a finished one: its rate and elapsed time no longer move): the next event is a keep-alive.
+        from service.dashboard import routes
+
+        with database.write() as s:
+            j = s.get(Job, job_id)
+            j.status, j.finished_at = JobStatus.succeeded, datetime.now(timezone.utc)
+
+        routes.SSE_PING_S, saved = 0.5, routes.SSE_PING_S
+        try:
+            with client.stream("GET", "/dashboard/events?max_events=2") as r:
+                events = "".join(r.iter_text()).strip().split("\n\n")
+        finally:
+            routes.SSE_PING_S = saved
+        assert len(events) == 2 and "event: ping" in events[1] and "event:" not in events[0]
         one = client.get(f"/dashboard/api/jobs?job={job_id}&html=1").json()
         assert len(one["jobs"]) == 1 and "2 / 10 candidates" in one["progress_html"]
 

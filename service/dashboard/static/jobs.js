@@ -42,6 +42,7 @@
     if (!window.EventSource) { startPolling(); return; }
     const es = new EventSource("/dashboard/events?" + query());
     es.onmessage = (ev) => { apply(JSON.parse(ev.data)); setState("live (server-sent events)"); };
+    es.addEventListener("ping", () => { lastMessage = Date.now(); setState("live (server-sent events)"); });
     es.onerror = () => { setState("reconnecting…"); };
     // If the stream stays silent (a proxy buffering it, say), poll instead.
     setInterval(() => { if (Date.now() - lastMessage > 15000) startPolling(); }, 5000);
