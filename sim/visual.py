@@ -140,7 +140,7 @@ def render_thumbnail(scene: trimesh.Scene, *, size_px: int = 200, elev_deg: floa
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
-    ax.set_box_aspect((1, 1, 1))
+    ax.set_box_aspect((1, 1, 1), zoom=1.4)  # the equal-axes cube leaves wide margins at the default zoom
     ax.view_init(elev=elev_deg, azim=azim_deg)
     ax.set_axis_off()
     buf = io.BytesIO()
