@@ -2,8 +2,9 @@
 
 Object on the table, hand at the pre-grasp; the fingers close with v = v0 (1 − τ/τm), τ being each motor's load
 from the contact forces on its links through the Jacobian transpose (honouring the finger's coupling); fingers never
-open (v ≥ 0; a joint pushed open holds still with ``hold_torque_factor`` × τm, a bounded stand-in for the
-non-back-drivable worm drive — an infinitely stiff ratchet gives unbounded internal forces between rigid LCP contacts); optional TorqueSwitch
+open (v ≥ 0; a joint being pushed open resists with ``hold_torque_factor`` × its torque limit, a bounded stand-in for
+the non-back-drivable worm drive — an infinitely stiff ratchet gives unbounded internal forces between rigid LCP
+contacts); optional TorqueSwitch
 break-away and target joint angles; when every motor has stopped (τ ≥ τm, joint limits/targets, or no motion for
 ``stall_time_s``) or ``close_timeout_s`` passes, the wrist lifts ``lift_height_m`` along a trapezoidal velocity
 profile while the closing law keeps running, then holds. Measures B and C are taken from the monitored states.
@@ -224,7 +225,8 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     hi = np.array([min(spec_hi[i], targets.get(j, spec_hi[i])) for i, j in enumerate(names)])
     lo = spec_lo.copy()
     com = np.asarray(obj.com, float)
-    z0 = (T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3])[2]
+    com_world0 = T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3]
+    z0 = com_world0[2]
 
     phase, t_lift0, t_hold0 = "close", None, None
     phases = {"close": 0.0}
@@ -250,9 +252,9 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
         if not np.isfinite(speed) or speed > s.max_object_speed_m_s:
             raise SimulationDiverged(f"object flung: {speed:.2f} m/s at t={t:.3f} s")
         T_ho = invert(T_wh) @ T_wo
-        p_com_hand = T_ho[:3, :3] @ com + T_ho[:3, 3]
-        if np.linalg.norm(p_com_hand) > s.max_object_distance_m:
-            raise SimulationDiverged(f"object flung: {np.linalg.norm(p_com_hand):.2f} m from the palm at t={t:.3f} s")
+        travel = float(np.linalg.norm(T_wo[:3, :3] @ com + T_wo[:3, 3] - com_world0))
+        if travel > s.max_object_distance_m:
+            raise SimulationDiverged(f"object flung: {travel:.2f} m from its start at t={t:.3f} s")
         dp, dr = pose_deviation(T_hand_obj0, T_ho, com)
         max_dp, max_dr = max(max_dp, dp), max(max_dr, dr)
 
@@ -291,16 +293,16 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
             stopped_all &= m.stopped
             for i, r in active:
                 vel[i] = r * cmd
-                limits[i] = m.tau_m / abs(r)   # the motor's τm through the transmission (virtual work)
-            if m.broken:
+                # τm split evenly over the active transmissions, so Σ|r|·limit = τm (virtual work).
+                limits[i] = m.tau_m / (abs(r) * len(active))
+            if m.broken:  # the clutch slipped: the proximal is held by the worm drive, no longer driven
                 vel[m.breakaway_idx] = 0.0
                 limits[m.breakaway_idx] = s.hold_torque_factor * m.tau_m
-        # Not back-drivable: a joint being pushed open is commanded to hold still with the holding torque.
+        # Not back-drivable: a joint being pushed open resists with the holding torque (still commanded closed).
         for m in motors:
             for i, r in zip(m.idx, m.ratio):
                 if qd[i] * r < -s.backdrive_speed * m.v0 * abs(r):
-                    vel[i] = 0.0
-                    limits[i] = s.hold_torque_factor * m.tau_m / abs(r)
+                    limits[i] *= s.hold_torque_factor
         scene.set_finger_limits(lo, hi)
         scene.set_finger_servo(vel, limits)
 

@@ -58,7 +58,7 @@ class TrialSettings:
 
     # Divergence bounds.
     max_object_speed_m_s: float = 3.0       # faster than this: flung
-    max_object_distance_m: float = 0.5      # object COM farther than this from the palm: flung
+    max_object_distance_m: float = 0.5      # object COM farther than this from where it started: flung
     max_penetration_m: float = 0.01         # deeper contact than this: the solver lost it
 
     # Measures (seed III-B).
