@@ -37,6 +37,8 @@ TEMPLATES.env.globals["static_url"] = STATIC_URL
 SSE_PERIOD_S = 1.0
 SSE_MAX_AGE_S = 600.0
 SSE_PING_S = 10.0  # an unchanged stream still sends a "ping" event this often
+#: For this long after a job finished, a job page without pictures waits for the worker to render them (s).
+ARTEFACT_WAIT_S = 300.0
 
 
 
@@ -217,6 +219,8 @@ def job_page(request: Request, job_id: str) -> HTMLResponse:
         "funnel_svg": funnel_svg(stages, note=note), "scatter_svg": scatter_svg(points), "n_points": len(points),
         "grasp_set": grasp_set, "members": members, "glb_ranks": glb_ranks, "png_ranks": png_ranks,
         "first_glb_rank": min(glb_ranks) if glb_ranks else None,
+        "artefacts_pending": bool(members) and not glb_ranks and summary["status"] == "succeeded"
+        and job.finished_at is not None and views.seconds_since(job.finished_at) < ARTEFACT_WAIT_S,
         "failure_counts": failure_counts, "failures": failures, "chunk_errors": chunk_errors,
         "job_error": error, "job_error_extra": json.dumps(extra, indent=2) if extra else None,
     }

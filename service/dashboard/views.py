@@ -39,6 +39,11 @@ def _seconds(a: datetime | None, b: datetime | None) -> float | None:
     return max(((b or datetime.now(timezone.utc)) - a).total_seconds(), 0.0)
 
 
+def seconds_since(t: datetime) -> float:
+    """Seconds from ``t`` (aware UTC) to now."""
+    return (datetime.now(timezone.utc) - t).total_seconds()
+
+
 def fmt_duration(s: float | None) -> str:
     """``1h 02m``, ``3m 05s``, ``12s``; ``–`` for None."""
     if s is None or not math.isfinite(s):

@@ -217,8 +217,12 @@ def test_finished_job_page(database, tmp_path):
         assert sorted(int(x) for x in re.findall(r'class="mark sau-top" data-index="(\d+)"', html)) == [5, 6, 7]
         assert "early termination saved" in html
         assert "infeasible: hand intersects table" in html
-        # Without artefacts the page says so instead of failing.
-        assert 'id="no-3d"' in html and "no picture" in html
+        # Without artefacts the page says so instead of failing: recently finished → "rendering", else "not stored".
+        assert 'id="no-3d" data-pending="1"' in html and "no picture" in html
+        with database.write() as s:
+            s.get(Job, job_id).finished_at = now - timedelta(hours=1)
+        html = client.get(f"/dashboard/jobs/{job_id}").text
+        assert 'id="no-3d">' in html and "did not store its artefacts" in html
         assert client.get(f"/dashboard/artefacts/{job_id}/1.glb").status_code == 404
 
         # With artefacts (as the worker writes them) the viewer and thumbnails appear and the files are served.

@@ -63,5 +63,18 @@
     }).catch(() => { btn.textContent = "cancel failed"; btn.disabled = false; });
   });
 
+  // A finished job whose pictures the worker is still rendering: reload once the first thumbnail exists.
+  const pending = document.querySelector("#no-3d[data-pending='1']");
+  if (pending) {
+    let tries = 0;
+    const probe = setInterval(() => {
+      tries += 1;
+      if (tries > 100) { clearInterval(probe); return; }
+      fetch(pending.dataset.probe, { cache: "no-store" }).then((r) => {
+        if (r.ok) { clearInterval(probe); window.location.reload(); }
+      }).catch(() => {});
+    }, 3000);
+  }
+
   start();
 })();
