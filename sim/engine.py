@@ -127,6 +127,11 @@ def reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int = 256) -> tr
     """A convex hull through a subset of ``points`` that every point lies within ``tol_m`` of (or that has
     ``max_vertices`` vertices): greedy — start from the extreme points, add the point farthest outside the current
     hull until none is farther than ``tol_m``. Fewer hull vertices mean fewer contacts for the LCP."""
+    with np.errstate(invalid="ignore", divide="ignore"):  # flat seed hulls have zero volume
+        return _reduce_hull(points, tol_m, max_vertices)
+
+
+def _reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int) -> trimesh.Trimesh:
     v = np.unique(np.asarray(points, float), axis=0)
     full = trimesh.convex.convex_hull(v)
     v = np.asarray(full.vertices)

@@ -1,0 +1,53 @@
+"""The physics tests' objects and hand-placed test grasps (mesh-frame poses, known to start collision-free).
+
+The objects are the conftest generators (seed Table I masses); the grasps were placed by hand and checked for a
+collision-free open hand with :class:`sim.engine.KinematicScene`.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sim.geometry import make_pose
+from sim.grasp import Grasp
+from sim.objects import prepare_object
+from tests.conftest import make_box, make_cylinder, make_mug
+
+MASS_KG = {"box": 0.175, "cylinder": 0.595, "mug": 0.08}   # seed Table I: Pop-Tarts box, Fuze bottle, plastic mug
+# Seed Table II friction: fingertip 0.5 (mug 0.47), table 0.3 (mug 0.19).
+MU = {"box": (0.5, 0.3), "cylinder": (0.5, 0.3), "mug": (0.47, 0.19)}
+_MAKERS = {"box": make_box, "cylinder": make_cylinder, "mug": make_mug}
+
+
+@lru_cache(maxsize=None)
+def physics_object(name: str):
+    mu_hand, mu_table = MU[name]
+    return prepare_object(_MAKERS[name](), mass_kg=MASS_KG[name], mu_hand=mu_hand, mu_table=mu_table, name=name)
+
+
+def barrett_side_grasp(x: float, y: float, z: float, azimuth_deg: float, spread: float = 0.0) -> Grasp:
+    """Palm centre at (x, y, z) in the mesh frame, approaching horizontally toward −(cos az, sin az, 0), hand +X
+    along mesh +Z, so the fingers wrap horizontally around a vertical object."""
+    d = np.array([math.cos(math.radians(azimuth_deg)), math.sin(math.radians(azimuth_deg)), 0.0])
+    zh = -d
+    xh = np.array([0.0, 0.0, 1.0])
+    return Grasp(make_pose([x, y, z], np.column_stack([xh, np.cross(zh, xh), zh])), {"spread": spread})
+
+
+# Barrett test grasps: palm a few mm off the side face (box: its 9 cm face; cylinder; mug: opposite the handle).
+BARRETT_GRASPS = {
+    "box": barrett_side_grasp(0.0, 0.048, 0.0, 90.0),
+    "cylinder": barrett_side_grasp(0.0465, 0.0, 0.0, 0.0),
+    "mug": barrett_side_grasp(-0.042, 0.0, 0.0475, 180.0),
+}
+
+# Parallel jaw from above the box (top face at z = +0.07), fingertips 3 cm down its 5 cm sides: a two-link pinch.
+JAW_TOP_PINCH_BOX = Grasp(make_pose([0.0, 0.0, 0.07 + 0.1124 - 0.03], Rotation.from_euler("x", math.pi)),
+                          {"opening": 0.08})
+
+# Barrett 0.5 m above the box, open: the fingers close on air.
+BARRETT_IN_AIR = Grasp(make_pose([0.0, 0.0, 0.5], Rotation.from_euler("x", math.pi)), {})

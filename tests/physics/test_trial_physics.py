@@ -1,0 +1,142 @@
+"""Known answers of the dynamic trial (issue 2, item 8). Fixed grasps, fixed seeds, default settings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.engine import DynamicScene
+from sim.geometry import make_pose
+from sim.grasp import Grasp
+from sim.hands import get_hand
+from sim.trial import run_trial
+from sim.trial_settings import TrialSettings
+
+from .known_grasps import BARRETT_GRASPS, BARRETT_IN_AIR, JAW_TOP_PINCH_BOX, physics_object
+
+
+def _angle(R0, R1) -> float:
+    return math.acos(max(-1.0, min(1.0, (np.trace(R0.T @ R1) - 1.0) / 2.0)))
+
+
+@pytest.mark.parametrize("name", ["box", "cylinder", "mug"])
+def test_untouched_object_rests(name):
+    """An object left alone on the table moves < 0.5 mm and < 0.5° in 2 s (default dt, detector, contact geometry)."""
+    s = TrialSettings()
+    obj = physics_object(name)
+    hand = get_hand("barrett")
+    scene = DynamicScene(obj, hand, make_pose([0.0, 0.0, 1.0]), hand.initial_joint_positions({}), dt=s.dt,
+                         detector=s.detector, matrix_free=s.matrix_free, support_tol_m=s.support_tol_m,
+                         piece_tol_m=s.piece_tol_m)
+    T0 = scene.object_pose()
+    scene.step(int(round(2.0 / s.dt)))
+    T1 = scene.object_pose()
+    assert np.linalg.norm(T1[:3, 3] - T0[:3, 3]) < 0.0005
+    assert math.degrees(_angle(T0[:3, :3], T1[:3, :3])) < 0.5
+
+
+def test_side_power_grasp_lifts_the_cylinder():
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"])
+    assert r.diverged is None and not r.infeasible
+    assert r.lifted
+    assert r.measure_b == 1.0
+    assert len(r.contact_links) >= 3
+    assert r.measure_c > 0.75
+    # The hand really lifted it: the object rose with the hand by about the lift height.
+    assert r.object_pose_in_hand_final[:3, 3] == pytest.approx(r.object_pose_in_hand_initial[:3, 3], abs=0.02)
+
+
+def test_low_friction_drops_the_cylinder():
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"], TrialSettings(mu_hand=0.05))
+    assert r.diverged is None
+    assert not r.lifted
+    assert r.measure_b == 0.0
+    assert r.measure_c < 0.6   # slid out of the hand by several centimetres
+
+
+def test_fingers_closing_on_air_score_zero():
+    r = run_trial(physics_object("box"), get_hand("barrett"), BARRETT_IN_AIR)
+    assert r.diverged is None and not r.infeasible
+    assert r.contact_links == []
+    assert r.measure_b == 0.0 and not r.lifted
+    # Every finger closed to its proximal joint limit (140°).
+    for f in ("f1", "f2", "f3"):
+        assert r.final_joints[f"{f}_proximal_joint"] == pytest.approx(math.radians(140), abs=0.02)
+
+
+def test_two_link_pinch_scores_half():
+    r = run_trial(physics_object("box"), get_hand("parallel_jaw"), JAW_TOP_PINCH_BOX)
+    assert r.lifted
+    assert r.contact_links == ["left_finger", "right_finger"]
+    assert r.measure_b == 0.5
+
+
+def test_closing_stops_at_the_torque_limit():
+    """At the stall the squeeze equals τm through the coupling: for the jaw F_left + F_right = τm (140 N)."""
+    hand = get_hand("parallel_jaw")
+    r = run_trial(physics_object("box"), hand, JAW_TOP_PINCH_BOX)
+    tau_m = hand.motors[0].tau_m
+    squeeze = {}
+    for side, axis in (("left_finger", np.array([1.0, 0, 0])), ("right_finger", np.array([-1.0, 0, 0]))):
+        # force on the object from this finger, along the finger's closing direction (−axis of its joint)
+        squeeze[side] = sum(float(-(c.force @ axis)) for c in r.final_contacts if c.link == side)
+    assert squeeze["left_finger"] + squeeze["right_finger"] == pytest.approx(tau_m, rel=0.1)
+    # A quarter of the torque limit squeezes much less: the closing law, not geometry, sets the force.
+    r4 = run_trial(physics_object("box"), hand, JAW_TOP_PINCH_BOX, TrialSettings(tau_m=tau_m / 4))
+    total4 = sum(float(-(c.force @ np.array([np.sign(c.point[0]), 0, 0]))) for c in r4.final_contacts)
+    assert total4 == pytest.approx(tau_m / 4, rel=0.15)
+
+
+def test_same_inputs_give_identical_results():
+    from sim.uncertainty import sample_perturbation
+
+    obj = physics_object("mug")
+    delta = sample_perturbation(np.random.default_rng(7), 0.005, math.radians(5), com=obj.com)
+    a = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], perturbation=delta).to_json()
+    b = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], perturbation=delta).to_json()
+    a.pop("wall_time_s"), b.pop("wall_time_s")
+    assert a == b
+
+
+def test_default_settings_match_the_reference_setting():
+    """dt 1 ms + 100 Hz controller + reduced contact hulls give the same B as dt 0.5 ms, control every step, full
+    collision pieces, on the three test grasps; C within 0.1."""
+    hand = get_hand("barrett")
+    for name, grasp in BARRETT_GRASPS.items():
+        obj = physics_object(name)
+        d = run_trial(obj, hand, grasp, TrialSettings())
+        ref = run_trial(obj, hand, grasp, TrialSettings.reference())
+        assert d.diverged is None and ref.diverged is None
+        assert d.measure_b == ref.measure_b == 1.0, name
+        assert abs(d.measure_c - ref.measure_c) < 0.1, name
+
+
+def test_unstable_setting_is_reported_as_diverged():
+    """A 10 ms step with a 15× closing speed and a 100 N·m motor drives the fingers deep into the mug."""
+    s = TrialSettings(dt=0.01, control_every=1, v0=30.0, tau_m=100.0)
+    r = run_trial(physics_object("mug"), get_hand("barrett"), BARRETT_GRASPS["mug"], s)
+    assert r.diverged is not None and ("penetration" in r.diverged or "flung" in r.diverged)
+    assert r.measure_b == 0.0 and r.measure_c == 0.0 and not r.lifted
+
+
+def test_initial_interpenetration_is_infeasible_not_simulated():
+    """Palm 2 cm inside the cylinder: a back-off of at most 1 cm does not clear it → infeasible, nothing simulated."""
+    g = BARRETT_GRASPS["cylinder"]
+    T = g.pose.copy()
+    T[:3, 3] += 0.03 * T[:3, 2]
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints), TrialSettings(backoff_max_m=0.01))
+    assert r.infeasible and r.infeasible_reason and "palm" in r.infeasible_reason
+    assert r.sim_time_s == 0.0 and r.measure_b == 0.0
+
+
+def test_backoff_clears_a_shallow_start():
+    """Palm 3 mm inside the cylinder: backed off along −Z of the hand, then simulated."""
+    g = BARRETT_GRASPS["cylinder"]
+    T = g.pose.copy()
+    T[:3, 3] += 0.013 * T[:3, 2]
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints))
+    assert not r.infeasible
+    assert 0.003 <= r.backoff_m <= 0.02
+    assert r.sim_time_s > 0.5
