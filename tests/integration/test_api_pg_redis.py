@@ -69,9 +69,9 @@ def test_submission_idempotency_and_cancel_on_pg_redis(pg_redis_app, mug_mesh):
             "uncertainty": {"n_samples": 20}}
 
     def post(_):
-        with TestClient(app) as c:  # own client per thread; the lifespan is shared state on the same app
-            resp = c.post("/v1/jobs", json=body, headers={"Idempotency-Key": key})
-            return resp.status_code, resp.json()["id"], resp.headers["location"]
+        # Own client per thread, without running the lifespan again: it shares the app's open DB and executor.
+        resp = TestClient(app).post("/v1/jobs", json=body, headers={"Idempotency-Key": key})
+        return resp.status_code, resp.json()["id"], resp.headers["location"]
 
     with ThreadPoolExecutor(max_workers=8) as pool:
         results = list(pool.map(post, range(20)))

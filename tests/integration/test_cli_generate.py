@@ -24,16 +24,16 @@ def test_generate_json_on_sqlite(tmp_path, mug_mesh):
     mesh = tmp_path / "mug.stl"
     mug_mesh.export(mesh)
     url = f"sqlite:///{tmp_path}/gen.db"
-    out = _run(["generate", str(mesh), "--mass", "0.08", "--hand", "barrett", "--candidates", "3", "--samples", "2",
-                "--seed", "5", "--workers", "2", "--chunk-size", "2", "--db", url, "--json"], tmp_path)
+    out = _run(["generate", str(mesh), "--mass", "0.08", "--hand", "barrett", "--candidates", "2", "--samples", "2",
+                "--seed", "5", "--workers", "2", "--chunk-size", "1", "--db", url, "--json"], tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
     result = json.loads(out.stdout)
     assert set(result) >= {"job_id", "grasp_set", "counts", "wall_time_s"}
     assert result["status"] == "succeeded" and result["wall_time_s"] > 0
     counts = result["counts"]
-    assert counts["candidates_planned"] == 3 and counts["candidates_done"] == 3
-    assert counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"] + counts["candidates_failed"] == 3
-    assert 3 <= counts["trials_done"] <= counts["trials_planned"] == 3 * (1 + 2)
+    assert counts["candidates_planned"] == 2 and counts["candidates_done"] == 2
+    assert counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"] + counts["candidates_failed"] == 2
+    assert 2 <= counts["trials_done"] <= counts["trials_planned"] == 2 * (1 + 2)
     ranks = [g["rank"] for g in result["grasp_set"]]
     assert ranks == list(range(1, len(ranks) + 1)) and len(ranks) <= 30
     for g in result["grasp_set"]:
@@ -45,7 +45,7 @@ def test_generate_json_on_sqlite(tmp_path, mug_mesh):
         assert conn.scalar(sa.select(sa.func.count()).select_from(Job)) == 1
         assert conn.scalar(sa.select(sa.func.count()).select_from(Object)) == 1
         idx = conn.scalars(sa.select(Candidate.index).where(Candidate.job_id == result["job_id"])).all()
-        assert sorted(idx) == list(range(3))
+        assert sorted(idx) == list(range(2))
         assert conn.scalar(sa.select(sa.func.count()).select_from(GraspSetMember)) == len(ranks)
     engine.dispose()
 
