@@ -190,3 +190,16 @@ def test_cancel_marks_job_and_queued_chunks(database):
         assert queries.list_jobs(s, status=["queued", "running"]) == []
     with database.write() as s:  # a finished job is not re-opened
         assert not queries.mark_job_succeeded(s, job.id)
+
+
+def test_sqlite_connections_use_wal_busy_timeout_and_foreign_keys(tmp_path):
+    db = Database(f"sqlite:///{tmp_path / 'pragmas.db'}")
+    upgrade(db.url)
+    with db.engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+        assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+        assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() >= 30_000
+    with pytest.raises(sa.exc.IntegrityError):  # a job for an object that does not exist
+        with db.write() as s:
+            queries.create_job(s, object_id=999, hand_id=1, settings={}, seed=0, n_candidates=1, n_samples=1)
+    db.dispose()

@@ -22,7 +22,7 @@ from .service_data_helpers import assert_exact_rows, job_body, store_object, wai
 def embedded(tmp_path):
     url = f"sqlite:///{tmp_path / 'embedded.db'}"
     upgrade(url)
-    settings = Settings(database_url=url, redis_url=None, local_workers=2, retry_max=1)
+    settings = Settings(database_url=url, redis_url=None, local_workers=2, retry_max=2)
     db = get_database(url)
     ex = LocalExecutor(settings, database_url=url, n_workers=2)
     yield db, ex, url
@@ -99,3 +99,26 @@ def test_cancel_stops_a_running_embedded_job(embedded, box_mesh):
     assert chunks.get("running", 0) == 0 and chunks.get("queued", 0) == 0
     with db.session() as s:
         assert queries.grasp_set_id_for_job(s, job.id) is None
+
+
+def test_a_killed_pool_process_is_replaced_and_the_job_succeeds(embedded, box_mesh):
+    import os
+    import signal
+
+    db, ex, url = embedded
+    oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
+    job, _ = enqueue.submit(db, ex, job_body(oid, n=4, samples=8, chunk_size=2, early=False))
+
+    def busy_pid():
+        with db.session() as s:
+            done = queries.get_job(s, job.id).candidates_done
+        procs = list(getattr(ex._pool, "_processes", {}) or {})  # noqa: SLF001 - the pool's worker pids
+        return procs[0] if done >= 1 and procs else None
+
+    victim = wait_for(busy_pid, 300, poll_s=0.1, what="a running pool process")
+    os.kill(victim, signal.SIGKILL)
+    job = enqueue.wait_for_job(db, job.id, timeout_s=300)
+    assert JobStatus(job.status) == JobStatus.succeeded, job.error
+    assert_exact_rows(db, job.id)
+    with db.session() as s:
+        assert max(c.attempts for c in queries.list_chunks(s, job.id)) >= 2  # lost work was really re-run
