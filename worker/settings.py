@@ -35,7 +35,8 @@ class Settings(BaseSettings):
     # --- jobs and queueing
     queue_name: str = "graspset"
     chunk_size: int = Field(10, ge=1, description="candidates per queue entry")
-    job_timeout_s: int = Field(3600, ge=10, description="RQ job_timeout of one chunk (s)")
+    job_timeout_s: int = Field(4 * 3600, ge=10, description="RQ job_timeout of one chunk (s); a timed-out chunk is "
+                                                            "retried and skips the candidates already written")
     result_ttl_s: int = Field(600, ge=0, description="how long RQ keeps a finished entry (s); results live in SQL")
     failure_ttl_s: int = Field(7 * 24 * 3600, ge=60, description="how long RQ keeps a failed entry (s)")
     retry_max: int = Field(3, ge=0, description="RQ retries of a chunk (crash, lost worker)")

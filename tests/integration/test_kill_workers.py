@@ -51,6 +51,9 @@ def rq_setup(redis_url, postgres_url, tmp_path, box_mesh):
     job_ids: list[str] = []
     yield {"db": db, "ex": ex, "oid": oid, "env": env, "procs": procs, "job_ids": job_ids, "logs": tmp_path}
     stop_workers(procs)
+    for j in job_ids:  # a failed test must not leave open jobs for other tests' reconcilers
+        with db.write() as s:
+            queries.request_cancel(s, j)
     delete_queue_keys(redis_url, queue, job_ids)
     ex.close()
 

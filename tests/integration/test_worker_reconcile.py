@@ -71,5 +71,8 @@ def test_reconciler_enqueues_lost_work_and_fails_dead_entries(redis_url, postgre
         for j in (never.id, lost.id):
             assert_exact_rows(db, j)
     finally:
+        for j in ids:  # leave no open RQ job behind in the shared database for other tests' reconcilers
+            with db.write() as s:
+                queries.request_cancel(s, j)
         delete_queue_keys(redis_url, queue, ids)
         ex.close()
