@@ -183,14 +183,12 @@ def job_rate(job: Job, now: datetime | None = None) -> tuple[float | None, float
 
 
 def request_cancel(session: Session, job_id: str) -> Job | None:
-    """Mark a job canceled (if not already terminal) and flag it so running chunks stop at the next check.
-
-    Returns the job (None if unknown). Queued queue entries are dropped by the executor (``worker.enqueue``).
+    """Mark a job canceled and flag it so running chunks stop at the next check (a job already succeeded, failed
+    or canceled is left as it is). Returns the job (None if unknown). Queued queue entries are dropped by the executor (``worker.enqueue``).
     """
-    session.execute(sa.update(Job).where(Job.id == job_id).values(cancel_requested=True, updated_at=utcnow()))
     session.execute(
         sa.update(Job).where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
-        .values(status=JobStatus.canceled, finished_at=utcnow(), updated_at=utcnow())
+        .values(status=JobStatus.canceled, cancel_requested=True, finished_at=utcnow(), updated_at=utcnow())
     )
     session.execute(
         sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.status == ChunkStatus.queued)
