@@ -15,15 +15,16 @@ from fastapi import APIRouter, Header, Query, Request, Response
 from sqlalchemy.exc import IntegrityError
 
 from db import queries
-from db.models import GraspSet, Hand, Job, JobStatus
+from db.models import Candidate, GraspSet, Hand, Job, JobStatus
 from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
 from service.api.problems import ProblemError, problem_responses
-from service.api.schemas import JobCounts, JobCreate, JobPublic, JobsPublic
+from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic
 from service.api.security import ReadAccess, SubmitAccess
 from worker import enqueue
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+MAX_FAILURES = 20  # candidate failures listed in GET /v1/jobs/{id}
 
 
 def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime | None = None) -> JobPublic:
@@ -51,7 +52,15 @@ def load_job_public(session, job_id: str) -> JobPublic:
     ).first()
     if row is None:
         raise ProblemError(404, "not-found", f"no job {job_id}")
-    return job_public(*row)
+    out = job_public(*row)
+    failed = session.execute(
+        sa.select(Candidate.index, Candidate.status, Candidate.stopped_early, Candidate.failure_reason)
+        .where(Candidate.job_id == job_id, Candidate.failure_reason.is_not(None))
+        .order_by(Candidate.index).limit(MAX_FAILURES)
+    ).all()
+    out.failures = [CandidateFailure(candidate_index=i, status=getattr(st, "value", st), stopped_early=se, reason=r)
+                    for i, st, se, r in failed]
+    return out
 
 
 @router.post("", status_code=202, response_model=JobPublic, dependencies=[SubmitAccess],

@@ -77,6 +77,13 @@ class JobCounts(BaseModel):
     candidates_failed: int
 
 
+class CandidateFailure(BaseModel):
+    candidate_index: int
+    status: str
+    stopped_early: str | None
+    reason: str
+
+
 JobStatusLiteral = Literal["queued", "running", "succeeded", "failed", "canceled"]
 
 
@@ -94,6 +101,8 @@ class JobPublic(BaseModel):
     trials_per_s: float | None
     eta_s: float | None = Field(description="estimated seconds to completion from the candidate rate")
     error: dict[str, Any] | None
+    failures: list[CandidateFailure] = Field(default_factory=list,
+                                             description="candidates that failed or diverged (first 20; GET one job)")
     grasp_set_id: int | None
     executor: str | None
     created_at: datetime

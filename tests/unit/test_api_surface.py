@@ -289,6 +289,11 @@ def _finished_job(app, object_id: int, n: int = 5) -> tuple[str, int]:
                                            scores={"db": 1.0, "dc": 0.9, "dbu": 0.5 + 0.1 * c.index,
                                                    "dbu_se": 0.05, "dcu": 0.9 - 0.1 * c.index, "dcu_se": 0.02},
                                            trials_run=5, stopped_early=None)
+        extra = rows[0] | {"index": n, "pz": 0.3}
+        queries.insert_candidates(s, job_id, [extra])
+        bad = [c for c in queries.list_candidates(s, job_id) if c.index == n][0]
+        queries.write_candidate_result(s, bad.id, job_id, status=CandidateStatus.failed, scores={}, trials_run=1,
+                                       stopped_early="infeasible", failure_reason="hand intersects the table")
         ranked = sorted(cands, key=lambda c: c.index)[:3]
         gs = queries.write_grasp_set(s, job_id, {"rule": "DcU|DbU>=0.6", "top_n": 3}, [c.id for c in ranked])
         queries.mark_job_succeeded(s, job_id)
@@ -301,6 +306,9 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     job_id, gs_id = _finished_job(app, oid)
     job = client.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "succeeded" and job["grasp_set_id"] == gs_id
+    assert job["failures"] == [{"candidate_index": 5, "status": "failed", "stopped_early": "infeasible",
+                                "reason": "hand intersects the table"}]
+    assert job["counts"]["candidates_failed"] == 1
     gs = client.get(f"/v1/grasp-sets/{gs_id}").json()
     assert [g["rank"] for g in gs["grasps"]] == [1, 2, 3]
     assert gs["grasps"][0]["scores"]["dcu"] == pytest.approx(0.9)
