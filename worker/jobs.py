@@ -104,6 +104,12 @@ def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
         queries.mark_job_running(s, job_id)
         planned = job.n_chunks > 0
     if not planned:
+        problem = _settings_problem(job.settings, settings)
+        if problem is not None:  # bad science settings fail the job at once (no retry can fix them)
+            with db.write() as s:
+                queries.mark_job_failed(s, job_id, {"type": "about:blank", "title": "invalid job settings",
+                                                    "status": 422, "detail": problem})
+            return {"chunks": []}
         _sample_and_store(db, settings, job_id)
     with db.session() as s:
         chunks = [c.index for c in queries.list_chunks(s, job_id)
@@ -113,6 +119,20 @@ def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
     if n_chunks == 0:  # nothing sampled: finalize at once (an empty grasp set)
         finalize_job(job_id, database_url)
     return {"chunks": chunks}
+
+
+def _settings_problem(job_settings: dict[str, Any], settings: Settings) -> str | None:
+    """Why the job's trial / sampler / evaluation settings cannot be built (None if they can)."""
+    from sim.errors import SimError
+    from sim.sampler import SamplerSettings
+
+    try:
+        _trial_settings(job_settings)
+        _policy(job_settings, settings.keep_trials)
+        SamplerSettings(**(job_settings.get("sampler") or {}))
+    except (SimError, TypeError, ValueError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return None
 
 
 def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:

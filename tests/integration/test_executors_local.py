@@ -122,3 +122,15 @@ def test_a_killed_pool_process_is_replaced_and_the_job_succeeds(embedded, box_me
     assert_exact_rows(db, job.id)
     with db.session() as s:
         assert max(c.attempts for c in queries.list_chunks(s, job.id)) >= 2  # lost work was really re-run
+
+
+def test_invalid_trial_settings_fail_the_job_at_plan_time(embedded, box_mesh):
+    db, _ex, url = embedded
+    oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
+    job, _ = enqueue.create_job(db, job_body(oid, n=2, samples=1, trial={"dt": 5.0}))
+    assert plan_job(job.id, url) == {"chunks": []}
+    with db.session() as s:
+        job = queries.get_job(s, job.id)
+        assert JobStatus(job.status) == JobStatus.failed
+        assert job.error["status"] == 422 and "dt" in job.error["detail"]
+        assert queries.count_candidates(s, job.id) == 0
