@@ -280,8 +280,19 @@ def cmd_worker(args: argparse.Namespace) -> int:
     if args.check:
         return _worker_check(settings, args.name)
     import logging
+    import os
 
     from worker.rq_worker import run
+    from worker.settings import get_settings
+
+    # The job functions in the work-horses read the process settings (get_settings()): pass the flags on.
+    if args.db:
+        os.environ["GRASPSET_DATABASE_URL"] = args.db
+    if args.redis:
+        os.environ["GRASPSET_REDIS_URL"] = args.redis
+    if args.max_jobs:
+        os.environ["GRASPSET_WORKER_MAX_JOBS"] = str(args.max_jobs)
+    get_settings.cache_clear()
 
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     return run(settings, burst=args.burst, name=args.name)

@@ -40,10 +40,11 @@ def stack(postgres_url, redis_url, tmp_path):
 
     def start_worker(i: int) -> subprocess.Popen:
         env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
-        env.update(GRASPSET_DATABASE_URL=postgres_url, GRASPSET_REDIS_URL=redis_url, GRASPSET_QUEUE_NAME=queue_name,
-                   GRASPSET_CACHE_DIR=str(tmp_path / "cache"))
+        env.update(GRASPSET_QUEUE_NAME=queue_name, GRASPSET_CACHE_DIR=str(tmp_path / "cache"))
         log = open(tmp_path / f"worker-{i}.log", "wb")
-        p = subprocess.Popen([sys.executable, "-m", "service", "worker", "--name", f"e2e-{queue_name}-{i}"],
+        # The stores on the command line: the flags must reach the work-horses too.
+        p = subprocess.Popen([sys.executable, "-m", "service", "worker", "--name", f"e2e-{queue_name}-{i}",
+                              "--db", postgres_url, "--redis", redis_url],
                              cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
         procs.append(p)
         return p
