@@ -1,7 +1,7 @@
 """Object ingest shared by ``POST /v1/objects`` and ``graspset generate``: bytes → validated mesh → ``objects`` row.
 
-The mesh is validated by :func:`sim.objects.load_mesh` (trimesh only, no dartpy) and its mass properties computed by
-:func:`sim.objects.prepare_object`; the stored canonical mesh is a binary PLY in metres. An object is identified by
+The mesh is validated by :func:`sim.objects.load_mesh` (trimesh only, no dartpy) and its mass properties computed
+with the conventions of :func:`sim.objects.prepare_object`; the stored canonical mesh is a binary PLY in metres. An object is identified by
 the hash of its canonical mesh, so the same bytes (or the same mesh in another file format) give the same row.
 Invalid meshes raise :class:`sim.errors.InvalidMesh` and nothing is stored.
 """
@@ -13,6 +13,7 @@ import io
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import sqlalchemy as sa
 
 from db import queries
@@ -41,15 +42,45 @@ def file_type_from_name(filename: str | None, explicit: str | None = None) -> st
     return kind
 
 
+@dataclass(frozen=True)
+class MassProperties:
+    """What the ``objects`` row records about the rigid body (SI; object mesh frame)."""
+
+    com: np.ndarray          # (3,) m
+    inertia: np.ndarray      # (3,3) about the COM, mesh-frame axes, kg·m²
+    T_world_obj: np.ndarray  # 4×4 resting pose on the table ("as-is")
+
+
+def mass_properties(mesh, mass_kg: float) -> MassProperties:
+    """Uniform density scaled to ``mass_kg`` and the "as-is" resting pose — the conventions of
+    :func:`sim.objects.prepare_object` (a test checks they agree), but without its convex decomposition: CoACD takes
+    ~16 s for the test mug on this machine, so the upload does not wait for it. Workers decompose (and cache) when
+    they first load the object."""
+    from sim.objects import resting_pose
+
+    com = np.asarray(mesh.center_mass, dtype=float).copy()
+    inertia = np.asarray(mesh.moment_inertia, dtype=float) * (mass_kg / float(mesh.mass))
+    inertia = 0.5 * (inertia + inertia.T)
+    return MassProperties(com=com, inertia=inertia, T_world_obj=resting_pose(mesh, com, "as-is"))
+
+
+def _check_property(name: str, value: float) -> float:
+    if not (np.isfinite(value) and value >= 0) or (name == "mass_kg" and value == 0):
+        raise InvalidMesh("bad-properties", f"{name} must be a finite number {'>' if name == 'mass_kg' else '≥'} 0")
+    return float(value)
+
+
 def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass_kg: float, mu_hand: float = 0.5,
-                  mu_table: float = 0.3, name: str | None = None, cache_dir: Path | None = None) -> IngestResult:
+                  mu_table: float = 0.3, name: str | None = None) -> IngestResult:
     """Validate ``data`` and store it as an object, or return the existing object with the same canonical mesh.
 
     ``units`` is the unit of the file's coordinates (m, cm, mm, in); mass in kg; frictions are Coulomb coefficients.
     """
-    from sim.errors import InvalidSettings
-    from sim.objects import load_mesh, mesh_sha256, prepare_object
+    from sim.objects import load_mesh, mesh_sha256
 
+    mass_kg = _check_property("mass_kg", mass_kg)
+    mu_hand = _check_property("mu_hand", mu_hand)
+    mu_table = _check_property("mu_table", mu_table)
     source_sha = hashlib.sha256(data).hexdigest()
     with db.session() as s:
         known = s.scalars(sa.select(Object).where(Object.source_sha256 == source_sha, Object.units_in == units)).first()
@@ -62,22 +93,17 @@ def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass
         known = s.scalars(sa.select(Object).where(Object.sha256 == sha)).first()
         if known is not None:
             return IngestResult(known, False)
-    try:
-        model = prepare_object(mesh, mass_kg=mass_kg, mu_hand=mu_hand, mu_table=mu_table, cache_dir=cache_dir,
-                               name=name or "object")
-    except InvalidSettings as exc:
-        raise InvalidMesh("bad-properties", str(exc)) from exc
-
+    props = mass_properties(mesh, mass_kg)
     buf = io.BytesIO()
-    model.mesh.export(buf, file_type=CANONICAL_FORMAT)
+    mesh.export(buf, file_type=CANONICAL_FORMAT)
     with db.write() as s:
         obj, created = queries.get_or_create_object(
-            s, sha256=model.sha256, mesh_bytes=buf.getvalue(), mass_kg=model.mass_kg, mesh_format=CANONICAL_FORMAT,
+            s, sha256=sha, mesh_bytes=buf.getvalue(), mass_kg=mass_kg, mesh_format=CANONICAL_FORMAT,
             name=(name or "object")[:200], units_in=units, source_sha256=source_sha,
-            n_vertices=len(model.mesh.vertices), n_faces=len(model.mesh.faces), volume_m3=float(model.mesh.volume),
-            extents_m=[float(v) for v in model.mesh.extents], mu_hand=model.mu_hand, mu_table=model.mu_table,
-            com_m=[float(v) for v in model.com], inertia_kgm2=model.inertia.tolist(), rest="as-is",
-            T_world_obj=model.T_world_obj.tolist(), is_convex=model.is_convex,
-            info={"source_format": file_type, "collision_pieces": len(model.collision_pieces)},
+            n_vertices=len(mesh.vertices), n_faces=len(mesh.faces), volume_m3=float(mesh.volume),
+            extents_m=[float(v) for v in mesh.extents], mu_hand=mu_hand, mu_table=mu_table,
+            com_m=props.com.tolist(), inertia_kgm2=props.inertia.tolist(), rest="as-is",
+            T_world_obj=props.T_world_obj.tolist(), is_convex=bool(mesh.is_convex),
+            info={"source_format": file_type},
         )
     return IngestResult(obj, created)

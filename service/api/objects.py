@@ -11,7 +11,7 @@ from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
 
 from db import queries
 from db.models import Hand, Object
-from service.api.deps import DatabaseDep, SessionDep, SettingsDep
+from service.api.deps import DatabaseDep, SessionDep
 from service.api.grasp_views import grasp_public
 from service.api.ingest import file_type_from_name, ingest_object
 from service.api.problems import ProblemError, problem_responses
@@ -46,7 +46,7 @@ def _get_object(session, object_id: int) -> Object:
              responses={200: {"description": "the same mesh was uploaded before: the existing object",
                               "model": ObjectPublic}, **problem_responses(401, 403, 413, 422)})
 def create_object(
-    request: Request, response: Response, db: DatabaseDep, settings: SettingsDep,
+    request: Request, response: Response, db: DatabaseDep,
     file: Annotated[UploadFile, File(description="mesh file: STL, OBJ, PLY, OFF, GLB, GLTF (embedded), DAE")],
     units: Annotated[Literal["m", "cm", "mm", "in"], Form(description="unit of the file's coordinates")],
     mass_kg: Annotated[float, Form(gt=0, le=1000, description="object mass, kg")],
@@ -59,18 +59,12 @@ def create_object(
     413 past the upload limit, 422 problem+json naming the defect for an invalid mesh (nothing is stored)."""
     file_type = file_type_from_name(file.filename, format)
     data = file.file.read()
-    cache_dir = _cache_dir(settings)
     result = ingest_object(db, data, file_type=file_type, units=units, mass_kg=mass_kg, mu_hand=mu_hand,
-                           mu_table=mu_table, name=name or Path(file.filename or "object").stem, cache_dir=cache_dir)
+                           mu_table=mu_table, name=name or Path(file.filename or "object").stem)
     response.headers["Location"] = f"/v1/objects/{result.object.id}"
     if not result.created:
         response.status_code = 200
     return object_public(result.object)
-
-
-def _cache_dir(settings) -> Path | None:
-    data_dir = getattr(settings, "data_dir", None)
-    return Path(data_dir) / "cache" if data_dir else None
 
 
 @router.get("", response_model=ObjectsPublic, dependencies=[ReadAccess])

@@ -95,7 +95,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     try:
         obj = ingest_object(db, args.mesh.read_bytes(), file_type=file_type_from_name(args.mesh.name),
                             units=args.units, mass_kg=args.mass, mu_hand=args.mu_hand, mu_table=args.mu_table,
-                            name=args.name or args.mesh.stem, cache_dir=settings.cache_dir).object
+                            name=args.name or args.mesh.stem).object
     except InvalidMesh as exc:
         _err(f"invalid mesh {args.mesh} ({exc.defect}): {exc.message}")
         return EXIT_INVALID_INPUT

@@ -390,3 +390,18 @@ def test_api_keys_read_vs_submit(tmp_path, box_mesh):
         r = client.post("/v1/objects", files=files, data=form, headers={"X-API-Key": "s-key"})
         assert r.status_code == 201
         assert client.get("/v1/hands", headers={"X-API-Key": "s-key"}).status_code == 200
+
+
+@pytest.mark.parametrize("mesh_fixture", ["box_mesh", "cylinder_mesh"])
+def test_ingest_mass_properties_match_prepare_object(request, mesh_fixture):
+    """The upload skips the convex decomposition but must record what sim.objects.prepare_object computes."""
+    from service.api.ingest import mass_properties
+    from sim.objects import prepare_object
+
+    mesh = request.getfixturevalue(mesh_fixture).copy()
+    mesh.apply_translation([0.01, -0.02, 0.03])
+    model = prepare_object(mesh, mass_kg=0.35)  # convex: no decomposition, cheap
+    props = mass_properties(mesh, 0.35)
+    np.testing.assert_allclose(props.com, model.com, atol=1e-12)
+    np.testing.assert_allclose(props.inertia, model.inertia, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(props.T_world_obj, model.T_world_obj, atol=1e-12)
