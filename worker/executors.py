@@ -180,6 +180,8 @@ class LocalExecutor(Executor):
         self.database_url = database_url or settings.database_url
         self.n_workers = n_workers or settings.local_workers
         self._ctx = mp.get_context("forkserver")
+        # The fork server imports the job modules once; every pool process forked from it starts warm.
+        self._ctx.set_forkserver_preload(["worker.jobs", "sim.methods", "sim.sampler", "sim.selection"])
         self._pool = self._new_pool()
         self._inbox: queue_mod.Queue[_Task | None] = queue_mod.Queue()
         self._tasks: list[_Task] = []
@@ -222,42 +224,56 @@ class LocalExecutor(Executor):
     # -- the driver thread: submits, collects results, fans out, retries
     def _submit(self, task: _Task) -> None:
         task.attempts += 1
-        task.future = self._pool.submit(call_by_path, task.path, *task.args)
+        try:
+            task.future = self._pool.submit(call_by_path, task.path, *task.args)
+        except cf.process.BrokenProcessPool:  # a process died since the last collection
+            self._rebuild_pool()
+            task.future = self._pool.submit(call_by_path, task.path, *task.args)
         with self._lock:
             self._tasks.append(task)
 
     def _drive(self) -> None:
         while True:
             try:
-                while True:
-                    item = self._inbox.get_nowait()
-                    if item is None:
-                        return
-                    if item.job_id not in self._canceled:
-                        self._submit(item)
-            except queue_mod.Empty:
-                pass
-            with self._lock:
-                futures = [t.future for t in self._tasks if t.future is not None]
-            if not futures:
-                try:
-                    item = self._inbox.get(timeout=0.2)
-                except queue_mod.Empty:
-                    continue
-                if item is None:
+                if self._step():
                     return
+            except Exception:  # noqa: BLE001 - the driver must outlive any one bad task
+                log.exception("local executor driver step failed")
+                time.sleep(0.5)
+
+    def _step(self) -> bool:
+        """One round of the driver; True when the executor is closing."""
+        try:
+            while True:
+                item = self._inbox.get_nowait()
+                if item is None:
+                    return True
                 if item.job_id not in self._canceled:
                     self._submit(item)
-                continue
-            cf.wait(futures, timeout=0.2, return_when=cf.FIRST_COMPLETED)
-            with self._lock:
-                done = [t for t in self._tasks if t.future is not None and t.future.done()]
-                self._tasks = [t for t in self._tasks if t not in done]
-            broken = False
-            for task in done:
-                broken |= self._collect(task)
-            if broken:
-                self._rebuild_pool()
+        except queue_mod.Empty:
+            pass
+        with self._lock:
+            futures = [t.future for t in self._tasks if t.future is not None]
+        if not futures:
+            try:
+                item = self._inbox.get(timeout=0.2)
+            except queue_mod.Empty:
+                return False
+            if item is None:
+                return True
+            if item.job_id not in self._canceled:
+                self._submit(item)
+            return False
+        cf.wait(futures, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+        with self._lock:
+            done = [t for t in self._tasks if t.future is not None and t.future.done()]
+            self._tasks = [t for t in self._tasks if t not in done]
+        broken = False
+        for task in done:
+            broken |= self._collect(task)
+        if broken:
+            self._rebuild_pool()
+        return False
 
     def _collect(self, task: _Task) -> bool:
         """Handle a finished task; True if the pool broke (a process died)."""

@@ -40,6 +40,23 @@ log = logging.getLogger(__name__)
 _object_cache: dict[tuple[int, str], Any] = {}
 
 
+def preload() -> None:
+    """Import everything a job step needs (sim, dartpy) so forked work-horses / pool processes start warm
+    (~0.5 s per chunk otherwise)."""
+    import sim.evaluation  # noqa: F401
+    import sim.hands  # noqa: F401
+    import sim.methods  # noqa: F401
+    import sim.objects  # noqa: F401
+    import sim.sampler  # noqa: F401
+    import sim.selection  # noqa: F401
+    import sim.trial_settings  # noqa: F401
+
+    try:
+        from . import visual_jobs  # noqa: F401
+    except ImportError:
+        pass
+
+
 def _db(database_url: str | None) -> tuple[Database, Settings]:
     settings = get_settings()
     return get_database(database_url or settings.database_url), settings

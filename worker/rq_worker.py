@@ -36,7 +36,9 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
     settings = settings or get_settings()
     if not settings.redis_url:
         raise SystemExit("graspset worker needs a Redis URL (GRASPSET_REDIS_URL)")
-    import worker.rq_tasks  # noqa: F401 - warm imports (sim, dartpy) before the horses fork
+    from . import jobs, rq_tasks  # noqa: F401
+
+    jobs.preload()  # warm imports (sim, dartpy) before the horses fork
 
     if settings.auto_migrate:
         from db.migrate import upgrade
