@@ -104,8 +104,17 @@ def service_run(db, database_url: str, object_id: int, body: dict, n_workers: in
         ex.close()
         with db.session() as s:
             job = queries.get_job(s, job.id)
+            chunks = queries.list_chunks(s, job.id)
+            cands = queries.list_candidates(s, job.id)
+        chunk_s = sum((c.finished_at - c.started_at).total_seconds() for c in chunks if c.finished_at and c.started_at)
+        eval_s = sum(c.wall_time_s or 0.0 for c in cands)
+        # Inside the work-horses: chunk time not spent evaluating candidates (fork, object rebuild, DB writes).
+        accounting = {"sum_candidate_eval_s": round(eval_s, 2), "sum_chunk_s": round(chunk_s, 2),
+                      "in_chunk_overhead_s": round(chunk_s - eval_s, 2),
+                      "in_chunk_overhead_per_trial_ms": round(1000 * (chunk_s - eval_s) / max(job.trials_done, 1), 2)}
         return {"wall_s": wall, "status": job.status.value, "trials": job.trials_done,
-                "candidates": job.candidates_done, "counts": queries.job_counts(job), "job_id": job.id}
+                "candidates": job.candidates_done, "counts": queries.job_counts(job), "job_id": job.id,
+                "accounting": accounting}
     finally:
         for p in procs:
             p.terminate()
@@ -182,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         wall = statistics.median(r["wall_s"] for r in runs)
         entry = {"wall_s": round(wall, 2), "trials_per_s": round(trials / wall, 2),
                  "status": [r["status"] for r in runs], "same_trials_as_bare": all(r["trials"] == trials for r in runs),
-                 "counts": runs[0]["counts"]}
+                 "counts": runs[0]["counts"], "accounting": runs[0]["accounting"]}
         if n == 1:
             entry["overhead_per_trial_ms"] = round(1000 * (wall - bare_wall) / max(trials, 1), 2)
             entry["overhead_pct"] = round(100 * (wall - bare_wall) / bare_wall, 1)
