@@ -89,6 +89,20 @@ def submit(database: Database, executor: Executor, request: JobRequest | Mapping
     return job, created
 
 
+def resume_jobs(database: Database, executor: Executor) -> list[str]:
+    """Hand every unfinished job of this executor kind back to it (embedded mode after a restart: the local pool
+    died with its process). Plans are idempotent, so a resumed job only runs its unfinished chunks. Returns the ids.
+
+    For RQ the reconciler (:mod:`worker.reaper`) does this continuously; calling it is harmless but not needed.
+    """
+    with database.session() as s:
+        jobs = queries.list_jobs(s, status=[JobStatus.queued, JobStatus.running], limit=100_000)
+        ids = [j.id for j in jobs if j.executor == executor.kind and not j.cancel_requested]
+    for job_id in ids:
+        executor.submit_job(job_id)
+    return ids
+
+
 def cancel(database: Database, executor: Executor | None, job_id: str) -> Job | None:
     """Cancel a job: DB status ``canceled`` + flag (running chunks stop at the next check), queued work dropped.
 

@@ -134,3 +134,20 @@ def test_invalid_trial_settings_fail_the_job_at_plan_time(embedded, box_mesh):
         assert JobStatus(job.status) == JobStatus.failed
         assert job.error["status"] == 422 and "dt" in job.error["detail"]
         assert queries.count_candidates(s, job.id) == 0
+
+
+def test_unfinished_embedded_jobs_resume_after_a_restart(embedded, box_mesh):
+    """The process that ran an embedded job died half-way (one chunk written, one not): a new executor resumes it."""
+    db, ex, url = embedded
+    oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
+    job, _ = enqueue.create_job(db, job_body(oid, n=4, samples=1, chunk_size=2), executor_kind="local")
+    plan_job(job.id, url)
+    run_chunk(job.id, 0, url)
+    with db.write() as s:  # chunk 1 was running when the process died
+        s.execute(sa.update(Chunk).where(Chunk.job_id == job.id, Chunk.index == 1).values(status=ChunkStatus.running))
+    assert enqueue.resume_jobs(db, ex) == [job.id]
+    job = enqueue.wait_for_job(db, job.id, timeout_s=300)
+    assert JobStatus(job.status) == JobStatus.succeeded, job.error
+    assert_exact_rows(db, job.id)
+    with db.session() as s:
+        assert [c.attempts for c in queries.list_chunks(s, job.id)] == [1, 1]  # chunk 0 was not run again
