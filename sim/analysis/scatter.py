@@ -97,7 +97,7 @@ def plot_scatter(rows: Sequence[Mapping[str, Any]], sets: Mapping[str, Sequence[
     ax.set_ylabel("DcU (pose deviation score, Measure C + uncertainty)")
     ax.set_xlim(-0.03, 1.03)
     ax.set_ylim(-0.03, 1.03)
-    ax.legend(loc="lower left", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.6)
     return save_figure(fig, path)
 
 
