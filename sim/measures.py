@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 C_LIMIT_M = 0.05                   # seed III-B, L for position (5 cm)
 C_LIMIT_RAD = math.radians(30.0)   # seed III-B, L for orientation (30°)
@@ -28,7 +27,10 @@ def pose_deviation(T0: np.ndarray, T1: np.ndarray, com: np.ndarray) -> tuple[flo
     p0 = T0[:3, :3] @ com + T0[:3, 3]
     p1 = T1[:3, :3] @ com + T1[:3, 3]
     dR = T0[:3, :3].T @ T1[:3, :3]
-    return float(np.linalg.norm(p1 - p0)), float(np.linalg.norm(Rotation.from_matrix(dR).as_rotvec()))
+    # |log(dR)| = atan2(2 sin θ, 2 cos θ) from the skew part and the trace: precise at every angle.
+    skew = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
+    angle = math.atan2(float(np.linalg.norm(skew)), float(np.trace(dR) - 1.0))
+    return float(np.linalg.norm(p1 - p0)), angle
 
 
 def deviation_score(delta: float, limit: float) -> float:

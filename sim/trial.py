@@ -162,6 +162,7 @@ class _Motor:
     broken: bool = False
     still_since: float | None = None
     stopped: bool = False
+    q0: np.ndarray | None = None   # joint positions the coupling is measured from
 
 
 def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Motor]:
@@ -223,7 +224,10 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     spec_hi = np.array([hand.joint(j).upper for j in names])
     targets = dict(s.target_joints)
     hi = np.array([min(spec_hi[i], targets.get(j, spec_hi[i])) for i, j in enumerate(names)])
+    for m in motors:
+        m.q0 = scene.finger_positions()
     lo = spec_lo.copy()
+    scene.set_finger_limits(lo, hi)   # target joint angles act as upper limits
     com = np.asarray(obj.com, float)
     com_world0 = T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3]
     z0 = com_world0[2]
@@ -277,6 +281,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
             if m.breakaway_idx is not None and not m.broken:
                 if -g[m.breakaway_idx] >= m.breakaway_torque:
                     m.broken = True
+                    m.q0 = q.copy()   # the distal now closes from where it is
             active = [(i, r * (m.speedup if m.broken else 1.0)) for i, r in zip(m.idx, m.ratio)
                       if not (m.broken and i == m.breakaway_idx)]
             tau = -sum(r * g[i] for i, r in active)
@@ -291,8 +296,13 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
                 m.still_since = None
             m.stopped = m.still_since is not None and (t - m.still_since >= s.stall_time_s or v <= 0.0 or at_limit)
             stopped_all &= m.stopped
+            i0, r0 = active[0]
             for i, r in active:
                 vel[i] = r * cmd
+                if i != i0:
+                    # Rigid coupling: track q_i = q0_i + (r/r0)(q_i0 − q0_i0), never commanding an opening.
+                    err = m.q0[i] + (r / r0) * (q[i0] - m.q0[i0]) - q[i]
+                    vel[i] = r * max(0.0, min(cmd, qd[i0] / r0) + s.coupling_gain * err / r)
                 # τm split evenly over the active transmissions, so Σ|r|·limit = τm (virtual work).
                 limits[i] = m.tau_m / (abs(r) * len(active))
             if m.broken:  # the clutch slipped: the proximal is held by the worm drive, no longer driven
@@ -303,7 +313,6 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
             for i, r in zip(m.idx, m.ratio):
                 if qd[i] * r < -s.backdrive_speed * m.v0 * abs(r):
                     limits[i] *= s.hold_torque_factor
-        scene.set_finger_limits(lo, hi)
         scene.set_finger_servo(vel, limits)
 
         # Phases.

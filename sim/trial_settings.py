@@ -33,19 +33,20 @@ class TrialSettings:
     squeeze_fraction: float = 0.02    # command at stall, × v0: a stalled motor keeps pushing with τm (servo limit)
     hold_torque_factor: float = 2.0   # × τm: torque a joint resists being pushed open with (not back-drivable)
     backdrive_speed: float = 0.01     # × v0: opening speed at which a joint switches to holding
+    coupling_gain: float = 20.0       # 1/s: coupled joints track their ratio to the motor's first joint
     breakaway: bool = True            # Barrett TorqueSwitch: proximal stops when blocked, distal keeps closing
     breakaway_torque: float | None = None   # load on the break-away joint that trips the clutch (None: hand's)
     target_joints: tuple[tuple[str, float], ...] = ()   # optional (joint name, target) pairs: closing stops there
     close_timeout_s: float = 2.0      # s of closing before the lift starts anyway
     stall_speed: float = 0.05         # motor speed (× v0) below which a motor counts as not moving
-    stall_time_s: float = 0.10        # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
+    stall_time_s: float = 0.05        # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
     settle_s: float = 0.05            # s every motor must stay stopped before the lift starts
 
     # Lift (trapezoidal velocity profile along world +Z) and hold.
     lift_height_m: float = 0.10
     lift_speed_m_s: float = 0.30
     lift_accel_m_s2: float = 3.0
-    hold_s: float = 0.20
+    hold_s: float = 0.15
 
     # Contact and friction (None: the object's values, seed Table II defaults).
     mu_hand: float | None = None

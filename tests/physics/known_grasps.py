@@ -45,6 +45,19 @@ BARRETT_GRASPS = {
     "mug": barrett_side_grasp(-0.042, 0.0, 0.0475, 180.0),
 }
 
+# More collision-free Barrett grasps per object (palm 3 mm off the surface; other heights and azimuths), used by
+# benchmarks/trial_speed.py. The mug's diameter (80 mm) equals the open Barrett's finger gap in this model, so its
+# grasps only start collision-free when centred; that is why these are distinct grasps, not perturbations.
+BARRETT_GRASP_SETS = {
+    "box": [BARRETT_GRASPS["box"], barrett_side_grasp(0.0, 0.048, 0.03, 90.0), barrett_side_grasp(0.0, 0.048, 0.015, 90.0),
+            barrett_side_grasp(0.0, -0.048, 0.0, 270.0), barrett_side_grasp(0.0, -0.048, 0.03, 270.0)],
+    "cylinder": [barrett_side_grasp(0.0465 * math.cos(math.radians(a)), 0.0465 * math.sin(math.radians(a)), z, a)
+                 for a, z in ((0, 0.0), (72, 0.04), (144, -0.04), (216, 0.02), (288, -0.02))],
+    "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.043, 0.0, 0.05, 180.0), barrett_side_grasp(-0.043, 0.0, 0.07, 180.0),
+            barrett_side_grasp(-0.061 * math.cos(math.radians(30)), -0.061 * math.sin(math.radians(30)), 0.05, 210.0),
+            barrett_side_grasp(-0.043, 0.0, 0.085, 180.0)],
+}
+
 # Parallel jaw from above the box (top face at z = +0.07), fingertips 3 cm down its 5 cm sides: a two-link pinch.
 JAW_TOP_PINCH_BOX = Grasp(make_pose([0.0, 0.0, 0.07 + 0.1124 - 0.03], Rotation.from_euler("x", math.pi)),
                           {"opening": 0.08})

@@ -140,3 +140,28 @@ def test_backoff_clears_a_shallow_start():
     assert not r.infeasible
     assert 0.003 <= r.backoff_m <= 0.02
     assert r.sim_time_s > 0.5
+
+
+def test_coupling_and_target_joint_angles_in_free_closing():
+    """In free air the distal follows proximal/3 (Barrett coupling); a target angle stops the proximal there."""
+    hand = get_hand("barrett")
+    r = run_trial(physics_object("box"), hand, BARRETT_IN_AIR,
+                  TrialSettings(target_joints=(("f3_proximal_joint", 0.5),), lift_height_m=0.0, hold_s=0.0))
+    q = r.final_joints
+    assert q["f3_proximal_joint"] == pytest.approx(0.5, abs=0.01)
+    assert q["f3_distal_joint"] == pytest.approx(0.5 / 3, abs=0.02)
+    assert q["f1_distal_joint"] == pytest.approx(q["f1_proximal_joint"] / 3, abs=0.02)
+    assert r.breakaway_fingers == []
+
+
+def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
+    obj = physics_object("cylinder")
+    hand = get_hand("barrett")
+    on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"])
+    off = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings(breakaway=False))
+    assert on.breakaway_fingers          # the proximal links meet the cylinder first
+    # After break-away the distal closed further than its coupled 1/3 of the proximal.
+    f = on.breakaway_fingers[0]
+    assert on.final_joints[f"{f}_distal_joint"] > on.final_joints[f"{f}_proximal_joint"] / 3 + 0.05
+    assert off.breakaway_fingers == []
+    assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(off.final_joints[f"{f}_proximal_joint"] / 3, abs=0.03)
