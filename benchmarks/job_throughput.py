@@ -110,6 +110,8 @@ def service_run(db, database_url: str, object_id: int, body: dict, n_workers: in
         eval_s = sum(c.wall_time_s or 0.0 for c in cands)
         # Inside the work-horses: chunk time not spent evaluating candidates (fork, object rebuild, DB writes).
         accounting = {"sum_candidate_eval_s": round(eval_s, 2), "sum_chunk_s": round(chunk_s, 2),
+                      # Job wall time not covered by candidate evaluations, per worker: sampling, queue hops, DB, forks.
+                      "non_eval_share_pct": round(100 * (wall - eval_s / n_workers) / wall, 2),
                       "in_chunk_overhead_s": round(chunk_s - eval_s, 2),
                       "in_chunk_overhead_per_trial_ms": round(1000 * (chunk_s - eval_s) / max(job.trials_done, 1), 2)}
         return {"wall_s": wall, "status": job.status.value, "trials": job.trials_done,
