@@ -3,12 +3,13 @@
 import sqlalchemy as sa
 
 
-def test_postgres_database_is_fresh(postgres_url):
+def test_postgres_database_is_our_own(postgres_url):
+    """The tests write to a database the fixture created for this run, never to the server's own databases."""
     engine = sa.create_engine(postgres_url)
     with engine.connect() as conn:
-        tables = conn.execute(sa.text("select count(*) from information_schema.tables where table_schema='public'")).scalar()
+        name = conn.execute(sa.text("select current_database()")).scalar()
     engine.dispose()
-    assert tables == 0
+    assert name.startswith("graspset_test_")
 
 
 def test_redis_round_trip(redis_url):
