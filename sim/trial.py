@@ -25,7 +25,7 @@ import numpy as np
 
 from .contact import Contact
 from .engine import DynamicScene, KinematicScene
-from .errors import SimulationDiverged
+from .errors import InvalidSettings, SimulationDiverged
 from .geometry import invert
 from .grasp import Grasp
 from .hands.spec import HandSpec
@@ -223,11 +223,20 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     spec_lo = np.array([hand.joint(j).lower for j in names])
     spec_hi = np.array([hand.joint(j).upper for j in names])
     targets = dict(s.target_joints)
-    hi = np.array([min(spec_hi[i], targets.get(j, spec_hi[i])) for i, j in enumerate(names)])
+    unknown = set(targets) - set(names)
+    if unknown:
+        raise InvalidSettings(f"target_joints names no finger joint of {hand.name!r}: {sorted(unknown)}")
+    closing_sign = {i: np.sign(r) for m in motors for i, r in zip(m.idx, m.ratio)}
+    hi, lo = spec_hi.copy(), spec_lo.copy()
+    for i, j in enumerate(names):   # a target angle bounds the joint on its closing side
+        if j in targets:
+            if closing_sign.get(i, 1.0) > 0:
+                hi[i] = min(hi[i], targets[j])
+            else:
+                lo[i] = max(lo[i], targets[j])
     for m in motors:
         m.q0 = scene.finger_positions()
-    lo = spec_lo.copy()
-    scene.set_finger_limits(lo, hi)   # target joint angles act as upper limits
+    scene.set_finger_limits(lo, hi)
     com = np.asarray(obj.com, float)
     com_world0 = T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3]
     z0 = com_world0[2]
@@ -287,8 +296,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
             tau = -sum(r * g[i] for i, r in active)
             v = closing_speed(tau, m.v0, m.tau_m)
             cmd = max(v, s.squeeze_fraction * m.v0)
-            at_limit = all((q[i] >= hi[i] - 1e-4) if r > 0 else (q[i] <= lo_spec + 1e-4)
-                           for (i, r), lo_spec in zip(active, [spec_lo[i] for i, _ in active]))
+            at_limit = all((q[i] >= hi[i] - 1e-4) if r > 0 else (q[i] <= lo[i] + 1e-4) for i, r in active)
             theta_dot = max((qd[i] / r for i, r in active), default=0.0)
             if v <= 0.0 or at_limit or theta_dot < s.stall_speed * m.v0:
                 m.still_since = t if m.still_since is None else m.still_since

@@ -44,9 +44,9 @@ class TrialSettings:
 
     # Lift (trapezoidal velocity profile along world +Z) and hold.
     lift_height_m: float = 0.10
-    lift_speed_m_s: float = 0.30
-    lift_accel_m_s2: float = 3.0
-    hold_s: float = 0.15
+    lift_speed_m_s: float = 0.40
+    lift_accel_m_s2: float = 4.0
+    hold_s: float = 0.10
 
     # Contact and friction (None: the object's values, seed Table II defaults).
     mu_hand: float | None = None

@@ -55,7 +55,7 @@ BARRETT_GRASP_SETS = {
                  for a, z in ((0, 0.0), (72, 0.04), (144, -0.04), (216, 0.02), (288, -0.02))],
     "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.043, 0.0, 0.05, 180.0), barrett_side_grasp(-0.043, 0.0, 0.07, 180.0),
             barrett_side_grasp(-0.061 * math.cos(math.radians(30)), -0.061 * math.sin(math.radians(30)), 0.05, 210.0),
-            barrett_side_grasp(-0.043, 0.0, 0.085, 180.0)],
+            barrett_side_grasp(-0.043, 0.0, 0.06, 180.0)],
 }
 
 # Parallel jaw from above the box (top face at z = +0.07), fingertips 3 cm down its 5 cm sides: a two-link pinch.
