@@ -68,6 +68,8 @@ class TrialSettings:
     contact_window_s: float = 0.03          # B counts links touching the object during the final window
 
     def __post_init__(self) -> None:
+        # JSON gives lists: normalise the target pairs to a hashable tuple of (name, float).
+        object.__setattr__(self, "target_joints", tuple((str(k), float(v)) for k, v in self.target_joints))
         checks = [
             (1e-5 <= self.dt <= 0.01, "dt must be in [1e-5, 0.01] s"),
             (self.control_every >= 1, "control_every must be ≥ 1"),
