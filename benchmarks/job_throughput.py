@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from db.migrate import upgrade
     from sim.hands import get_hand
-    from sim.objects import mesh_sha256, prepare_object
+    from sim.objects import mesh_sha256
     from worker.runtime import get_database
 
     redis_url = os.environ.get("GRASPSET_REDIS_URL")
@@ -162,14 +162,17 @@ def main(argv: list[str] | None = None) -> int:
     db = get_database(database_url)
 
     mug = make_mug()
-    obj = prepare_object(mug, mass_kg=0.08, cache_dir=Path(args.cache_dir), name="mug")  # warms the CoACD cache
     hand = get_hand("barrett")
     from db import queries
+    from worker.jobs import load_object_model
+    from worker.settings import Settings
 
     with db.write() as s:
         row, _ = queries.get_or_create_object(s, sha256=mesh_sha256(mug), mesh_bytes=mug.export(file_type="ply"),
                                               mass_kg=0.08, name="mug", units_in="m")
         object_id = row.id
+    # The very ObjectModel the workers build (from the stored mesh bytes); warms the CoACD cache too.
+    obj = load_object_model(row, Settings(cache_dir=Path(args.cache_dir)))
     body = {"hand": "barrett", "sampling": {"n_candidates": args.candidates, "seed": args.seed},
             "uncertainty": {"n_samples": args.samples}, "chunk_size": args.chunk_size}
     from worker.job_settings import JobSettings
