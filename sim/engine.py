@@ -41,7 +41,7 @@ _mesh_shape_cache: dict[str, list] = {}
 
 
 def _shape_dir() -> Path:
-    d = Path(os.environ.get("TMPDIR", tempfile.gettempdir())) / f"graspset-dart-shapes-{os.getuid()}"
+    d = Path(tempfile.gettempdir()) / f"graspset-dart-shapes-{os.getuid()}"
     d.mkdir(parents=True, exist_ok=True)
     return d
 
