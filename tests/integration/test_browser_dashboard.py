@@ -5,7 +5,7 @@
    3-D view (a real GLB from ``sim.visual`` with the Barrett hand) render with no console errors.
 2. ``test_real_job_end_to_end`` (in test_browser_job.py) runs an actual small job through the API.
 
-Screenshots go to test-artifacts/ and are copied to docs/screenshots/.
+Screenshots go to test-artifacts/ (and to docs/screenshots/ when GRASPSET_UPDATE_SCREENSHOTS=1).
 """
 
 from __future__ import annotations
@@ -93,8 +93,10 @@ class Browser:
     def screenshot(self, artifacts_dir: str, name: str) -> Path:
         path = Path(artifacts_dir) / name
         self.page.screenshot(path=str(path), full_page=True)
-        DOCS_SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-        shutil.copy(path, DOCS_SCREENSHOTS / name)
+        if os.environ.get("GRASPSET_UPDATE_SCREENSHOTS"):
+            # Refresh the committed copies only when asked, so a test run leaves the work tree clean.
+            DOCS_SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+            shutil.copy(path, DOCS_SCREENSHOTS / name)
         return path
 
     def close(self) -> None:

@@ -4,7 +4,7 @@ The real app (``service.app.create_app``, embedded executor: SQLite + local work
 runs without Redis) serves on a loopback port; a generated box is uploaded and a small job submitted through the
 REST API. The jobs page must show the job's progress rising without a reload, the job page the grasp table and a
 rendered 3-D view made by the worker at finalize time, and the cancel button must cancel a second job — all with
-no console errors. Screenshots: test-artifacts/e2e-*.png, copied to docs/screenshots/.
+no console errors. Screenshots: test-artifacts/e2e-*.png (and docs/screenshots/ when GRASPSET_UPDATE_SCREENSHOTS=1).
 """
 
 from __future__ import annotations
