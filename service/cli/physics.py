@@ -208,35 +208,45 @@ SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "
               "n_diverged")
 
 
-def run_score_command(args: argparse.Namespace) -> int:
+def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = None):
+    """``(grasps, mesh scale, hand)`` from ``args.grasps`` (our JSON or ACRONYM HDF5), limited to ``args.limit`` and
+    checked against the hand's preshape DOFs. ``acronym_hand``: the only hand an ACRONYM file may be used with
+    (its poses are Franka gripper base frames). ``args.mesh_scale``, when given, overrides the file's object scale.
+    """
     from sim.errors import InvalidGrasp, SimError
-    from sim.evaluation import EvaluationPolicy
     from sim.grasp_io import is_hdf5, read_acronym, read_json_grasps
+    from sim.hands import get_hand
+
+    if not args.grasps.exists():
+        raise InvalidGrasp(f"grasp file {args.grasps} does not exist")
+    scale = 1.0
+    if is_hdf5(args.grasps):
+        if acronym_hand is not None and args.hand != acronym_hand:
+            raise InvalidGrasp(f"{args.grasps} is an ACRONYM file: its poses are Franka gripper base frames, "
+                               f"use --hand {acronym_hand}")
+        data = read_acronym(args.grasps)
+        grasps, scale = data.grasps, data.object_scale
+    else:
+        grasps = read_json_grasps(args.grasps)
+    if getattr(args, "mesh_scale", None) is not None:
+        scale = args.mesh_scale
+    if args.limit is not None:
+        grasps = grasps[: args.limit]
+    hand = get_hand(args.hand)
+    for i, g in enumerate(grasps):
+        try:
+            hand.resolve_joints(g.joints)
+        except SimError as exc:
+            raise InvalidGrasp(f"grasp {i}: {exc}") from exc
+    return grasps, scale, hand
+
+
+def run_score_command(args: argparse.Namespace) -> int:
+    from sim.errors import SimError
+    from sim.evaluation import EvaluationPolicy
 
     try:
-        if not args.grasps.exists():
-            raise InvalidGrasp(f"grasp file {args.grasps} does not exist")
-        scale = 1.0
-        if is_hdf5(args.grasps):
-            if args.hand != "parallel_jaw":
-                raise InvalidGrasp(f"{args.grasps} is an ACRONYM file: its poses are Franka gripper base frames, "
-                                   "use --hand parallel_jaw")
-            data = read_acronym(args.grasps)
-            grasps, scale = data.grasps, data.object_scale
-        else:
-            grasps = read_json_grasps(args.grasps)
-        if args.mesh_scale is not None:
-            scale = args.mesh_scale
-        if args.limit is not None:
-            grasps = grasps[: args.limit]
-        from sim.hands import get_hand
-
-        hand = get_hand(args.hand)
-        for i, g in enumerate(grasps):
-            try:
-                hand.resolve_joints(g.joints)
-            except SimError as exc:
-                raise InvalidGrasp(f"grasp {i}: {exc}") from exc
+        grasps, scale, hand = _read_grasp_file(args, acronym_hand="parallel_jaw")
         policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0, e_r_rad=math.radians(args.e_r_deg),
                                   early_termination=not args.no_early_termination,
                                   stage2_threshold=args.stage2_threshold, keep_trials=False,

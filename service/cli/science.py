@@ -14,7 +14,7 @@ import math
 import sys
 from pathlib import Path
 
-from .physics import (_add_object_arguments, _fail, _fmt, _jsonable, _load_object, _nonneg_int, _positive_float,
+from .physics import (_add_object_arguments, _read_grasp_file, _fail, _fmt, _jsonable, _load_object, _nonneg_int, _positive_float,
                       _print_json)
 
 
@@ -168,27 +168,9 @@ def run_candidates_command(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------------------------------------- methods
 def _load_grasps_for(args: argparse.Namespace):
     """(obj, hand, grasps, trial settings) for the evaluation commands, or an exit status."""
-    from sim.errors import InvalidGrasp, SimError
-    from sim.grasp_io import is_hdf5, read_acronym, read_json_grasps
-    from sim.hands import get_hand
     from sim.trial_settings import TrialSettings
 
-    if not args.grasps.exists():
-        raise InvalidGrasp(f"grasp file {args.grasps} does not exist")
-    scale = 1.0
-    if is_hdf5(args.grasps):
-        data = read_acronym(args.grasps)
-        grasps, scale = data.grasps, data.object_scale
-    else:
-        grasps = read_json_grasps(args.grasps)
-    if args.limit is not None:
-        grasps = grasps[: args.limit]
-    hand = get_hand(args.hand)
-    for i, g in enumerate(grasps):
-        try:
-            hand.resolve_joints(g.joints)
-        except SimError as exc:
-            raise InvalidGrasp(f"grasp {i}: {exc}") from exc
+    grasps, scale, hand = _read_grasp_file(args)
     import dataclasses
 
     settings = TrialSettings(matrix_free=bool(args.matrix_free))
