@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import enum
 import uuid
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 
 import sqlalchemy as sa
@@ -42,18 +42,18 @@ class UTCDateTime(sa.types.TypeDecorator):
         if value is None:
             return None
         if value.tzinfo is None:
-            value = value.replace(tzinfo=timezone.utc)
-        value = value.astimezone(timezone.utc)
+            value = value.replace(tzinfo=UTC)
+        value = value.astimezone(UTC)
         return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
 
     def process_result_value(self, value: datetime | None, dialect) -> datetime | None:
         if value is None:
             return None
-        return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
 def utcnow() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def new_job_id() -> str:
@@ -103,7 +103,7 @@ def _enum(cls: type[enum.Enum], name: str) -> sa.Enum:
 
 class Base(DeclarativeBase):
     metadata = sa.MetaData(naming_convention=NAMING_CONVENTION)
-    type_annotation_map = {dict[str, Any]: JSONType, list[Any]: JSONType, datetime: UTCDateTime()}
+    type_annotation_map = {dict[str, Any]: JSONType, list[Any]: JSONType, datetime: UTCDateTime()}  # noqa: RUF012
 
 
 class Object(Base):
@@ -194,7 +194,7 @@ class Job(Base):
 
     object: Mapped[Object] = relationship(lazy="raise")
     hand: Mapped[Hand] = relationship(lazy="raise")
-    grasp_set: Mapped["GraspSet | None"] = relationship(back_populates="job", lazy="raise", uselist=False)
+    grasp_set: Mapped[GraspSet | None] = relationship(back_populates="job", lazy="raise", uselist=False)
 
 
 class Chunk(Base):
@@ -307,7 +307,7 @@ class GraspSet(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     job: Mapped[Job] = relationship(back_populates="grasp_set", lazy="raise")
-    members: Mapped[list["GraspSetMember"]] = relationship(order_by="GraspSetMember.rank", lazy="raise")
+    members: Mapped[list[GraspSetMember]] = relationship(order_by="GraspSetMember.rank", lazy="raise")
 
 
 class GraspSetMember(Base):

@@ -53,7 +53,7 @@ class Executor(abc.ABC):
     def close(self) -> None:
         """Release resources (pool processes, connections)."""
 
-    def __enter__(self) -> "Executor":
+    def __enter__(self) -> Executor:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -237,7 +237,7 @@ class LocalExecutor(Executor):
             try:
                 if self._step():
                     return
-            except Exception:  # noqa: BLE001 - the driver must outlive any one bad task
+            except Exception:  # the driver must outlive any one bad task
                 log.exception("local executor driver step failed")
                 time.sleep(0.5)
 

@@ -43,12 +43,12 @@ _object_cache: dict[tuple[int, str], Any] = {}
 def preload() -> None:
     """Import everything a job step needs (sim, dartpy) so forked work-horses / pool processes start warm
     (~0.5 s per chunk otherwise)."""
-    import sim.evaluation  # noqa: F401
-    import sim.hands  # noqa: F401
-    import sim.methods  # noqa: F401
-    import sim.objects  # noqa: F401
-    import sim.sampler  # noqa: F401
-    import sim.selection  # noqa: F401
+    import sim.evaluation
+    import sim.hands
+    import sim.methods
+    import sim.objects
+    import sim.sampler
+    import sim.selection
     import sim.trial_settings  # noqa: F401
 
     try:
@@ -252,7 +252,7 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
             break
         except sa.exc.SQLAlchemyError:
             raise
-        except Exception as exc:  # noqa: BLE001 - a candidate that cannot be evaluated fails alone, with its reason
+        except Exception as exc:  # a candidate that cannot be evaluated fails alone, with its reason
             log.exception("candidate %s/%d failed", job_id, index)
             with db.write() as s:
                 queries.write_candidate_result(
@@ -369,7 +369,7 @@ def _render_artefacts(job_id: str, db: Database, settings: Settings) -> None:
         return
     try:
         render_grasp_set_artefacts(job_id, db, settings)
-    except Exception:  # noqa: BLE001 - pictures are optional
+    except Exception:  # pictures are optional
         log.exception("rendering artefacts of job %s failed", job_id)
 
 

@@ -136,7 +136,7 @@ class Reaper:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="graspset-reaper", daemon=True)
 
-    def start(self) -> "Reaper":
+    def start(self) -> Reaper:
         self._thread.start()
         return self
 
@@ -148,7 +148,7 @@ class Reaper:
         while not self._stop.wait(self.settings.reaper_interval_s):
             try:
                 maintain_once(self.settings, self._executor)
-            except Exception:  # noqa: BLE001 - keep the thread alive across Redis/DB hiccups
+            except Exception:  # keep the thread alive across Redis/DB hiccups
                 log.exception("reaper pass failed")
 
 

@@ -56,7 +56,7 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
             w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
                    with_scheduler=False)
             # RQ has no public "stopped by a signal" flag; a warm shutdown sets the request date.
-            if burst or once or w._stop_requested or getattr(w, "_shutdown_requested_date", None):  # noqa: SLF001
+            if burst or once or w._stop_requested or getattr(w, "_shutdown_requested_date", None):
                 return 0
             log.info("worker %s reached its job limit; re-registering", w.name)
     finally:

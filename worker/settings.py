@@ -67,7 +67,7 @@ class Settings(BaseSettings):
     port: int = 8000
 
     @model_validator(mode="after")
-    def _fill_defaults(self) -> "Settings":
+    def _fill_defaults(self) -> Settings:
         if not self.database_url:
             self.database_url = f"sqlite:///{Path(self.data_dir).resolve() / 'graspset.db'}"
         if self.redis_url == "":

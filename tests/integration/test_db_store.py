@@ -12,8 +12,24 @@ from alembic.runtime.migration import MigrationContext
 
 from db import queries
 from db.migrate import current_revision, head_revision, upgrade
-from db.models import Base, Candidate, CandidateStatus, ChunkStatus, GraspSetMember, Job, JobStatus, Trial
+from db.models import (
+    Base,
+    Candidate,
+    CandidateStatus,
+    ChunkStatus,
+    GraspSetMember,
+    Job,
+    JobStatus,
+    Trial,
+)
 from db.session import Database
+
+from .service_data_helpers import fresh_postgres_url
+
+
+@pytest.fixture()
+def pg_url():
+    yield from fresh_postgres_url()
 
 
 @pytest.fixture(params=["sqlite", "postgres"])
@@ -21,9 +37,7 @@ def database(request, tmp_path):
     if request.param == "sqlite":
         url = f"sqlite:///{tmp_path / 'store.db'}"
     else:
-        url = request.getfixturevalue("postgres_url")
-        with sa.create_engine(url).begin() as conn:  # the session-wide database is shared: start clean
-            conn.execute(sa.text("DROP SCHEMA public CASCADE; CREATE SCHEMA public"))
+        url = request.getfixturevalue("pg_url")
     upgrade(url)
     db = Database(url)
     yield db

@@ -36,7 +36,7 @@ def _scores(db, job_id):
 
 
 def test_embedded_job_succeeds_with_exact_rows(embedded, box_mesh):
-    db, ex, url = embedded
+    db, ex, _url = embedded
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
     job, created = enqueue.submit(db, ex, job_body(oid, n=4, samples=2, chunk_size=2), idempotency_key="e2e-1")
     assert created
@@ -77,7 +77,7 @@ def test_retried_plan_and_chunk_change_no_rows(embedded, box_mesh):
 
 
 def test_cancel_stops_a_running_embedded_job(embedded, box_mesh):
-    db, ex, url = embedded
+    db, ex, _url = embedded
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
     job, _ = enqueue.submit(db, ex, job_body(oid, n=12, samples=4, chunk_size=2, early=False))
 
@@ -105,14 +105,14 @@ def test_a_killed_pool_process_is_replaced_and_the_job_succeeds(embedded, box_me
     import os
     import signal
 
-    db, ex, url = embedded
+    db, ex, _url = embedded
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
     job, _ = enqueue.submit(db, ex, job_body(oid, n=4, samples=8, chunk_size=2, early=False))
 
     def busy_pid():
         with db.session() as s:
             done = queries.get_job(s, job.id).candidates_done
-        procs = list(getattr(ex._pool, "_processes", {}) or {})  # noqa: SLF001 - the pool's worker pids
+        procs = list(getattr(ex._pool, "_processes", {}) or {})
         return procs[0] if done >= 1 and procs else None
 
     victim = wait_for(busy_pid, 300, poll_s=0.1, what="a running pool process")

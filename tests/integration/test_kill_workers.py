@@ -26,6 +26,7 @@ from .service_data_helpers import (
     assert_exact_rows,
     child_pids,
     delete_queue_keys,
+    fresh_postgres_url,
     job_body,
     start_worker,
     stop_workers,
@@ -38,15 +39,20 @@ pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
 
 @pytest.fixture()
-def rq_setup(redis_url, postgres_url, tmp_path, box_mesh):
-    upgrade(postgres_url)
+def pg_url():
+    yield from fresh_postgres_url()
+
+
+@pytest.fixture()
+def rq_setup(redis_url, pg_url, tmp_path, box_mesh):
+    upgrade(pg_url)
     queue = f"gs-test-{uuid.uuid4().hex[:8]}"
-    settings = Settings(database_url=postgres_url, redis_url=redis_url, queue_name=queue, retry_max=3,
+    settings = Settings(database_url=pg_url, redis_url=redis_url, queue_name=queue, retry_max=3,
                         job_monitoring_interval_s=5, reaper_interval_s=2, reconcile_interval_s=5)
-    db = get_database(postgres_url)
+    db = get_database(pg_url)
     ex = RQExecutor(settings)
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
-    env = worker_env(redis_url, postgres_url, queue, os.path.expanduser("~/.cache/graspset"))
+    env = worker_env(redis_url, pg_url, queue, os.path.expanduser("~/.cache/graspset"))
     procs: list = []
     job_ids: list[str] = []
     yield {"db": db, "ex": ex, "oid": oid, "env": env, "procs": procs, "job_ids": job_ids, "logs": tmp_path}

@@ -22,9 +22,22 @@ from worker.reaper import maintain_once
 from worker.runtime import get_database
 from worker.settings import Settings
 
-from .service_data_helpers import ROOT, assert_exact_rows, delete_queue_keys, job_body, store_object, worker_env
+from .service_data_helpers import (
+    ROOT,
+    assert_exact_rows,
+    delete_queue_keys,
+    fresh_postgres_url,
+    job_body,
+    store_object,
+    worker_env,
+)
 
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
+
+
+@pytest.fixture()
+def pg_url():
+    yield from fresh_postgres_url()
 
 
 def _age(db, job_id, seconds=120):
@@ -32,11 +45,11 @@ def _age(db, job_id, seconds=120):
         s.execute(sa.update(Job).where(Job.id == job_id).values(updated_at=utcnow() - timedelta(seconds=seconds)))
 
 
-def test_reconciler_enqueues_lost_work_and_fails_dead_entries(redis_url, postgres_url, box_mesh, tmp_path):
-    upgrade(postgres_url)
+def test_reconciler_enqueues_lost_work_and_fails_dead_entries(redis_url, pg_url, box_mesh, tmp_path):
+    upgrade(pg_url)
     queue = f"gs-rec-{uuid.uuid4().hex[:8]}"
-    settings = Settings(database_url=postgres_url, redis_url=redis_url, queue_name=queue, reconcile_interval_s=5)
-    db = get_database(postgres_url)
+    settings = Settings(database_url=pg_url, redis_url=redis_url, queue_name=queue, reconcile_interval_s=5)
+    db = get_database(pg_url)
     ex = RQExecutor(settings)
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
     ids = []
@@ -45,7 +58,7 @@ def test_reconciler_enqueues_lost_work_and_fails_dead_entries(redis_url, postgre
         never, _ = enqueue.create_job(db, job_body(oid, n=2, samples=1, seed=11), executor_kind="rq")
         # 2. Planned (chunks in SQL) but the chunk entries were lost with Redis.
         lost, _ = enqueue.create_job(db, job_body(oid, n=2, samples=1, seed=12, chunk_size=1), executor_kind="rq")
-        assert plan_job(lost.id, postgres_url) == {"chunks": [0, 1]}
+        assert plan_job(lost.id, pg_url) == {"chunks": [0, 1]}
         # 3. A plan entry that failed for good.
         dead, _ = enqueue.create_job(db, job_body(oid, n=2, samples=1, seed=13), executor_kind="rq")
         ex.queue.enqueue("worker.rq_tasks.plan", dead.id, job_id=rq_job_id(dead.id, "plan"))
@@ -59,7 +72,7 @@ def test_reconciler_enqueues_lost_work_and_fails_dead_entries(redis_url, postgre
         out = maintain_once(settings, ex, force=True)
         assert out["requeued"] == 1 + 2 and out["failed"] == 1
         assert ex.queue.count == 3
-        env = worker_env(redis_url, postgres_url, queue, str(tmp_path / "cache"))
+        env = worker_env(redis_url, pg_url, queue, str(tmp_path / "cache"))
         subprocess.run([sys.executable, "-m", "worker.rq_worker", "--burst", "--no-reaper"], env=env, cwd=ROOT,
                        timeout=300, check=True, capture_output=True)
         with db.session() as s:

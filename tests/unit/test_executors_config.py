@@ -65,7 +65,7 @@ def test_enqueue_side_does_not_import_sim():
     code = ("import sys, worker.enqueue, worker.executors, worker.reaper, worker.settings, worker.job_settings; "
             "bad = [m for m in sys.modules if m == 'sim' or m.startswith('sim.') or m == 'dartpy']; "
             "print(bad); sys.exit(1 if bad else 0)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stdout + out.stderr
 
 
@@ -73,5 +73,5 @@ def test_db_imports_nothing_of_ours():
     code = ("import sys, db.models, db.session, db.queries, db.migrate; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('sim', 'worker', 'service')]; "
             "print(bad); sys.exit(1 if bad else 0)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stdout + out.stderr

@@ -6,10 +6,11 @@ Create Date: 2026-12-13 22:19:18.130744
 """
 from __future__ import annotations
 
-from alembic import op
 import sqlalchemy as sa
-import db.models
+from alembic import op
 from sqlalchemy.dialects import postgresql
+
+import db.models
 
 revision = '0001'
 down_revision = None
