@@ -112,27 +112,51 @@ def test_sigkill_the_work_horse_mid_chunk(rq_setup):
     _assert_same_as_in_process(ctx["db"], job.id)
 
 
-def _assert_same_as_in_process(db, job_id):
-    """The stored scores of the best candidate (largest DcU) equal a fresh in-process evaluation with candidate_rng(seed, i):
-    a killed-and-retried, distributed run gives bit-identical numbers."""
-    import numpy as np
+_FRESH_EVALUATION = """
+import json, sys
+import numpy as np
+from sim.evaluation import candidate_rng
+from sim.grasp import Grasp
+from sim.hands import get_hand
+from sim.methods import evaluate_candidate
+from worker.jobs import _policy, _trial_settings, load_object_model
+from worker.runtime import get_database
+from worker.settings import Settings
+from db import queries
 
-    from sim.evaluation import candidate_rng
-    from sim.grasp import Grasp
-    from sim.hands import get_hand
-    from sim.methods import evaluate_candidate
-    from worker.jobs import _policy, _trial_settings, load_object_model
+job_id, database_url, index = sys.argv[1], sys.argv[2], int(sys.argv[3])
+db = get_database(database_url)
+with db.session() as s:
+    job = queries.get_job(s, job_id)
+    cand = next(c for c in queries.list_candidates(s, job_id) if c.index == index)
+    obj_row = queries.get_object(s, job.object_id)
+    pose, joints, seed, settings = cand.pose, cand.joints, job.seed, dict(job.settings)
+obj = load_object_model(obj_row, Settings())
+scores = evaluate_candidate(obj, get_hand("barrett"), Grasp(pose=np.asarray(pose), joints=joints),
+                            settings=_trial_settings(settings), policy=_policy(settings, True),
+                            rng=candidate_rng(seed, index)).to_json()
+print(json.dumps({k: scores.get(k) for k in ("db", "dbu", "dc", "dcu", "da", "sa", "trials_run")}))
+"""
+
+
+def _assert_same_as_in_process(db, job_id):
+    """The stored scores of the best candidate (largest DcU) equal a fresh evaluation with candidate_rng(seed, i) in a
+    new process: a killed-and-retried, distributed run gives bit-identical numbers."""
+    import json
+    import subprocess
+    import sys
 
     with db.session() as s:
-        job = queries.get_job(s, job_id)
         cand = max(queries.list_candidates(s, job_id), key=lambda c: c.dcu if c.dcu is not None else -1.0)
-        obj_row = queries.get_object(s, job.object_id)
-    obj = load_object_model(obj_row, Settings())
-    scores = evaluate_candidate(obj, get_hand("barrett"), Grasp(pose=np.asarray(cand.pose), joints=cand.joints),
-                                settings=_trial_settings(job.settings), policy=_policy(job.settings, True),
-                                rng=candidate_rng(job.seed, cand.index)).to_json()
-    for k in ("db", "dbu", "dc", "dcu", "da", "sa", "trials_run"):
-        assert scores.get(k) == getattr(cand, k), k
+        stored = {k: getattr(cand, k) for k in ("db", "dbu", "dc", "dcu", "da", "sa", "trials_run")}
+        index = cand.index
+    url = db.engine.url.render_as_string(hide_password=False)
+    out = subprocess.run([sys.executable, "-c", _FRESH_EVALUATION, job_id, url, str(index)], check=True,
+                         capture_output=True, text=True, cwd=os.path.dirname(os.path.dirname(os.path.dirname(
+                             os.path.abspath(__file__)))), timeout=300)
+    fresh = json.loads(out.stdout.strip().splitlines()[-1])
+    for k, v in stored.items():
+        assert fresh[k] == v, (k, fresh, stored)
 
 
 def test_sigkill_the_whole_worker_mid_chunk(rq_setup):
