@@ -126,9 +126,32 @@ def _build_table(mu: float):
 def reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int = 256) -> trimesh.Trimesh:
     """A convex hull through a subset of ``points`` that every point lies within ``tol_m`` of (or that has
     ``max_vertices`` vertices): greedy — start from the extreme points, add the point farthest outside the current
-    hull until none is farther than ``tol_m``. Fewer hull vertices mean fewer contacts for the LCP."""
+    hull until none is farther than ``tol_m``. Fewer hull vertices mean fewer contacts for the LCP.
+
+    Results are kept on disk beside the shape files, keyed by the exact input: a worker process forked per chunk
+    would otherwise spend ~0.5 s re-reducing a decomposed object's pieces before its first trial. Every caller gets
+    the hull rebuilt from the stored arrays, so a computed and a loaded hull are the same bits.
+    """
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    h = hashlib.sha256(pts.tobytes())
+    h.update(np.array([tol_m, max_vertices], dtype=np.float64).tobytes())
+    path = _shape_dir() / "hulls" / f"{h.hexdigest()[:32]}.npz"
+    try:
+        with np.load(path) as data:
+            return trimesh.Trimesh(vertices=data["vertices"], faces=data["faces"], process=False)
+    except (OSError, KeyError, ValueError):
+        pass
     with np.errstate(invalid="ignore", divide="ignore"):  # flat seed hulls have zero volume
-        return _reduce_hull(points, tol_m, max_vertices)
+        hull = _reduce_hull(pts, tol_m, max_vertices)
+    vertices, faces = np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int64)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
+        np.savez(tmp, vertices=vertices, faces=faces)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only temp dir only costs the recomputation
+    return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
 
 
 def _reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int) -> trimesh.Trimesh:
