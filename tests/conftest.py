@@ -72,20 +72,37 @@ def redis_url() -> str:
     return url
 
 
-@pytest.fixture(scope="session")
-def postgres_url():
-    """A freshly created PostgreSQL database, dropped afterwards; skip if no server was given."""
+def _postgres_database(prefix: str):
+    """Generator body: a new, empty PostgreSQL database on the test command's server, dropped afterwards."""
     admin = os.environ.get("GRASPSET_TEST_PG_URL")
     if not admin:
         pytest.skip("no PostgreSQL: run the tests through scripts/test.sh or set GRASPSET_TEST_PG_URL")
     import sqlalchemy as sa
 
-    name = f"graspset_test_{uuid.uuid4().hex[:10]}"
+    name = f"{prefix}_{uuid.uuid4().hex[:10]}"
     engine = sa.create_engine(admin, isolation_level="AUTOCOMMIT")
     with engine.connect() as conn:
         conn.execute(sa.text(f'CREATE DATABASE "{name}"'))
     url = engine.url.set(database=name).render_as_string(hide_password=False)
-    yield url
-    with engine.connect() as conn:
-        conn.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-    engine.dispose()
+    try:
+        yield url
+    finally:
+        from worker import runtime
+
+        runtime.reset()  # close this process's pooled connections to it
+        with engine.connect() as conn:
+            conn.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        engine.dispose()
+
+
+@pytest.fixture(scope="session")
+def postgres_url():
+    """A freshly created PostgreSQL database shared by the session's tests, dropped afterwards; skip if no server."""
+    yield from _postgres_database("graspset_test")
+
+
+@pytest.fixture()
+def pg_url():
+    """A new, empty PostgreSQL database for one test (tests that count every row or kill workers use it, so they
+    never share the session's tables), dropped afterwards."""
+    yield from _postgres_database("graspset_sd")

@@ -140,30 +140,3 @@ def delete_queue_keys(redis_url: str, queue: str, job_ids: list[str]) -> None:
         for key in r.scan_iter(match=pat, count=500):
             r.delete(key)
     r.close()
-
-
-# ------------------------------------------------------------------------------------------------ PostgreSQL
-def fresh_postgres_url():
-    """A generator fixture body: a new, empty PostgreSQL database for one test, dropped afterwards (the session's
-    ``postgres_url`` database is shared with other modules, so these tests never drop or reuse its tables)."""
-    import uuid
-
-    import pytest
-
-    admin = os.environ.get("GRASPSET_TEST_PG_URL")
-    if not admin:
-        pytest.skip("no PostgreSQL: run the tests through scripts/test.sh or set GRASPSET_TEST_PG_URL")
-    name = f"graspset_sd_{uuid.uuid4().hex[:10]}"
-    engine = sa.create_engine(admin, isolation_level="AUTOCOMMIT")
-    with engine.connect() as conn:
-        conn.execute(sa.text(f'CREATE DATABASE "{name}"'))
-    url = engine.url.set(database=name).render_as_string(hide_password=False)
-    try:
-        yield url
-    finally:
-        from worker import runtime
-
-        runtime.reset()  # close this process's pooled connections to it
-        with engine.connect() as conn:
-            conn.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-        engine.dispose()

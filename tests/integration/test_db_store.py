@@ -24,12 +24,7 @@ from db.models import (
 )
 from db.session import Database
 
-from .service_data_helpers import fresh_postgres_url
 
-
-@pytest.fixture()
-def pg_url():
-    yield from fresh_postgres_url()
 
 
 @pytest.fixture(params=["sqlite", "postgres"])

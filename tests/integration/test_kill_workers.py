@@ -26,7 +26,6 @@ from .service_data_helpers import (
     assert_exact_rows,
     child_pids,
     delete_queue_keys,
-    fresh_postgres_url,
     job_body,
     start_worker,
     stop_workers,
@@ -37,10 +36,6 @@ from .service_data_helpers import (
 
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
-
-@pytest.fixture()
-def pg_url():
-    yield from fresh_postgres_url()
 
 
 @pytest.fixture()

@@ -26,7 +26,6 @@ from .service_data_helpers import (
     ROOT,
     assert_exact_rows,
     delete_queue_keys,
-    fresh_postgres_url,
     job_body,
     store_object,
     worker_env,
@@ -34,10 +33,6 @@ from .service_data_helpers import (
 
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
-
-@pytest.fixture()
-def pg_url():
-    yield from fresh_postgres_url()
 
 
 def _age(db, job_id, seconds=120):

@@ -21,7 +21,6 @@ from .service_data_helpers import (
     ROOT,
     assert_exact_rows,
     delete_queue_keys,
-    fresh_postgres_url,
     job_body,
     store_object,
     worker_env,
@@ -29,10 +28,6 @@ from .service_data_helpers import (
 
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
-
-@pytest.fixture()
-def pg_url():
-    yield from fresh_postgres_url()
 
 
 def test_worker_exits_after_max_jobs_and_the_next_one_finishes(redis_url, pg_url, box_mesh, tmp_path):
