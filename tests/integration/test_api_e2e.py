@@ -24,6 +24,8 @@ from db.models import Candidate, GraspSetMember, Job, Trial
 from service.app import create_app
 from worker.settings import Settings
 
+from .service_data_helpers import stop_workers
+
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -54,13 +56,7 @@ def stack(postgres_url, redis_url, tmp_path):
         yield client, app, start_worker, tmp_path
         with app.state.db.session() as s:  # this session's fresh database: every job in it is ours
             job_ids = s.scalars(sa.select(Job.id)).all()
-    for p in procs:
-        p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            p.kill()
+    stop_workers(procs)
     conn = Redis.from_url(redis_url)
     for key in conn.scan_iter(f"rq:*{queue_name}*"):
         conn.delete(key)

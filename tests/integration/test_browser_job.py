@@ -15,6 +15,7 @@ import httpx
 import pytest
 
 from tests.conftest import make_box
+from tests.integration.service_data_helpers import wait_for
 from tests.integration.test_browser_dashboard import Browser, ServerThread, canvas_nonwhite_fraction, chromium_or_skip
 
 pytestmark = pytest.mark.browser
@@ -23,16 +24,6 @@ pytestmark = pytest.mark.browser
 # decomposition). Early termination is off and the rule has no filter, so the set has 3 members whatever the scores.
 JOB = {"hand": "barrett", "sampling": {"n_candidates": 6, "seed": 3}, "uncertainty": {"n_samples": 2},
        "early_termination": {"enabled": False}, "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1}
-
-
-def _wait(predicate, timeout_s: float, what: str, poll_s: float = 0.5):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(poll_s)
-    raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
 
 
 def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
@@ -84,9 +75,10 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
             n_members = api.get(f"/v1/grasp-sets/{gs_id}").json()["n_members"]
             assert n_members == 3
             # The worker renders the pictures right after it marks the job succeeded.
-            _wait(lambda: api.get(f"/dashboard/artefacts/{job_id}/1.glb").status_code == 200, 180, "the rank-1 GLB")
-            _wait(lambda: api.get(f"/dashboard/artefacts/{job_id}/{n_members}.png").status_code == 200, 180,
-                  "the last thumbnail")
+            wait_for(lambda: api.get(f"/dashboard/artefacts/{job_id}/1.glb").status_code == 200, 180,
+                     poll_s=0.5, what="the rank-1 GLB")
+            wait_for(lambda: api.get(f"/dashboard/artefacts/{job_id}/{n_members}.png").status_code == 200, 180,
+                     poll_s=0.5, what="the last thumbnail")
 
             page.click(f"{row} a.job-link")
             page.wait_for_url(f"**/dashboard/jobs/{job_id}")
