@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import threading
 from dataclasses import dataclass
-from pathlib import Path
 
 import dartpy as dart
 import numpy as np
@@ -30,7 +28,8 @@ import trimesh
 from .contact import Contact
 from .errors import InvalidSettings
 from .geometry import invert
-from .hands.spec import HandSpec
+from .hands.spec import BoxGeom, HandSpec
+from .hulls import reduce_hull, shape_dir, support_hull
 
 TABLE_EXTENTS_M = (2.0, 2.0, 0.1)  # the fixed table box; its top face is the plane z = 0
 GRAVITY_M_S2 = 9.81                # standard gravity
@@ -38,12 +37,6 @@ DETECTORS = ("ode", "fcl", "bullet", "dart")
 
 _shape_lock = threading.Lock()
 _mesh_shape_cache: dict[str, list] = {}
-
-
-def _shape_dir() -> Path:
-    d = Path(tempfile.gettempdir()) / f"graspset-dart-shapes-{os.getuid()}"
-    d.mkdir(parents=True, exist_ok=True)
-    return d
 
 
 def _pieces_key(pieces: tuple[trimesh.Trimesh, ...]) -> str:
@@ -64,7 +57,7 @@ def mesh_shapes(pieces: tuple[trimesh.Trimesh, ...]) -> list:
     with _shape_lock:
         if key in _mesh_shape_cache:
             return _mesh_shape_cache[key]
-        d = _shape_dir() / key
+        d = shape_dir() / key
         d.mkdir(exist_ok=True)
         parts = []
         for i, p in enumerate(pieces):
@@ -121,69 +114,6 @@ def _build_table(mu: float):
     T[2, 3] = -TABLE_EXTENTS_M[2] / 2
     _add_shape(bn, dart.dynamics.BoxShape(np.array(TABLE_EXTENTS_M)), "table#0", mu, T=T)
     return skel
-
-
-def reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int = 256) -> trimesh.Trimesh:
-    """A convex hull through a subset of ``points`` that every point lies within ``tol_m`` of (or that has
-    ``max_vertices`` vertices): greedy — start from the extreme points, add the point farthest outside the current
-    hull until none is farther than ``tol_m``. Fewer hull vertices mean fewer contacts for the LCP.
-
-    Results are kept on disk beside the shape files, keyed by the exact input: a worker process forked per chunk
-    would otherwise spend ~0.5 s re-reducing a decomposed object's pieces before its first trial. Every caller gets
-    the hull rebuilt from the stored arrays, so a computed and a loaded hull are the same bits.
-    """
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    h = hashlib.sha256(pts.tobytes())
-    h.update(np.array([tol_m, max_vertices], dtype=np.float64).tobytes())
-    path = _shape_dir() / "hulls" / f"{h.hexdigest()[:32]}.npz"
-    try:
-        with np.load(path) as data:
-            return trimesh.Trimesh(vertices=data["vertices"], faces=data["faces"], process=False)
-    except (OSError, KeyError, ValueError):
-        pass
-    with np.errstate(invalid="ignore", divide="ignore"):  # flat seed hulls have zero volume
-        hull = _reduce_hull(pts, tol_m, max_vertices)
-    vertices, faces = np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int64)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
-        np.savez(tmp, vertices=vertices, faces=faces)
-        os.replace(tmp, path)
-    except OSError:
-        pass  # a read-only temp dir only costs the recomputation
-    return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
-
-
-def _reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int) -> trimesh.Trimesh:
-    v = np.unique(np.asarray(points, float), axis=0)
-    full = trimesh.convex.convex_hull(v)
-    v = np.asarray(full.vertices)
-    if len(v) <= 8:
-        return full
-    chosen = {int(np.argmin(v[:, k])) for k in range(3)} | {int(np.argmax(v[:, k])) for k in range(3)}
-    c = v.mean(axis=0)
-    chosen.add(int(np.argmax(np.linalg.norm(v - c, axis=1))))
-    while len(chosen) < min(max_vertices, len(v)):
-        try:
-            hull = trimesh.convex.convex_hull(v[sorted(chosen)])
-        except Exception:  # degenerate (flat) seed set: add the farthest point from the seed centroid
-            rest = [i for i in range(len(v)) if i not in chosen]
-            chosen.add(rest[int(np.argmax(np.linalg.norm(v[rest] - v[sorted(chosen)].mean(0), axis=1)))])
-            continue
-        n = hull.face_normals
-        d = np.einsum("ij,ij->i", n, hull.triangles[:, 0, :])
-        outside = (v @ n.T - d).max(axis=1)
-        i = int(np.argmax(outside))
-        if outside[i] <= tol_m:
-            return hull
-        chosen.add(i)
-    return trimesh.convex.convex_hull(v[sorted(chosen)])
-
-
-def support_hull(mesh: trimesh.Trimesh, tol_m: float) -> trimesh.Trimesh:
-    """The object's geometry for the table: its convex hull reduced to within ``tol_m`` (:func:`reduce_hull`).
-    Contact of a rigid body with a plane only ever involves its convex hull."""
-    return reduce_hull(mesh.convex_hull.vertices, tol_m)
 
 
 _reduced_cache: dict[tuple[int, int], tuple] = {}
@@ -284,12 +214,26 @@ def _build_hand(hand: HandSpec, mu: float, T_world_hand: np.ndarray, q: dict[str
         bn.setInertia(_link_inertia(link))
         bn.setGravityMode(False)  # the hand is kinematic in the seed's model (III-A): no hand dynamics
         for i, g in enumerate(link.geoms):
-            _add_shape(bn, dart.dynamics.BoxShape(np.asarray(g.extents, float)), f"{name}#{i}", mu, T=g.T_link_geom)
+            if isinstance(g, BoxGeom):
+                _add_shape(bn, dart.dynamics.BoxShape(np.asarray(g.extents, float)), f"{name}#{i}", mu,
+                           T=g.T_link_geom)
+            else:  # a convex mesh, already posed in the link frame
+                _add_shape(bn, mesh_shapes((g.mesh(),))[0], f"{name}#{i}", mu)
+    # Finger–finger and finger–palm contacts are real (a finger stops at the palm or another finger); parent–child
+    # pairs and the hand's declared overlapping pairs are left out.
+    skel.setSelfCollisionCheck(True)
+    skel.setAdjacentBodyCheck(False)
     root_joint.setPositions(dart.dynamics.FreeJoint.convertToPositions(_iso(T_world_hand)))
     for name, value in q.items():
         if name in joints:
             joints[name].setPosition(0, float(value))
     return _HandModel(skel, root_joint, bodies, joints)
+
+
+def _ignore_hand_pairs(flt, hand: HandSpec, model: _HandModel) -> None:
+    """Blacklist the hand's declared overlapping link pairs (:attr:`HandSpec.self_collision_ignore`) in ``flt``."""
+    for a, b in hand.self_collision_ignore:
+        flt.addBodyNodePairToBlackList(model.bodies[a], model.bodies[b])
 
 
 _ENV = {"object", "table"}
@@ -325,6 +269,9 @@ class KinematicScene:
         self._env_group.addShapeFramesOf(self._object)
         self._env_group.addShapeFramesOf(self._table)
         self._option = dart.collision.CollisionOption()
+        self._self_filter = dart.collision.BodyNodeCollisionFilter()
+        _ignore_hand_pairs(self._self_filter, hand, self._hand)
+        self._self_option = dart.collision.CollisionOption(True, 1000, self._self_filter)
 
     def set_hand(self, T_obj_hand: np.ndarray, joints: dict[str, float] | None = None) -> None:
         """Pose the hand (``T_obj_hand``, object mesh frame) with a preshape (preshape DOF names) or a full joint
@@ -385,6 +332,17 @@ class KinematicScene:
             p = self._T_obj_world @ np.append(np.asarray(c.point, float), 1.0)
             out.append(Contact(link=link, other=other, point=p[:3], normal=R @ n, depth=float(c.penetrationDepth)))
         return out
+
+    def self_collisions(self) -> list[tuple[str, str, float]]:
+        """Pairs of hand links that touch or interpenetrate at the current configuration, as (link, link, deepest
+        penetration m), excluding parent–child pairs and :attr:`HandSpec.self_collision_ignore`."""
+        result = dart.collision.CollisionResult()
+        self._hand_group.collide(self._self_option, result)
+        deepest: dict[tuple[str, str], float] = {}
+        for c in result.getContacts():
+            a, b = sorted((_shape_owner(c.collisionObject1), _shape_owner(c.collisionObject2)))
+            deepest[(a, b)] = max(deepest.get((a, b), 0.0), float(c.penetrationDepth))
+        return [(a, b, d) for (a, b), d in sorted(deepest.items())]
 
     def in_collision(self) -> bool:
         """True if the hand at its current configuration touches or penetrates the object or the table."""
@@ -463,9 +421,10 @@ class DynamicScene:
         for skel in (self._table, self._object, self._hand.skel):
             w.addSkeleton(skel)
         self.world = w
+        flt = solver.getCollisionOption().collisionFilter  # shared with the solver
+        _ignore_hand_pairs(flt, hand, self._hand)
         if support is not None:
-            # Table ↔ reduced hull only; hand ↔ collision pieces only (the filter object is shared with the solver).
-            flt = solver.getCollisionOption().collisionFilter
+            # Table ↔ reduced hull only; hand ↔ collision pieces only.
             table_body = self._table.getBodyNode(0)
             flt.addBodyNodePairToBlackList(self._obj_body, table_body)
             for hb in self._hand.bodies.values():

@@ -35,12 +35,6 @@ from .grasp import Grasp
 #: OpenRAVE ``generate(rolls=arange(0, 2π, π/2))``: four rolls about the approach axis.
 OPENRAVE_ROLLS_RAD: tuple[float, ...] = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
 
-#: Per-hand preshapes (preshape DOF values). Barrett: F1/F2 opposite F3 (spread 0) and the 120° tripod
-#: (spread 60°); parallel jaw: fully open (80 mm, franka_description).
-DEFAULT_PRESHAPES: dict[str, tuple[dict[str, float], ...]] = {
-    "barrett": ({"spread": 0.0}, {"spread": math.pi / 3}),
-    "parallel_jaw": ({"opening": 0.08},),
-}
 
 
 @dataclass(frozen=True)
@@ -49,8 +43,8 @@ class SamplerSettings:
 
     ``grid_spacing_m`` 0.02 and ``box_padding_m`` 0.01: OpenRAVE ``computeBoxApproachRays`` (delta, extents + 0.01).
     ``standoffs_m`` (0.01, 0.025): OpenRAVE's (0, 0.025) without the zero (seed Section VI wants a positive palm
-    distance). ``rolls_rad``: OpenRAVE's four rolls. ``preshapes``: None → :data:`DEFAULT_PRESHAPES` for the hand
-    (or its default preshape). ``approach_step_m`` / ``approach_fine_iterations``: the move-until-contact search.
+    distance). ``rolls_rad``: OpenRAVE's four rolls. ``preshapes``: None → the hand's ``default_preshapes`` (Barrett:
+    OpenRAVE's Barrett–mug preshapes; parallel jaw: fully open), or its default joints. ``approach_step_m`` / ``approach_fine_iterations``: the move-until-contact search.
     ``faces``: which bounding-box faces cast rays (``+x -x +y -y +z -z``). ``standoff_mode``: ``"palm"`` or
     ``"first-contact"`` or ``"mixed"`` (module docstring).
     """
@@ -81,7 +75,7 @@ class SamplerSettings:
     def preshapes_for(self, hand) -> tuple[dict[str, float], ...]:
         if self.preshapes is not None:
             return tuple(dict(p) for p in self.preshapes)
-        return DEFAULT_PRESHAPES.get(hand.name, (hand.default_joints(),))
+        return tuple(dict(p) for p in hand.default_preshapes) or (hand.default_joints(),)
 
 
 @dataclass(frozen=True)
@@ -157,9 +151,7 @@ def hand_rotation(approach: np.ndarray, roll_rad: float) -> np.ndarray:
 def palm_offset_m(hand) -> float:
     """Height (m, along hand +Z) of the palm surface: the top of the root link's geometry (0 for the Barrett,
     whose hand frame is on the palm surface; the finger-joint plane for a parallel gripper whose frame is its base)."""
-    root = hand.links[0]
-    tops = [float(g.mesh().vertices[:, 2].max()) for g in root.geoms]
-    return max(tops) if tops else 0.0
+    return float(hand.palm_z_m)
 
 
 def _pose(R: np.ndarray, point: np.ndarray, back_m: float) -> np.ndarray:

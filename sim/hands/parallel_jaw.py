@@ -57,5 +57,7 @@ def franka_parallel_jaw() -> HandSpec:
         finger_names=("left", "right"),
         approach_depth_m=FINGER_TIP_Z_M,
         preshape_to_joints=_preshape_to_joints,
+        palm_z_m=BODY_EXTENTS_M[2],
+        default_preshapes=({"opening": 2 * FINGER_STROKE_M},),
         description="Franka Emika hand style parallel jaw (franka_description / ACRONYM dimensions)",
     )

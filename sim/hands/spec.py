@@ -1,4 +1,4 @@
-"""Engine-neutral hand descriptions: links with box geometry, joints, motors and preshape DOFs.
+"""Engine-neutral hand descriptions: links with box or convex-mesh geometry, joints, motors and preshape DOFs.
 
 Every pose is a 4×4 transform in metres. A link's frame coincides with the frame of the joint that moves it
 (``T_parent_joint`` places that frame in the parent link's frame at joint value 0); the joint's axis is given in
@@ -30,6 +30,24 @@ class BoxGeom:
         return trimesh.creation.box(extents=self.extents, transform=self.T_link_geom)
 
 
+@dataclass(frozen=True, eq=False)
+class MeshGeom:
+    """A convex mesh (``vertices`` in m, triangle ``faces``) posed by ``T_link_geom`` in the link frame; the engine
+    collides it as a mesh. Built-in hands use the convex hulls of their published link meshes."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    T_link_geom: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The mesh as a trimesh in the link frame."""
+        m = trimesh.Trimesh(np.asarray(self.vertices, float), np.asarray(self.faces, np.int64), process=False)
+        return m.apply_transform(self.T_link_geom)
+
+
+Geom = BoxGeom | MeshGeom
+
+
 @dataclass(frozen=True)
 class JointSpec:
     """A one-DOF joint moving ``child`` relative to ``parent``.
@@ -53,11 +71,11 @@ class JointSpec:
 @dataclass(frozen=True)
 class LinkSpec:
     """A rigid hand link: a name, a mass (kg; the hand is kinematic so it only matters for the engine's
-    bookkeeping) and its collision/visual boxes in the link frame."""
+    bookkeeping) and its collision/visual geometry in the link frame."""
 
     name: str
     mass_kg: float
-    geoms: tuple[BoxGeom, ...]
+    geoms: tuple[Geom, ...]
 
 
 @dataclass(frozen=True)
@@ -106,6 +124,12 @@ class HandSpec:
     approach_depth_m: float
     preshape_to_joints: Callable[[dict[str, float]], dict[str, float]] = field(repr=False)
     description: str = ""
+    # Link pairs never collided with each other: they overlap at their joints by design (e.g. a proximal link and
+    # the palm slot it turns in). Every other pair of hand links collides, so a finger stops at the palm or at
+    # another finger. Parent–child pairs are always ignored.
+    self_collision_ignore: tuple[tuple[str, str], ...] = ()
+    palm_z_m: float = 0.0   # height (m, along hand +Z) of the palm face an object can rest against
+    default_preshapes: tuple[dict[str, float], ...] = ()   # the sampler's preshapes (empty: the default joints)
 
     @property
     def link_names(self) -> tuple[str, ...]:
@@ -185,6 +209,14 @@ def translation(x: float, y: float, z: float) -> np.ndarray:
     """A pure translation (m)."""
     T = np.eye(4)
     T[:3, 3] = (x, y, z)
+    return T
+
+
+def urdf_origin(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) -> np.ndarray:
+    """A URDF ``<origin xyz rpy>`` as a 4×4 transform: R = Rz(yaw) Ry(pitch) Rx(roll) (fixed axes), then xyz (m)."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+    T[:3, 3] = xyz
     return T
 
 
