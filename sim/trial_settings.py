@@ -18,8 +18,10 @@ class TrialSettings:
     """Dynamic-trial parameters; the defaults pass ``tests/physics`` and are benchmarked in ``benchmarks/trial_speed.py``."""
 
     # Integration.
-    dt: float = 0.001                 # s; thin walls (the 80 g mug's 4 mm) need ≤ 1 ms (field notes)
-    control_every: int = 10           # integration steps per closing-law update (controller at 1/(dt·N) Hz)
+    dt: float = 0.0005                # s; thin walls (the 80 g mug's 4 mm) need ≤ 1 ms (field notes); the BH8-280's
+                                      # mesh links sliding on a box's faces need 0.5 ms to match the reference
+                                      # (tests/physics: at 1 ms 4 of 6 box grasps dropped that the reference held)
+    control_every: int = 20           # integration steps per closing-law update (controller at 1/(dt·N) = 100 Hz)
     detector: str = "ode"             # "ode" | "fcl" | "bullet" | "dart"; ODE is the one that handles every pair
     matrix_free: bool = False         # DART's matrix-free contact solver option (fast, creeps at rest)
     support_tol_m: float | None = 0.001   # object–table contact through the object's convex hull reduced within

@@ -45,9 +45,12 @@ BARRETT_GRASPS = {
     "mug": barrett_side_grasp(-0.042, 0.0, 0.0475, 180.0),
 }
 
+# Barrett from above the box (top face at z = +0.07), palm 3 mm over it, fingers closing across its 5 cm width.
+BARRETT_TOP_BOX = Grasp(make_pose([0.0, 0.0, 0.073], Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.pi / 2)),
+                        {"spread": 0.0})
+
 # More collision-free Barrett grasps per object (palm 3 mm off the surface; other heights and azimuths), used by
-# benchmarks/trial_speed.py. The mug's diameter (80 mm) equals the open Barrett's finger gap in this model, so its
-# grasps only start collision-free when centred; that is why these are distinct grasps, not perturbations.
+# benchmarks/trial_speed.py.
 BARRETT_GRASP_SETS = {
     "box": [BARRETT_GRASPS["box"], barrett_side_grasp(0.0, 0.048, 0.03, 90.0), barrett_side_grasp(0.0, 0.048, 0.015, 90.0),
             barrett_side_grasp(0.0, -0.048, 0.0, 270.0), barrett_side_grasp(0.0, -0.048, 0.03, 270.0)],

@@ -52,9 +52,10 @@ def test_jacobian_transpose_matches_a_hand_computed_lever():
     i = scene.finger_joints.index("f3_proximal_joint")
     j = scene.finger_joints.index("f3_distal_joint")
     p = origins[j] + np.array([0.0, 0.0, 0.0])
-    f = np.array([0.0, 3.0, 0.0])
+    f = np.array([0.0, 0.0, 3.0])   # at proximal 0 the F3 link lies along hand +Y: push along the approach
     g = scene.joint_loads(["f3_distal"], p[None, :], f[None, :])
     assert g[i] == pytest.approx(axes[i] @ np.cross(p - origins[i], f))
     assert g[j] == pytest.approx(0.0, abs=1e-12)
     assert all(g[k] == 0.0 for k in range(len(g)) if k not in (i, j))
-    assert abs(g[i]) == pytest.approx(3.0 * 0.07, rel=1e-6)   # 3 N across the 70 mm proximal link
+    # 3 N across the proximal link: HERB j22 origin 0.069936 m along it (0.003 m across it, parallel to the force).
+    assert abs(g[i]) == pytest.approx(3.0 * 0.069935684739622, rel=1e-6)

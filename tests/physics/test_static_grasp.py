@@ -56,16 +56,16 @@ def test_barrett_side_grasp_puts_f3_opposite_f1_f2(slab):
     for finger, sign in (("f3", 1.0), ("f1", -1.0), ("f2", -1.0)):
         ys = np.array(by_link[finger])[:, 1]
         assert np.allclose(ys, sign * 0.03, atol=2e-4), finger       # F3 on +y, F1/F2 on −y
-    # Without break-away a touching proximal link stops its distal joint too (coupled 1/3).
+    # Without break-away a touching proximal link stops its distal joint too (HERB mimic: 0.3214 × proximal).
     assert r.stop_reasons["f3_distal_joint"] == "coupled"
-    assert r.joints["f3_distal_joint"] == pytest.approx(r.joints["f3_proximal_joint"] / 3, rel=1e-6)
+    assert r.joints["f3_distal_joint"] == pytest.approx(r.joints["f3_proximal_joint"] * 45 / 140, rel=1e-6)
     assert static_epsilon(slab, r) > 0.01
 
 
 def test_breakaway_lets_distal_joints_keep_closing(slab):
     hand = get_hand("barrett")
     scene = KinematicScene(slab, hand)
-    g = Grasp(make_pose([0.05, 0, 0], SIDE_ON_Y_CLOSING), {"spread": 0.0})
+    g = Grasp(make_pose([0.03, 0, 0], SIDE_ON_Y_CLOSING), {"spread": 0.0})
     coupled = close_static(scene, hand, g)
     free = close_static(scene, hand, g, StaticSettings(breakaway=True))
     assert free.joints["f3_proximal_joint"] == pytest.approx(coupled.joints["f3_proximal_joint"], abs=1e-9)

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from sim.engine import DynamicScene
+from sim.engine import DynamicScene, KinematicScene
 from sim.geometry import make_pose
 from sim.grasp import Grasp
 from sim.hands import get_hand
 from sim.trial import run_trial
 from sim.trial_settings import TrialSettings
 
-from .known_grasps import BARRETT_GRASPS, BARRETT_IN_AIR, JAW_TOP_PINCH_BOX, physics_object
+from .known_grasps import BARRETT_GRASPS, BARRETT_IN_AIR, BARRETT_TOP_BOX, JAW_TOP_PINCH_BOX, physics_object
 
 
 def _angle(R0, R1) -> float:
@@ -48,8 +48,14 @@ def test_side_power_grasp_lifts_the_cylinder():
     assert r.object_pose_in_hand_final[:3, 3] == pytest.approx(r.object_pose_in_hand_initial[:3, 3], abs=0.02)
 
 
-def test_low_friction_drops_the_cylinder():
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"], TrialSettings(mu_hand=0.05))
+@pytest.mark.parametrize("name, grasp", [("cylinder", BARRETT_GRASPS["cylinder"]), ("box", BARRETT_TOP_BOX)])
+def test_power_grasps_lift_and_drop_at_low_friction(name, grasp):
+    """A side power grasp of the 595 g cylinder and a top-down grasp of the 175 g box lift (B = 1); at μ = 0.01
+    the object slides out of the same grasp."""
+    obj = physics_object(name)
+    held = run_trial(obj, get_hand("barrett"), grasp)
+    assert held.diverged is None and held.lifted and held.measure_b == 1.0
+    r = run_trial(obj, get_hand("barrett"), grasp, TrialSettings(mu_hand=0.01))
     assert r.diverged is None
     assert not r.lifted
     assert r.measure_b == 0.0
@@ -61,9 +67,13 @@ def test_fingers_closing_on_air_score_zero():
     assert r.diverged is None and not r.infeasible
     assert r.contact_links == []
     assert r.measure_b == 0.0 and not r.lifted
-    # Every finger closed to its proximal joint limit (140°).
+    # Every finger closed to its proximal limit (140°) or until its fingertip met the palm (F1/F2 reach over the
+    # palm toward F3 at spread 0); no link ends inside another (contact depth only).
     for f in ("f1", "f2", "f3"):
-        assert r.final_joints[f"{f}_proximal_joint"] == pytest.approx(math.radians(140), abs=0.02)
+        assert math.radians(130) <= r.final_joints[f"{f}_proximal_joint"] <= math.radians(140) + 0.01
+    scene = KinematicScene(physics_object("box"), get_hand("barrett"))
+    scene.set_hand(BARRETT_IN_AIR.pose, r.final_joints)
+    assert all(depth < 0.002 for _, _, depth in scene.self_collisions())
 
 
 def test_two_link_pinch_scores_half():
@@ -104,7 +114,7 @@ def test_default_settings_match_the_reference_setting():
     """dt 1 ms + 100 Hz controller + reduced contact hulls give the same B as dt 0.5 ms, control every step, full
     collision pieces, on the three test grasps; C within 0.1."""
     hand = get_hand("barrett")
-    for name, grasp in BARRETT_GRASPS.items():
+    for name, grasp in [*BARRETT_GRASPS.items(), ("box", BARRETT_TOP_BOX)]:
         obj = physics_object(name)
         d = run_trial(obj, hand, grasp, TrialSettings())
         ref = run_trial(obj, hand, grasp, TrialSettings.reference())
@@ -143,14 +153,16 @@ def test_backoff_clears_a_shallow_start():
 
 
 def test_coupling_and_target_joint_angles_in_free_closing():
-    """In free air the distal follows proximal/3 (Barrett coupling); a target angle stops the proximal there."""
+    """In free air the distal follows 0.3214 × proximal (HERB mimic); a target angle stops the proximal there."""
     hand = get_hand("barrett")
     r = run_trial(physics_object("box"), hand, BARRETT_IN_AIR,
-                  TrialSettings(target_joints=(("f3_proximal_joint", 0.5),), lift_height_m=0.0, hold_s=0.0))
+                  TrialSettings(target_joints=(("f3_proximal_joint", 0.5), ("f1_proximal_joint", 1.2)),
+                                lift_height_m=0.0, hold_s=0.0))
     q = r.final_joints
     assert q["f3_proximal_joint"] == pytest.approx(0.5, abs=0.01)
-    assert q["f3_distal_joint"] == pytest.approx(0.5 / 3, abs=0.02)
-    assert q["f1_distal_joint"] == pytest.approx(q["f1_proximal_joint"] / 3, abs=0.02)
+    assert q["f3_distal_joint"] == pytest.approx(0.5 * 45 / 140, abs=0.02)
+    assert q["f1_proximal_joint"] == pytest.approx(1.2, abs=0.01)
+    assert q["f1_distal_joint"] == pytest.approx(1.2 * 45 / 140, abs=0.02)
     assert r.breakaway_fingers == []
 
 
@@ -160,8 +172,10 @@ def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
     on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"])
     off = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings(breakaway=False))
     assert on.breakaway_fingers          # the proximal links meet the cylinder first
-    # After break-away the distal closed further than its coupled 1/3 of the proximal.
+    # After break-away the distal closed further than its coupled 0.3214 × proximal.
     f = on.breakaway_fingers[0]
-    assert on.final_joints[f"{f}_distal_joint"] > on.final_joints[f"{f}_proximal_joint"] / 3 + 0.05
+    ratio = 45 / 140
+    assert on.final_joints[f"{f}_distal_joint"] > on.final_joints[f"{f}_proximal_joint"] * ratio + 0.05
     assert off.breakaway_fingers == []
-    assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(off.final_joints[f"{f}_proximal_joint"] / 3, abs=0.03)
+    assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(off.final_joints[f"{f}_proximal_joint"] * ratio,
+                                                                  abs=0.03)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import trimesh
 
 from sim.errors import InvalidGrasp, InvalidHand
 from sim.hands import HAND_NAMES, get_hand
@@ -31,15 +32,16 @@ def test_barrett_f3_on_plus_y_and_f1_f2_opposite_at_spread_zero():
     _, f2 = _centre(h, q, "f2_proximal")
     assert f3[1] > 0.04 and f1[1] < -0.04 and f2[1] < -0.04
     assert f1[0] < 0 < f2[0]
-    # Open fingers point along +Z (the approach), in front of the palm surface.
-    for link in ("f1_distal", "f2_distal", "f3_distal"):
-        assert _centre(h, q, link)[1][2] > 0.08
+    # Proximal 0 (HERB bh280.urdf.xacro): fingers flat in the palm plane, pointing radially outward.
+    for link, sign in (("f1_distal", -1.0), ("f2_distal", -1.0), ("f3_distal", 1.0)):
+        c = _centre(h, q, link)[1]
+        assert sign * c[1] > 0.12 and abs(c[2]) < 0.05
 
 
 def test_barrett_closing_moves_fingertips_inward_and_forward():
     h = get_hand("barrett")
     q_open = h.initial_joint_positions({})
-    q_closed = dict(q_open, f1_proximal_joint=1.0, f2_proximal_joint=1.0, f3_proximal_joint=1.0)
+    q_closed = h.initial_joint_positions({"f1": 1.0, "f2": 1.0, "f3": 1.0})
     for f, sign in (("f3", -1.0), ("f1", 1.0), ("f2", 1.0)):
         y_open = _centre(h, q_open, f"{f}_distal")[1][1]
         y_closed = _centre(h, q_closed, f"{f}_distal")[1][1]
@@ -61,16 +63,16 @@ def test_parallel_jaw_fingers_close_along_x():
     q = h.initial_joint_positions({"opening": 0.06})
     left = dict(h.link_meshes(q))["left_finger"].bounds
     right = dict(h.link_meshes(q))["right_finger"].bounds
-    assert left[0][0] == pytest.approx(0.03, abs=1e-9)      # inner faces at x = ±opening/2
-    assert right[1][0] == pytest.approx(-0.03, abs=1e-9)
-    assert left[1][2] == pytest.approx(0.1124, abs=1e-6)    # fingertips ahead of the base along +Z
+    assert left[0][0] == pytest.approx(0.03, abs=1e-4)      # pad faces at x = ±opening/2 (franka_hand.xacro: 0.02 mm)
+    assert right[1][0] == pytest.approx(-0.03, abs=1e-4)
+    assert left[1][2] == pytest.approx(0.1129, abs=1e-4)    # fingertips ahead of the base along +Z
     q = h.initial_joint_positions({"opening": 0.02})
-    assert dict(h.link_meshes(q))["left_finger"].bounds[0][0] == pytest.approx(0.01, abs=1e-9)
+    assert dict(h.link_meshes(q))["left_finger"].bounds[0][0] == pytest.approx(0.01, abs=1e-4)
 
 
 def test_resolve_joints_defaults_and_errors():
     h = get_hand("barrett")
-    assert h.resolve_joints({}) == {"spread": 0.0}
+    assert h.resolve_joints({}) == {"spread": 0.0, "f1": 0.0, "f2": 0.0, "f3": 0.0}
     with pytest.raises(InvalidGrasp):
         h.resolve_joints({"spreed": 0.1})
     with pytest.raises(InvalidGrasp):
@@ -117,15 +119,15 @@ def test_kinematic_scene_contacts_point_out_of_the_object(box_mesh):
     from sim.geometry import make_pose
     from sim.objects import prepare_object
 
-    obj = prepare_object(box_mesh, mass_kg=0.175)
+    # A 2 × 2 cm post fits between the knuckles that stand proud of the BH8-280's palm face (HERB meshes).
+    obj = prepare_object(trimesh.creation.box(extents=(0.02, 0.02, 0.14)), mass_kg=0.175)
     h = get_hand("barrett")
     scene = KinematicScene(obj, h)
-    # Palm 1 mm into the box's top face (z = +0.07 in the mesh frame), approach −Z, fingers spread wide (T shape)
-    # and curled back so that only the palm can touch.
-    scene.set_hand(make_pose([0, 0, 0.069], Rotation.from_euler("x", math.pi)), {"spread": math.pi / 2})
+    # Palm 1 mm into the post's top face (z = +0.07 in the mesh frame), approach −Z.
+    scene.set_hand(make_pose([0, 0, 0.069], Rotation.from_euler("x", math.pi)), {"spread": 0.0})
     assert scene.in_collision()
     palm = [c for c in scene.contacts() if c.link == "palm"]
     assert palm and all(c.other == "object" for c in palm)
     for c in palm:
-        np.testing.assert_allclose(c.normal, [0, 0, 1], atol=1e-6)
+        np.testing.assert_allclose(c.normal, [0, 0, 1], atol=0.03)   # ODE mesh–mesh normals: within 2°
         assert c.point[2] == pytest.approx(0.07, abs=2e-3)
