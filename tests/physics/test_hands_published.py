@@ -24,6 +24,7 @@ from sim.hands import barrett as bh
 from sim.hands import parallel_jaw as pj
 from sim.objects import prepare_object
 from tests.conftest import make_mug
+from tests.physics.known_grasps import barrett_side_grasp
 
 # Our link names for the HERB URDF's links.
 HERB_LINKS = {"hand_base": "palm", "finger0_0": "f1_knuckle", "finger0_1": "f1_proximal", "finger0_2": "f1_distal",
@@ -136,11 +137,11 @@ def test_barrett_open_hand_clears_an_80_mm_mug_from_above_and_from_the_side():
     proud = max(m.bounds[1][2] for name, m in hand.link_meshes(hand.initial_joint_positions({})) if name in base)
     assert 0.005 < proud < 0.015
     top = make_pose([0.0, 0.0, 0.095 + proud + 0.003], Rotation.from_euler("x", math.pi))
-    side = make_pose([-0.04 - proud - 0.003, 0.0, 0.05],
-                     Rotation.from_euler("y", math.pi / 2) * Rotation.from_euler("z", math.pi / 2))
+    # From the side with the fingers spreading horizontally (a vertical spread would reach the table).
+    side = barrett_side_grasp(-0.04 - proud - 0.003, 0.0, 0.05, 180.0).pose
 
-    for T in (top, side):
-        for pre in ({}, {"f1": 0.5, "f2": 0.5, "f3": 0.5, "spread": math.pi / 3}):
+    for T, spread in ((top, math.pi / 3), (side, 0.0)):
+        for pre in ({}, {"f1": 0.5, "f2": 0.5, "f3": 0.5, "spread": spread}):
             scene.set_hand(T, pre)
             assert not scene.in_collision(), (T[:3, 3], pre)
 
