@@ -79,7 +79,8 @@ def test_every_free_face_and_roll_produces_candidates(pool, jaw_pool):
         rolls = {round(c.roll_rad, 6) for c in pool if c.face == face}
         assert rolls == {round(r, 6) for r in COARSE.rolls_rad}, face
     assert {c.standoff_m for c in pool} == set(COARSE.standoffs_m)
-    assert sorted({round(c.preshape["spread"], 9) for c in pool}) == [0.0, round(math.pi / 3, 9)]
+    # OpenRAVE's Barrett–mug preshapes (f1, f2, f3, spread): (0.5, 0.5, 0.5, π/3), (0.5, 0.5, 0.5, 0), (0, 0, 0, π/2).
+    assert sorted({round(c.preshape["spread"], 9) for c in pool}) == [0.0, round(math.pi / 3, 9), round(math.pi / 2, 9)]
     # Palm mode, parallel jaw on a 4 cm cube: the top face in every roll; the side faces in the rolls that close
     # horizontally (closing vertically would put one jaw below the table top).
     by_face = {}
@@ -100,7 +101,7 @@ def test_no_candidate_starts_in_collision_or_below_the_table(box, cube, barrett,
 def test_palm_mode_puts_the_palm_surface_at_the_standoff(cube, jaw, jaw_pool):
     rays = approach_rays(cube.mesh, SamplerSettings())
     palm = palm_offset_m(jaw)
-    assert palm == pytest.approx(0.0584)                       # franka_hand.xacro finger joints above the base
+    assert palm == pytest.approx(0.066)                        # franka_description hand.stl top (finger guides)
     for c in jaw_pool:
         ray = rays[c.ray_index]
         z = c.grasp.pose[:3, 2]
