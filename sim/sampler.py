@@ -58,8 +58,23 @@ class SamplerSettings:
     approach_fine_iterations: int = 8
     faces: tuple[str, ...] = ("+x", "-x", "+y", "-y", "+z", "-z")
     standoff_mode: str = "mixed"
+    method: str = "auto"              # "openrave" | "antipodal" | "auto" (antipodal for parallel jaws)
+    surface_rays: int = 0             # OpenRAVE's optional rays from seeded surface samples along −normal
+    dedup_position_m: float = 0.005   # near-duplicates (hand origins this close and ...
+    dedup_angle_rad: float = math.radians(10.0)   # ... orientations this close, same preshape) are merged
+    antipodal_mu: float | None = None  # friction cone of the antipodal sampler (None: the object's μ_hand)
+    antipodal_approaches: int = 8     # approach directions sampled about each antipodal grasp axis
+    antipodal_max_points: int = 20000  # surface points tried before the antipodal sampler gives up
 
     def __post_init__(self) -> None:
+        if self.method not in ("auto", "openrave", "antipodal"):
+            raise InvalidSettings(f"method must be 'auto', 'openrave' or 'antipodal', got {self.method!r}")
+        if self.surface_rays < 0 or self.antipodal_approaches < 1 or self.antipodal_max_points < 1:
+            raise InvalidSettings("surface_rays must be >= 0, antipodal_approaches and antipodal_max_points >= 1")
+        if self.dedup_position_m < 0 or self.dedup_angle_rad < 0:
+            raise InvalidSettings("dedup_position_m and dedup_angle_rad must be >= 0")
+        if self.antipodal_mu is not None and not self.antipodal_mu > 0:
+            raise InvalidSettings("antipodal_mu must be > 0")
         if self.standoff_mode not in ("palm", "first-contact", "mixed"):
             raise InvalidSettings(f"standoff_mode must be 'palm', 'first-contact' or 'mixed', got {self.standoff_mode!r}")
         if not self.grid_spacing_m > 0 or self.box_padding_m < 0 or not self.approach_step_m > 0:
@@ -89,7 +104,13 @@ class ApproachRay:
 
 @dataclass(frozen=True)
 class Candidate:
-    """A sampled pre-grasp with where it came from."""
+    """A sampled pre-grasp with where it came from (object mesh frame, m, rad).
+
+    ``sampler`` is ``"openrave"`` (box or surface rays) or ``"antipodal"``; ``face`` the bounding-box face of the ray
+    (``"surface"`` for surface-sampled rays, ``"antipodal"``); ``point`` the ray's surface hit or the antipodal
+    first contact; ``approach`` the hand's +Z; ``contact2`` / ``width_m`` the antipodal second contact and the
+    distance between the two contacts.
+    """
 
     grasp: Grasp
     face: str
@@ -98,6 +119,26 @@ class Candidate:
     preshape: dict[str, float]
     ray_index: int
     standoff_mode: str = "palm"
+    sampler: str = "openrave"
+    point: np.ndarray | None = None
+    contact2: np.ndarray | None = None
+    width_m: float | None = None
+
+    @property
+    def approach(self) -> np.ndarray:
+        return np.asarray(self.grasp.pose, float)[:3, 2]
+
+    def provenance(self) -> dict:
+        """JSON-ready record of how the candidate was made (stored with it and returned by the API / CSV)."""
+        out = {"sampler": self.sampler, "face": self.face, "ray_index": int(self.ray_index),
+               "approach": [float(v) for v in self.approach], "roll_rad": float(self.roll_rad),
+               "standoff_m": float(self.standoff_m), "standoff_mode": self.standoff_mode,
+               "preshape": {k: float(v) for k, v in self.preshape.items()},
+               "point": None if self.point is None else [float(v) for v in self.point]}
+        if self.sampler == "antipodal":
+            out["contact2"] = [float(v) for v in self.contact2]
+            out["width_m"] = float(self.width_m)
+        return out
 
 
 def approach_rays(mesh, settings: SamplerSettings = SamplerSettings()) -> list[ApproachRay]:
@@ -189,12 +230,22 @@ def _contact_distance(scene, R: np.ndarray, ray: ApproachRay, preshape: dict, st
     return free
 
 
-def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
-                          settings: SamplerSettings = SamplerSettings(), scene=None) -> list[Candidate]:
-    """Up to ``n`` valid candidates (all of them if ``n`` is None) in the generator's random order.
+def sampler_method(hand, settings: SamplerSettings) -> str:
+    """The sampler a job uses: the setting, or for ``"auto"`` antipodal for parallel jaws, OpenRAVE's otherwise."""
+    if settings.method != "auto":
+        return settings.method
+    return "antipodal" if hand.is_parallel_jaw else "openrave"
 
-    ``scene`` is a :class:`sim.engine.KinematicScene` for ``obj`` and ``hand`` (built if None). In ``"mixed"`` mode
-    the palm-mode candidates come first, then (when short of ``n``) first-contact ones.
+
+def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
+                          settings: SamplerSettings = SamplerSettings(), scene=None,
+                          summary: dict | None = None) -> list[Candidate]:
+    """Up to ``n`` valid, distinct candidates (all of them if ``n`` is None) in the generator's random order.
+
+    ``scene`` is a :class:`sim.engine.KinematicScene` for ``obj`` and ``hand`` (built if None). OpenRAVE's sampler in
+    ``"mixed"`` mode: the palm-mode candidates come first, then (when short of ``n``) first-contact ones. Near-
+    duplicates (:attr:`SamplerSettings.dedup_position_m` / ``dedup_angle_rad``, same preshape) are merged; a
+    ``summary`` dict, if given, receives the counts (method, returned, merged, distinct approach directions).
     """
     if n is not None and n < 0:
         raise InvalidSettings(f"number of candidates must be >= 0, got {n}")
@@ -202,18 +253,76 @@ def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
         from .engine import KinematicScene
 
         scene = KinematicScene(obj, hand)
-    if settings.standoff_mode != "mixed":
-        return _pool(obj, hand, n, rng, settings, scene)
-    out = _pool(obj, hand, n, rng, dataclasses.replace(settings, standoff_mode="palm"), scene)
-    if n is None or len(out) < n:
-        out += _pool(obj, hand, None if n is None else n - len(out), rng,
-                     dataclasses.replace(settings, standoff_mode="first-contact"), scene)
+    method = sampler_method(hand, settings)
+    kept = _Distinct(settings)
+    if method == "antipodal":
+        if n is None:
+            raise InvalidSettings("the antipodal sampler needs a candidate count")
+        out = antipodal_candidates(obj, hand, n, rng, settings, scene, kept)
+    elif settings.standoff_mode != "mixed":
+        out = _pool(obj, hand, n, rng, settings, scene, kept)
+    else:
+        out = _pool(obj, hand, n, rng, dataclasses.replace(settings, standoff_mode="palm"), scene, kept)
+        if n is None or len(out) < n:
+            out += _pool(obj, hand, None if n is None else n - len(out), rng,
+                         dataclasses.replace(settings, standoff_mode="first-contact"), scene, kept)
+    if summary is not None:
+        summary.update({"method": method, "requested": n, "returned": len(out), "merged_duplicates": kept.merged,
+                        "approach_directions": distinct_directions([c.approach for c in out])})
     return out
 
 
-def _pool(obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerSettings, scene) -> list[Candidate]:
+def distinct_directions(vectors, min_angle_rad: float = math.radians(30.0)) -> int:
+    """How many approach directions differ by more than ``min_angle_rad`` (greedy clustering in the given order)."""
+    reps: list[np.ndarray] = []
+    cos = math.cos(min_angle_rad)
+    for v in vectors:
+        v = np.asarray(v, float) / np.linalg.norm(v)
+        if all(float(v @ r) < cos for r in reps):
+            reps.append(v)
+    return len(reps)
+
+
+class _Distinct:
+    """The kept candidates' poses, to merge near-duplicates (hand origins within ``dedup_position_m`` and
+    orientations within ``dedup_angle_rad``, same preshape) before anything is simulated."""
+
+    def __init__(self, settings: SamplerSettings) -> None:
+        self.pos_m, self.angle = settings.dedup_position_m, settings.dedup_angle_rad
+        self.poses: list[tuple[np.ndarray, np.ndarray, tuple]] = []
+        self.merged = 0
+
+    def add(self, T: np.ndarray, preshape: dict[str, float]) -> bool:
+        """Keep ``T`` unless a kept pose is within the thresholds (then count it as merged and return False)."""
+        key = tuple(sorted((k, round(float(v), 6)) for k, v in preshape.items()))
+        cos_half = math.cos(self.angle / 2.0)
+        for p, R, k in self.poses:
+            if k == key and np.linalg.norm(T[:3, 3] - p) <= self.pos_m:
+                # rotation angle θ between R and T's: trace = 1 + 2 cos θ; within ⇔ cos(θ/2) ≥ cos(angle/2)
+                c = math.sqrt(max(0.0, 1.0 + float(np.trace(R.T @ T[:3, :3])))) / 2.0
+                if c >= cos_half:
+                    self.merged += 1
+                    return False
+        self.poses.append((T[:3, 3].copy(), T[:3, :3].copy(), key))
+        return True
+
+
+def _surface_rays(mesh, k: int, rng: np.random.Generator) -> list[ApproachRay]:
+    """OpenRAVE's surface-sampled approach rays: ``k`` seeded, area-weighted surface points with their outward
+    normals (the hand approaches along −normal)."""
+    if k <= 0:
+        return []
+    import trimesh
+
+    pts, faces = trimesh.sample.sample_surface(mesh, k, seed=int(rng.integers(2**31)))
+    return [ApproachRay(point=np.asarray(p, float), normal=np.asarray(mesh.face_normals[f], float), face="surface")
+            for p, f in zip(pts, faces)]
+
+
+def _pool(obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerSettings, scene,
+          kept: "_Distinct") -> list[Candidate]:
     preshapes = [hand.resolve_joints(p) for p in settings.preshapes_for(hand)]
-    rays = approach_rays(obj.mesh, settings)
+    rays = approach_rays(obj.mesh, settings) + _surface_rays(obj.mesh, settings.surface_rays, rng)
     half_diag = 0.5 * float(np.linalg.norm(obj.mesh.bounds[1] - obj.mesh.bounds[0])) + settings.box_padding_m
     start_m = 2 * half_diag + hand.approach_depth_m + settings.approach_step_m
     T_world_obj = np.asarray(obj.T_world_obj, float)
@@ -243,8 +352,95 @@ def _pool(obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerS
         scene.set_hand(T, pre)
         if scene.in_collision():
             continue
+        if not kept.add(T, pre):
+            continue
         out.append(Candidate(Grasp(T, pre), ray.face, float(roll), float(standoff), dict(pre), int(ri),
-                             settings.standoff_mode))
+                             settings.standoff_mode, point=ray.point))
+    return out
+
+
+def _cone_direction(axis: np.ndarray, half_angle: float, rng: np.random.Generator) -> np.ndarray:
+    """A unit vector uniformly distributed over the spherical cap of ``half_angle`` (rad) about unit ``axis``."""
+    cos_t = 1.0 - rng.random() * (1.0 - math.cos(half_angle))
+    sin_t = math.sqrt(max(0.0, 1.0 - cos_t * cos_t))
+    phi = 2.0 * math.pi * rng.random()
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(axis, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    return cos_t * axis + sin_t * (math.cos(phi) * u + math.sin(phi) * v)
+
+
+def antipodal_candidates(obj, hand, n: int, rng: np.random.Generator, settings: SamplerSettings, scene,
+                         kept: "_Distinct | None" = None) -> list[Candidate]:
+    """Parallel-jaw candidates by the antipodal recipe (Dex-Net 2.0, Mahler et al. 2017; ACRONYM, Eppner et al.
+    2021), object mesh frame, SI units.
+
+    For a seeded surface point p1 with outward normal n1, a grasp axis a is drawn uniformly inside the friction
+    cone about −n1 (half-angle atan μ); a ray from p1 along a finds the second contact p2 (where it leaves the
+    object) with outward normal n2; the pair is kept if the width |p2 − p1| fits the stroke (with 2 mm to spare)
+    and a lies inside the friction cone about n2 too. The hand's X (closing axis) is a, its +Z (approach) one of
+    ``antipodal_approaches`` directions about a (seeded start angle), and the grasp centre between the fingertips
+    (:attr:`HandSpec.tcp_z_m`) sits at (p1 + p2)/2 with the jaw fully open; poses colliding with the object or the
+    table are dropped.
+    """
+    import trimesh
+
+    mesh = obj.mesh
+    mu = settings.antipodal_mu if settings.antipodal_mu is not None else float(obj.mu_hand)
+    half = math.atan(mu)
+    cos_half = math.cos(half)
+    (dof_name, dof), = hand.preshape_dofs.items()
+    stroke = dof.upper
+    open_pre = hand.resolve_joints({dof_name: stroke})
+    T_world_obj = np.asarray(obj.T_world_obj, float)
+    kept = kept if kept is not None else _Distinct(settings)
+    out: list[Candidate] = []
+    tried = 0
+    batch = max(64, 4 * n)
+    while len(out) < n and tried < settings.antipodal_max_points:
+        pts, faces = trimesh.sample.sample_surface(mesh, batch, seed=int(rng.integers(2**31)))
+        for p1, f1 in zip(pts, faces):
+            tried += 1
+            if len(out) >= n or tried > settings.antipodal_max_points:
+                break
+            n1 = np.asarray(mesh.face_normals[f1], float)
+            a = _cone_direction(-n1, half, rng)
+            start = p1 + 1e-5 * a
+            locs, _, tris = mesh.ray.intersects_location([start], [a], multiple_hits=True)
+            if len(locs) == 0:
+                continue
+            d = (locs - start) @ a
+            k = int(np.argmin(np.where(d > 1e-6, d, np.inf)))
+            if not d[k] > 1e-6:
+                continue
+            p2, n2 = np.asarray(locs[k], float), np.asarray(mesh.face_normals[tris[k]], float)
+            width = float(np.linalg.norm(p2 - p1))
+            if width > stroke - 0.002 or float(n2 @ a) < cos_half:
+                continue
+            centre = 0.5 * (p1 + p2)
+            x = (p2 - p1) / width
+            helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+            u0 = np.cross(x, helper)
+            u0 /= np.linalg.norm(u0)
+            v0 = np.cross(x, u0)
+            phi0 = 2.0 * math.pi * rng.random()
+            for j in range(settings.antipodal_approaches):
+                phi = phi0 + 2.0 * math.pi * j / settings.antipodal_approaches
+                z = math.cos(phi) * u0 + math.sin(phi) * v0
+                T = np.eye(4)
+                T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+                T[:3, 3] = centre - hand.tcp_z_m * z
+                if (T_world_obj @ T)[2, 3] < 0.0:
+                    continue
+                scene.set_hand(T, open_pre)
+                if scene.in_collision() or not kept.add(T, open_pre):
+                    continue
+                out.append(Candidate(Grasp(T, dict(open_pre)), "antipodal", float(phi % (2 * math.pi)), 0.0,
+                                     dict(open_pre), -1, "antipodal", sampler="antipodal", point=np.asarray(p1, float),
+                                     contact2=p2, width_m=width))
+                if len(out) >= n:
+                    break
     return out
 
 

@@ -214,3 +214,49 @@ def static_epsilon(obj, result: StaticResult, n_edges: int = DEFAULT_CONE_EDGES,
         return 0.0
     L = char_length if char_length is not None else characteristic_length(obj.mesh.vertices, obj.com)
     return ferrari_canny(result.object_contacts, obj.mu_hand, L, n_edges, center=obj.com)
+
+
+@dataclass(frozen=True)
+class PrefilterResult:
+    """The cheap pre-filter's verdict on a candidate: a kinematic closing on the fixed object must touch it with
+    at least two opposing links of different fingers (both jaws; two Barrett fingers, or a finger and the palm).
+
+    ``fingers``: the fingers (innermost finger joint, or ``"palm"``) touching the object; ``reason`` is None when
+    ``passed``; ``wall_time_s`` the closing's cost.
+    """
+
+    passed: bool
+    fingers: list[str]
+    links: list[str]
+    reason: str | None
+    wall_time_s: float
+
+    def to_json(self) -> dict:
+        return {"passed": self.passed, "fingers": list(self.fingers), "links": list(self.links),
+                "reason": self.reason, "wall_time_s": self.wall_time_s}
+
+
+#: Two contact normals (out of the object) "oppose" when the angle between them exceeds 90°: the pair can squeeze.
+OPPOSING_COS = 0.0
+
+
+def prefilter(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSettings()) -> PrefilterResult:
+    """Close the hand kinematically (:func:`close_static`) and require two fingers (or a finger and the palm)
+    touching the object with opposing contact normals; milliseconds, so hopeless candidates (closing on air, a
+    single finger brushing the object) never reach the dynamic trial."""
+    r = close_static(scene, hand, grasp, settings)
+    if r.start_in_collision:
+        return PrefilterResult(False, [], [], "starts in collision", r.wall_time_s)
+    by_finger: dict[str, list[np.ndarray]] = {}
+    for c in r.object_contacts:
+        by_finger.setdefault(hand.finger_of(c.link), []).append(np.asarray(c.normal, float))
+    fingers = sorted(by_finger)
+    if len(fingers) < 2:
+        why = "closes on air" if not fingers else f"only {fingers[0]} touches the object"
+        return PrefilterResult(False, fingers, r.link_names, why, r.wall_time_s)
+    for i, a in enumerate(fingers):
+        for b in fingers[i + 1:]:
+            na, nb = np.array(by_finger[a]), np.array(by_finger[b])
+            if float((na @ nb.T).min()) < OPPOSING_COS:
+                return PrefilterResult(True, fingers, r.link_names, None, r.wall_time_s)
+    return PrefilterResult(False, fingers, r.link_names, "no opposing contacts", r.wall_time_s)

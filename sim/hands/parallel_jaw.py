@@ -90,6 +90,7 @@ def franka_parallel_jaw() -> HandSpec:
         approach_depth_m=FINGER_TIP_Z_M,
         preshape_to_joints=_preshape_to_joints,
         palm_z_m=BODY_TOP_Z_M,
+        tcp_z_m=TCP_Z_M,
         default_preshapes=({"opening": 2 * FINGER_STROKE_M},),
         description="Franka Emika hand (franka_description collision mesh and finger boxes)",
     )

@@ -129,6 +129,7 @@ class HandSpec:
     # another finger. Parent–child pairs are always ignored.
     self_collision_ignore: tuple[tuple[str, str], ...] = ()
     palm_z_m: float = 0.0   # height (m, along hand +Z) of the palm face an object can rest against
+    tcp_z_m: float = 0.0    # height (m, along hand +Z) of the grasp centre between the fingertips (parallel jaws)
     default_preshapes: tuple[dict[str, float], ...] = ()   # the sampler's preshapes (empty: the default joints)
 
     @property
@@ -150,6 +151,23 @@ class HandSpec:
             if link.name == name:
                 return link
         raise KeyError(name)
+
+    @property
+    def is_parallel_jaw(self) -> bool:
+        """One motor driving prismatic fingers only: a parallel gripper (the antipodal sampler's hands)."""
+        return len(self.motors) == 1 and all(self.joint(j).kind == "prismatic" for j, _ in self.motors[0].couplings)
+
+    def finger_of(self, link: str) -> str:
+        """The finger a link belongs to: the innermost finger joint on its path to the root (e.g. ``f1_proximal_joint``), or ``"palm"``
+        for links no finger joint moves (palm, Barrett knuckles)."""
+        parent = {j.child: j for j in self.joints}
+        finger = "palm"
+        while link in parent:
+            j = parent[link]
+            if j.role == "finger":
+                finger = j.name
+            link = j.parent
+        return finger
 
     def finger_joint_names(self) -> list[str]:
         """The joints the closing motors drive (proximal/distal or prismatic), in spec order."""

@@ -16,7 +16,7 @@ from tests.conftest import make_box
 
 COARSE = SamplerSettings(grid_spacing_m=0.03)
 FIRST_CONTACT = SamplerSettings(grid_spacing_m=0.03, standoff_mode="first-contact")
-PALM = SamplerSettings(standoff_mode="palm")
+PALM = SamplerSettings(standoff_mode="palm", method="openrave")
 
 
 @pytest.fixture(scope="module")
@@ -129,11 +129,11 @@ def test_first_contact_mode_standoff_is_the_gap_to_first_touch(box, barrett, poo
 
 def test_mixed_mode_fills_up_with_first_contact_candidates(cube, jaw, jaw_pool):
     n = len(jaw_pool) + 10
-    mixed = sample_candidate_pool(cube, jaw, n, np.random.default_rng(1), SamplerSettings())
+    mixed = sample_candidate_pool(cube, jaw, n, np.random.default_rng(1), SamplerSettings(method="openrave"))
     assert len(mixed) == n
     assert [c.standoff_mode for c in mixed] == ["palm"] * len(jaw_pool) + ["first-contact"] * 10
     assert all(np.array_equal(a.grasp.pose, b.grasp.pose) for a, b in zip(mixed, jaw_pool))
-    few = sample_candidate_pool(cube, jaw, 5, np.random.default_rng(1), SamplerSettings())
+    few = sample_candidate_pool(cube, jaw, 5, np.random.default_rng(1), SamplerSettings(method="openrave"))
     assert [c.standoff_mode for c in few] == ["palm"] * 5
 
 
