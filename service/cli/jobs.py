@@ -12,10 +12,19 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 EXIT_INVALID_INPUT = 2
+
+#: ``generate`` asks for confirmation (interactive) or ``--yes`` when the worst-case estimate exceeds this (s).
+CONFIRM_ABOVE_S = 15 * 60.0
+#: Calibration of the cost estimate: at most this many nominal trials, stopping once this much time was spent (s).
+CALIBRATION_TRIALS = 3
+CALIBRATION_BUDGET_S = 4.0
+#: Seconds between plain progress lines on stderr when it is not a terminal (``--progress-every``).
+PROGRESS_EVERY_S = 10.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,6 +85,11 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true",
                    help='print {"job_id", "grasp_set", "counts", "wall_time_s"} as JSON instead of a table')
     p.add_argument("--timeout", type=float, metavar="S", help="give up (and cancel the job) after S seconds")
+    p.add_argument("--yes", "-y", action="store_true",
+                   help=f"start without asking even if the estimate exceeds {CONFIRM_ABOVE_S / 60:g} min")
+    p.add_argument("--progress-every", type=float, default=PROGRESS_EVERY_S, metavar="S",
+                   help=f"when stderr is not a terminal, print a progress line every S seconds "
+                        f"(default {PROGRESS_EVERY_S:g}; 0 = none)")
     p.set_defaults(handler=cmd_generate)
 
 
@@ -116,6 +130,17 @@ def cmd_generate(args: argparse.Namespace) -> int:
         _err(f"invalid job settings: {exc}")
         return EXIT_INVALID_INPUT
 
+    estimate = estimate_cost(obj, args.hand, settings, n_candidates=args.candidates, n_samples=args.samples,
+                             workers=_worker_count(settings, args.workers))
+    print(estimate.describe(), file=sys.stderr)
+    if estimate.worst_s is not None and estimate.worst_s > CONFIRM_ABOVE_S and not args.yes:
+        if not (sys.stdin.isatty() and sys.stderr.isatty()):
+            print("graspset: (not interactive: starting without asking; pass --yes to silence this note)",
+                  file=sys.stderr)
+        elif not _confirm(f"This job may take up to {_duration(estimate.worst_s)}. Start it? [y/N] "):
+            _err("not started (pass --yes to start without asking, or lower --candidates / --samples)")
+            return 1
+
     executor = enqueue.make_executor(settings, database_url=settings.database_url, n_workers=args.workers)
     try:
         try:
@@ -123,14 +148,129 @@ def cmd_generate(args: argparse.Namespace) -> int:
         except (enqueue.UnknownHand, enqueue.UnknownObject) as exc:
             _err(str(exc))
             return EXIT_INVALID_INPUT
-        job = _wait_with_progress(db, enqueue, executor, job.id, quiet=args.json, timeout_s=args.timeout)
+        job = _wait_with_progress(db, enqueue, executor, job.id, quiet=args.json, timeout_s=args.timeout,
+                                  every_s=args.progress_every)
     finally:
         executor.close()
     return _report(db, job, args, wall_time_s=time.monotonic() - t0, settings=settings)
 
 
-def _wait_with_progress(db, enqueue, executor, job_id: str, *, quiet: bool, timeout_s: float | None):
-    """Poll the job to a terminal state with a rich progress bar on stderr; Ctrl-C cancels the job."""
+def _duration(seconds: float) -> str:
+    """A duration for people: "45 s", "12 min", "3.2 h"."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def _confirm(question: str) -> bool:
+    print(question, end="", file=sys.stderr, flush=True)
+    try:
+        return input().strip().lower() in ("y", "yes")
+    except EOFError:
+        return False
+
+
+def _worker_count(settings, requested: int | None) -> int:
+    """Processes that will run the job: the local pool's size, or the RQ workers registered now (at least 1)."""
+    if not settings.redis_url:
+        return max(1, int(requested or settings.local_workers))
+    try:
+        from redis import Redis
+        from rq import Worker
+
+        conn = Redis.from_url(settings.redis_url, socket_timeout=3, socket_connect_timeout=3)
+        try:
+            return max(1, len(Worker.all(connection=conn)))
+        finally:
+            conn.close()
+    except Exception:  # noqa: BLE001 - the estimate is advice; the submit reports a real Redis problem
+        return 1
+
+
+@dataclass(frozen=True)
+class CostEstimate:
+    """What a job will cost: worst-case trials (every candidate runs all samples) and time at the measured rate."""
+
+    n_candidates: int
+    n_samples: int
+    workers: int
+    s_per_trial: float | None  # wall seconds per trial measured here on this object and hand (None: not measured)
+    measured_trials: int
+
+    @property
+    def worst_trials(self) -> int:
+        return self.n_candidates * (1 + self.n_samples)
+
+    @property
+    def worst_s(self) -> float | None:
+        """Worst-case wall time (s) = trials × s/trial / workers."""
+        return None if self.s_per_trial is None else self.worst_trials * self.s_per_trial / self.workers
+
+    def describe(self) -> str:
+        head = (f"estimate: {self.n_candidates} candidates × (1 + {self.n_samples}) trials = {self.worst_trials} "
+                f"trials at most")
+        if self.worst_s is None:
+            return head + " (could not time a trial here to estimate the duration)"
+        return (f"{head}; {self.s_per_trial:.2f} s per trial (measured on {self.measured_trials} trial"
+                f"{'s' if self.measured_trials != 1 else ''} here) / {self.workers} worker"
+                f"{'s' if self.workers != 1 else ''} → up to {_duration(self.worst_s)} plus the workers' start-up. "
+                f"Early termination usually stops most candidates after the nominal trial or the first 10 "
+                f"perturbed ones, so the job is often several times faster.")
+
+
+def estimate_cost(obj_row, hand_name: str, settings, *, n_candidates: int, n_samples: int,
+                  workers: int) -> CostEstimate:
+    """Time up to ``CALIBRATION_TRIALS`` nominal trials of sampled candidates on this object and hand.
+
+    Loads the object as a worker does (its convex decomposition goes into ``settings.cache_dir``, so the workers
+    start warm). Any failure leaves ``s_per_trial`` None: the estimate is advice, never a reason to refuse a job.
+    """
+    try:
+        import numpy as np
+
+        from sim.hands import get_hand
+        from sim.sampler import SamplerSettings, sample_candidates
+        from sim.trial import run_trial
+        from sim.trial_settings import TrialSettings
+        from worker.jobs import load_object_model
+
+        model = load_object_model(obj_row, settings)
+        hand = get_hand(hand_name)
+        grasps = sample_candidates(model, hand, CALIBRATION_TRIALS, np.random.default_rng(0), SamplerSettings())
+        times: list[float] = []
+        t0 = time.monotonic()
+        for g in grasps:
+            t = time.monotonic()
+            run_trial(model, hand, g, TrialSettings())
+            times.append(time.monotonic() - t)
+            if time.monotonic() - t0 > CALIBRATION_BUDGET_S:
+                break
+        rate = sum(times) / len(times) if times else None
+        return CostEstimate(n_candidates, n_samples, workers, rate, len(times))
+    except Exception:  # noqa: BLE001 - see the docstring
+        return CostEstimate(n_candidates, n_samples, workers, None, 0)
+
+
+def _progress_line(job) -> str:
+    from db.queries import job_rate
+
+    rate, eta = job_rate(job)
+    status = str(getattr(job.status, "value", job.status))
+    text = (f"graspset: job {job.id[:8]} {status}: {job.candidates_done}/{job.candidates_planned or '?'} candidates, "
+            f"{job.trials_done} trials")
+    if rate:
+        text += f", {rate:.1f} trials/s"
+    if eta:
+        text += f", about {_duration(eta)} left"
+    return text
+
+
+def _wait_with_progress(db, enqueue, executor, job_id: str, *, quiet: bool, timeout_s: float | None,
+                        every_s: float = PROGRESS_EVERY_S):
+    """Poll the job to a terminal state with a rich progress bar on stderr (a terminal), or a plain progress line
+    every ``every_s`` seconds (not a terminal: logs, pipes, CI); Ctrl-C cancels the job."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -141,10 +281,18 @@ def _wait_with_progress(db, enqueue, executor, job_id: str, *, quiet: bool, time
                         console=console, disable=quiet or not console.is_terminal, transient=False)
     from db.queries import job_rate
 
+    plain = not console.is_terminal and every_s > 0
+    last_line = [time.monotonic()]
     with progress:
         task = progress.add_task("job", total=None, job=job_id[:8], status="queued", trials=0, rate="")
 
         def on_progress(job) -> None:
+            if plain:
+                now = time.monotonic()
+                terminal = str(getattr(job.status, "value", job.status)) in ("succeeded", "failed", "canceled")
+                if now - last_line[0] >= every_s or terminal:
+                    last_line[0] = now
+                    print(_progress_line(job), file=sys.stderr, flush=True)
             rate, eta = job_rate(job)
             text = f"{rate:.1f} trials/s" + (f", ETA {eta:.0f} s" if eta else "") if rate else ""
             progress.update(task, total=job.candidates_planned or None, completed=job.candidates_done,

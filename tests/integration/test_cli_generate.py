@@ -25,8 +25,14 @@ def test_generate_json_on_sqlite(tmp_path, mug_mesh):
     mug_mesh.export(mesh)
     url = f"sqlite:///{tmp_path}/gen.db"
     out = _run(["generate", str(mesh), "--mass", "0.08", "--hand", "barrett", "--candidates", "2", "--samples", "2",
-                "--seed", "5", "--workers", "2", "--chunk-size", "1", "--db", url, "--json"], tmp_path)
+                "--seed", "5", "--workers", "2", "--chunk-size", "1", "--db", url, "--json", "--progress-every", "1"],
+               tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
+    # the cost estimate before the job, and plain progress lines (stderr is a pipe here, not a terminal)
+    assert "estimate: 2 candidates × (1 + 2) trials = 6 trials at most" in out.stderr
+    assert " per trial (measured on " in out.stderr
+    progress = [ln for ln in out.stderr.splitlines() if ln.startswith("graspset: job ")]
+    assert progress and " succeeded: 2/2 candidates" in progress[-1], out.stderr[-3000:]
     result = json.loads(out.stdout)
     assert set(result) >= {"job_id", "grasp_set", "counts", "wall_time_s"}
     assert result["status"] == "succeeded" and result["wall_time_s"] > 0
