@@ -20,6 +20,7 @@ from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
 from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic
 from service.api.security import ReadAccess, SubmitAccess
+from service.explain import explain_job
 from worker import enqueue
 
 log = logging.getLogger(__name__)
@@ -60,6 +61,7 @@ def load_job_public(session, job_id: str) -> JobPublic:
     ).all()
     out.failures = [CandidateFailure(candidate_index=i, status=getattr(st, "value", st), stopped_early=se, reason=r)
                     for i, st, se, r in failed]
+    out.explanation = explain_job(session, row[0])
     return out
 
 

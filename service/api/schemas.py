@@ -104,6 +104,9 @@ class JobPublic(BaseModel):
     failures: list[CandidateFailure] = Field(default_factory=list,
                                              description="candidates that failed or diverged (first 20; GET one job)")
     grasp_set_id: int | None
+    explanation: dict[str, Any] | None = Field(
+        None, description="GET one job: why a succeeded job's grasp set has fewer grasps than top_n (null otherwise) — "
+                          "summary, stages (candidates per step), best (highest Db/Dc/DbU/DcU seen), hints")
     executor: str | None
     created_at: datetime
     started_at: datetime | None

@@ -326,12 +326,17 @@ def _report(db, job, args, *, wall_time_s: float, settings) -> int:
                           candidates_failed=job.candidates_failed).model_dump(),
               "trials_done": job.trials_done, "trials_planned": job.trials_planned}
     grasps = [g.model_dump(mode="json") for g in grasp_set.grasps] if grasp_set else []
+    from service.explain import explain_job
+
+    with db.session() as s:
+        explanation = explain_job(s, job)
     if args.json:
         print(json.dumps({"job_id": job.id, "status": status.value, "grasp_set_id": gs_id, "grasp_set": grasps,
                           "counts": counts, "wall_time_s": round(wall_time_s, 3),
-                          "database_url": _safe_url(settings.database_url), "error": job.error}))
+                          "database_url": _safe_url(settings.database_url), "error": job.error,
+                          "explanation": explanation}))
     else:
-        _print_table(job, grasp_set, counts, wall_time_s, settings)
+        _print_table(job, grasp_set, counts, wall_time_s, settings, explanation)
     return 0 if status == JobStatus.succeeded else 1
 
 
@@ -349,13 +354,14 @@ def _fmt(v: float | None) -> str:
     return "—" if v is None else f"{v:.3f}"
 
 
-def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> None:
+def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings,
+                 explanation: dict | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
     console = Console(width=None if sys.stdout.isatty() else 140)  # no wrapping of the table in pipes and logs
     status = getattr(job.status, "value", job.status)
-    if grasp_set is not None:
+    if grasp_set is not None and grasp_set.grasps:
         table = Table(title=f"grasp set {grasp_set.id} — rule {grasp_set.rule.get('rule', grasp_set.rule)}, "
                             f"{grasp_set.n_members} grasps (hand {grasp_set.hand})")
         for col in ("rank", "cand.", "DbU ± 95% CI", "DcU ± 95% CI", "Db", "Dc", "position (mm)", "quaternion (w,x,y,z)"):
@@ -373,6 +379,18 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> 
                   f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples", soft_wrap=True)
     if job.error:
         console.print(f"[red]error:[/] {job.error.get('detail', job.error)}", soft_wrap=True)
+    if explanation:
+        from rich.markup import escape
+
+        from service.explain import format_explanation
+
+        for line in format_explanation(explanation):
+            console.print(escape(line), soft_wrap=True)
+    if grasp_set is not None:
+        console.print("DbU / DcU: mean Measure B / C over the perturbed trials (Kim et al. 2013). B: 1 = held by ≥ 3 "
+                      "links, 0.5 = 2 links, 0 = dropped. C: 1 = did not move in the hand, 0 = moved ≥ 5 cm or 30°; a "
+                      "drop scores C ≈ 0.5 (the object stays behind but does not turn), so read C with B.",
+                      soft_wrap=True)
     where = _safe_url(settings.database_url)
     console.print(f"stored in {where} (job {job.id}" + (f", grasp set {grasp_set.id})" if grasp_set else ")"),
                   soft_wrap=True)

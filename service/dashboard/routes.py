@@ -24,6 +24,7 @@ from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
 
 from db.models import Candidate, Chunk, GraspSetMember, Hand, Job, Object
+from service.explain import explain_job
 from worker.artefacts import available_ranks, data_dir_of, read_artefact
 from worker.status import ExecutorStatus, executor_status
 
@@ -204,6 +205,7 @@ def job_page(request: Request, job_id: str) -> HTMLResponse:
         failure_counts, failures = views.candidate_failures(s, job_id)
         mean_wall = s.scalar(sa.select(sa.func.avg(Candidate.wall_time_s)).where(Candidate.job_id == job_id))
         # A JSON null is not SQL NULL on every dialect, so empty errors are dropped here rather than in SQL.
+        explanation = explain_job(s, job)
         chunk_errors = [{"index": c.index, "attempts": c.attempts, "error": _error_text(c.error)}
                         for c in s.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index))
                         if c.error][:50]
@@ -223,6 +225,7 @@ def job_page(request: Request, job_id: str) -> HTMLResponse:
         and job.finished_at is not None and views.seconds_since(job.finished_at) < ARTEFACT_WAIT_S,
         "failure_counts": failure_counts, "failures": failures, "chunk_errors": chunk_errors,
         "job_error": error, "job_error_extra": json.dumps(extra, indent=2) if extra else None,
+        "explanation": explanation,
     }
     return _render(request, "job.html", ctx)
 

@@ -55,11 +55,17 @@ def test_generate_json_on_sqlite(tmp_path, mug_mesh):
         assert conn.scalar(sa.select(sa.func.count()).select_from(GraspSetMember)) == len(ranks)
     engine.dispose()
 
-    # The same command again reuses the object and prints the table form.
+    assert result["explanation"] is None or result["explanation"]["grasp_set_size"] == len(ranks) < 30
+
+    # The same command again reuses the object and prints the table form; a rule nothing can pass gives an empty
+    # grasp set, explained (counts per stage, best scores, hints) under the table, with the measure legend.
     table = _run(["generate", str(mesh), "--mass", "0.08", "--hand", "barrett", "--candidates", "1", "--samples",
-                  "1", "--workers", "1", "--db", url], tmp_path)
+                  "1", "--workers", "1", "--db", url, "--rule", "DcU|DbU>=1.5"], tmp_path)
     assert table.returncode == 0, table.stderr[-3000:]
     assert "stored in sqlite:///" in table.stdout and "succeeded" in table.stdout and "grasp set" in table.stdout
+    text = " ".join(table.stdout.split())
+    assert "No grasp passed the rule 'DcU|DbU>=1.5'" in text and "best scores seen:" in text, table.stdout
+    assert "hint: " in text and "a drop scores C ≈ 0.5" in text
     listed = _run(["jobs", "--db", url, "--json"], tmp_path)
     assert len(json.loads(listed.stdout)) == 2
 
