@@ -66,6 +66,11 @@ def problem_response(request: Request, status: int, *, title: str | None = None,
     return JSONResponse(jsonable_encoder(body), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
 
 
+def status_slug(status: int) -> str:
+    """The problem slug of a bare HTTP error: its reason phrase in kebab case (405 → ``method-not-allowed``)."""
+    return _phrase(status).lower().replace("'", "").replace(" ", "-") if status != 500 else "internal-error"
+
+
 def _phrase(status: int) -> str:
     try:
         return HTTPStatus(status).phrase
@@ -89,7 +94,7 @@ async def _http_error_handler(request: Request, exc: Exception) -> JSONResponse:
     slug = getattr(exc, "slug", None)
     extra.update(getattr(exc, "extra", None) or {})
     return problem_response(request, exc.status_code, detail=detail, headers=getattr(exc, "headers", None),
-                            type_=TYPE_PREFIX + slug if slug else "about:blank", **extra)
+                            type_=TYPE_PREFIX + (slug or status_slug(exc.status_code)), **extra)
 
 
 async def _validation_error_handler(request: Request, exc: Exception) -> JSONResponse:
@@ -109,9 +114,16 @@ async def _invalid_mesh_handler(request: Request, exc: Exception) -> JSONRespons
                             type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
 
 
+async def _unhandled_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    """A bug (any other exception): a 500 problem without internals; the traceback goes to the server log."""
+    return problem_response(request, 500, detail="an internal error occurred; the server log has the details",
+                            type_=TYPE_PREFIX + "internal-error")
+
+
 def install_problem_handlers(app: FastAPI) -> None:
     """Register the handlers so no error leaves the API as anything but problem+json."""
     app.add_exception_handler(ProblemError, _problem_error_handler)
+    app.add_exception_handler(Exception, _unhandled_error_handler)
     app.add_exception_handler(StarletteHTTPException, _http_error_handler)
     app.add_exception_handler(RequestValidationError, _validation_error_handler)
     app.add_exception_handler(InvalidMesh, _invalid_mesh_handler)

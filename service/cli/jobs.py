@@ -68,14 +68,14 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mass", type=float, required=True, metavar="KG", help="object mass, kg")
     p.add_argument("--hand", required=True, help="hand name (barrett, parallel_jaw)")
     p.add_argument("--units", default="m", choices=("m", "cm", "mm", "in"), help="unit of the mesh file (default m)")
-    p.add_argument("--mu-hand", type=float, default=0.5, help="hand–object friction (seed Table II: 0.5)")
-    p.add_argument("--mu-table", type=float, default=0.3, help="object–table friction (seed Table II: 0.3)")
+    p.add_argument("--mu-hand", type=float, default=0.5, help="hand–object friction (Kim et al. 2013, Table II: 0.5)")
+    p.add_argument("--mu-table", type=float, default=0.3, help="object–table friction (Kim et al. 2013, Table II: 0.3)")
     p.add_argument("--name", help="object name (default: the file name)")
-    p.add_argument("--candidates", type=int, default=1000, metavar="N", help="candidates (seed VI: 1000)")
-    p.add_argument("--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (seed: 100)")
+    p.add_argument("--candidates", type=int, default=1000, metavar="N", help="candidates (Kim et al. 2013, VI: 1000)")
+    p.add_argument("--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (Kim et al. 2013: 100)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="job seed (default 0)")
-    p.add_argument("--e-p-mm", type=float, default=5.0, help="expected position error, mm (seed III-C: 5)")
-    p.add_argument("--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (seed III-C: 5)")
+    p.add_argument("--e-p-mm", type=float, default=5.0, help="expected position error, mm (Kim et al. 2013, III-C: 5)")
+    p.add_argument("--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (Kim et al. 2013, III-C: 5)")
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
     p.add_argument("--rule", default="DcU|DbU>=0.9", help='selection rule (default "DcU|DbU>=0.9")')
     p.add_argument("--top-n", type=int, default=30, help="grasp-set size (default 30)")
@@ -493,6 +493,7 @@ def _register_jobs(sub: argparse._SubParsersAction) -> None:
                    help="only jobs in this status (repeatable)")
     p.add_argument("--limit", type=int, default=20)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--wide", action="store_true", help="full job ids and trials/s (wider than 80 columns)")
     _add_store_args(p, redis=False)
     p.set_defaults(handler=cmd_jobs)
 
@@ -515,18 +516,34 @@ def cmd_jobs(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps([r.model_dump(mode="json") for r in rows]))
         return 0
+    print_jobs_table(rows, _safe_url(settings.database_url), wide=args.wide)
+    return 0
+
+
+def print_jobs_table(rows: list, where: str, *, wide: bool = False, console=None) -> None:
+    """The ``jobs`` table. Narrow (default) fits 80 columns: the first 8 characters of each job id, no trials/s,
+    creation time without the year. ``wide``: full ids and trials/s."""
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"jobs in {_safe_url(settings.database_url)}")
-    for col in ("id", "status", "object", "hand", "candidates", "trials", "trials/s", "grasp set", "created"):
-        table.add_column(col)
+    console = console or Console()
+    table = Table(title=f"jobs in {where}", box=None, pad_edge=False, title_justify="left", header_style="bold",
+                  caption=None if wide or not rows else "job ids shortened to 8 characters: --wide or --json for "
+                                                        "the full ids", caption_justify="left")
+    cols = ["job", "status", "obj", "hand", "candidates", "trials"] + (["trials/s"] if wide else []) + ["set",
+                                                                                                      "created"]
+    for col in cols:
+        table.add_column(col, no_wrap=True, justify="right" if col in ("obj", "candidates", "trials", "trials/s",
+                                                                       "set") else "left")
     for r in rows:
-        table.add_row(r.id, r.status, str(r.object_id), r.hand, f"{r.counts.candidates_done}/{r.counts.candidates_planned}",
-                      str(r.trials_done), "" if r.trials_per_s is None else f"{r.trials_per_s:.1f}",
-                      "" if r.grasp_set_id is None else str(r.grasp_set_id), r.created_at.strftime("%Y-%m-%d %H:%M:%S"))
-    Console().print(table)
-    return 0
+        cells = [r.id if wide else r.id[:8], r.status, str(r.object_id), r.hand,
+                 f"{r.counts.candidates_done}/{r.counts.candidates_planned}", str(r.trials_done)]
+        if wide:
+            cells.append("" if r.trials_per_s is None else f"{r.trials_per_s:.1f}")
+        cells += ["" if r.grasp_set_id is None else str(r.grasp_set_id),
+                  r.created_at.strftime("%Y-%m-%d %H:%M:%S" if wide else "%m-%d %H:%M")]
+        table.add_row(*cells)
+    console.print(table, soft_wrap=wide)
 
 
 # ---------------------------------------------------------------------------------------------------------- db

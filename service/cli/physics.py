@@ -48,24 +48,24 @@ def _add_object_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hand", choices=HANDS, required=True, help="robot hand")
     p.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m", help="unit of the mesh file (default m)")
     p.add_argument("--mu-hand", type=_nonneg_float, default=0.5, metavar="MU",
-                   help="hand–object friction (default 0.5, seed Table II)")
+                   help="hand–object friction (default 0.5, Kim et al. 2013, Table II)")
     p.add_argument("--mu-table", type=_nonneg_float, default=0.3, metavar="MU",
-                   help="object–table friction (default 0.3, seed Table II)")
+                   help="object–table friction (default 0.3, Kim et al. 2013, Table II)")
     p.add_argument("--rest", choices=("as-is", "stable"), default="as-is",
                    help="resting pose: the mesh as given (+Z up) or its most probable stable pose")
     p.add_argument("--allow-multiple-bodies", action="store_true", help="accept a mesh made of several bodies")
     p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE_DIR,
                    help=f"where convex decompositions are cached (default {DEFAULT_CACHE_DIR})")
     p.add_argument("--e-p-mm", type=_nonneg_float, default=5.0,
-                   help="expected position error in mm (half-normal, default 5, seed III-C)")
+                   help="expected position error in mm (half-normal, default 5, Kim et al. 2013, III-C)")
     p.add_argument("--e-r-deg", type=_nonneg_float, default=5.0,
-                   help="expected rotation error in degrees (half-normal, default 5, seed III-C)")
+                   help="expected rotation error in degrees (half-normal, default 5, Kim et al. 2013, III-C)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     trial = subparsers.add_parser("trial", help="run one dynamic grasping trial and print its result",
-                                  description="Run one dynamic grasping trial (seed Section III-A) of a grasp.")
+                                  description="Run one dynamic grasping trial (Kim et al. 2013, Section III-A) of a grasp.")
     _add_object_arguments(trial)
     trial.add_argument("--grasp", type=Path, required=True, metavar="GRASP.json",
                        help='one grasp: {"pose": 4×4 hand in the object mesh frame, "joints": {...}}')
@@ -75,7 +75,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     score = subparsers.add_parser("score", help="score every grasp of a file under pose uncertainty",
                                   description="Score grasps by Monte Carlo dynamic trials with early termination "
-                                              "(seed Sections III-C and VI): DbU, DcU and their standard errors.")
+                                              "(Kim et al. 2013, Sections III-C and VI): DbU, DcU and their standard errors.")
     _add_object_arguments(score)
     score.add_argument("--grasps", type=Path, required=True, metavar="FILE",
                        help="our JSON grasp file or an ACRONYM-style HDF5 file")

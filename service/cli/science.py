@@ -1,5 +1,5 @@
 """``graspset candidates`` (sample pre-grasps), ``graspset methods`` (all eight methods per grasp) and
-``graspset analyze convergence|sensitivity|correlate|scatter`` (the seed's Section V–VI analyses).
+``graspset analyze convergence|sensitivity|correlate|scatter`` (the analyses of Kim et al. 2013, Sections V–VI).
 
 ``sim`` is imported inside the handlers. Object loading, the shared object options and error reporting are those of
 ``graspset trial``/``score`` (:mod:`service.cli.physics`), so the same mesh flags mean the same thing everywhere.
@@ -48,7 +48,7 @@ def _add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
 def register(subparsers: argparse._SubParsersAction) -> None:
     cand = subparsers.add_parser(
         "candidates", help="sample grasp candidates (OpenRAVE box-ray sampler) into a grasp file",
-        description="Sample collision-free pre-grasps (seed Section VI; Berenson et al. 2007): rays on a grid over "
+        description="Sample collision-free pre-grasps (Kim et al. 2013, Section VI; Berenson et al. 2007): rays on a grid over "
                     "the padded bounding box, approach along the inward normal, positive standoffs × rolls × preshapes.")
     _add_object_arguments(cand)
     cand.add_argument("--n", type=_nonneg_int, default=1000, help="number of candidates (default 1000)")
@@ -59,7 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cand.add_argument("--standoffs-mm", type=_floats, default=(10.0, 25.0), help="comma-separated, > 0 (default 10,25)")
     cand.add_argument("--rolls-deg", type=_floats, default=(0.0, 90.0, 180.0, 270.0), help="default 0,90,180,270")
     cand.add_argument("--standoff-mode", choices=("mixed", "palm", "first-contact"), default="mixed",
-                      help="palm: standoff from the palm surface to the ray hit (seed VI); first-contact: back-off "
+                      help="palm: standoff from the palm surface to the ray hit (Kim et al. 2013, VI); first-contact: back-off "
                            "after the open hand first touches (OpenRAVE grasper); mixed (default): palm ones first, "
                            "topped up with first-contact ones when the palm pool is short")
     cand.add_argument("--preshapes", type=str, default=None, metavar="JSON",
@@ -68,7 +68,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     meth = subparsers.add_parser(
         "methods", help="compute Sa, SaU, Da, DaU, Db, DbU, Dc, DcU for every grasp of a file",
-        description="All eight methods of seed Section V-A per grasp (static + Ferrari–Canny, dynamic trials, "
+        description="All eight methods of Kim et al. 2013, Section V-A per grasp (static + Ferrari–Canny, dynamic trials, "
                     "with and without pose uncertainty).")
     _add_object_arguments(meth)
     _add_evaluation_arguments(meth)
@@ -80,7 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     meth.set_defaults(handler=run_methods_command)
 
     an = subparsers.add_parser("analyze", help="convergence, sensitivity, correlation and scatter/funnel analyses",
-                               description="The analyses of seed Sections V–VI, writing JSON and PNG to --out DIR.")
+                               description="The analyses of Kim et al. 2013, Sections V–VI, writing JSON and PNG to --out DIR.")
     sub = an.add_subparsers(dest="analysis", metavar="ANALYSIS")
     sub.required = True
 

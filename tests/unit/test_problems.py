@@ -25,6 +25,10 @@ def _app() -> FastAPI:
     def mesh():
         raise InvalidMesh("several-bodies", "the mesh has 2 separate bodies")
 
+    @app.get("/bug")
+    def bug():
+        raise RuntimeError("internal detail")
+
     @app.get("/typed/{n}")
     def typed(n: int):
         return {"n": n}
@@ -40,7 +44,7 @@ def test_problem_bodies():
                         "detail": "job x is already succeeded", "instance": "/ours", "job_status": "succeeded"}
     r = c.get("/http")
     assert r.status_code == 418 and r.headers["x-tea"] == "1"
-    assert r.json()["type"] == "about:blank" and r.json()["detail"] == "short and stout"
+    assert r.json()["type"] == "urn:graspset:problem:im-a-teapot" and r.json()["detail"] == "short and stout"
     r = c.get("/mesh")
     assert r.status_code == 422 and r.json()["defect"] == "several-bodies"
     assert r.json()["type"] == "urn:graspset:problem:invalid-mesh"
@@ -49,5 +53,11 @@ def test_problem_bodies():
     assert r.status_code == 422 and body["type"] == "urn:graspset:problem:validation"
     assert body["errors"][0]["loc"] == ["path", "n"] and "path.n" in body["detail"]
     r = c.get("/absent")
-    assert r.status_code == 404 and r.json() == {"type": "about:blank", "title": "Not Found", "status": 404,
-                                                 "detail": None, "instance": "/absent"}
+    assert r.status_code == 404 and r.json() == {"type": "urn:graspset:problem:not-found", "title": "Not Found",
+                                                 "status": 404, "detail": None, "instance": "/absent"}
+    r = c.post("/ours")
+    assert r.status_code == 405 and r.headers["content-type"] == PROBLEM_MEDIA_TYPE
+    assert r.json()["type"] == "urn:graspset:problem:method-not-allowed" and "allow" in r.headers
+    r = TestClient(_app(), raise_server_exceptions=False).get("/bug")
+    assert r.status_code == 500 and r.headers["content-type"] == PROBLEM_MEDIA_TYPE
+    assert r.json()["type"] == "urn:graspset:problem:internal-error" and "internal detail" not in r.text
