@@ -14,12 +14,18 @@ RUN apt-get update \
     && rm -rf /var/lib/apt/lists/*
 
 WORKDIR /app
+# Dependencies first, from pyproject.toml alone: this layer is rebuilt only when the dependency list changes,
+# not on every source edit (the ~700 MB of wheels are not downloaded again).
 COPY pyproject.toml README.md ./
+RUN python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" \
+        > /tmp/requirements.txt \
+    && pip install -r /tmp/requirements.txt && rm /tmp/requirements.txt
+# Then the sources (see .dockerignore: nothing else enters the build context) and the package without deps.
 COPY sim ./sim
 COPY db ./db
 COPY worker ./worker
 COPY service ./service
-RUN pip install .
+RUN pip install --no-deps .
 
 RUN useradd --create-home --uid 10001 graspset && mkdir -p /data && chown graspset /data
 USER graspset
@@ -30,4 +36,6 @@ ENV GRASPSET_DATA_DIR=/data \
 
 EXPOSE 8000
 ENTRYPOINT ["graspset"]
+# 0.0.0.0 inside the container so a published port reaches it; who can reach it is decided where the port is
+# published: `docker run -p 127.0.0.1:8000:8000 …` (compose binds 127.0.0.1 unless GRASPSET_API_BIND says otherwise).
 CMD ["serve", "--host", "0.0.0.0", "--port", "8000"]

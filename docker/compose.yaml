@@ -1,8 +1,8 @@
 # graspset on one host: the API, N workers, Redis (work queue) and PostgreSQL (the store, source of truth).
 #   docker compose -f docker/compose.yaml up -d --build
 #   docker compose -f docker/compose.yaml up -d --scale worker=4      # more workers on this host
-# To scale across hosts, run only the `worker` service elsewhere with GRASPSET_DATABASE_URL and
-# GRASPSET_REDIS_URL pointing at this host's PostgreSQL and Redis (see README, "scale out").
+# To scale across hosts, add docker/compose.multihost.yaml on this host (it publishes PostgreSQL and Redis, with
+# passwords) and run workers elsewhere pointing at them (see README, "Scale out").
 
 x-graspset-env: &graspset-env
   GRASPSET_DATABASE_URL: postgresql+psycopg://graspset:${POSTGRES_PASSWORD:-graspset}@postgres:5432/graspset
@@ -10,6 +10,9 @@ x-graspset-env: &graspset-env
   # Shared by the API and the workers on this host: rendered grasp pictures (dashboard) and decomposition caches.
   GRASPSET_DATA_DIR: /data
   GRASPSET_CACHE_DIR: /data/cache
+  # API keys (JSON lists); both empty = an open API, fine while it is published on 127.0.0.1 only.
+  GRASPSET_API_KEYS_READ: ${GRASPSET_API_KEYS_READ:-[]}
+  GRASPSET_API_KEYS_SUBMIT: ${GRASPSET_API_KEYS_SUBMIT:-[]}
 
 services:
   redis:
@@ -57,8 +60,10 @@ services:
     image: graspset:latest
     command: ["serve", "--host", "0.0.0.0", "--port", "8000"]
     environment: *graspset-env
+    # Published on 127.0.0.1 only: set GRASPSET_API_BIND=0.0.0.0 to open it to the network (then set API keys:
+    # GRASPSET_API_KEYS_READ / GRASPSET_API_KEYS_SUBMIT, see README "REST API").
     ports:
-      - "${GRASPSET_API_PORT:-8000}:8000"
+      - "${GRASPSET_API_BIND:-127.0.0.1}:${GRASPSET_API_PORT:-8000}:8000"
     volumes:
       - graspset-data:/data
     depends_on:

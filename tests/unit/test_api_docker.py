@@ -43,4 +43,27 @@ def test_compose_file_declares_the_deployment():
     assert text.count("healthcheck:") == 4
     assert "GRASPSET_DATABASE_URL: postgresql+psycopg://" in text and "GRASPSET_REDIS_URL: redis://redis:6379/0" in text
     dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
-    assert 'ENTRYPOINT ["graspset"]' in dockerfile and "pip install ." in dockerfile
+    assert 'ENTRYPOINT ["graspset"]' in dockerfile and "pip install --no-deps ." in dockerfile
+
+
+def test_docker_build_context_and_layers():
+    """.dockerignore keeps .venv/.git/data out; dependencies are installed before the sources are copied."""
+    ignore = (ROOT / ".dockerignore").read_text().split()
+    assert ignore[ignore.index("*")] == "*" and "!sim/" in ignore and ".venv" not in " ".join(
+        line for line in ignore if line.startswith("!"))
+    dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
+    deps = dockerfile.index("pip install -r /tmp/requirements.txt")
+    assert deps < dockerfile.index("COPY sim ./sim") < dockerfile.index("pip install --no-deps .")
+    assert dockerfile.index("COPY pyproject.toml") < deps
+
+
+def test_api_published_on_localhost_unless_configured():
+    text = COMPOSE.read_text()
+    assert '"${GRASPSET_API_BIND:-127.0.0.1}:${GRASPSET_API_PORT:-8000}:8000"' in text
+    # the one-host file publishes neither Redis nor PostgreSQL; the multi-host override does, with passwords
+    assert "6379:6379" not in text and "5432:5432" not in text
+    multi = (ROOT / "docker" / "compose.multihost.yaml").read_text()
+    assert "6379:6379" in multi and "5432:5432" in multi
+    assert "--requirepass" in multi and "${POSTGRES_PASSWORD:?" in multi
+    readme = (ROOT / "README.md").read_text()
+    assert "docker/compose.multihost.yaml" in readme and "graspset db upgrade" in readme
