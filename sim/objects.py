@@ -40,6 +40,20 @@ MESH_FILE_TYPES = ("stl", "obj", "ply", "off", "glb", "gltf", "dae")
 
 REST_MODES = ("as-is", "stable")
 
+#: Vertices closer than this (m) are one vertex before bodies are counted: UV/normal seams and float32 round-off
+#: split a surface into pieces that share positions only up to ~1e-7 m (1 µm is far below any simulated feature).
+MERGE_TOL_M = 1e-6
+
+#: Pieces (connected components) closer than this (m) — touching or overlapping, e.g. the convex pieces of a
+#: decomposition — are one rigid body. Pieces farther apart are refused unless ``allow_multiple_bodies``.
+BODY_GAP_TOL_M = 0.5e-3
+
+#: Surface points sampled per piece (besides its vertices) when testing whether two pieces touch or overlap.
+_GAP_SAMPLES = 256
+
+#: ``mesh.metadata`` key of the convex pieces a mesh was assembled from (used as its collision geometry).
+PIECES_KEY = "graspset_convex_pieces"
+
 #: CoACD parameters used for non-convex objects (threshold = concavity tolerance, CoACD paper default 0.05).
 COACD_PARAMS = {"threshold": 0.05, "max_convex_hull": 32, "preprocess_mode": "auto", "resolution": 2000,
                 "mcts_iterations": 150, "seed": 0}
@@ -94,6 +108,123 @@ def _raw_arrays(data: bytes, file_type: str) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(vertices), np.vstack(faces)
 
 
+def merge_close_vertices(vertices: np.ndarray, faces: np.ndarray, tol_m: float = MERGE_TOL_M) -> np.ndarray:
+    """``faces`` re-indexed so that vertices within ``tol_m`` (m) of each other are one vertex (the lowest index of
+    each cluster). Positions only: UV, normal and material seams — which OBJ/GLB loaders split into duplicate
+    vertices — are ignored. Unreferenced duplicates are left for trimesh's processing to drop."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(vertices).query_pairs(tol_m, output_type="ndarray")
+    if len(pairs) == 0:
+        return faces
+    n = len(vertices)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    first = np.full(labels.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, labels, np.arange(n))
+    return first[labels][faces]
+
+
+def _aabb_gap(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
+    """Distance (m) between the axis-aligned bounding boxes of two meshes (0 if they overlap)."""
+    lo = np.maximum(a.bounds[0], b.bounds[0])
+    hi = np.minimum(a.bounds[1], b.bounds[1])
+    return float(np.linalg.norm(np.maximum(lo - hi, 0.0)))
+
+
+def _surface_points(mesh: trimesh.Trimesh) -> np.ndarray:
+    """The vertices, face centroids and a fixed-seed area-weighted sample of the surface (m)."""
+    sample, _ = trimesh.sample.sample_surface(mesh, _GAP_SAMPLES, seed=0)
+    return np.vstack([mesh.vertices, mesh.triangles_center, sample])
+
+
+def piece_gap(a: trimesh.Trimesh, b: trimesh.Trimesh, tol_m: float = BODY_GAP_TOL_M) -> float:
+    """An upper bound of the distance (m) between two closed pieces: 0 if one's surface points lie inside the
+    other (they overlap), else the smallest distance from sampled surface points of each to the other's surface.
+    Exact when it matters: pieces whose bounding boxes are more than ``tol_m`` apart return that box gap."""
+    box = _aabb_gap(a, b)
+    if box > tol_m:
+        return box
+    best = math.inf
+    for p, q in ((a, b), (b, a)):
+        pts = _surface_points(p)
+        near = pts[np.all((pts >= q.bounds[0] - tol_m) & (pts <= q.bounds[1] + tol_m), axis=1)]
+        if len(near) == 0:
+            continue
+        if q.is_watertight and np.any(q.contains(near)):
+            return 0.0
+        _, dist, _ = trimesh.proximity.closest_point(q, near)
+        best = min(best, float(np.min(dist)))
+    return best if math.isfinite(best) else box
+
+
+def touching_groups(pieces: list[trimesh.Trimesh], tol_m: float = BODY_GAP_TOL_M) -> tuple[list[list[int]], float]:
+    """Pieces grouped by contact: two pieces closer than ``tol_m`` (m) are in one group (transitively).
+
+    Returns ``(groups of piece indices, the smallest gap (m) between two groups)`` (gap ``inf`` for one group).
+    """
+    n = len(pieces)
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    gaps: dict[tuple[int, int], float] = {}
+    for i in range(n):
+        for j in range(i + 1, n):
+            g = piece_gap(pieces[i], pieces[j], tol_m)
+            gaps[(i, j)] = g
+            if g <= tol_m:
+                parent[find(i)] = find(j)
+    roots: dict[int, list[int]] = {}
+    for i in range(n):
+        roots.setdefault(find(i), []).append(i)
+    groups = sorted(roots.values())
+    between = [g for (i, j), g in gaps.items() if find(i) != find(j)]
+    return groups, (min(between) if between else math.inf)
+
+
+def _union(pieces: list[trimesh.Trimesh]) -> trimesh.Trimesh | None:
+    """The boolean union of closed pieces (manifold3d), or None if it fails or is not a volume."""
+    try:
+        union = trimesh.boolean.union(pieces, engine="manifold")
+    except Exception:  # noqa: BLE001 - manifold3d rejects non-manifold input in several ways
+        return None
+    return union if isinstance(union, trimesh.Trimesh) and _is_volume(union) else None
+
+
+def _one_rigid_body(pieces: list[trimesh.Trimesh], *, allow_multiple_bodies: bool) -> trimesh.Trimesh:
+    """A mesh of several pieces as one rigid body: pieces that touch or overlap (within ``BODY_GAP_TOL_M``) are
+    accepted, pieces farther apart only with ``allow_multiple_bodies``. The result is the pieces' union (so an
+    overlap is not counted twice in the mass properties); when every piece is convex they are kept in
+    ``metadata[PIECES_KEY]`` as the collision geometry (no decomposition needed)."""
+    if len(pieces) > 200:
+        if not allow_multiple_bodies:
+            raise InvalidMesh("several-bodies", f"the mesh has {len(pieces)} separate pieces (more than 200 are not "
+                                                "checked for contact); pass --allow-multiple-bodies (API: "
+                                                "allow_multiple_bodies=true) to simulate them as one rigid object")
+        groups, gap = [list(range(len(pieces)))], math.inf
+    else:
+        groups, gap = touching_groups(pieces)
+    if len(groups) > 1 and not allow_multiple_bodies:
+        raise InvalidMesh(
+            "several-bodies",
+            f"the mesh has {len(pieces)} pieces forming {len(groups)} separate bodies (the closest two are "
+            f"{gap * 1e3:.3g} mm apart; pieces within {BODY_GAP_TOL_M * 1e3:g} mm of each other count as one body); "
+            "pass --allow-multiple-bodies (API: allow_multiple_bodies=true) to simulate them as one rigid object")
+    union = _union(pieces)
+    out = union if union is not None else trimesh.util.concatenate(pieces)
+    out.metadata = {}
+    if all(p.is_convex for p in pieces):
+        out.metadata[PIECES_KEY] = tuple(pieces)
+    return out
+
+
 def _try_repair(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """Cheap, safe repairs: merge vertices, consistent outward winding, fill single triangle/quad holes."""
     mesh = mesh.copy()
@@ -115,7 +246,10 @@ def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bod
     """A validated, processed mesh from raw arrays (metres). Raises :class:`InvalidMesh` naming the defect.
 
     The raw arrays are checked *before* trimesh processing, which would silently drop non-finite vertices and
-    their faces.
+    their faces. Vertices within ``MERGE_TOL_M`` are merged by position (UV/normal seams ignored) before bodies are
+    counted; a mesh of several pieces that touch or overlap (a convex decomposition, a scan in parts) is one rigid
+    body — its union, with the pieces kept as collision geometry when all are convex. Pieces more than
+    ``BODY_GAP_TOL_M`` apart raise ``several-bodies`` unless ``allow_multiple_bodies``.
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
@@ -131,10 +265,67 @@ def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bod
     if len(faces) > max_faces:
         raise InvalidMesh("too-many-faces", f"the mesh has {len(faces)} faces; the limit is {max_faces}")
 
+    # Pieces as the file stores them (faces sharing vertex indices), e.g. the convex hulls of a decomposition, each
+    # closed by itself. Merging positions across them first would fuse their shared cut-plane vertices into
+    # non-manifold edges, so they are checked one by one.
+    pieces = _file_pieces(vertices, faces)
+    if pieces is not None:
+        _check_extent(trimesh.util.concatenate(pieces))
+        return _one_rigid_body(pieces, allow_multiple_bodies=allow_multiple_bodies)
+
+    faces = merge_close_vertices(vertices, faces)
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True, validate=True)
     if mesh.is_empty:
         raise InvalidMesh("empty", "the mesh has no non-degenerate triangles")
 
+    _check_extent(mesh)
+
+    if not _is_volume(mesh):
+        repaired = _try_repair(mesh)
+        if not _is_volume(repaired):
+            # closed pieces glued face to face with the same triangles (a decomposition saved as STL): the shared
+            # faces, once per piece with opposite orientations, are inside the object — dropping both gives the union
+            glued = _cancel_shared_faces(faces)
+            if len(glued) < len(faces):
+                candidate = trimesh.Trimesh(vertices=vertices, faces=glued, process=True, validate=True)
+                if _is_volume(candidate):
+                    repaired = candidate
+        parts = [] if _is_volume(repaired) else list(mesh.split(only_watertight=False))
+        if len(parts) > 1 and all(_is_volume(p) for p in parts):
+            # closed pieces that share vertices (e.g. a decomposition saved as STL): non-manifold where they meet
+            return _one_rigid_body(parts, allow_multiple_bodies=allow_multiple_bodies)
+        if not _is_volume(repaired):
+            why = "not watertight" if not repaired.is_watertight else (
+                "inconsistent winding" if not repaired.is_winding_consistent else "zero or negative volume")
+            raise InvalidMesh("not-a-volume", f"the mesh does not enclose a volume ({why}) and could not be repaired")
+        mesh = repaired
+
+    if int(mesh.body_count) > 1:
+        mesh = _one_rigid_body(list(mesh.split(only_watertight=False)), allow_multiple_bodies=allow_multiple_bodies)
+    return mesh
+
+
+def _cancel_shared_faces(faces: np.ndarray) -> np.ndarray:
+    """``faces`` without the pairs of coincident triangles of opposite orientation (same three vertex indices, one
+    an odd permutation of the other)."""
+    key = np.sort(faces, axis=1)
+    # orientation: the cyclic order starting at the smallest index is either (lo, mid, hi) or (lo, hi, mid)
+    lo = np.argmin(faces, axis=1)
+    nxt = faces[np.arange(len(faces)), (lo + 1) % 3]
+    positive = nxt == key[:, 1]
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    keep = np.ones(len(faces), dtype=bool)
+    for g in np.flatnonzero(counts >= 2):
+        members = np.flatnonzero(inverse == g)
+        pos, neg = members[positive[members]], members[~positive[members]]
+        n = min(len(pos), len(neg))
+        keep[pos[:n]] = False
+        keep[neg[:n]] = False
+    return faces[keep]
+
+
+def _check_extent(mesh: trimesh.Trimesh) -> None:
     extent = float(np.max(mesh.extents))
     if not MIN_EXTENT_M <= extent <= MAX_EXTENT_M:
         raise InvalidMesh(
@@ -143,18 +334,32 @@ def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bod
             "check the units",
         )
 
-    if not _is_volume(mesh):
-        repaired = _try_repair(mesh)
-        if not _is_volume(repaired):
-            why = "not watertight" if not repaired.is_watertight else (
-                "inconsistent winding" if not repaired.is_winding_consistent else "zero or negative volume")
-            raise InvalidMesh("not-a-volume", f"the mesh does not enclose a volume ({why}) and could not be repaired")
-        mesh = repaired
 
-    bodies = int(mesh.body_count)
-    if bodies > 1 and not allow_multiple_bodies:
-        raise InvalidMesh("several-bodies", f"the mesh has {bodies} separate bodies; one rigid body is expected")
-    return mesh
+def _file_pieces(vertices: np.ndarray, faces: np.ndarray, max_pieces: int = 1000) -> list[trimesh.Trimesh] | None:
+    """The file's own pieces (connected by shared vertex *indices*) if there are several and each one, with its
+    vertices merged by position, encloses a volume; else None (one piece, or open pieces such as the halves of a
+    UV-seam split or the loose triangles of an STL — those are merged by position as a whole)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(vertices)
+    rows = np.repeat(faces[:, 0], 2)
+    cols = faces[:, 1:].reshape(-1)
+    n_comp, labels = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)),
+                                          directed=False)
+    face_labels = labels[faces[:, 0]]
+    used = np.unique(face_labels)
+    if len(used) < 2 or len(used) > max_pieces or np.bincount(face_labels)[used].min() < 4:
+        return None
+    pieces = []
+    for k in used:
+        f = faces[face_labels == k]
+        piece = trimesh.Trimesh(vertices=vertices, faces=merge_close_vertices(vertices, f), process=True,
+                                validate=True)
+        if not _is_volume(piece):
+            return None
+        pieces.append(piece)
+    return pieces
 
 
 def load_mesh(source: str | Path | bytes, *, file_type: str | None = None, units: str = "m",
@@ -312,7 +517,9 @@ def prepare_object(mesh: trimesh.Trimesh, *, mass_kg: float, mu_hand: float = MU
 
     Mass properties assume uniform density scaled to ``mass_kg``. ``rest="as-is"`` keeps the mesh orientation (+Z up)
     and lowers it onto the table; ``"stable"`` uses the most probable stable pose (trimesh.poses.compute_stable_poses).
-    Collision geometry is the mesh itself when convex, else a CoACD convex decomposition cached in ``cache_dir``.
+    Collision geometry is the mesh itself when convex, else the convex pieces it was assembled from (a mesh that
+    arrived as a decomposition, see :func:`validate_mesh`), else a CoACD convex decomposition cached in
+    ``cache_dir``.
     """
     mass_kg = _check_positive("mass_kg", mass_kg)
     mu_hand = _check_positive("mu_hand", mu_hand, allow_zero=True)
@@ -326,6 +533,7 @@ def prepare_object(mesh: trimesh.Trimesh, *, mass_kg: float, mu_hand: float = MU
     inertia = 0.5 * (inertia + inertia.T)
     T_world_obj = resting_pose(mesh, com, rest)
     is_convex = bool(mesh.is_convex)
-    pieces = (mesh,) if is_convex else convex_decomposition(mesh, sha, cache_dir)
+    given = tuple(mesh.metadata.get(PIECES_KEY) or ())  # convex pieces the mesh was assembled from (validate_mesh)
+    pieces = (mesh,) if is_convex else (given or convex_decomposition(mesh, sha, cache_dir))
     return ObjectModel(name=name, mesh=mesh, sha256=sha, mass_kg=mass_kg, com=com, inertia=inertia, mu_hand=mu_hand,
                        mu_table=mu_table, T_world_obj=T_world_obj, collision_pieces=pieces, is_convex=is_convex)

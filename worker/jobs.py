@@ -74,7 +74,8 @@ def load_object_model(row: Object, settings: Settings):
     key = (row.id, row.sha256)
     model = _object_cache.get(key)
     if model is None:
-        mesh = load_mesh(row.mesh_bytes, file_type=row.mesh_format, units="m")
+        # validated at ingest (with the uploader's allow_multiple_bodies choice): accept what was stored
+        mesh = load_mesh(row.mesh_bytes, file_type=row.mesh_format, units="m", allow_multiple_bodies=True)
         model = prepare_object(mesh, mass_kg=row.mass_kg, mu_hand=row.mu_hand, mu_table=row.mu_table, rest=row.rest,
                                cache_dir=settings.cache_dir, name=row.name)
         _object_cache.clear()

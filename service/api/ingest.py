@@ -71,10 +71,11 @@ def _check_property(name: str, value: float) -> float:
 
 
 def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass_kg: float, mu_hand: float = 0.5,
-                  mu_table: float = 0.3, name: str | None = None) -> IngestResult:
+                  mu_table: float = 0.3, name: str | None = None, allow_multiple_bodies: bool = False) -> IngestResult:
     """Validate ``data`` and store it as an object, or return the existing object with the same canonical mesh.
 
     ``units`` is the unit of the file's coordinates (m, cm, mm, in); mass in kg; frictions are Coulomb coefficients.
+    Touching or overlapping pieces are one rigid body; ``allow_multiple_bodies`` also accepts pieces farther apart.
     """
     from sim.objects import load_mesh, mesh_sha256
 
@@ -87,7 +88,7 @@ def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass
         if known is not None:
             return IngestResult(known, False)
 
-    mesh = load_mesh(data, file_type=file_type, units=units)
+    mesh = load_mesh(data, file_type=file_type, units=units, allow_multiple_bodies=allow_multiple_bodies)
     sha = mesh_sha256(mesh)
     with db.session() as s:
         known = s.scalars(sa.select(Object).where(Object.sha256 == sha)).first()

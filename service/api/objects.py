@@ -54,13 +54,16 @@ def create_object(
     mu_table: Annotated[float, Form(ge=0, le=10, description="object–table Coulomb friction (Kim et al. 2013, Table II: 0.3)")] = 0.3,
     name: Annotated[str | None, Form(max_length=200)] = None,
     format: Annotated[str | None, Form(description="file type when the file name has no suffix")] = None,
+    allow_multiple_bodies: Annotated[bool, Form(description="accept pieces more than 0.5 mm apart as one rigid "
+                                                            "object (touching or overlapping pieces always are)")] = False,
 ) -> ObjectPublic:
     """Upload a mesh. 201 + ``Location`` for a new object, 200 with the existing object for a known mesh,
     413 past the upload limit, 422 problem+json naming the defect for an invalid mesh (nothing is stored)."""
     file_type = file_type_from_name(file.filename, format)
     data = file.file.read()
     result = ingest_object(db, data, file_type=file_type, units=units, mass_kg=mass_kg, mu_hand=mu_hand,
-                           mu_table=mu_table, name=name or Path(file.filename or "object").stem)
+                           mu_table=mu_table, name=name or Path(file.filename or "object").stem,
+                           allow_multiple_bodies=allow_multiple_bodies)
     response.headers["Location"] = f"/v1/objects/{result.object.id}"
     if not result.created:
         response.status_code = 200

@@ -71,6 +71,9 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mu-hand", type=float, default=0.5, help="hand–object friction (Kim et al. 2013, Table II: 0.5)")
     p.add_argument("--mu-table", type=float, default=0.3, help="object–table friction (Kim et al. 2013, Table II: 0.3)")
     p.add_argument("--name", help="object name (default: the file name)")
+    p.add_argument("--allow-multiple-bodies", action="store_true",
+                   help="accept pieces more than 0.5 mm apart as one rigid object (touching or overlapping pieces, "
+                        "e.g. a convex decomposition, are one body without it)")
     p.add_argument("--candidates", type=int, default=1000, metavar="N", help="candidates (Kim et al. 2013, VI: 1000)")
     p.add_argument("--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (Kim et al. 2013: 100)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="job seed (default 0)")
@@ -109,7 +112,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     try:
         obj = ingest_object(db, args.mesh.read_bytes(), file_type=file_type_from_name(args.mesh.name),
                             units=args.units, mass_kg=args.mass, mu_hand=args.mu_hand, mu_table=args.mu_table,
-                            name=args.name or args.mesh.stem).object
+                            name=args.name or args.mesh.stem,
+                            allow_multiple_bodies=args.allow_multiple_bodies).object
     except InvalidMesh as exc:
         _err(f"invalid mesh {args.mesh} ({exc.defect}): {exc.message}")
         return EXIT_INVALID_INPUT

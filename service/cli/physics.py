@@ -53,7 +53,9 @@ def _add_object_arguments(p: argparse.ArgumentParser) -> None:
                    help="object–table friction (default 0.3, Kim et al. 2013, Table II)")
     p.add_argument("--rest", choices=("as-is", "stable"), default="as-is",
                    help="resting pose: the mesh as given (+Z up) or its most probable stable pose")
-    p.add_argument("--allow-multiple-bodies", action="store_true", help="accept a mesh made of several bodies")
+    p.add_argument("--allow-multiple-bodies", action="store_true",
+                   help="accept pieces more than 0.5 mm apart as one rigid object (touching or overlapping pieces, "
+                        "e.g. a convex decomposition, are one body without it)")
     p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE_DIR,
                    help=f"where convex decompositions are cached (default {DEFAULT_CACHE_DIR})")
     p.add_argument("--e-p-mm", type=_nonneg_float, default=5.0,
