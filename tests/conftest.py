@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 import uuid
 
 import numpy as np
@@ -10,6 +12,23 @@ import pytest
 import trimesh
 
 ARTIFACTS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "test-artifacts")
+_TEST_DATA_ROOT: str | None = None
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Tests write only under temporary directories: every process of the session — in-process ``Settings()``,
+    the API under test, RQ workers started with ``cwd`` = the checkout (they render grasp pictures into
+    ``<data dir>/artefacts`` when they finalize a job) — gets ``GRASPSET_DATA_DIR`` in a fresh temporary directory
+    instead of the default ``./graspset-data``, which is the checkout's when run from its root. Set here, before any
+    test module reads the settings, and overriding a developer's own ``GRASPSET_DATA_DIR``."""
+    global _TEST_DATA_ROOT
+    _TEST_DATA_ROOT = tempfile.mkdtemp(prefix="graspset-tests-")
+    os.environ["GRASPSET_DATA_DIR"] = os.path.join(_TEST_DATA_ROOT, "data")
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if _TEST_DATA_ROOT:
+        shutil.rmtree(_TEST_DATA_ROOT, ignore_errors=True)
 
 
 def make_box(extents=(0.05, 0.09, 0.14)) -> trimesh.Trimesh:

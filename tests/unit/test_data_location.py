@@ -44,3 +44,14 @@ def test_demo_uses_the_default_store() -> None:
     commands = re.sub(r"(?m)^\s*#.*$", "", script)
     assert "--db" not in commands and "GRASPSET_DATABASE_URL=" not in commands
     assert "graspset-data" in commands
+
+
+def test_the_suite_writes_data_under_a_temporary_directory() -> None:
+    """conftest points GRASPSET_DATA_DIR into a temporary directory for every test and the processes they start."""
+    import tempfile
+
+    from worker.settings import Settings
+
+    data_dir = Path(Settings().data_dir).resolve()
+    assert data_dir.is_relative_to(Path(tempfile.gettempdir()).resolve())
+    assert not data_dir.is_relative_to(ROOT)
