@@ -89,3 +89,30 @@ def test_generate_invalid_mesh_exits_2(tmp_path):
     out = _run(["generate", str(tmp_path / "missing.stl"), "--mass", "0.1", "--hand", "barrett", "--db", url],
                tmp_path, timeout=60)
     assert out.returncode == 2 and "no such mesh file" in out.stderr
+
+
+def test_generate_asks_before_a_long_job_on_a_terminal(tmp_path, mug_mesh):
+    """On a terminal, a job estimated past the threshold (the paper's 1000 × 100 here) waits for a yes; "n" starts
+    nothing. `script` provides the pseudo-terminal; skipped where it is not installed."""
+    import shlex
+    import shutil
+
+    import pytest
+
+    if shutil.which("script") is None:
+        pytest.skip("no `script` command to run generate on a pseudo-terminal")
+    mesh = tmp_path / "mug.stl"
+    mug_mesh.export(mesh)
+    url = f"sqlite:///{tmp_path}/ask.db"
+    cmd = shlex.join([sys.executable, "-m", "service", "generate", str(mesh), "--mass", "0.08", "--hand", "barrett",
+                      "--db", url])
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
+    env["GRASPSET_CACHE_DIR"] = str(tmp_path / "cache")
+    out = subprocess.run(["script", "-qec", cmd, "/dev/null"], input="n\n", cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert "101000 trials at most" in out.stdout and "Start it? [y/N]" in out.stdout, out.stdout[-2000:]
+    assert "not started (pass --yes" in out.stdout and out.returncode == 1
+    engine = sa.create_engine(url)
+    with engine.connect() as conn:
+        assert conn.scalar(sa.select(sa.func.count()).select_from(Job)) == 0
+    engine.dispose()
