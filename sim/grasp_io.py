@@ -1,6 +1,7 @@
 """Grasp files: our JSON grasp file and ACRONYM-style HDF5 (NVlabs/acronym), read and written.
 
-**Our JSON** — a list of grasps, each ``{"pose": 4×4 T_obj_hand, "joints": {name: value}}``: ``pose`` is the hand
+**Our JSON** — a list of grasps, each ``{"pose": 4×4 T_obj_hand, "joints": {name: value}}`` (optionally
+``"targets": {finger joint: value}``, the per-grasp target joint angles of seed Section V-A): ``pose`` is the hand
 frame in the object mesh frame (metres, +Z = approach), ``joints`` the hand's preshape DOFs (Barrett ``spread`` in
 rad, parallel-jaw ``opening`` = the gap between the pads in m); missing names take the hand's defaults. A file
 holding one such object (not in a list) is one grasp.
@@ -56,9 +57,18 @@ def _grasp_from_entry(entry: object, where: str) -> Grasp:
         raise InvalidGrasp(f"{where}: joint values must be numbers ({exc})") from exc
     if not all(math.isfinite(v) for v in values.values()):
         raise InvalidGrasp(f"{where}: joint values must be finite")
+    targets = entry.get("targets") or {}
+    if not isinstance(targets, dict):
+        raise InvalidGrasp(f"{where}: 'targets' must be an object mapping finger joint names to numbers")
+    try:
+        target_values = {str(k): float(v) for k, v in targets.items()}
+    except (TypeError, ValueError) as exc:
+        raise InvalidGrasp(f"{where}: target values must be numbers ({exc})") from exc
+    if not all(math.isfinite(v) for v in target_values.values()):
+        raise InvalidGrasp(f"{where}: target values must be finite")
     try:
         pose = np.asarray(entry["pose"], dtype=float)
-        return Grasp(pose=pose, joints=values)
+        return Grasp(pose=pose, joints=values, targets=target_values)
     except (TypeError, ValueError) as exc:
         raise InvalidGrasp(f"{where}: bad pose: {exc}") from exc
 
