@@ -5,6 +5,13 @@ For one grasp: a nominal (unperturbed) dynamic trial, then up to ``n_samples`` t
 s/sqrt(n) (s = sample standard deviation, ddof = 1). Early termination (seed Section VI): stop when the nominal
 trial fails, or when the mean B of the first ``stage2_samples`` perturbed trials is below ``stage2_threshold``.
 
+Infeasible trials (the retreat pose of the approach already collides, :mod:`sim.trial`): a perturbed one is left
+out of the means and of the stage-2 mean by default (``infeasible_as_failure=False``) and counted in
+``n_infeasible`` / ``infeasible_share``; if none of the first ``stage2_samples`` is feasible, stage 2 stops. An
+infeasible *nominal* trial means the planned grasp itself cannot be approached: with early termination the
+candidate stops at once as ``"infeasible"`` (Db = Dc = 0, no U scores), like a failed nominal trial; without it, the
+perturbed trials run as usual and Db = Dc = 0.
+
 Determinism: all randomness comes from the generator passed in (use :func:`candidate_rng`), drawn in trial order, so
 the same inputs give bit-identical scores regardless of chunking, retries or worker.
 """
@@ -38,9 +45,10 @@ class EvaluationPolicy:
     stage2_samples: int = 10  # perturbed trials after which the stage-2 check runs
     stage2_threshold: float = 0.9  # stop if the mean B of those trials is below this
     keep_trials: bool = True  # keep per-trial records (and their TrialResults) in the GraspScore
-    # A perturbed trial whose start interpenetrates (after the trial's back-off) counts as a failure, B = C = 0
-    # (True), or is left out of the means and the stage-2 check (False; it is still counted in n_infeasible).
-    infeasible_as_failure: bool = True
+    # An infeasible perturbed trial (its retreat pose already collides, so a robot could not even start the approach;
+    # sim.trial) is left out of the means and the stage-2 check (False, the default since issue 8; it is still
+    # counted in n_infeasible and reported as a share), or counts as a failure, B = C = 0 (True: the rule before).
+    infeasible_as_failure: bool = False
 
     def __post_init__(self) -> None:
         if int(self.n_samples) != self.n_samples or self.n_samples < 0:
@@ -100,12 +108,17 @@ class GraspScore:
     stopped_early: str | None  # None | "nominal" | "stage2" | "infeasible"
     nominal: Any  # TrialResult of the nominal trial
     trials: list[TrialRecord] = field(default_factory=list)
-    n_infeasible: int = 0  # perturbed trials whose start interpenetrated
+    n_infeasible: int = 0  # perturbed trials whose retreat pose collided (never simulated)
     n_diverged: int = 0  # perturbed trials that diverged
 
     @property
     def perturbed_run(self) -> int:
         return self.trials_run - 1
+
+    @property
+    def infeasible_share(self) -> float | None:
+        """n_infeasible / perturbed trials run (None if none ran)."""
+        return self.n_infeasible / self.perturbed_run if self.perturbed_run > 0 else None
 
     def to_json(self) -> dict:
         nominal = self.nominal.to_json() if hasattr(self.nominal, "to_json") else None
@@ -114,7 +127,8 @@ class GraspScore:
             "dbu": self.dbu, "dbu_se": self.dbu_se, "dcu": self.dcu, "dcu_se": self.dcu_se, "dcu_max": self.dcu_max,
             "dcu_max_se": self.dcu_max_se,
             "trials_run": self.trials_run, "stopped_early": self.stopped_early,
-            "n_infeasible": self.n_infeasible, "n_diverged": self.n_diverged,
+            "n_infeasible": self.n_infeasible, "infeasible_share": self.infeasible_share,
+            "n_diverged": self.n_diverged,
             "nominal": nominal, "trials": [t.to_json() for t in self.trials],
         }
 

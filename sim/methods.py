@@ -103,7 +103,7 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
 
     ``settings`` is a :class:`sim.trial_settings.TrialSettings`; ``scene`` a reusable
     :class:`sim.engine.KinematicScene` for ``obj`` + ``hand`` (built when a static method is asked for and none is
-    given); ``static`` the kinematic closing settings (default: no break-away, the dynamic trial's back-off limit).
+    given); ``static`` the kinematic closing settings (default: no break-away, the dynamic trial's approach distance and step).
     ``should_stop`` is passed to the dynamic evaluation (raises ``EvaluationCanceled``). ``trial_fn`` replaces
     :func:`sim.trial.run_trial` (tests).
     """
@@ -113,8 +113,8 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
     mu = settings.mu_hand if getattr(settings, "mu_hand", None) is not None else obj.mu_hand
     L = characteristic_length(obj.mesh.vertices, obj.com)
     if static is None:
-        static = StaticSettings(max_backoff_m=settings.backoff_max_m if settings.backoff else 0.0,
-                                backoff_step_m=settings.backoff_step_m)
+        static = StaticSettings(approach_distance_m=settings.approach_distance_m,
+                                approach_step_m=settings.approach_step_m)
     n_edges = static.n_edges if static is not None else DEFAULT_CONE_EDGES
 
     eps_by_trial: dict[int, float] = {}

@@ -1,6 +1,7 @@
 """Static (kinematic) grasping for methods Sa and SaU (seed Section V-A, "the existing method" of OpenRAVE/GraspIt!).
 
-The object stays fixed. Starting from the pre-grasp, every finger joint closes kinematically: coarse steps of the
+The object stays fixed. Starting where the kinematic approach stopped (:mod:`sim.approach`: the pre-grasp when its
+path is clear, else the last collision-free step before the first contact), every finger joint closes kinematically: coarse steps of the
 closing motor's coordinate, and when a step ends in collision, a bisection of that step (the fine steps) finds the
 last collision-free configuration. A joint stops when a link it moves (its own link or one further out on the
 finger) touches the object or the table, or when it reaches its limit. Couplings are honoured: the joints of one
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .approach import offset_along_approach, sweep_approach
 from .contact import Contact
 from .errors import InvalidSettings
 from .grasp import Grasp
@@ -33,24 +35,26 @@ class StaticSettings:
     ``coarse_step_rad`` / ``coarse_step_m``: motor-coordinate step for revolute / prismatic motors (OpenRAVE's
     grasper steps about 0.05 rad). ``fine_iterations``: bisections of a colliding step (8 → 0.2 mrad, about
     20 µm at a 0.1 m fingertip). ``breakaway``: let the outer joints keep closing after an inner one stopped.
-    ``max_backoff_m`` / ``backoff_step_m``: a pre-grasp that starts in collision is moved back along the hand's −Z
-    in these steps (as the dynamic trial does) before it counts as infeasible. ``n_edges``: friction-cone edges
-    for Measure A.
+    ``approach_distance_m`` / ``approach_step_m``: the open hand starts this far back along its −Z and is swept to
+    the pre-grasp in these steps (:func:`sim.approach.sweep_approach`, as the dynamic trial's approach starts); with
+    the object fixed the kinematic approach stops at the last collision-free step before the first contact. Only a
+    colliding retreat pose (with 0: a colliding pre-grasp) is ``start_in_collision``. ``n_edges``: friction-cone
+    edges for Measure A.
     """
 
     coarse_step_rad: float = 0.05
     coarse_step_m: float = 0.002
     fine_iterations: int = 8
     breakaway: bool = False
-    max_backoff_m: float = 0.0
-    backoff_step_m: float = 0.002
+    approach_distance_m: float = 0.0
+    approach_step_m: float = 0.002
     n_edges: int = DEFAULT_CONE_EDGES
 
     def __post_init__(self) -> None:
-        if not (self.coarse_step_rad > 0 and self.coarse_step_m > 0 and self.backoff_step_m > 0):
+        if not (self.coarse_step_rad > 0 and self.coarse_step_m > 0 and self.approach_step_m > 0):
             raise InvalidSettings("static closing steps must be positive")
-        if self.fine_iterations < 0 or self.max_backoff_m < 0:
-            raise InvalidSettings("fine_iterations and max_backoff_m must be >= 0")
+        if self.fine_iterations < 0 or self.approach_distance_m < 0:
+            raise InvalidSettings("fine_iterations and approach_distance_m must be >= 0")
 
 
 @dataclass
@@ -59,7 +63,8 @@ class StaticResult:
 
     ``contacts``: hand–object and hand–table contacts at the final configuration (object mesh frame).
     ``link_names``: hand links touching the object. ``joints``: final joint values (rad / m).
-    ``start_in_collision``: the pre-grasp (after any allowed back-off) already collided, so nothing closed.
+    ``start_in_collision``: the retreat pose of the approach already collided, so nothing closed.
+    ``approach_shortfall_m``: how far before the pre-grasp the kinematic approach stopped at first contact.
     ``stop_reasons``: per finger joint, ``"contact"``, ``"limit"`` or ``"coupled"`` (stopped with an inner joint).
     """
 
@@ -67,7 +72,7 @@ class StaticResult:
     link_names: list[str]
     joints: dict[str, float]
     start_in_collision: bool = False
-    backoff_m: float = 0.0
+    approach_shortfall_m: float = 0.0
     stop_reasons: dict[str, str] = field(default_factory=dict)
     T_obj_hand: np.ndarray | None = None
     wall_time_s: float = 0.0
@@ -82,7 +87,7 @@ class StaticResult:
             "link_names": list(self.link_names),
             "joints": {k: float(v) for k, v in self.joints.items()},
             "start_in_collision": self.start_in_collision,
-            "backoff_m": self.backoff_m,
+            "approach_shortfall_m": self.approach_shortfall_m,
             "stop_reasons": dict(self.stop_reasons),
             "wall_time_s": self.wall_time_s,
         }
@@ -118,21 +123,12 @@ def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSet
     t0 = time.perf_counter()
     T = grasp.pose if perturbation is None else np.asarray(perturbation, float) @ grasp.pose
     joints0 = hand.initial_joint_positions(grasp.joints)
+    sweep = sweep_approach(scene, T, grasp.joints, settings.approach_distance_m, settings.approach_step_m)
+    if sweep.infeasible:
+        return StaticResult(contacts=[], link_names=[], joints=dict(joints0), start_in_collision=True,
+                            approach_shortfall_m=sweep.start_m, T_obj_hand=T, wall_time_s=time.perf_counter() - t0)
+    T = offset_along_approach(T, -sweep.start_m)
     scene.set_hand(T, grasp.joints)
-    backoff = 0.0
-    while scene.in_collision():
-        backoff += settings.backoff_step_m
-        if backoff > settings.max_backoff_m + 1e-12:
-            return StaticResult(contacts=[], link_names=[], joints=dict(joints0), start_in_collision=True,
-                                backoff_m=backoff - settings.backoff_step_m, T_obj_hand=T,
-                                wall_time_s=time.perf_counter() - t0)
-        back = np.eye(4)
-        back[2, 3] = -backoff
-        scene.set_hand(T @ back, grasp.joints)
-    if backoff:
-        back = np.eye(4)
-        back[2, 3] = -backoff
-        T = T @ back
 
     moved, outer = _finger_structure(hand)
     step: dict[str, float] = {}      # joint increment per coarse step
@@ -202,7 +198,8 @@ def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSet
     links = sorted({c.link for c in contacts if c.other == "object"})
     full = dict(joints0)
     full.update(final)
-    return StaticResult(contacts=contacts, link_names=links, joints=full, backoff_m=backoff, stop_reasons=reasons,
+    return StaticResult(contacts=contacts, link_names=links, joints=full, approach_shortfall_m=sweep.start_m,
+                        stop_reasons=reasons,
                         T_obj_hand=T, wall_time_s=time.perf_counter() - t0)
 
 

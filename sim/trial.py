@@ -1,13 +1,25 @@
 """The dynamic grasping trial of the seed (Section III-A) and its result record.
 
-Object on the table, hand at the pre-grasp; the fingers close with v = v0 (1 − τ/τm), τ being each motor's load
+Approach (issue 8, as a robot runs a grasp; seed Section IV: "the robot [...] approach[es] the object along the
+trajectory. When the robot hand has reached the grasp pose (i.e., the pre-grasp), we command the robot to close"):
+the open hand starts ``approach_distance_m`` back along its −Z from the planned (for a perturbed trial: perturbed)
+pre-grasp and moves along its +Z to the pre-grasp as a guarded move. It stops at the pre-grasp, or early when the net
+contact force on the hand stays above ``approach_max_force_n`` for ``approach_guard_s``; an object in the way is
+pushed. The free part of the path is swept kinematically in ``approach_step_m`` steps (nothing moves while the hand
+is in free space) and only the last collision-free step onward is simulated, so a clear pre-grasp costs no simulated
+time. A trial is *infeasible* only when the retreat pose itself collides with the object or the table.
+
+Then, with the object on the table and the hand where the approach stopped, the fingers close with v = v0 (1 − τ/τm), τ being each motor's load
 from the contact forces on its links through the Jacobian transpose (honouring the finger's coupling); fingers never
 open (v ≥ 0; a joint being pushed open resists with ``hold_torque_factor`` × its torque limit, a bounded stand-in for
 the non-back-drivable worm drive — an infinitely stiff ratchet gives unbounded internal forces between rigid LCP
 contacts); optional TorqueSwitch
 break-away and target joint angles; when every motor has stopped (τ ≥ τm, joint limits/targets, or no motion for
 ``stall_time_s``) or ``close_timeout_s`` passes, the wrist lifts ``lift_height_m`` along a trapezoidal velocity
-profile while the closing law keeps running, then holds. Measures B and C are taken from the monitored states.
+profile while the closing law keeps running, then holds. Measures B and C are taken from the monitored states;
+Measure C's reference is the *planned* relative pose (the object in the frame of the hand at the planned, possibly
+perturbed, pre-grasp), so an object pushed during the approach, or a guarded stop short of the pre-grasp, counts as
+deviation.
 
 Modelling note: DART's contacts are rigid (LCP), not penalty-based as in the seed. A stalled motor is therefore
 modelled as a SERVO that keeps a small closing command (``squeeze_fraction`` × v0) under a force limit, so that it
@@ -23,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .approach import offset_along_approach, sweep_approach
 from .contact import Contact
 from .engine import DynamicScene, KinematicScene
 from .errors import InvalidSettings, SimulationDiverged
@@ -49,7 +62,10 @@ class TrialResult:
     object_pose_in_hand_final: np.ndarray
     final_contacts: list[Contact] = field(default_factory=list)
     final_joints: dict[str, float] = field(default_factory=dict)
-    backoff_m: float = 0.0
+    approach_start_m: float = 0.0     # distance before the pre-grasp at which the simulated approach started
+                                      # (0: the swept path was clear and the trial started at the pre-grasp)
+    approach_shortfall_m: float = 0.0  # how far short of the pre-grasp the guarded move stopped (0: reached it)
+    approach_stop: str = "pre-grasp"  # "pre-grasp" | "force" (guarded stop) | "none" (infeasible: never ran)
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     delta_p_m: float = 0.0            # final position deviation of the COM in the hand frame
@@ -76,7 +92,9 @@ class TrialResult:
             "object_pose_in_hand_final": np.asarray(self.object_pose_in_hand_final, float).tolist(),
             "final_contacts": [c.to_json() for c in self.final_contacts],
             "final_joints": {k: float(v) for k, v in self.final_joints.items()},
-            "backoff_m": float(self.backoff_m),
+            "approach_start_m": float(self.approach_start_m),
+            "approach_shortfall_m": float(self.approach_shortfall_m),
+            "approach_stop": self.approach_stop,
             "sim_time_s": float(self.sim_time_s),
             "wall_time_s": float(self.wall_time_s),
             "delta_p_m": float(self.delta_p_m),
@@ -134,21 +152,6 @@ def _kinematic_scene(obj, hand: HandSpec, detector: str) -> KinematicScene:
     return scene
 
 
-def _clear_start(obj, hand, T_obj_hand, pre, settings) -> tuple[np.ndarray, float, str | None]:
-    """Back the hand off along its −Z until the open hand is clear of object and table (or give the reason)."""
-    scene = _kinematic_scene(obj, hand, settings.detector)
-    steps = int(round(settings.backoff_max_m / settings.backoff_step_m)) if settings.backoff else 0
-    for k in range(steps + 1):
-        d = k * settings.backoff_step_m
-        T = T_obj_hand.copy()
-        T[:3, 3] -= d * T_obj_hand[:3, 2]
-        scene.set_hand(T, pre)
-        if not scene.in_collision():
-            return T, d, None
-    links = sorted({f"{c.link}-{c.other}" for c in scene.contacts()})
-    return T_obj_hand, 0.0, "initial interpenetration: " + ", ".join(links)
-
-
 @dataclass
 class _Motor:
     idx: list[int]               # finger joint indices driven
@@ -179,44 +182,117 @@ def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Mo
     return motors
 
 
-def _failed(reason_diverged, reason_infeasible, T0, backoff, t_sim, wall0, joints=None) -> TrialResult:
+def _failed(reason_diverged, reason_infeasible, T0, t_sim, wall0, joints=None, start_m=0.0) -> TrialResult:
     return TrialResult(
         measure_b=0.0, measure_c=0.0, measure_c_max=0.0, contact_links=[], lifted=False,
         diverged=reason_diverged, infeasible=reason_infeasible is not None, infeasible_reason=reason_infeasible,
-        object_pose_in_hand_initial=T0, object_pose_in_hand_final=T0, final_joints=joints or {}, backoff_m=backoff,
+        object_pose_in_hand_initial=T0, object_pose_in_hand_final=T0, final_joints=joints or {},
+        approach_start_m=start_m, approach_stop="none" if reason_infeasible is not None else "pre-grasp",
         sim_time_s=t_sim, wall_time_s=time.perf_counter() - wall0)
 
 
 def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = TrialSettings(),
               perturbation: np.ndarray | None = None) -> TrialResult:
-    """Simulate one grasp (seed III-A). ``perturbation`` Δ moves the hand: ``T_obj_hand' = Δ @ grasp.pose``.
+    """Simulate one grasp (seed III-A) after a guarded approach (module docstring).
 
-    Never raises for physics reasons: divergence → ``diverged="reason"``; a pre-grasp that interpenetrates the
-    object or the table even after the back-off → ``infeasible=True``. An invalid grasp (unknown joint, value out of
+    ``perturbation`` Δ moves the hand: the planned pre-grasp is ``T_obj_hand' = Δ @ grasp.pose`` (object mesh frame);
+    the trial starts ``settings.approach_distance_m`` back along its −Z. Measure C is measured against the planned
+    relative pose ``T_hand_obj = (T_obj_hand')⁻¹`` (``object_pose_in_hand_initial``).
+
+    Never raises for physics reasons: divergence → ``diverged="reason"``; a retreat pose that already collides with
+    the object or the table → ``infeasible=True`` (nothing simulated). An invalid grasp (unknown joint, value out of
     range) raises :class:`~sim.errors.InvalidGrasp`.
     """
     wall0 = time.perf_counter()
     pre = hand.resolve_joints(grasp.joints)
-    T_obj_hand = np.asarray(grasp.pose, float)
+    T_plan = np.asarray(grasp.pose, float)
     if perturbation is not None:
-        T_obj_hand = np.asarray(perturbation, float) @ T_obj_hand
+        T_plan = np.asarray(perturbation, float) @ T_plan
     T_world_obj = np.asarray(obj.T_world_obj, float)
-    T_obj_hand, backoff, why = _clear_start(obj, hand, T_obj_hand, pre, settings)
-    T0 = invert(T_obj_hand)
-    if why is not None:
-        return _failed(None, why, T0, 0.0, 0.0, wall0, hand.initial_joint_positions(pre))
-    scene = DynamicScene(obj, hand, T_obj_hand, hand.initial_joint_positions(pre), dt=settings.dt,
+    T0 = invert(T_plan)
+    sweep = sweep_approach(_kinematic_scene(obj, hand, settings.detector), T_plan, pre, settings.approach_distance_m,
+                           settings.approach_step_m)
+    start_m = sweep.start_m
+    if sweep.infeasible:
+        return _failed(None, sweep.reason, T0, 0.0, wall0, hand.initial_joint_positions(pre), start_m)
+    if settings.use_grasp_targets and grasp.targets:
+        settings = settings.replace(target_joints=tuple({**dict(settings.target_joints), **grasp.targets}.items()))
+    scene = DynamicScene(obj, hand, offset_along_approach(T_plan, -start_m), hand.initial_joint_positions(pre), dt=settings.dt,
                          detector=settings.detector, matrix_free=settings.matrix_free,
                          mu_hand=settings.mu_hand, mu_table=settings.mu_table,
                          support_tol_m=settings.support_tol_m, piece_tol_m=settings.piece_tol_m)
     try:
-        return _simulate(scene, obj, hand, settings, T0, backoff, wall0, T_world_obj)
+        return _simulate(scene, obj, hand, settings, T0, start_m, wall0, T_world_obj)
     except SimulationDiverged as e:
-        return _failed(e.reason, None, T0, backoff, scene.time, wall0, scene.joint_positions())
+        return _failed(e.reason, None, T0, scene.time, wall0, scene.joint_positions(), start_m)
+
+
+def _check_state(scene: DynamicScene, s: TrialSettings, com: np.ndarray, com_world0: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The one place the trial's divergence bounds are checked: returns ``(T_world_obj, T_world_hand)`` or raises
+    :class:`SimulationDiverged` (non-finite state, object faster than ``max_object_speed_m_s`` or farther than
+    ``max_object_distance_m`` from where it started)."""
+    t = scene.time
+    T_wo = scene.object_pose()
+    T_wh = scene.hand_pose()
+    if not (np.all(np.isfinite(T_wo)) and np.all(np.isfinite(T_wh))):
+        raise SimulationDiverged(f"non-finite object state at t={t:.3f} s")
+    speed = float(np.linalg.norm(scene.object_velocity()[3:]))
+    if not np.isfinite(speed) or speed > s.max_object_speed_m_s:
+        raise SimulationDiverged(f"object flung: {speed:.2f} m/s at t={t:.3f} s")
+    travel = float(np.linalg.norm(T_wo[:3, :3] @ com + T_wo[:3, 3] - com_world0))
+    if travel > s.max_object_distance_m:
+        raise SimulationDiverged(f"object flung: {travel:.2f} m from its start at t={t:.3f} s")
+    return T_wo, T_wh
+
+
+def _check_penetration(s: TrialSettings, t: float, links: list[str], others: list[str], deps: np.ndarray) -> None:
+    if len(deps) and deps.max() > s.max_penetration_m:
+        k = int(np.argmax(deps))
+        raise SimulationDiverged(f"penetration {deps[k] * 1e3:.1f} mm of {links[k]} into the {others[k]} at t={t:.3f} s")
+
+
+def _approach(scene: DynamicScene, s: TrialSettings, start_m: float, hold_limits: np.ndarray, com: np.ndarray,
+              com_world0: np.ndarray, T_hand_obj0: np.ndarray) -> tuple[str, float, float, float]:
+    """The simulated part of the guarded move: the wrist moves ``start_m`` (m) along the hand's +Z (world frame
+    velocity ``approach_speed_m_s``, the last period shortened to land on the pre-grasp) with the fingers held open,
+    until it reaches the pre-grasp or the net contact force on the hand has exceeded ``approach_max_force_n`` for
+    ``approach_guard_s``. Returns ``(stop, shortfall_m, max δp m, max δR rad)``."""
+    n = len(hold_limits)
+    scene.set_finger_servo(np.zeros(n), hold_limits)
+    T_wh0 = scene.hand_pose()
+    z, p0 = T_wh0[:3, 2].copy(), T_wh0[:3, 3].copy()
+    dt_c = s.control_dt
+    stop, above_since = "pre-grasp", None
+    max_dp = max_dr = 0.0
+    travelled = 0.0
+    for _ in range(int(math.ceil(start_m / (s.approach_speed_m_s * dt_c))) + 2):
+        remaining = start_m - travelled
+        if remaining <= 1e-6:
+            break
+        scene.set_hand_velocity(z * min(s.approach_speed_m_s, remaining / dt_c))
+        scene.step(s.control_every)
+        t = scene.time
+        T_wo, T_wh = _check_state(scene, s, com, com_world0)
+        travelled = float((T_wh[:3, 3] - p0) @ z)
+        dp, dr = pose_deviation(T_hand_obj0, invert(T_wh) @ T_wo, com)
+        max_dp, max_dr = max(max_dp, dp), max(max_dr, dr)
+        links, others, _, _, frcs, deps, _ = scene.hand_contacts()
+        _check_penetration(s, t, links, others, deps)
+        force = float(np.linalg.norm(frcs.sum(axis=0))) if len(frcs) else 0.0
+        if force > s.approach_max_force_n:
+            above_since = t if above_since is None else above_since
+            if t - above_since >= s.approach_guard_s - 1e-9:
+                stop = "force"
+                break
+        else:
+            above_since = None
+    scene.set_hand_velocity(np.zeros(3))
+    return stop, max(start_m - travelled, 0.0), max_dp, max_dr
 
 
 def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand_obj0: np.ndarray,
-              backoff: float, wall0: float, T_world_obj0: np.ndarray) -> TrialResult:
+              start_m: float, wall0: float, T_world_obj0: np.ndarray) -> TrialResult:
     names = scene.finger_joints
     n = len(names)
     motors = _make_motors(hand, names, s)
@@ -241,11 +317,22 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     com_world0 = T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3]
     z0 = com_world0[2]
 
+    approach_stop, shortfall, max_dp, max_dr = "pre-grasp", 0.0, 0.0, 0.0
+    phases = {}
+    if start_m > 0:
+        phases["approach"] = 0.0
+        hold = np.zeros(n)
+        for m in motors:
+            for i in m.idx:
+                hold[i] = s.hold_torque_factor * m.tau_m   # open fingers held by the (non-back-drivable) drive
+        approach_stop, shortfall, max_dp, max_dr = _approach(scene, s, start_m, hold, com, com_world0, T_hand_obj0)
+        for m in motors:
+            m.q0 = scene.finger_positions()
+    t_close0 = scene.time
     phase, t_lift0, t_hold0 = "close", None, None
-    phases = {"close": 0.0}
+    phases["close"] = t_close0
     t_lift_len = lift_duration(s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)
     all_stopped_since = None
-    max_dp = max_dr = 0.0
     window = deque(maxlen=max(1, int(round(s.contact_window_s / s.control_dt))))
     table_window = deque(maxlen=window.maxlen)
     last_contacts = ([], [], [], [], [], [])
@@ -256,26 +343,14 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     while True:
         scene.step(s.control_every)
         t = scene.time
-        T_wo = scene.object_pose()
-        T_wh = scene.hand_pose()
-        if not (np.all(np.isfinite(T_wo)) and np.all(np.isfinite(T_wh))):
-            raise SimulationDiverged(f"non-finite object state at t={t:.3f} s")
-        v_obj = scene.object_velocity()
-        speed = float(np.linalg.norm(v_obj[3:]))
-        if not np.isfinite(speed) or speed > s.max_object_speed_m_s:
-            raise SimulationDiverged(f"object flung: {speed:.2f} m/s at t={t:.3f} s")
+        T_wo, T_wh = _check_state(scene, s, com, com_world0)
         T_ho = invert(T_wh) @ T_wo
-        travel = float(np.linalg.norm(T_wo[:3, :3] @ com + T_wo[:3, 3] - com_world0))
-        if travel > s.max_object_distance_m:
-            raise SimulationDiverged(f"object flung: {travel:.2f} m from its start at t={t:.3f} s")
         dp, dr = pose_deviation(T_hand_obj0, T_ho, com)
         max_dp, max_dr = max(max_dp, dp), max(max_dr, dr)
 
         # Loads: generalized forces of the contact forces on the finger joints (Jacobian transpose).
         links, others, pts, nrms, frcs, deps, on_table = scene.hand_contacts()
-        if len(deps) and deps.max() > s.max_penetration_m:
-            k = int(np.argmax(deps))
-            raise SimulationDiverged(f"penetration {deps[k] * 1e3:.1f} mm of {links[k]} into the {others[k]} at t={t:.3f} s")
+        _check_penetration(s, t, links, others, deps)
         g = scene.joint_loads(links, pts, frcs)
         touching = {link for link, other in zip(links, others) if other == "object"}
         window.append(touching)
@@ -326,7 +401,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
         # Phases.
         if phase == "close":
             all_stopped_since = (all_stopped_since if all_stopped_since is not None else t) if stopped_all else None
-            if (all_stopped_since is not None and t - all_stopped_since >= s.settle_s) or t >= s.close_timeout_s:
+            if (all_stopped_since is not None and t - all_stopped_since >= s.settle_s) or t - t_close0 >= s.close_timeout_s:
                 phase, t_lift0 = "lift", t
                 phases["lift"] = t
         if phase == "lift":
@@ -359,6 +434,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
         measure_c_max=measure_c(max_dp, max_dr, s.c_limit_m, s.c_limit_rad),
         contact_links=links, lifted=bool(lifted), diverged=None, infeasible=False, infeasible_reason=None,
         object_pose_in_hand_initial=T_hand_obj0, object_pose_in_hand_final=T_ho, final_contacts=final_contacts,
-        final_joints=scene.joint_positions(), backoff_m=backoff, sim_time_s=scene.time,
+        final_joints=scene.joint_positions(), approach_start_m=start_m,
+        approach_shortfall_m=shortfall, approach_stop=approach_stop, sim_time_s=scene.time,
         wall_time_s=time.perf_counter() - wall0, delta_p_m=dp, delta_r_rad=dr, phase_times_s=phases,
         breakaway_fingers=[m.name for m in motors if m.broken])

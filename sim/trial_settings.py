@@ -52,10 +52,18 @@ class TrialSettings:
     mu_hand: float | None = None
     mu_table: float | None = None
 
-    # Initial interpenetration: back off along −Z of the hand before declaring the trial infeasible.
-    backoff: bool = True
-    backoff_step_m: float = 0.002
-    backoff_max_m: float = 0.02
+    # Approach (issue 8): every trial starts with the open hand retreated along its −Z from the (perturbed) planned
+    # pre-grasp and moves along +Z to it as a guarded move, stopping at the pre-grasp or when the net contact force on
+    # the hand (what a wrist F/T sensor reads) stays above ``approach_max_force_n`` for ``approach_guard_s``; the
+    # object is pushed if it is in the way. Only a retreat pose that already collides makes a trial infeasible.
+    approach_distance_m: float = 0.05       # retreat along −Z of the hand (issue 8: "e.g. 5 cm")
+    approach_speed_m_s: float = 0.05        # guarded-move speed (a slow Cartesian move; our choice, see README)
+    approach_max_force_n: float = 5.0       # N; HERB's guarded move (personalrobotics/prpy, WAM MoveUntilTouch
+                                            # max_force=5.0 N)
+    approach_guard_s: float = 0.02          # s the force must stay above the threshold: rejects the one-step impulse
+                                            # of a rigid first touch (≥ 2 controller periods at the defaults)
+    approach_step_m: float = 0.002          # kinematic sweep step: the free part of the approach is not simulated
+    use_grasp_targets: bool = False         # per-grasp target joint angles (Grasp.targets) bound the closing
 
     # Divergence bounds.
     max_object_speed_m_s: float = 3.0       # faster than this: flung
@@ -81,7 +89,8 @@ class TrialSettings:
             (self.lift_height_m >= 0 and self.lift_speed_m_s > 0 and self.lift_accel_m_s2 > 0, "bad lift profile"),
             (self.mu_hand is None or self.mu_hand >= 0, "mu_hand must be ≥ 0"),
             (self.mu_table is None or self.mu_table >= 0, "mu_table must be ≥ 0"),
-            (self.backoff_step_m > 0 and self.backoff_max_m >= 0, "bad back-off"),
+            (self.approach_distance_m >= 0 and self.approach_speed_m_s > 0 and self.approach_step_m > 0
+             and self.approach_max_force_n > 0 and self.approach_guard_s >= 0, "bad approach settings"),
             (self.c_limit_m > 0 and self.c_limit_rad > 0, "C limits must be > 0"),
         ]
         for ok, msg in checks:
@@ -102,7 +111,29 @@ class TrialSettings:
         return d
 
     @classmethod
+    def profile(cls, name: str = "default", **changes) -> "TrialSettings":
+        """The named settings profile (:data:`PROFILES`) with ``changes`` applied on top.
+
+        ``"default"``: the hand as built (Barrett break-away on, since the real BH8-280's cannot be disabled — seed
+        footnote 8; fingers close until they stall or reach their limits). ``"paper"``: seed Section V-A — "we
+        disabled the break-away function and set the target joint angles same as the ones used in the experiments",
+        i.e. ``breakaway=False`` and each grasp's own target angles (``Grasp.targets``) bound the closing. Both keep
+        the guarded approach of every trial.
+        """
+        if name not in PROFILES:
+            raise InvalidSettings(f"unknown trial settings profile {name!r}; one of {', '.join(PROFILES)}")
+        return cls(**{**PROFILES[name], **changes})
+
+    @classmethod
     def reference(cls, **changes) -> "TrialSettings":
         """The slow reference setting of the issue: dt 0.5 ms, controller every step (seed V-C used 0.2–0.5 ms)."""
         return cls(**{"dt": 0.0005, "control_every": 1, "matrix_free": False, "support_tol_m": None,
                       "piece_tol_m": None, **changes})
+
+
+#: The named trial-settings profiles: field overrides of the :class:`TrialSettings` defaults (see
+#: :meth:`TrialSettings.profile`).
+PROFILES: dict[str, dict] = {
+    "default": {},
+    "paper": {"breakaway": False, "use_grasp_targets": True},   # seed Section V-A
+}

@@ -63,10 +63,32 @@ def _add_object_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
+PROFILES = ("default", "paper")   # sim.trial_settings.PROFILES (kept here so --help does not import sim)
+
+
+def _add_trial_arguments(p: argparse.ArgumentParser) -> None:
+    """The dynamic-trial options shared by ``trial``, ``score``, ``methods`` and ``analyze``."""
+    p.add_argument("--profile", choices=PROFILES, default="default",
+                   help="trial settings profile: default (the hand as built: break-away on, close to stall) or "
+                        "paper (seed Section V-A: break-away off, each grasp's \"targets\" bound the closing)")
+    p.add_argument("--approach-mm", type=_nonneg_float, default=None, metavar="MM",
+                   help="retreat along the hand's -Z the guarded approach starts from (default 50)")
+
+
+def _trial_settings(args: argparse.Namespace, **changes):
+    """The ``TrialSettings`` of the command line: ``--profile`` with ``--approach-mm`` and ``changes`` on top."""
+    from sim.trial_settings import TrialSettings
+
+    if getattr(args, "approach_mm", None) is not None:
+        changes["approach_distance_m"] = args.approach_mm / 1000.0
+    return TrialSettings.profile(getattr(args, "profile", "default"), **changes)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     trial = subparsers.add_parser("trial", help="run one dynamic grasping trial and print its result",
                                   description="Run one dynamic grasping trial (seed Section III-A) of a grasp.")
     _add_object_arguments(trial)
+    _add_trial_arguments(trial)
     trial.add_argument("--grasp", type=Path, required=True, metavar="GRASP.json",
                        help='one grasp: {"pose": 4×4 hand in the object mesh frame, "joints": {...}}')
     trial.add_argument("--perturb-seed", type=_nonneg_int, default=None, metavar="S",
@@ -77,6 +99,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                   description="Score grasps by Monte Carlo dynamic trials with early termination "
                                               "(seed Sections III-C and VI): DbU, DcU and their standard errors.")
     _add_object_arguments(score)
+    _add_trial_arguments(score)
     score.add_argument("--grasps", type=Path, required=True, metavar="FILE",
                        help="our JSON grasp file or an ACRONYM-style HDF5 file")
     score.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials per grasp (default 100)")
@@ -87,8 +110,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     score.add_argument("--no-early-termination", action="store_true", help="always run all N perturbed trials")
     score.add_argument("--stage2-threshold", type=float, default=0.9,
                        help="stop a grasp whose first 10 perturbed trials average B below this (default 0.9)")
-    score.add_argument("--skip-infeasible", action="store_true",
-                       help="leave perturbed trials whose start interpenetrates out of the means (default: B = C = 0)")
+    score.add_argument("--infeasible-as-failure", action="store_true",
+                       help="count perturbed trials whose retreat pose collides as failures, B = C = 0 (default: "
+                            "leave them out of the means and report their count and share)")
     score.set_defaults(handler=run_score_command)
 
 
@@ -150,6 +174,7 @@ def run_trial_command(args: argparse.Namespace) -> int:
     from sim.grasp_io import read_json_grasps
 
     try:
+        settings = _trial_settings(args)
         grasps = read_json_grasps(args.grasp)
         if len(grasps) != 1:
             from sim.errors import InvalidGrasp
@@ -164,7 +189,6 @@ def run_trial_command(args: argparse.Namespace) -> int:
         return _fail("trial", exc)
 
     from sim.trial import run_trial
-    from sim.trial_settings import TrialSettings
     from sim.uncertainty import sample_error, perturbation_matrix
 
     perturbation, error = None, None
@@ -172,7 +196,7 @@ def run_trial_command(args: argparse.Namespace) -> int:
         dp, dr = sample_error(np.random.default_rng(args.perturb_seed), args.e_p_mm / 1000.0, math.radians(args.e_r_deg))
         perturbation = perturbation_matrix(dp, dr, obj.com)
         error = {"seed": args.perturb_seed, "translation_m": dp.tolist(), "rotvec_rad": dr.tolist()}
-    result = run_trial(obj, hand, grasps[0], TrialSettings(), perturbation=perturbation)
+    result = run_trial(obj, hand, grasps[0], settings, perturbation=perturbation)
     out = dict(result.to_json())
     out["perturbation"] = error
     out["object"] = {"name": obj.name, "sha256": obj.sha256, "mass_kg": obj.mass_kg, "is_convex": obj.is_convex,
@@ -192,7 +216,7 @@ def _print_trial_table(out: dict) -> None:
     table.add_column("field", style="bold")
     table.add_column("value")
     for key in ("measure_b", "measure_c", "measure_c_max", "lifted", "infeasible", "infeasible_reason", "diverged",
-                "backoff_m", "sim_time_s", "wall_time_s"):
+                "approach_start_m", "approach_shortfall_m", "approach_stop", "sim_time_s", "wall_time_s"):
         if key in out:
             table.add_row(key, _fmt(_jsonable(out[key])))
     table.add_row("contact_links", ", ".join(out.get("contact_links") or []) or "—")
@@ -205,7 +229,7 @@ def _print_trial_table(out: dict) -> None:
 
 # ------------------------------------------------------------------------------------------------------------ score
 SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "db", "dc", "dcu_max", "n_infeasible",
-              "n_diverged")
+              "infeasible_share", "n_diverged")
 
 
 def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = None):
@@ -250,15 +274,14 @@ def run_score_command(args: argparse.Namespace) -> int:
         policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0, e_r_rad=math.radians(args.e_r_deg),
                                   early_termination=not args.no_early_termination,
                                   stage2_threshold=args.stage2_threshold, keep_trials=False,
-                                  infeasible_as_failure=not args.skip_infeasible)
+                                  infeasible_as_failure=args.infeasible_as_failure)
+        settings = _trial_settings(args)
         obj = _load_object(args, scale=scale)
     except (SimError, ValueError) as exc:
         return _fail("score", exc)
 
     from sim.evaluation import candidate_rng, evaluate_grasp
-    from sim.trial_settings import TrialSettings
 
-    settings = TrialSettings()
     rows = []
     for i, grasp in enumerate(grasps):
         score = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=candidate_rng(args.seed, i))

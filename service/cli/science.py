@@ -14,8 +14,8 @@ import math
 import sys
 from pathlib import Path
 
-from .physics import (_add_object_arguments, _read_grasp_file, _fail, _fmt, _jsonable, _load_object, _nonneg_int, _positive_float,
-                      _print_json)
+from .physics import (_add_object_arguments, _add_trial_arguments, _fail, _fmt, _jsonable, _load_object, _nonneg_int,
+                      _positive_float, _print_json, _read_grasp_file, _trial_settings)
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -39,8 +39,9 @@ def _add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grasps", type=Path, required=True, metavar="FILE", help="our JSON grasp file or ACRONYM HDF5")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed; grasp i uses default_rng([S, i])")
     p.add_argument("--limit", type=_nonneg_int, default=None, metavar="K", help="use only the first K grasps")
+    _add_trial_arguments(p)
     p.add_argument("--breakaway", choices=("on", "off"), default=None,
-                   help="dynamic trials: Barrett break-away (default: the trial settings' default)")
+                   help="dynamic trials: Barrett break-away (default: the profile's)")
     p.add_argument("--matrix-free", action="store_true",
                    help="dynamic trials: DART's matrix-free contact solver (~10x faster on meshes, slight creep)")
 
@@ -168,14 +169,11 @@ def run_candidates_command(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------------------------------------- methods
 def _load_grasps_for(args: argparse.Namespace):
     """(obj, hand, grasps, trial settings) for the evaluation commands, or an exit status."""
-    from sim.trial_settings import TrialSettings
-
     grasps, scale, hand = _read_grasp_file(args)
-    import dataclasses
-
-    settings = TrialSettings(matrix_free=bool(args.matrix_free))
+    changes: dict = {"matrix_free": bool(args.matrix_free)}
     if args.breakaway is not None:
-        settings = dataclasses.replace(settings, breakaway=args.breakaway == "on")
+        changes["breakaway"] = args.breakaway == "on"
+    settings = _trial_settings(args, **changes)
     return _load_object(args, scale=scale), hand, grasps, settings
 
 

@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 from sim.geometry import make_pose
 from sim.grasp import Grasp
 from sim.objects import prepare_object
+from sim.trial_settings import TrialSettings
 from tests.conftest import make_box, make_cylinder, make_mug
 
 MASS_KG = {"box": 0.175, "cylinder": 0.595, "mug": 0.08}   # seed Table I: Pop-Tarts box, Fuze bottle, plastic mug
@@ -64,3 +65,16 @@ JAW_TOP_PINCH_BOX = Grasp(make_pose([0.0, 0.0, 0.07 + 0.1124 - 0.03], Rotation.f
 
 # Barrett 0.5 m above the box, open: the fingers close on air.
 BARRETT_IN_AIR = Grasp(make_pose([0.0, 0.0, 0.5], Rotation.from_euler("x", math.pi)), {})
+
+
+# The Barrett model before the BH8-280 rebuild (issue 8, item 1) cannot open: its fingertips converge ~0.1 m from the
+# palm, so the guarded approach's 5 cm retreat collides with every Barrett grasp above (largest clear retreat,
+# measured with sim.approach.sweep_approach in 1 mm steps: box 4 mm, cylinder 23 mm, mug 0–3 mm). Until the rebuilt
+# hand lands, the Barrett known-answer tests start the approach at the pre-grasp (0: no retreat, no back-off).
+# With the rebuilt hand this should become TrialSettings().approach_distance_m (then delete it).
+BARRETT_APPROACH_M = 0.0
+
+
+def barrett_settings(**changes) -> TrialSettings:
+    """Default trial settings with the approach the current Barrett model admits (:data:`BARRETT_APPROACH_M`)."""
+    return TrialSettings(**{"approach_distance_m": BARRETT_APPROACH_M, **changes})

@@ -19,6 +19,7 @@ from sim.hands import get_hand
 from sim.objects import prepare_object
 from sim.uncertainty import perturbation_matrix
 from tests.conftest import make_cylinder
+from tests.physics.known_grasps import BARRETT_APPROACH_M, barrett_settings
 
 SIDE_ON_Y_CLOSING = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], float)  # hand +Z = object −X, hand Y = object Y
 RADIUS = 0.0365
@@ -26,6 +27,7 @@ SIDE_GRASP = {"pose": make_pose([RADIUS + 0.005, 0, 0], SIDE_ON_Y_CLOSING).tolis
 AIR_GRASP = {"pose": make_pose([0, 0, 0.4], np.diag([1.0, -1.0, -1.0])).tolist(), "joints": {}}
 TRIAL_KEYS = {"measure_b", "measure_c", "contact_links", "lifted", "diverged", "infeasible",
               "object_pose_in_hand_initial", "object_pose_in_hand_final", "sim_time_s", "wall_time_s"}
+BARRETT_APPROACH = ["--approach-mm", str(BARRETT_APPROACH_M * 1000)]   # see known_grasps.BARRETT_APPROACH_M
 SCORE_KEYS = {"dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early"}
 
 
@@ -49,15 +51,15 @@ def _run(capsys, argv) -> object:
 
 def test_trial_json_and_frames(files, capsys):
     argv = ["trial", str(files / "cyl.stl"), "--mass", "0.595", "--hand", "barrett", "--grasp", str(files / "side.json"),
-            "--json", "--cache-dir", str(files / "cache")]
+            "--json", "--cache-dir", str(files / "cache")] + BARRETT_APPROACH
     out = _run(capsys, argv)
     assert TRIAL_KEYS <= out.keys()
     assert out["measure_b"] in (0.0, 0.5, 1.0) and 0.0 <= out["measure_c"] <= 1.0
     assert isinstance(out["lifted"], bool) and isinstance(out["infeasible"], bool) and out["diverged"] is None
     assert all(isinstance(x, str) for x in out["contact_links"]) and out["perturbation"] is None
     assert out["sim_time_s"] > 0 and out["wall_time_s"] > 0
-    # The initial object pose in the hand frame is the inverse of the grasp pose (no back-off was needed).
-    assert out["backoff_m"] == 0.0
+    # The initial object pose in the hand frame is the inverse of the planned grasp pose (Measure C's reference).
+    assert out["approach_start_m"] == 0.0 and out["approach_stop"] == "pre-grasp"
     np.testing.assert_allclose(out["object_pose_in_hand_initial"], invert(np.array(SIDE_GRASP["pose"])), atol=1e-9)
     assert np.array(out["object_pose_in_hand_final"]).shape == (4, 4)
     # This grasp holds the bottle with palm and fingers (issue 2: B = 1, C close to 1).
@@ -68,7 +70,7 @@ def test_trial_json_and_frames(files, capsys):
     assert p["seed"] == 7
     obj = prepare_object(make_cylinder(), mass_kg=0.595)
     delta = perturbation_matrix(p["translation_m"], p["rotvec_rad"], obj.com)
-    assert perturbed["backoff_m"] == 0.0 and not perturbed["infeasible"]  # this seed's pose error clears the bottle
+    assert perturbed["approach_start_m"] == 0.0 and not perturbed["infeasible"]  # this seed's pose error clears the bottle
     np.testing.assert_allclose(perturbed["object_pose_in_hand_initial"],
                                invert(delta @ np.array(SIDE_GRASP["pose"])), atol=1e-9)
     assert 0.0 < np.linalg.norm(p["translation_m"]) < 0.05 and np.linalg.norm(p["rotvec_rad"]) > 0.01
@@ -77,21 +79,23 @@ def test_trial_json_and_frames(files, capsys):
 def test_score_stops_an_air_grasp_after_the_nominal_trial(files, capsys):
     rows = _run(capsys, ["score", str(files / "cyl.stl"), "--mass", "0.595", "--hand", "barrett",
                          "--grasps", str(files / "air_list.json"), "--samples", "50", "--seed", "3", "--limit", "1",
-                         "--json"])
+                         "--json"] + BARRETT_APPROACH)
     assert len(rows) == 1 and SCORE_KEYS <= rows[0].keys()
     assert rows[0]["db"] == 0.0 and rows[0]["stopped_early"] == "nominal" and rows[0]["trials_run"] == 1
     assert rows[0]["dbu"] is None and rows[0]["dcu"] is None
 
 
 def test_score_is_bit_identical(files, capsys):
-    base = ["--mass", "0.595", "--hand", "barrett", "--samples", "2", "--seed", "11", "--json"]
+    base = ["--mass", "0.595", "--hand", "barrett", "--samples", "2", "--seed", "11", "--json"] + BARRETT_APPROACH
     first = _run(capsys, ["score", str(files / "cyl.stl"), "--grasps", str(files / "side_list.json")] + base)
     again = _run(capsys, ["score", str(files / "cyl.stl"), "--grasps", str(files / "side_list.json")] + base)
     assert first == again
     (row,) = first
     assert SCORE_KEYS <= row.keys() and row["trials_run"] == 3 and row["stopped_early"] is None
     assert row["dbu"] in (0.0, 0.25, 0.5, 0.75, 1.0) and 0.0 <= row["dcu"] <= 1.0
-    assert row["dbu_se"] is not None and row["dbu_se"] >= 0.0
+    # Infeasible perturbed trials are left out of the means (issue 8); with two feasible ones there is an SE.
+    assert row["n_infeasible"] in (0, 1, 2)
+    assert (row["dbu_se"] is not None and row["dbu_se"] >= 0.0) == (row["n_infeasible"] == 0)
 
 
 
@@ -128,7 +132,8 @@ def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
     grasp = Grasp.from_json(SIDE_GRASP)
     seen = []
     with pytest.raises(EvaluationCanceled) as info:
-        evaluate_grasp(obj, hand, grasp, policy=EvaluationPolicy(n_samples=5), rng=candidate_rng(1, 0),
+        evaluate_grasp(obj, hand, grasp, settings=barrett_settings(), policy=EvaluationPolicy(n_samples=5),
+                       rng=candidate_rng(1, 0),
                        should_stop=lambda: len(seen) >= 1, on_trial=lambda i, r: seen.append((i, r)))
     assert [i for i, _ in seen] == [0] and info.value.trials_run == 1
     assert info.value.partial.db == seen[0][1].measure_b == 1.0
@@ -138,14 +143,14 @@ def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
 def test_full_score_follows_the_policy_with_the_real_trial(files):
     obj = prepare_object(make_cylinder(), mass_kg=0.595)
     hand = get_hand("barrett")
-    score = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), policy=EvaluationPolicy(n_samples=20),
-                           rng=candidate_rng(5, 0))
+    score = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), settings=barrett_settings(),
+                           policy=EvaluationPolicy(n_samples=20), rng=candidate_rng(5, 0))
     bs = [t.measure_b for t in score.trials]
     if score.stopped_early == "stage2":
         assert score.trials_run == 11 and np.mean(bs) < 0.9
     else:
         assert score.stopped_early is None and score.trials_run == 21 and np.mean(bs[:10]) >= 0.9
     assert score.dbu == pytest.approx(np.mean(bs))
-    again = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), policy=EvaluationPolicy(n_samples=20),
-                           rng=candidate_rng(5, 0))
+    again = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), settings=barrett_settings(),
+                           policy=EvaluationPolicy(n_samples=20), rng=candidate_rng(5, 0))
     assert again.to_json()["trials"] == score.to_json()["trials"] and again.dbu == score.dbu

@@ -71,7 +71,7 @@ def test_dynamic_scores_are_those_of_evaluate_grasp_with_the_same_generator(box,
 
 def test_sa_is_the_static_closing_and_sau_uses_the_dynamic_perturbations(box, jaw, grasp, scores):
     scene = KinematicScene(box, jaw)
-    st = StaticSettings(max_backoff_m=TrialSettings().backoff_max_m)
+    st = StaticSettings(approach_distance_m=TrialSettings().approach_distance_m)
     assert scores.sa == pytest.approx(static_epsilon(box, close_static(scene, jaw, grasp, st)))
     from sim.uncertainty import perturbation_matrix
 

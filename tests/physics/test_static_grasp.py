@@ -83,15 +83,21 @@ def test_far_hand_closes_to_the_limits_without_contacts(box):
     assert static_epsilon(box, r) == 0.0
 
 
-def test_start_in_collision_scores_zero_unless_backoff_allowed(box):
+def test_start_in_collision_scores_zero_unless_the_approach_starts_outside(box):
+    """Hand body (bottom at z = 0.115 − 0.0584 = 56.6 mm) planned 13.4 mm inside the box top (70 mm): without an
+    approach it starts in collision; retreated 5 cm the kinematic approach stops at the first contact, about
+    13.4 mm short (to within one 2 mm sweep step and the detector margin), and the jaws close on the sides; retreated
+    only 1 cm the retreat pose itself collides."""
     hand = get_hand("parallel_jaw")
     scene = KinematicScene(box, hand)
-    g = Grasp(make_pose([0, 0, 0.115], TOP_DOWN_X_CLOSING), {})   # fingertips inside the box top
+    g = Grasp(make_pose([0, 0, 0.115], TOP_DOWN_X_CLOSING), {})   # hand body inside the box top
     r = close_static(scene, hand, g)
     assert r.start_in_collision and r.contacts == [] and static_epsilon(box, r) == 0.0
-    backed = close_static(scene, hand, g, StaticSettings(max_backoff_m=0.05))
-    assert not backed.start_in_collision and backed.backoff_m > 0
-    assert backed.link_names == ["left_finger", "right_finger"]
+    approached = close_static(scene, hand, g, StaticSettings(approach_distance_m=0.05))
+    assert not approached.start_in_collision
+    assert 0.0134 <= approached.approach_shortfall_m <= 0.0134 + 0.0025
+    assert approached.link_names == ["left_finger", "right_finger"]
+    assert close_static(scene, hand, g, StaticSettings(approach_distance_m=0.01)).start_in_collision
 
 
 def test_perturbation_moves_the_hand_relative_to_the_object(box):

@@ -14,7 +14,7 @@ from sim.hands import get_hand
 from sim.trial import run_trial
 from sim.trial_settings import TrialSettings
 
-from .known_grasps import BARRETT_GRASPS, BARRETT_IN_AIR, JAW_TOP_PINCH_BOX, physics_object
+from .known_grasps import BARRETT_GRASPS, BARRETT_IN_AIR, JAW_TOP_PINCH_BOX, barrett_settings, physics_object
 
 
 def _angle(R0, R1) -> float:
@@ -38,7 +38,7 @@ def test_untouched_object_rests(name):
 
 
 def test_side_power_grasp_lifts_the_cylinder():
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"])
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"], barrett_settings())
     assert r.diverged is None and not r.infeasible
     assert r.lifted
     assert r.measure_b == 1.0
@@ -49,7 +49,7 @@ def test_side_power_grasp_lifts_the_cylinder():
 
 
 def test_low_friction_drops_the_cylinder():
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"], TrialSettings(mu_hand=0.05))
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"], barrett_settings(mu_hand=0.05))
     assert r.diverged is None
     assert not r.lifted
     assert r.measure_b == 0.0
@@ -57,7 +57,7 @@ def test_low_friction_drops_the_cylinder():
 
 
 def test_fingers_closing_on_air_score_zero():
-    r = run_trial(physics_object("box"), get_hand("barrett"), BARRETT_IN_AIR)
+    r = run_trial(physics_object("box"), get_hand("barrett"), BARRETT_IN_AIR, barrett_settings())
     assert r.diverged is None and not r.infeasible
     assert r.contact_links == []
     assert r.measure_b == 0.0 and not r.lifted
@@ -94,8 +94,8 @@ def test_same_inputs_give_identical_results():
 
     obj = physics_object("mug")
     delta = sample_perturbation(np.random.default_rng(7), 0.005, math.radians(5), com=obj.com)
-    a = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], perturbation=delta).to_json()
-    b = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], perturbation=delta).to_json()
+    a = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], barrett_settings(), perturbation=delta).to_json()
+    b = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], barrett_settings(), perturbation=delta).to_json()
     a.pop("wall_time_s"), b.pop("wall_time_s")
     assert a == b
 
@@ -106,8 +106,8 @@ def test_default_settings_match_the_reference_setting():
     hand = get_hand("barrett")
     for name, grasp in BARRETT_GRASPS.items():
         obj = physics_object(name)
-        d = run_trial(obj, hand, grasp, TrialSettings())
-        ref = run_trial(obj, hand, grasp, TrialSettings.reference())
+        d = run_trial(obj, hand, grasp, barrett_settings())
+        ref = run_trial(obj, hand, grasp, TrialSettings.reference(approach_distance_m=barrett_settings().approach_distance_m))
         assert d.diverged is None and ref.diverged is None
         assert d.measure_b == ref.measure_b == 1.0, name
         assert abs(d.measure_c - ref.measure_c) < 0.1, name
@@ -116,37 +116,70 @@ def test_default_settings_match_the_reference_setting():
 def test_unstable_setting_is_reported_as_diverged():
     """A 10 ms step with a 15× closing speed and a 100 N·m motor drives the fingers deep into the mug."""
     s = TrialSettings(dt=0.01, control_every=1, v0=30.0, tau_m=100.0)
-    r = run_trial(physics_object("mug"), get_hand("barrett"), BARRETT_GRASPS["mug"], s)
+    r = run_trial(physics_object("mug"), get_hand("barrett"), BARRETT_GRASPS["mug"], s.replace(
+        approach_distance_m=barrett_settings().approach_distance_m))
     assert r.diverged is not None and ("penetration" in r.diverged or "flung" in r.diverged)
     assert r.measure_b == 0.0 and r.measure_c == 0.0 and not r.lifted
 
 
-def test_initial_interpenetration_is_infeasible_not_simulated():
-    """Palm 2 cm inside the cylinder: a back-off of at most 1 cm does not clear it → infeasible, nothing simulated."""
+def test_a_retreat_pose_that_collides_is_infeasible_not_simulated():
+    """Palm 3.5 cm inside the cylinder (3 cm past the 5 mm standoff): retreated 1 cm it is still 2.5 cm inside →
+    infeasible, nothing simulated, and the reason names the retreat and the palm."""
     g = BARRETT_GRASPS["cylinder"]
     T = g.pose.copy()
     T[:3, 3] += 0.03 * T[:3, 2]
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints), TrialSettings(backoff_max_m=0.01))
-    assert r.infeasible and r.infeasible_reason and "palm" in r.infeasible_reason
-    assert r.sim_time_s == 0.0 and r.measure_b == 0.0
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints),
+                  TrialSettings(approach_distance_m=0.01))
+    assert r.infeasible and r.infeasible_reason.startswith("retreat pose 10 mm back collides") and "palm" in r.infeasible_reason
+    assert r.sim_time_s == 0.0 and r.measure_b == 0.0 and r.approach_stop == "none"
 
 
-def test_backoff_clears_a_shallow_start():
-    """Palm 3 mm inside the cylinder: backed off along −Z of the hand, then simulated."""
-    g = BARRETT_GRASPS["cylinder"]
-    T = g.pose.copy()
-    T[:3, 3] += 0.013 * T[:3, 2]
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints))
-    assert not r.infeasible
-    assert 0.003 <= r.backoff_m <= 0.02
-    assert r.sim_time_s > 0.5
+def _jaw_shifted_onto_the_box_top(dx_m: float) -> Grasp:
+    T = JAW_TOP_PINCH_BOX.pose.copy()
+    T[0, 3] += dx_m
+    return Grasp(T, JAW_TOP_PINCH_BOX.joints)
+
+
+def test_a_start_inside_the_object_approaches_from_outside_and_stops_on_contact():
+    """The jaw's top pinch moved 2 cm along the closing axis puts the right finger (inner face x = −20 mm, 12 mm
+    thick) 3 cm deep into the box's −X wall (x = −25 mm): without a retreat it is infeasible (as the old 2 cm back-off
+    was: the fingertip is 3 cm down). Retreated 5 cm it is clear; the guarded move lands the finger on the box top
+    and stops on the force threshold about 3 cm short of the pre-grasp (the fingertip was planned 3 cm below the top)."""
+    obj, hand = physics_object("box"), get_hand("parallel_jaw")
+    g = _jaw_shifted_onto_the_box_top(0.02)
+    assert run_trial(obj, hand, g, TrialSettings(approach_distance_m=0.0)).infeasible
+    r = run_trial(obj, hand, g, TrialSettings())
+    assert not r.infeasible and r.diverged is None
+    assert r.approach_stop == "force"
+    assert r.approach_shortfall_m == pytest.approx(0.03, abs=0.004)
+    assert 0.0 < r.approach_start_m <= 0.05 and r.phase_times_s["close"] > 0.0
+
+
+def test_the_approach_pushes_an_object_in_the_way():
+    """Jaw approaching the box's 5 × 14 cm face horizontally with its body planned 1 cm inside the face: the swept
+    path stops 0–2.5 mm before contact (one sweep step plus the detector margin), and the guarded move pushes the 175 g box (friction ≈ 0.5 N, far below the
+    5 N threshold) about 1 cm along the approach to reach the pre-grasp."""
+    obj, hand = physics_object("box"), get_hand("parallel_jaw")
+    zh = np.array([0.0, -1.0, 0.0])       # approach toward the box's +Y face (y = +45 mm)
+    xh = np.array([1.0, 0.0, 0.0])        # fingers close along the 5 cm side
+    body_front = 0.0584                   # hand body front face along hand +Z (parallel_jaw FINGER_JOINT_Z_M)
+    g = Grasp(make_pose([0.0, 0.045 + body_front - 0.01, 0.0], np.column_stack([xh, np.cross(zh, xh), zh])),
+              {"opening": 0.08})
+    s = TrialSettings(lift_height_m=0.0, hold_s=0.0, close_timeout_s=0.05)
+    r = run_trial(obj, hand, g, s)
+    assert not r.infeasible and r.diverged is None
+    assert r.approach_stop == "pre-grasp" and r.approach_shortfall_m < 1e-4
+    assert 0.01 <= r.approach_start_m <= 0.0125
+    # The object moved ≈ 1 cm along the approach (object −Y) relative to the planned relative pose.
+    moved = r.object_pose_in_hand_final[:3, 3] - r.object_pose_in_hand_initial[:3, 3]
+    assert moved[2] == pytest.approx(0.01, abs=0.002)
 
 
 def test_coupling_and_target_joint_angles_in_free_closing():
     """In free air the distal follows proximal/3 (Barrett coupling); a target angle stops the proximal there."""
     hand = get_hand("barrett")
     r = run_trial(physics_object("box"), hand, BARRETT_IN_AIR,
-                  TrialSettings(target_joints=(("f3_proximal_joint", 0.5),), lift_height_m=0.0, hold_s=0.0))
+                  barrett_settings(target_joints=(("f3_proximal_joint", 0.5),), lift_height_m=0.0, hold_s=0.0))
     q = r.final_joints
     assert q["f3_proximal_joint"] == pytest.approx(0.5, abs=0.01)
     assert q["f3_distal_joint"] == pytest.approx(0.5 / 3, abs=0.02)
@@ -157,8 +190,8 @@ def test_coupling_and_target_joint_angles_in_free_closing():
 def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
     obj = physics_object("cylinder")
     hand = get_hand("barrett")
-    on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"])
-    off = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings(breakaway=False))
+    on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], barrett_settings())
+    off = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], barrett_settings(breakaway=False))
     assert on.breakaway_fingers          # the proximal links meet the cylinder first
     # After break-away the distal closed further than its coupled 1/3 of the proximal.
     f = on.breakaway_fingers[0]

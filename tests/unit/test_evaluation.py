@@ -83,7 +83,13 @@ def test_nominal_failure_stops_at_once():
 
 
 def test_infeasible_nominal_and_diverged_trials():
-    assert _evaluate(Script(Scripted(1.0, 1.0, infeasible=True))).stopped_early == "infeasible"
+    # A nominal trial whose retreat collides: the planned grasp cannot be approached, so it stops like a failed one.
+    stopped = _evaluate(Script(Scripted(1.0, 1.0, infeasible=True)))
+    assert stopped.stopped_early == "infeasible" and stopped.trials_run == 1
+    assert (stopped.db, stopped.dc, stopped.dbu, stopped.infeasible_share) == (0.0, 0.0, None, None)
+    # Without early termination the perturbed trials still run (they may be approachable); Db stays 0.
+    kept = _evaluate(Script(Scripted(1.0, 1.0, infeasible=True)), EvaluationPolicy(n_samples=3, early_termination=False))
+    assert kept.stopped_early is None and kept.trials_run == 4 and kept.db == 0.0 and kept.dbu == 1.0
     # A diverged trial is a failed trial (B = C = 0) whatever measures it carried.
     perturbed = [Scripted(1.0, 1.0, diverged="nan state")] + [Scripted(1.0, 1.0)] * 4
     score = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=5))
@@ -184,13 +190,15 @@ def test_candidate_rng_is_default_rng_of_seed_and_index():
     assert np.array_equal(candidate_rng(5, 2).random(4), np.random.default_rng([5, 2]).random(4))
 
 
-def test_infeasible_perturbed_trials_count_as_failures_or_are_left_out():
+def test_infeasible_perturbed_trials_are_left_out_by_default_or_count_as_failures():
     perturbed = [Scripted(1.0, 0.9, infeasible=True)] * 3 + [Scripted(1.0, 0.9)] * 7 + [Scripted(1.0, 0.7)] * 5
-    failure = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15))
+    assert EvaluationPolicy().infeasible_as_failure is False   # issue 8: left out unless asked
+    failure = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15, infeasible_as_failure=True))
     assert failure.stopped_early == "stage2" and failure.trials_run == 11  # 7/10 < 0.9
     assert failure.n_infeasible == 3 and failure.dbu == pytest.approx(0.7)
-    left_out = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15, infeasible_as_failure=False))
+    left_out = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15))
     assert left_out.stopped_early is None and left_out.trials_run == 16 and left_out.n_infeasible == 3
+    assert left_out.infeasible_share == pytest.approx(3 / 15) and left_out.to_json()["infeasible_share"] == 0.2
     assert left_out.dbu == 1.0 and left_out.dcu == pytest.approx((7 * 0.9 + 5 * 0.7) / 12)
     # With every one of the first ten left out there is no evidence of success: stage 2 stops.
     none = _evaluate(Script(Scripted(1, 1), [Scripted(1, 1, infeasible=True)] * 10),
