@@ -429,7 +429,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
                 depth=float(depth), force=T_obj_world[:3, :3] @ (-f))
         for link, other, p, nrm, f, depth in zip(*last_contacts) if other == "object"]
     return TrialResult(
-        measure_b=measure_b(len(links), held=lifted),
+        measure_b=measure_b(links, held=lifted, rule=hand.hold_rule),
         measure_c=measure_c(dp, dr, s.c_limit_m, s.c_limit_rad),
         measure_c_max=measure_c(max_dp, max_dr, s.c_limit_m, s.c_limit_rad),
         contact_links=links, lifted=bool(lifted), diverged=None, infeasible=False, infeasible_reason=None,

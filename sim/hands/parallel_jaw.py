@@ -12,7 +12,12 @@ Sources (see ``/work/shared/notes/hand-geometry-facts.md``):
 
 from __future__ import annotations
 
+from ..measures import HoldRule
 from .spec import BoxGeom, HandSpec, JointSpec, LinkSpec, MotorSpec, PreshapeDof, translation
+
+# Measure B for a parallel jaw (issue 8; sim.measures): both pads on the object → 1, one pad + body → 0.5.
+JAW_HOLD_RULE = HoldRule(full_links=2, half_links=2, full_requires=("left_finger", "right_finger"),
+                         description="both pads touching, object held -> 1; one pad + body -> 0.5")
 
 FINGER_JOINT_Z_M = 0.0584   # [FRANKA] finger joints 0.0584 m above the hand base
 FINGER_TIP_Z_M = 0.1124     # [ACRONYM] fingertips reach z ≈ 0.112 m (TCP at 0.1034 [FRANKA])
@@ -58,4 +63,5 @@ def franka_parallel_jaw() -> HandSpec:
         approach_depth_m=FINGER_TIP_Z_M,
         preshape_to_joints=_preshape_to_joints,
         description="Franka Emika hand style parallel jaw (franka_description / ACRONYM dimensions)",
+        hold_rule=JAW_HOLD_RULE,
     )

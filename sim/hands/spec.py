@@ -16,6 +16,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from ..errors import InvalidGrasp
+from ..measures import SEED_HOLD_RULE, HoldRule
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,7 @@ class HandSpec:
     approach_depth_m: float
     preshape_to_joints: Callable[[dict[str, float]], dict[str, float]] = field(repr=False)
     description: str = ""
+    hold_rule: HoldRule = SEED_HOLD_RULE   # which contact links make a secure hold (Measure B, sim.measures)
 
     @property
     def link_names(self) -> tuple[str, ...]:

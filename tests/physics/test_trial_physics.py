@@ -66,11 +66,12 @@ def test_fingers_closing_on_air_score_zero():
         assert r.final_joints[f"{f}_proximal_joint"] == pytest.approx(math.radians(140), abs=0.02)
 
 
-def test_two_link_pinch_scores_half():
+def test_two_pad_pinch_is_a_secure_hold_for_the_jaw():
+    """Issue 8: the jaw's hold rule gives a lifted two-pad pinch B = 1 (the seed's link count would give 0.5)."""
     r = run_trial(physics_object("box"), get_hand("parallel_jaw"), JAW_TOP_PINCH_BOX)
     assert r.lifted
     assert r.contact_links == ["left_finger", "right_finger"]
-    assert r.measure_b == 0.5
+    assert r.measure_b == 1.0
 
 
 def test_closing_stops_at_the_torque_limit():

@@ -24,6 +24,31 @@ def test_measure_b_three_step_score():
     assert measure_b(5, held=False) == 0.0
 
 
+def test_measure_b_follows_each_hands_hold_rule():
+    """Barrett: the seed's rule (≥ 3 links → 1, 2 → 0.5, whatever links). Parallel jaw: both pads → 1 (with or
+    without the body), one pad + body → 0.5, one pad alone → 0; a dropped object → 0 for both."""
+    from sim.hands import get_hand
+    from sim.measures import SEED_HOLD_RULE
+
+    barrett, jaw = get_hand("barrett"), get_hand("parallel_jaw")
+    assert barrett.hold_rule == SEED_HOLD_RULE
+    b = barrett.hold_rule
+    assert measure_b(["palm", "f1_proximal", "f3_distal"], rule=b) == 1.0
+    assert measure_b(["f1_proximal", "f1_distal"], rule=b) == 0.5      # one finger, two links: may dangle
+    assert measure_b(["f3_distal"], rule=b) == 0.0
+    assert measure_b(["palm", "f1_proximal", "f3_distal"], held=False, rule=b) == 0.0
+    j = jaw.hold_rule
+    assert set(j.full_requires) <= set(jaw.link_names)
+    assert measure_b(["left_finger", "right_finger"], rule=j) == 1.0    # the two-pad pinch (seed rule: 0.5)
+    assert measure_b(["hand", "left_finger", "right_finger"], rule=j) == 1.0
+    assert measure_b(["hand", "left_finger"], rule=j) == 0.5
+    assert measure_b(["right_finger"], rule=j) == 0.0 and measure_b(["hand"], rule=j) == 0.0
+    assert measure_b(["left_finger", "right_finger"], held=False, rule=j) == 0.0
+    assert measure_b(["left_finger", "right_finger"]) == 0.5           # the seed's count for comparison
+    with pytest.raises(ValueError):
+        measure_b(2, rule=j)
+
+
 def test_seed_limits():
     assert C_LIMIT_M == 0.05 and C_LIMIT_RAD == pytest.approx(math.radians(30))
 
