@@ -263,9 +263,15 @@ class Candidate(Base):
     dc: Mapped[float | None]
     dcu: Mapped[float | None]
     dcu_se: Mapped[float | None]
+    # Success probability (issue 8): share of the counted perturbed trials that held the object (B > 0) and its
+    # Wilson 95 % interval [p_success_lo, p_success_hi]; NULL when no perturbed trial was counted (migration 0002).
+    p_success: Mapped[float | None]
+    p_success_lo: Mapped[float | None]
+    p_success_hi: Mapped[float | None]
     trials_run: Mapped[int] = mapped_column(default=0)          # dynamic trials incl. the nominal one
     stopped_early: Mapped[str | None] = mapped_column(sa.String(16))   # None | nominal | stage2 | infeasible
     n_diverged: Mapped[int] = mapped_column(default=0)
+    n_infeasible: Mapped[int] = mapped_column(default=0, server_default="0")   # perturbed trials whose retreat collided
     failure_reason: Mapped[str | None] = mapped_column(sa.Text)        # infeasible / diverged / error reason
     result: Mapped[dict[str, Any] | None]                              # extra per-method detail (trial counts …)
     wall_time_s: Mapped[float | None]

@@ -35,8 +35,10 @@ from .models import (
     utcnow,
 )
 
-#: Columns the planner query may order or filter by (the eight methods, their SEs, trials run).
-ORDERABLE = SCORE_COLUMNS + ("sau_se", "dau_se", "dbu_se", "dcu_se", "trials_run")
+#: Columns the planner query may order or filter by (the eight methods, their SEs, the success probability and its
+#: Wilson 95 % bounds, trials run).
+ORDERABLE = SCORE_COLUMNS + ("sau_se", "dau_se", "dbu_se", "dcu_se", "p_success", "p_success_lo", "p_success_hi",
+                             "trials_run")
 
 
 def _insert(session: Session, table):
@@ -283,7 +285,8 @@ def insert_candidates(session: Session, job_id: str, rows: Iterable[Mapping[str,
 
     Each row: ``index, chunk_index, object_id, hand_id, px…qz, pose (4×4 list), joints (dict)``.
     """
-    rows = [{**r, "job_id": job_id, "status": CandidateStatus.pending.value, "trials_run": 0, "n_diverged": 0}
+    rows = [{**r, "job_id": job_id, "status": CandidateStatus.pending.value, "trials_run": 0, "n_diverged": 0,
+             "n_infeasible": 0}
             for r in rows]
     if not rows:
         return 0
@@ -307,12 +310,12 @@ def chunk_candidates(session: Session, job_id: str, start: int, stop: int) -> li
 
 def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, status: CandidateStatus,
                            scores: Mapping[str, float | None], trials_run: int, stopped_early: str | None,
-                           n_diverged: int = 0, failure_reason: str | None = None,
+                           n_diverged: int = 0, n_infeasible: int = 0, failure_reason: str | None = None,
                            result: Mapping[str, Any] | None = None, wall_time_s: float | None = None,
                            worker: str | None = None, trials: Sequence[Mapping[str, Any]] = ()) -> bool:
     """Record a candidate's evaluation once. Returns False (and changes nothing) if it was already recorded.
 
-    ``scores`` maps method columns (``sa`` … ``dcu``, ``*_se``) to values; ``trials`` are optional per-trial rows
+    ``scores`` maps method columns (``sa`` … ``dcu``, ``*_se``, ``p_success``, ``p_success_lo``/``_hi``) to values; ``trials`` are optional per-trial rows
     (``trial_index, perturbation, b, c, c_max, a, diverged, infeasible``). The job's counters are bumped in the
     same transaction, so they stay exact under retries.
     """
@@ -323,6 +326,7 @@ def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, 
         sa.update(Candidate)
         .where(Candidate.id == candidate_id, Candidate.status == CandidateStatus.pending)
         .values(status=status, trials_run=int(trials_run), stopped_early=stopped_early, n_diverged=int(n_diverged),
+                n_infeasible=int(n_infeasible),
                 failure_reason=failure_reason, result=dict(result) if result is not None else None,
                 wall_time_s=wall_time_s, worker=worker, evaluated_at=utcnow(),
                 **{k: (None if v is None else float(v)) for k, v in scores.items()})
@@ -372,8 +376,10 @@ def candidate_public(c: Candidate) -> dict[str, Any]:
         "joints": c.joints,
         "scores": {k: getattr(c, k) for k in SCORE_COLUMNS},
         "standard_errors": {k: getattr(c, f"{k}_se") for k in ("sau", "dau", "dbu", "dcu")},
+        "p_success": c.p_success,
+        "p_success_ci95": [c.p_success_lo, c.p_success_hi] if c.p_success_lo is not None else None,
         "trials_run": c.trials_run, "stopped_early": c.stopped_early, "n_diverged": c.n_diverged,
-        "failure_reason": c.failure_reason,
+        "n_infeasible": c.n_infeasible, "failure_reason": c.failure_reason,
     }
 
 

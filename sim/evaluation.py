@@ -2,7 +2,9 @@
 
 For one grasp: a nominal (unperturbed) dynamic trial, then up to ``n_samples`` trials from perturbed relative poses
 (:mod:`sim.uncertainty`). DbU / DcU are the means of Measure B / C over the perturbed trials, with standard errors
-s/sqrt(n) (s = sample standard deviation, ddof = 1). Early termination (seed Section VI): stop when the nominal
+s/sqrt(n) (s = sample standard deviation, ddof = 1), and the success probability p = the share of the counted
+perturbed trials that held the object (B > 0) with its Wilson 95 % interval (:func:`sim.stats.wilson_interval`;
+issue 8). Early termination (seed Section VI): stop when the nominal
 trial fails, or when the mean B of the first ``stage2_samples`` perturbed trials is below ``stage2_threshold``.
 
 Infeasible trials (the retreat pose of the approach already collides, :mod:`sim.trial`): a perturbed one is left
@@ -25,6 +27,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import InvalidSettings, SimError
+from .stats import wilson_interval
 from .uncertainty import E_P_DEFAULT_M, E_R_DEFAULT_RAD, perturbation_matrix, sample_error
 
 #: Stages at which an evaluation can stop before ``n_samples`` perturbed trials.
@@ -110,6 +113,18 @@ class GraspScore:
     trials: list[TrialRecord] = field(default_factory=list)
     n_infeasible: int = 0  # perturbed trials whose retreat pose collided (never simulated)
     n_diverged: int = 0  # perturbed trials that diverged
+    n_held: int = 0  # counted perturbed trials that held the object (B > 0)
+    n_counted: int = 0  # perturbed trials in the means (all run, less the infeasible ones unless they count)
+
+    @property
+    def p_success(self) -> float | None:
+        """Share of the counted perturbed trials that held the object (B > 0); None if none was counted."""
+        return self.n_held / self.n_counted if self.n_counted else None
+
+    @property
+    def p_success_ci95(self) -> tuple[float, float] | None:
+        """Wilson 95 % interval ``(low, high)`` of :attr:`p_success` (None if no trial was counted)."""
+        return wilson_interval(self.n_held, self.n_counted) if self.n_counted else None
 
     @property
     def perturbed_run(self) -> int:
@@ -129,6 +144,9 @@ class GraspScore:
             "trials_run": self.trials_run, "stopped_early": self.stopped_early,
             "n_infeasible": self.n_infeasible, "infeasible_share": self.infeasible_share,
             "n_diverged": self.n_diverged,
+            "p_success": self.p_success,
+            "p_success_ci95": list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
+            "n_held": self.n_held, "n_counted": self.n_counted,
             "nominal": nominal, "trials": [t.to_json() for t in self.trials],
         }
 
@@ -200,7 +218,7 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
         return GraspScore(db=db, dc=dc, dbu=dbu, dbu_se=dbu_se, dcu=dcu, dcu_se=dcu_se, dcu_max=dcu_max,
                           dcu_max_se=dcu_max_se, trials_run=1 + counts["run"], stopped_early=stopped, nominal=nominal,
                           trials=list(records) if policy.keep_trials else [], n_infeasible=counts["infeasible"],
-                          n_diverged=counts["diverged"])
+                          n_diverged=counts["diverged"], n_held=sum(1 for b in bs if b > 0), n_counted=len(bs))
 
     if policy.early_termination:
         if nominal.infeasible:

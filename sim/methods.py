@@ -79,6 +79,10 @@ class MethodScores:
     trials_run: int = 0                  # dynamic trials, including the nominal one
     static_trials: int = 0               # static closings (1 for Sa + the SaU ones)
     stopped_early: str | None = None     # None | "nominal" | "stage2" | "infeasible"
+    p_success: float | None = None       # share of counted perturbed dynamic trials that held (B > 0)
+    p_success_ci95: tuple[float, float] | None = None   # its Wilson 95 % interval
+    n_infeasible: int = 0                # perturbed dynamic trials whose retreat pose collided
+    infeasible_share: float | None = None
     static_start_in_collision: bool | None = None
     trials: list[dict] = field(default_factory=list)
     methods: frozenset[str] = DEFAULT_METHODS
@@ -88,6 +92,9 @@ class MethodScores:
     def to_json(self) -> dict:
         out: dict[str, Any] = {k: getattr(self, k) for k in METHOD_ORDER}
         out.update({k: getattr(self, k) for k in ("sau_se", "dau_se", "dbu_se", "dcu_se")})
+        out.update(p_success=self.p_success,
+                   p_success_ci95=list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
+                   n_infeasible=self.n_infeasible, infeasible_share=self.infeasible_share)
         out.update(trials_run=self.trials_run, static_trials=self.static_trials, stopped_early=self.stopped_early,
                    static_start_in_collision=self.static_start_in_collision,
                    methods=[m for m in METHOD_ORDER if m in self.methods], trials=list(self.trials),
@@ -131,6 +138,8 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
         scores.grasp_score = gs
         scores.trials_run = gs.trials_run
         scores.stopped_early = gs.stopped_early
+        scores.p_success, scores.p_success_ci95 = gs.p_success, gs.p_success_ci95
+        scores.n_infeasible, scores.infeasible_share = gs.n_infeasible, gs.infeasible_share
         if "db" in methods:
             scores.db = gs.db
         if "dc" in methods:

@@ -287,6 +287,8 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
     """``db.queries.write_candidate_result`` keyword arguments from a ``sim.methods.MethodScores``."""
     data = scores.to_json()
     score_cols = {k: data.get(k) for k in queries.ORDERABLE if k != "trials_run" and k in data}
+    ci = data.get("p_success_ci95")
+    score_cols["p_success_lo"], score_cols["p_success_hi"] = (ci[0], ci[1]) if ci is not None else (None, None)
     gs = getattr(scores, "grasp_score", None)
     trials: list[dict[str, Any]] = []
     n_diverged = 0
@@ -311,11 +313,13 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
                            "perturbation": [float(x) for x in t.translation_m] + [float(x) for x in t.rotvec_rad],
                            "b": t.measure_b, "c": t.measure_c, "c_max": t.measure_c_max,
                            "a": a_by_index.get(int(t.index)), "diverged": t.diverged, "infeasible": bool(t.infeasible)})
-    extra = {k: data[k] for k in ("static_trials", "static_start_in_collision", "wall_time_s", "dcu_max") if k in data}
+    extra = {k: data[k] for k in ("static_trials", "static_start_in_collision", "wall_time_s", "dcu_max",
+                                  "infeasible_share") if k in data}
     if gs is not None and gs.dcu_max is not None:
         extra["dcu_max"] = gs.dcu_max
     return {"scores": score_cols, "trials_run": int(data.get("trials_run") or 0),
-            "stopped_early": data.get("stopped_early"), "n_diverged": n_diverged, "failure_reason": failure_reason,
+            "stopped_early": data.get("stopped_early"), "n_diverged": n_diverged,
+            "n_infeasible": int(data.get("n_infeasible") or 0), "failure_reason": failure_reason,
             "result": extra, "trials": trials if keep_trials else []}
 
 

@@ -13,7 +13,13 @@ from service.api.schemas import GraspPose, GraspPublic, GraspScores
 SCORE_FIELDS = tuple(GraspScores.model_fields)
 
 CSV_COLUMNS = ("rank", "candidate_id", "job_id", "candidate_index", "px", "py", "pz", "qw", "qx", "qy", "qz",
-               *SCORE_FIELDS, "trials_run", "stopped_early", "joints")
+               *SCORE_FIELDS, "p_success", "p_success_lo", "p_success_hi", "n_infeasible", "trials_run",
+               "stopped_early", "joints")
+
+
+def p_success_ci95(c: Candidate) -> list[float] | None:
+    """``[low, high]`` of the candidate's Wilson 95 % interval, or None."""
+    return None if c.p_success_lo is None or c.p_success_hi is None else [c.p_success_lo, c.p_success_hi]
 
 
 def grasp_public(c: Candidate, rank: int | None = None) -> GraspPublic:
@@ -21,6 +27,7 @@ def grasp_public(c: Candidate, rank: int | None = None) -> GraspPublic:
         rank=rank, candidate_id=c.id, job_id=c.job_id, candidate_index=c.index,
         pose=GraspPose(position_m=[c.px, c.py, c.pz], quaternion_wxyz=[c.qw, c.qx, c.qy, c.qz], matrix=c.pose),
         joints=c.joints or {}, scores=GraspScores(**{f: getattr(c, f) for f in SCORE_FIELDS}),
+        p_success=c.p_success, p_success_ci95=p_success_ci95(c), n_infeasible=c.n_infeasible or 0,
         trials_run=c.trials_run, stopped_early=c.stopped_early,
     )
 
@@ -33,7 +40,9 @@ def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
     for g in grasps:
         p, q = g.pose.position_m, g.pose.quaternion_wxyz
         scores = g.scores.model_dump()
+        lo, hi = g.p_success_ci95 if g.p_success_ci95 is not None else ("", "")
         w.writerow([g.rank, g.candidate_id, g.job_id, g.candidate_index, *p, *q,
-                    *("" if scores[f] is None else scores[f] for f in SCORE_FIELDS), g.trials_run,
+                    *("" if scores[f] is None else scores[f] for f in SCORE_FIELDS),
+                    "" if g.p_success is None else g.p_success, lo, hi, g.n_infeasible, g.trials_run,
                     g.stopped_early or "", json.dumps(g.joints, sort_keys=True)])
     return out.getvalue()

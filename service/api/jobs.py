@@ -15,16 +15,18 @@ from fastapi import APIRouter, Header, Query, Request, Response
 from sqlalchemy.exc import IntegrityError
 
 from db import queries
-from db.models import Candidate, GraspSet, Hand, Job, JobStatus
+from db.models import Candidate, GraspSet, GraspSetMember, Hand, Job, JobStatus
 from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
 from service.api.problems import ProblemError, problem_responses
-from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic
+from service.api.grasp_views import p_success_ci95
+from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic, SelectedGrasp
 from service.api.security import ReadAccess, SubmitAccess
 from worker import enqueue
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 MAX_FAILURES = 20  # candidate failures listed in GET /v1/jobs/{id}
+MAX_SELECTED = 10  # grasp-set members listed in GET /v1/jobs/{id}
 
 
 def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime | None = None) -> JobPublic:
@@ -60,6 +62,13 @@ def load_job_public(session, job_id: str) -> JobPublic:
     ).all()
     out.failures = [CandidateFailure(candidate_index=i, status=getattr(st, "value", st), stopped_early=se, reason=r)
                     for i, st, se, r in failed]
+    if out.grasp_set_id is not None:
+        members = session.execute(
+            sa.select(GraspSetMember.rank, Candidate).join(Candidate, Candidate.id == GraspSetMember.candidate_id)
+            .where(GraspSetMember.grasp_set_id == out.grasp_set_id).order_by(GraspSetMember.rank).limit(MAX_SELECTED)
+        ).all()
+        out.selected = [SelectedGrasp(rank=rank, candidate_index=c.index, dbu=c.dbu, dcu=c.dcu, p_success=c.p_success,
+                                      p_success_ci95=p_success_ci95(c)) for rank, c in members]
     return out
 
 

@@ -105,6 +105,9 @@ def planner_query(
     hand: Annotated[str, Query(description="hand name, e.g. barrett")],
     min_dbu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DbU ≥ this")] = None,
     min_dcu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DcU ≥ this")] = None,
+    min_success: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with p_success ≥ this")] = None,
+    min_success_lo: Annotated[float | None, Query(
+        ge=0, le=1, description="keep grasps whose p_success 95 % interval starts at or above this")] = None,
     order_by: Annotated[Literal[ORDERABLE], Query(description="score to order by, best first")] = "dcu",  # type: ignore[valid-type]
     limit: Annotated[int, Query(ge=1, le=10_000)] = 30,
 ) -> GraspsPublic:
@@ -113,6 +116,7 @@ def planner_query(
     hand_row = session.scalars(sa.select(Hand).where(Hand.name == hand)).first()
     if hand_row is None:
         raise ProblemError(422, "unknown-hand", f"no hand named {hand!r}; see GET /v1/hands")
-    mins = {k: v for k, v in (("dbu", min_dbu), ("dcu", min_dcu)) if v is not None}
+    mins = {k: v for k, v in (("dbu", min_dbu), ("dcu", min_dcu), ("p_success", min_success),
+                              ("p_success_lo", min_success_lo)) if v is not None}
     rows = queries.top_grasps(session, object_id, hand_row.id, order_by=order_by, min_scores=mins, limit=limit)
     return GraspsPublic(data=[grasp_public(c) for c in rows], count=len(rows))

@@ -77,6 +77,17 @@ class JobCounts(BaseModel):
     candidates_failed: int
 
 
+class SelectedGrasp(BaseModel):
+    """A grasp-set member in the job status (the full set is at ``links.grasp_set``)."""
+
+    rank: int
+    candidate_index: int
+    dbu: float | None
+    dcu: float | None
+    p_success: float | None
+    p_success_ci95: list[float] | None
+
+
 class CandidateFailure(BaseModel):
     candidate_index: int
     status: str
@@ -103,6 +114,8 @@ class JobPublic(BaseModel):
     error: dict[str, Any] | None
     failures: list[CandidateFailure] = Field(default_factory=list,
                                              description="candidates that failed or diverged (first 20; GET one job)")
+    selected: list[SelectedGrasp] = Field(default_factory=list,
+                                          description="the grasp set's first 10 members (GET one job, once succeeded)")
     grasp_set_id: int | None
     executor: str | None
     created_at: datetime
@@ -145,6 +158,10 @@ class GraspPublic(BaseModel):
     pose: GraspPose
     joints: dict[str, Any]
     scores: GraspScores
+    p_success: float | None = Field(None, description="share of the counted perturbed trials that held the object "
+                                                      "(B > 0); None when none was counted")
+    p_success_ci95: list[float] | None = Field(None, description="Wilson 95 % interval [low, high] of p_success")
+    n_infeasible: int = Field(0, description="perturbed trials whose retreat pose collided (left out by default)")
     trials_run: int
     stopped_early: str | None
 

@@ -201,6 +201,11 @@ def _fmt(v: float | None) -> str:
     return "—" if v is None else f"{v:.3f}"
 
 
+def _fmt_p(p: float | None, ci: list[float] | None) -> str:
+    """``0.90 [0.60, 0.98]``: the success probability and its Wilson 95 % interval (— when none)."""
+    return "—" if p is None or ci is None else f"{p:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
 def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -210,14 +215,16 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> 
     if grasp_set is not None:
         table = Table(title=f"grasp set {grasp_set.id} — rule {grasp_set.rule.get('rule', grasp_set.rule)}, "
                             f"{grasp_set.n_members} grasps (hand {grasp_set.hand})")
-        for col in ("rank", "cand.", "DbU ± 95% CI", "DcU ± 95% CI", "Db", "Dc", "position (mm)", "quaternion (w,x,y,z)"):
+        for col in ("rank", "cand.", "DbU ± 95% CI", "DcU ± 95% CI", "p held [95% CI]", "Db", "Dc", "position (mm)",
+                    "quaternion (w,x,y,z)"):
             table.add_column(col, justify="right" if col not in ("position (mm)", "quaternion (w,x,y,z)") else "left")
         for g in grasp_set.grasps:
             sc = g.scores
             pos = ", ".join(f"{1000 * v:.1f}" for v in g.pose.position_m)
             quat = ", ".join(f"{v:.3f}" for v in g.pose.quaternion_wxyz)
             table.add_row(str(g.rank), str(g.candidate_index), _fmt(sc.dbu) + _ci95(sc.dbu_se),
-                          _fmt(sc.dcu) + _ci95(sc.dcu_se), _fmt(sc.db), _fmt(sc.dc), pos, quat)
+                          _fmt(sc.dcu) + _ci95(sc.dcu_se), _fmt_p(g.p_success, g.p_success_ci95), _fmt(sc.db),
+                          _fmt(sc.dc), pos, quat)
         console.print(table)
     console.print(f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
                   f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "

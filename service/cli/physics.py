@@ -160,6 +160,14 @@ def _print_json(data: Any) -> None:
     sys.stdout.write(json.dumps(_jsonable(data), allow_nan=False) + "\n")
 
 
+def _fmt_p(p: float | None, ci: Any) -> str:
+    """Success probability with its 95 % interval, e.g. ``1.00 [0.72, 1.00]`` (``—`` when there is none)."""
+    if p is None or ci is None:
+        return "—"
+    lo, hi = ci
+    return f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
 def _fmt(value: Any, digits: int = 3) -> str:
     if value is None:
         return "—"
@@ -229,7 +237,7 @@ def _print_trial_table(out: dict) -> None:
 
 # ------------------------------------------------------------------------------------------------------------ score
 SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "db", "dc", "dcu_max", "n_infeasible",
-              "infeasible_share", "n_diverged")
+              "infeasible_share", "n_diverged", "p_success", "p_success_ci95")
 
 
 def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = None):
@@ -287,9 +295,12 @@ def run_score_command(args: argparse.Namespace) -> int:
         score = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=candidate_rng(args.seed, i))
         row = {"index": i}
         row.update({k: getattr(score, k) for k in SCORE_KEYS})
+        if row["p_success_ci95"] is not None:
+            row["p_success_ci95"] = list(row["p_success_ci95"])
         rows.append(row)
         if not args.json:
             print(f"grasp {i + 1}/{len(grasps)}: DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
+                  f"p {_fmt_p(row['p_success'], row['p_success_ci95'])} "
                   f"({row['trials_run']} trials)", file=sys.stderr)
     if args.json:
         _print_json(rows)
@@ -305,10 +316,11 @@ def _print_score_table(rows: list[dict]) -> None:
     from rich import box
 
     table = Table(title="graspset score", box=box.SIMPLE_HEAD, pad_edge=False)
-    for col in ("#", "Db", "Dc", "DbU", "±SE", "DcU", "±SE", "trials", "infeas", "stopped"):
+    for col in ("#", "Db", "Dc", "DbU", "±SE", "DcU", "±SE", "p held [95% CI]", "trials", "infeas", "stopped"):
         table.add_column(col, justify="right" if col != "stopped" else "left", min_width=10 if col == "stopped" else None)
     for r in rows:
         table.add_row(str(r["index"]), _fmt(r["db"], 2), _fmt(r["dc"], 3), _fmt(r["dbu"]), _fmt(r["dbu_se"]),
-                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), str(r["trials_run"]), str(r.get("n_infeasible", "")),
+                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), _fmt_p(r.get("p_success"), r.get("p_success_ci95")),
+                      str(r["trials_run"]), str(r.get("n_infeasible", "")),
                       r["stopped_early"] or "")
-    Console().print(table)
+    Console(width=None if sys.stdout.isatty() else 140).print(table)   # no truncation in pipes and logs

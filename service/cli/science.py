@@ -14,7 +14,7 @@ import math
 import sys
 from pathlib import Path
 
-from .physics import (_add_object_arguments, _add_trial_arguments, _fail, _fmt, _jsonable, _load_object, _nonneg_int,
+from .physics import (_add_object_arguments, _add_trial_arguments, _fail, _fmt, _fmt_p, _jsonable, _load_object, _nonneg_int,
                       _positive_float, _print_json, _read_grasp_file, _trial_settings)
 
 
@@ -207,6 +207,7 @@ def run_methods_command(args: argparse.Namespace) -> int:
         if args.out is not None:     # rewritten after every grasp so a long run leaves its partial results
             _write_rows(args.out, rows)
         print(f"grasp {i + 1}/{len(grasps)}: Sa {_fmt(row['sa'])} DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
+              f"p {_fmt_p(row.get('p_success'), row.get('p_success_ci95'))} "
               f"({row['trials_run']} dynamic, {row['static_trials']} static, {row['wall_time_s']:.1f} s)",
               file=sys.stderr)
     if args.out is not None:
@@ -230,12 +231,12 @@ def _print_methods_table(rows: list[dict]) -> None:
     from rich.table import Table
 
     table = Table(title="graspset methods")
-    for col in ("#", "Sa", "SaU", "Da", "DaU", "Db", "DbU", "Dc", "DcU", "trials", "stopped"):
+    for col in ("#", "Sa", "SaU", "Da", "DaU", "Db", "DbU", "Dc", "DcU", "p held [95% CI]", "trials", "stopped"):
         table.add_column(col, justify="left" if col == "stopped" else "right")
     for r in rows:
         table.add_row(str(r["grasp_index"]), *(_fmt(r[k]) for k in ("sa", "sau", "da", "dau", "db", "dbu", "dc", "dcu")),
-                      str(r["trials_run"]), r["stopped_early"] or "")
-    Console().print(table)
+                      _fmt_p(r.get("p_success"), r.get("p_success_ci95")), str(r["trials_run"]), r["stopped_early"] or "")
+    Console(width=None if sys.stdout.isatty() else 160).print(table)   # no truncation in pipes and logs
 
 
 # ---------------------------------------------------------------------------------------------------------- analyze

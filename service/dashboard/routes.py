@@ -254,7 +254,7 @@ def candidates_csv(request: Request, job_id: str) -> Response:
     """Every candidate of the job with all eight methods' scores (one row per candidate index)."""
     cols = ["index", "status", "stopped_early", "trials_run", "px", "py", "pz", "qw", "qx", "qy", "qz",
             "sa", "sau", "sau_se", "da", "dau", "dau_se", "db", "dbu", "dbu_se", "dc", "dcu", "dcu_se",
-            "n_diverged", "failure_reason", "wall_time_s"]
+            "p_success", "p_success_lo", "p_success_hi", "n_infeasible", "n_diverged", "failure_reason", "wall_time_s"]
     with _db(request).session() as s:
         if s.get(Job, job_id) is None:
             return _not_found(request, f"There is no job {job_id}.")

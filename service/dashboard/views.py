@@ -140,6 +140,8 @@ def grasp_set_rows(session: Session, job_id: str) -> tuple[GraspSet | None, list
     for rank, c in rows:
         out.append({
             "rank": rank, "index": c.index, "dbu": c.dbu, "dbu_ci": _ci(c.dbu_se), "dcu": c.dcu, "dcu_ci": _ci(c.dcu_se),
+            "p_success": c.p_success,
+            "p_success_ci95": None if c.p_success_lo is None else [c.p_success_lo, c.p_success_hi],
             "dau": c.dau, "sa": c.sa, "db": c.db, "dc": c.dc, "trials_run": c.trials_run,
             "position_mm": [round(1000 * v, 1) for v in (c.px, c.py, c.pz)],
             "quat_wxyz": [round(v, 4) for v in (c.qw, c.qx, c.qy, c.qz)],

@@ -212,3 +212,35 @@ def test_sqlite_connections_use_wal_busy_timeout_and_foreign_keys(tmp_path):
         with db.write() as s:
             queries.create_job(s, object_id=999, hand_id=1, settings={}, seed=0, n_candidates=1, n_samples=1)
     db.dispose()
+
+
+def test_migration_0002_adds_p_success_and_n_infeasible_keeping_rows(database):
+    """0002 ↔ 0001 with data: downgrading drops the four columns and keeps the candidates; upgrading again gives the
+    old rows NULL p_success and n_infeasible = 0; the worker's record writes p and its Wilson bounds."""
+    from sim.methods import MethodScores
+    from worker.jobs import candidate_record
+
+    job, _, obj_id, hand_id = _job(database, n=2)
+    with database.write() as s:
+        queries.insert_candidates(s, job.id, _rows(obj_id, hand_id, 2))
+    from db.migrate import downgrade
+
+    downgrade(database.url, "0001")
+    with database.engine.connect() as conn:
+        cols = {c["name"] for c in sa.inspect(conn).get_columns("candidates")}
+        assert not {"p_success", "p_success_lo", "p_success_hi", "n_infeasible"} & cols
+        assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
+    database.engine.dispose()
+    assert upgrade(database.url) == "0002" == head_revision()
+    with database.session() as s:
+        old = queries.list_candidates(s, job.id)
+        assert [(c.p_success, c.p_success_lo, c.n_infeasible) for c in old] == [(None, None, 0)] * 2
+        cid = old[0].id
+    scores = MethodScores(db=1.0, dbu=1.0, dbu_se=0.0, p_success=1.0, p_success_ci95=(0.7225, 1.0), n_infeasible=3)
+    with database.write() as s:
+        assert queries.write_candidate_result(s, cid, job.id, status=CandidateStatus.done, **candidate_record(scores))
+    with database.session() as s:
+        c = queries.get_candidate(s, cid)
+        assert (c.p_success, c.p_success_lo, c.p_success_hi, c.n_infeasible) == (1.0, 0.7225, 1.0, 3)
+        pub = queries.candidate_public(c)
+        assert pub["p_success_ci95"] == [0.7225, 1.0] and pub["n_infeasible"] == 3

@@ -28,7 +28,8 @@ AIR_GRASP = {"pose": make_pose([0, 0, 0.4], np.diag([1.0, -1.0, -1.0])).tolist()
 TRIAL_KEYS = {"measure_b", "measure_c", "contact_links", "lifted", "diverged", "infeasible",
               "object_pose_in_hand_initial", "object_pose_in_hand_final", "sim_time_s", "wall_time_s"}
 BARRETT_APPROACH = ["--approach-mm", str(BARRETT_APPROACH_M * 1000)]   # see known_grasps.BARRETT_APPROACH_M
-SCORE_KEYS = {"dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early"}
+SCORE_KEYS = {"dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "p_success", "p_success_ci95",
+              "n_infeasible", "infeasible_share"}
 
 
 @pytest.fixture(scope="module")
@@ -96,6 +97,13 @@ def test_score_is_bit_identical(files, capsys):
     # Infeasible perturbed trials are left out of the means (issue 8); with two feasible ones there is an SE.
     assert row["n_infeasible"] in (0, 1, 2)
     assert (row["dbu_se"] is not None and row["dbu_se"] >= 0.0) == (row["n_infeasible"] == 0)
+    # p = share of the counted perturbed trials that held (B > 0), with its Wilson interval around it.
+    counted = 2 - row["n_infeasible"]
+    if counted:
+        lo, hi = row["p_success_ci95"]
+        assert row["p_success"] * counted == pytest.approx(round(row["p_success"] * counted)) and lo <= row["p_success"] <= hi
+    else:
+        assert row["p_success"] is None and row["p_success_ci95"] is None
 
 
 

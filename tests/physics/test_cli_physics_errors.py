@@ -80,11 +80,12 @@ def test_tables_without_json(capsys):
     from service.cli.physics import _print_score_table, _print_trial_table
 
     _print_score_table([{"index": 0, "db": 1.0, "dc": 0.9, "dbu": 0.95, "dbu_se": 0.02, "dcu": 0.81, "dcu_se": 0.01,
-                         "trials_run": 101, "stopped_early": None},
+                         "trials_run": 11, "stopped_early": None, "p_success": 1.0, "p_success_ci95": [0.7225, 1.0]},
                         {"index": 1, "db": 0.0, "dc": 0.5, "dbu": None, "dbu_se": None, "dcu": None, "dcu_se": None,
                          "trials_run": 1, "stopped_early": "nominal"}])
     out = capsys.readouterr().out
-    assert "0.950" in out and "101" in out and "nominal" in out and "—" in out
+    assert "0.950" in out and "11" in out and "nominal" in out and "—" in out
+    assert "1.00 [0.72, 1.00]" in out      # 10 of 10 held: an interval, not "1.000 ± 0.000"
     _print_trial_table({"measure_b": 0.5, "measure_c": 0.7, "lifted": True, "diverged": None,
                         "contact_links": ["f1_distal", "f3_distal"],
                         "perturbation": {"seed": 3, "translation_m": [0.003, 0, 0.004], "rotvec_rad": [0, 0, 0.1]}})

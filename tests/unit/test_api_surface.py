@@ -20,6 +20,7 @@ from fastapi.testclient import TestClient
 from db import queries
 from db.models import CandidateStatus, Job, Object
 from service.app import create_app
+from sim.stats import wilson_interval
 from worker.settings import Settings
 
 PROBLEM = "application/problem+json"
@@ -285,10 +286,13 @@ def _finished_job(app, object_id: int, n: int = 5) -> tuple[str, int]:
     with db.write() as s:
         cands = queries.list_candidates(s, job_id)
         for c in cands:
+            lo, hi = wilson_interval(6 + c.index, 10)      # candidate i held 6 + i of 10 counted perturbed trials
             queries.write_candidate_result(s, c.id, job_id, status=CandidateStatus.done,
                                            scores={"db": 1.0, "dc": 0.9, "dbu": 0.5 + 0.1 * c.index,
-                                                   "dbu_se": 0.05, "dcu": 0.9 - 0.1 * c.index, "dcu_se": 0.02},
-                                           trials_run=5, stopped_early=None)
+                                                   "dbu_se": 0.05, "dcu": 0.9 - 0.1 * c.index, "dcu_se": 0.02,
+                                                   "p_success": (6 + c.index) / 10, "p_success_lo": lo,
+                                                   "p_success_hi": hi},
+                                           trials_run=5, stopped_early=None, n_infeasible=c.index)
         extra = rows[0] | {"index": n, "pz": 0.3}
         queries.insert_candidates(s, job_id, [extra])
         bad = [c for c in queries.list_candidates(s, job_id) if c.index == n][0]
@@ -318,6 +322,13 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     rows = list(csv.DictReader(io.StringIO(r.text)))
     assert [int(x["rank"]) for x in rows] == [1, 2, 3] and float(rows[1]["dbu"]) == pytest.approx(0.6)
     assert json.loads(rows[0]["joints"]) == {"spread": 0.0}
+    # Success probability with its Wilson 95 % interval (issue 8): JSON, CSV, the job status.
+    g0 = gs["grasps"][0]
+    assert g0["p_success"] == pytest.approx(0.6) and g0["n_infeasible"] == 0
+    assert g0["p_success_ci95"] == pytest.approx([0.3127, 0.8318], abs=1e-4)     # Wilson 6/10
+    assert float(rows[0]["p_success_lo"]) == pytest.approx(0.3127, abs=1e-4) and rows[0]["p_success"] == "0.6"
+    assert [m["p_success"] for m in job["selected"]] == pytest.approx([0.6, 0.7, 0.8])
+    assert job["selected"][0]["p_success_ci95"] == pytest.approx(g0["p_success_ci95"])
     _assert_problem(client.get("/v1/grasp-sets/999"), 404, "not-found")
 
     # Planner query: DbU ≥ 0.7 leaves candidates 2, 3, 4; ordered by DcU (descending) → 2, 3.
@@ -326,6 +337,12 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     assert [g["candidate_index"] for g in q["data"]] == [2, 3]
     q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "order_by": "dbu", "limit": 10}).json()
     assert [g["candidate_index"] for g in q["data"]] == [4, 3, 2, 1, 0]
+    # 10 of 10 held (candidate 4): p = 1 with the interval [0.722, 1], not "1 ± 0"; min_success filters on p.
+    q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_success": 0.85, "order_by": "p_success"}).json()
+    assert [g["candidate_index"] for g in q["data"]] == [4, 3]
+    assert q["data"][0]["p_success"] == 1.0 and q["data"][0]["p_success_ci95"] == pytest.approx([0.7225, 1.0], abs=1e-4)
+    q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_success_lo": 0.59}).json()
+    assert sorted(g["candidate_index"] for g in q["data"]) == [3, 4]                 # Wilson lows 0.596, 0.722
     _assert_problem(client.get(f"/v1/objects/{oid}/grasps", params={"hand": "nope"}), 422, "unknown-hand")
     _assert_problem(client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "order_by": "x"}), 422)
     _assert_problem(client.get("/v1/objects/999/grasps", params={"hand": "barrett"}), 404)

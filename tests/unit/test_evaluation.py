@@ -206,3 +206,21 @@ def test_infeasible_perturbed_trials_are_left_out_by_default_or_count_as_failure
     assert none.stopped_early == "stage2" and none.dbu is None and none.n_infeasible == 10
     diverged = _evaluate(Script(Scripted(1, 1), [Scripted(1, 1, diverged="flung")]), EvaluationPolicy(n_samples=1))
     assert diverged.n_diverged == 1 and diverged.to_json()["n_diverged"] == 1
+
+
+def test_p_success_is_the_share_that_held_with_a_wilson_interval():
+    """p = share of counted perturbed trials with B > 0 (B = 0.5 counts as held); infeasible ones are left out."""
+    perturbed = [Scripted(1.0, 0.9)] * 6 + [Scripted(0.5, 0.5)] * 3 + [Scripted(0.0, 0.0)] + [Scripted(1.0, 1.0, infeasible=True)] * 2
+    score = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=12, early_termination=False))
+    assert (score.n_held, score.n_counted, score.n_infeasible) == (9, 10, 2)
+    assert score.p_success == pytest.approx(0.9)
+    lo, hi = score.p_success_ci95
+    assert lo == pytest.approx(0.5958, abs=1e-4) and hi == pytest.approx(0.9821, abs=1e-4)   # Wilson 9/10
+    js = score.to_json()
+    assert js["p_success"] == pytest.approx(0.9) and js["p_success_ci95"] == [lo, hi]
+    # All ten held: the interval is [0.722, 1], not a zero-width "1 ± 0".
+    full = _evaluate(Script(Scripted(1.0, 1.0), [Scripted(1.0, 0.9)] * 10), EvaluationPolicy(n_samples=10))
+    assert full.p_success == 1.0 and full.p_success_ci95[0] == pytest.approx(0.7225, abs=1e-4)
+    # No perturbed trial: no p.
+    none = _evaluate(Script(Scripted(0.0, 0.0)))
+    assert none.p_success is None and none.p_success_ci95 is None and none.to_json()["p_success_ci95"] is None
