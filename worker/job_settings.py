@@ -7,7 +7,7 @@ threshold (Section VI), selection "DcU among DbU ≥ 0.9", top 30 (Section VI).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -25,6 +25,8 @@ class Uncertainty(_Group):
     e_p_mm: float = Field(5.0, ge=0, le=100, description="expected positional error (mm), half-normal")
     e_r_deg: float = Field(5.0, ge=0, le=90, description="expected rotational error (deg), half-normal")
     n_samples: int = Field(100, ge=0, le=10_000, description="perturbed trials per candidate")
+    infeasible_as_failure: bool = Field(False, description="count perturbed trials whose retreat pose collides as "
+                                                           "failures (B = C = 0) instead of leaving them out")
 
 
 class EarlyTermination(_Group):
@@ -38,8 +40,17 @@ class Selection(_Group):
     top_n: int = Field(30, ge=1, le=100_000)
 
 
+#: The trial-settings profiles (``sim.trial_settings.PROFILES``; named here so the API needs no ``sim`` import).
+TRIAL_PROFILES = ("default", "paper")
+
+
 class JobSettings(_Group):
     """The settings groups of a job; ``object_id`` and ``hand`` live beside them in the request body."""
+
+    profile: Literal["default", "paper"] = Field(
+        "default", description="trial settings profile: 'default' (the hand as built: break-away on, closing to "
+                               "stall) or 'paper' (seed Section V-A: break-away off, per-grasp target joint angles); "
+                               "the 'trial' overrides apply on top")
 
     sampling: Sampling = Field(default_factory=Sampling)
     uncertainty: Uncertainty = Field(default_factory=Uncertainty)

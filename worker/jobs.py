@@ -95,13 +95,14 @@ def _policy(job_settings: dict[str, Any], keep_trials: bool):
         stage2_samples=int(et.get("stage2_samples", 10)),
         stage2_threshold=float(et.get("stage2_threshold", 0.9)),
         keep_trials=keep_trials,
+        infeasible_as_failure=bool(unc.get("infeasible_as_failure", False)),
     )
 
 
 def _trial_settings(job_settings: dict[str, Any]):
     from sim.trial_settings import TrialSettings
 
-    return TrialSettings(**(job_settings.get("trial") or {}))
+    return TrialSettings.profile(job_settings.get("profile") or "default", **(job_settings.get("trial") or {}))
 
 
 def _worker_versions() -> dict[str, str]:

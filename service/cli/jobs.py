@@ -68,6 +68,11 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--e-p-mm", type=float, default=5.0, help="expected position error, mm (seed III-C: 5)")
     p.add_argument("--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (seed III-C: 5)")
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
+    p.add_argument("--profile", choices=("default", "paper"), default="default",
+                   help="trial settings profile: default (the hand as built) or paper (seed Section V-A: break-away "
+                        "off, per-grasp target joint angles)")
+    p.add_argument("--infeasible-as-failure", action="store_true",
+                   help="count perturbed trials whose retreat pose collides as failures (default: left out)")
     p.add_argument("--rule", default="DcU|DbU>=0.9", help='selection rule (default "DcU|DbU>=0.9")')
     p.add_argument("--top-n", type=int, default=30, help="grasp-set size (default 30)")
     p.add_argument("--chunk-size", type=int, metavar="N", help="candidates per work item (default: settings)")
@@ -100,9 +105,10 @@ def cmd_generate(args: argparse.Namespace) -> int:
         _err(f"invalid mesh {args.mesh} ({exc.defect}): {exc.message}")
         return EXIT_INVALID_INPUT
     request = {
-        "object_id": obj.id, "hand": args.hand,
+        "object_id": obj.id, "hand": args.hand, "profile": args.profile,
         "sampling": {"n_candidates": args.candidates, "seed": args.seed},
-        "uncertainty": {"e_p_mm": args.e_p_mm, "e_r_deg": args.e_r_deg, "n_samples": args.samples},
+        "uncertainty": {"e_p_mm": args.e_p_mm, "e_r_deg": args.e_r_deg, "n_samples": args.samples,
+                        "infeasible_as_failure": args.infeasible_as_failure},
         "early_termination": {"enabled": not args.no_early_termination},
         "selection": {"rule": args.rule, "top_n": args.top_n},
     }

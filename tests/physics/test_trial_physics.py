@@ -199,3 +199,19 @@ def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
     assert on.final_joints[f"{f}_distal_joint"] > on.final_joints[f"{f}_proximal_joint"] / 3 + 0.05
     assert off.breakaway_fingers == []
     assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(off.final_joints[f"{f}_proximal_joint"] / 3, abs=0.03)
+
+
+def test_paper_profile_uses_each_grasps_targets_and_no_breakaway():
+    """Seed V-A's settings: a grasp's own target (F3 proximal 0.5 rad) stops F3 there in free air under the "paper"
+    profile and is ignored by the default profile (F3 closes to its 140° limit); the paper profile never trips the
+    break-away on the cylinder grasp that trips it by default (test above)."""
+    hand = get_hand("barrett")
+    g = Grasp(BARRETT_IN_AIR.pose, BARRETT_IN_AIR.joints, targets={"f3_proximal_joint": 0.5})
+    quick = {"lift_height_m": 0.0, "hold_s": 0.0, "approach_distance_m": barrett_settings().approach_distance_m}
+    paper = run_trial(physics_object("box"), hand, g, TrialSettings.profile("paper", **quick))
+    default = run_trial(physics_object("box"), hand, g, TrialSettings.profile("default", **quick))
+    assert paper.final_joints["f3_proximal_joint"] == pytest.approx(0.5, abs=0.01)
+    assert default.final_joints["f3_proximal_joint"] == pytest.approx(math.radians(140), abs=0.02)
+    cyl = run_trial(physics_object("cylinder"), hand, BARRETT_GRASPS["cylinder"],
+                    TrialSettings.profile("paper", approach_distance_m=barrett_settings().approach_distance_m))
+    assert cyl.breakaway_fingers == []
