@@ -3,6 +3,7 @@ and at the reference setting (dt 0.5 ms, controller every step, full collision p
 2 worker processes, and the peak RSS per process.
 
     .venv/bin/python benchmarks/trial_speed.py --json            # prints the JSON the acceptance check reads
+    .venv/bin/python benchmarks/trial_speed.py --json --approach-mm 0   # trials start at the pre-grasp (no retreat)
 
 Each object's grasp set is its five test grasps (``BARRETT_GRASP_SETS`` in tests/physics/known_grasps.py);
 ``outcomes`` lists each grasp's Measure B in that order. Also reported (extra keys): CPU seconds, whether the
@@ -52,30 +53,40 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # Linux: kB
 
 
-def _worker_init() -> None:
+_CHANGES: dict = {}   # TrialSettings overrides of this run (--approach-mm), also set in the pool's processes
+
+
+def _settings(**changes):
+    from sim.trial_settings import TrialSettings
+
+    return TrialSettings(**{**_CHANGES, **changes})
+
+
+def _worker_init(changes: dict | None = None) -> None:
     from sim.hands import get_hand
     from sim.trial import run_trial
     from tests.physics.known_grasps import BARRETT_GRASPS, physics_object
 
+    if changes is not None:
+        _CHANGES.update(changes)
     for name in OBJECTS:   # warm the caches (mesh shapes, reduced hulls) outside the timed part
-        run_trial(physics_object(name), get_hand("barrett"), BARRETT_GRASPS[name])
+        run_trial(physics_object(name), get_hand("barrett"), BARRETT_GRASPS[name], _settings())
 
 
 def _worker_trial(job: tuple[str, int]) -> float:
     from sim.hands import get_hand
     from sim.trial import run_trial
-    from sim.trial_settings import TrialSettings
     from tests.physics.known_grasps import BARRETT_GRASP_SETS, physics_object
 
     name, k = job
     grasps = BARRETT_GRASP_SETS[name]
-    run_trial(physics_object(name), get_hand("barrett"), grasps[k % len(grasps)], TrialSettings())
+    run_trial(physics_object(name), get_hand("barrett"), grasps[k % len(grasps)], _settings())
     return _rss_mb()
 
 
 def _throughput(workers: int, n_trials: int) -> tuple[float, float]:
     jobs = [(OBJECTS[i % 3], i // 3) for i in range(n_trials)]
-    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(dict(_CHANGES),)) as pool:
         list(pool.map(_worker_init_ping, range(workers * 2)))   # wait until every worker is initialised
         t0 = time.perf_counter()
         out = list(pool.map(_worker_trial, jobs))
@@ -93,15 +104,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print only the JSON result")
     ap.add_argument("--repeats", type=int, default=2, help="default-setting runs of each test grasp (timing)")
     ap.add_argument("--throughput-trials", type=int, default=18, help="trials per throughput measurement")
+    ap.add_argument("--approach-mm", type=float, default=None,
+                    help="retreat of the guarded approach in mm (default: TrialSettings' 50 mm; the Barrett model "
+                         "before the rebuild needs 0, see tests/physics/known_grasps.py)")
     args = ap.parse_args(argv)
+    if args.approach_mm is not None:
+        _CHANGES["approach_distance_m"] = args.approach_mm / 1000.0
 
     from sim.trial_settings import TrialSettings
 
     _worker_init()   # warm caches in this process too, so both settings are timed on equal terms
     result: dict = {"objects": {}}
     for name in OBJECTS:
-        d = _run(name, TrialSettings(), args.repeats)
-        ref = _run(name, TrialSettings.reference(), 1)
+        d = _run(name, _settings(), args.repeats)
+        ref = _run(name, TrialSettings.reference(**_CHANGES), 1)
         result["objects"][name] = {"default": d, "reference": ref, "speedup": ref["median_s"] / d["median_s"],
                                    "same_outcomes": d["outcomes"] == ref["outcomes"]}
         if not args.json:
@@ -111,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     result["trials_per_s"] = {"1": tps1, "2": tps2}
     result["peak_rss_mb"] = max(rss1, rss2, _rss_mb())
     result["scaling_2_over_1"] = tps2 / tps1
-    result["settings"] = {"default": TrialSettings().to_json(), "reference": TrialSettings.reference().to_json()}
+    result["settings"] = {"default": _settings().to_json(), "reference": TrialSettings.reference(**_CHANGES).to_json()}
     result["load_average"] = list(os.getloadavg())
     print(json.dumps(result, indent=None if args.json else 2))
     return 0

@@ -9,17 +9,18 @@ pushed. The free part of the path is swept kinematically in ``approach_step_m`` 
 is in free space) and only the last collision-free step onward is simulated, so a clear pre-grasp costs no simulated
 time. A trial is *infeasible* only when the retreat pose itself collides with the object or the table.
 
-Then, with the object on the table and the hand where the approach stopped, the fingers close with v = v0 (1 − τ/τm), τ being each motor's load
-from the contact forces on its links through the Jacobian transpose (honouring the finger's coupling); fingers never
-open (v ≥ 0; a joint being pushed open resists with ``hold_torque_factor`` × its torque limit, a bounded stand-in for
-the non-back-drivable worm drive — an infinitely stiff ratchet gives unbounded internal forces between rigid LCP
-contacts); optional TorqueSwitch
-break-away and target joint angles; when every motor has stopped (τ ≥ τm, joint limits/targets, or no motion for
+Then, with the object on the table and the hand where the approach stopped, the fingers close with
+v = v0 (1 − τ/τm), τ being each motor's load from the contact forces on its links through the Jacobian transpose
+(honouring the finger's coupling); fingers never open (v ≥ 0; a joint being pushed open resists with
+``hold_torque_factor`` × its torque limit, a bounded stand-in for the non-back-drivable worm drive — an infinitely
+stiff ratchet gives unbounded internal forces between rigid LCP contacts); optional TorqueSwitch break-away and
+target joint angles; when every motor has stopped (τ ≥ τm, joint limits/targets, or no motion for
 ``stall_time_s``) or ``close_timeout_s`` passes, the wrist lifts ``lift_height_m`` along a trapezoidal velocity
 profile while the closing law keeps running, then holds. Measures B and C are taken from the monitored states;
 Measure C's reference is the *planned* relative pose (the object in the frame of the hand at the planned, possibly
 perturbed, pre-grasp), so an object pushed during the approach, or a guarded stop short of the pre-grasp, counts as
-deviation.
+deviation (the maximum-deviation variant is tracked from the start of closing: during the approach the hand is not
+yet where it was planned to be).
 
 Modelling note: DART's contacts are rigid (LCP), not penalty-based as in the seed. A stalled motor is therefore
 modelled as a SERVO that keeps a small closing command (``squeeze_fraction`` × v0) under a force limit, so that it
@@ -217,8 +218,8 @@ def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = Trial
         return _failed(None, sweep.reason, T0, 0.0, wall0, hand.initial_joint_positions(pre), start_m)
     if settings.use_grasp_targets and grasp.targets:
         settings = settings.replace(target_joints=tuple({**dict(settings.target_joints), **grasp.targets}.items()))
-    scene = DynamicScene(obj, hand, offset_along_approach(T_plan, -start_m), hand.initial_joint_positions(pre), dt=settings.dt,
-                         detector=settings.detector, matrix_free=settings.matrix_free,
+    scene = DynamicScene(obj, hand, offset_along_approach(T_plan, -start_m), hand.initial_joint_positions(pre),
+                         dt=settings.dt, detector=settings.detector, matrix_free=settings.matrix_free,
                          mu_hand=settings.mu_hand, mu_table=settings.mu_table,
                          support_tol_m=settings.support_tol_m, piece_tol_m=settings.piece_tol_m)
     try:
@@ -249,22 +250,23 @@ def _check_state(scene: DynamicScene, s: TrialSettings, com: np.ndarray, com_wor
 def _check_penetration(s: TrialSettings, t: float, links: list[str], others: list[str], deps: np.ndarray) -> None:
     if len(deps) and deps.max() > s.max_penetration_m:
         k = int(np.argmax(deps))
-        raise SimulationDiverged(f"penetration {deps[k] * 1e3:.1f} mm of {links[k]} into the {others[k]} at t={t:.3f} s")
+        raise SimulationDiverged(
+            f"penetration {deps[k] * 1e3:.1f} mm of {links[k]} into the {others[k]} at t={t:.3f} s")
 
 
 def _approach(scene: DynamicScene, s: TrialSettings, start_m: float, hold_limits: np.ndarray, com: np.ndarray,
-              com_world0: np.ndarray, T_hand_obj0: np.ndarray) -> tuple[str, float, float, float]:
+              com_world0: np.ndarray) -> tuple[str, float]:
     """The simulated part of the guarded move: the wrist moves ``start_m`` (m) along the hand's +Z (world frame
     velocity ``approach_speed_m_s``, the last period shortened to land on the pre-grasp) with the fingers held open,
     until it reaches the pre-grasp or the net contact force on the hand has exceeded ``approach_max_force_n`` for
-    ``approach_guard_s``. Returns ``(stop, shortfall_m, max δp m, max δR rad)``."""
+    ``approach_guard_s``. Returns ``(stop, shortfall_m)``. Measure C's maximum is not tracked here: the hand is not
+    yet at the pre-grasp, so its offset from the planned relative pose is the approach, not object motion."""
     n = len(hold_limits)
     scene.set_finger_servo(np.zeros(n), hold_limits)
     T_wh0 = scene.hand_pose()
     z, p0 = T_wh0[:3, 2].copy(), T_wh0[:3, 3].copy()
     dt_c = s.control_dt
     stop, above_since = "pre-grasp", None
-    max_dp = max_dr = 0.0
     travelled = 0.0
     for _ in range(int(math.ceil(start_m / (s.approach_speed_m_s * dt_c))) + 2):
         remaining = start_m - travelled
@@ -273,10 +275,8 @@ def _approach(scene: DynamicScene, s: TrialSettings, start_m: float, hold_limits
         scene.set_hand_velocity(z * min(s.approach_speed_m_s, remaining / dt_c))
         scene.step(s.control_every)
         t = scene.time
-        T_wo, T_wh = _check_state(scene, s, com, com_world0)
+        _, T_wh = _check_state(scene, s, com, com_world0)
         travelled = float((T_wh[:3, 3] - p0) @ z)
-        dp, dr = pose_deviation(T_hand_obj0, invert(T_wh) @ T_wo, com)
-        max_dp, max_dr = max(max_dp, dp), max(max_dr, dr)
         links, others, _, _, frcs, deps, _ = scene.hand_contacts()
         _check_penetration(s, t, links, others, deps)
         force = float(np.linalg.norm(frcs.sum(axis=0))) if len(frcs) else 0.0
@@ -288,7 +288,7 @@ def _approach(scene: DynamicScene, s: TrialSettings, start_m: float, hold_limits
         else:
             above_since = None
     scene.set_hand_velocity(np.zeros(3))
-    return stop, max(start_m - travelled, 0.0), max_dp, max_dr
+    return stop, max(start_m - travelled, 0.0)
 
 
 def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand_obj0: np.ndarray,
@@ -317,15 +317,15 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     com_world0 = T_world_obj0[:3, :3] @ com + T_world_obj0[:3, 3]
     z0 = com_world0[2]
 
-    approach_stop, shortfall, max_dp, max_dr = "pre-grasp", 0.0, 0.0, 0.0
-    phases = {}
+    approach_stop, shortfall = "pre-grasp", 0.0
+    phases: dict[str, float] = {}
     if start_m > 0:
         phases["approach"] = 0.0
         hold = np.zeros(n)
         for m in motors:
             for i in m.idx:
                 hold[i] = s.hold_torque_factor * m.tau_m   # open fingers held by the (non-back-drivable) drive
-        approach_stop, shortfall, max_dp, max_dr = _approach(scene, s, start_m, hold, com, com_world0, T_hand_obj0)
+        approach_stop, shortfall = _approach(scene, s, start_m, hold, com, com_world0)
         for m in motors:
             m.q0 = scene.finger_positions()
     t_close0 = scene.time
@@ -333,6 +333,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     phases["close"] = t_close0
     t_lift_len = lift_duration(s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)
     all_stopped_since = None
+    max_dp = max_dr = 0.0   # from the closing on: includes any push or shortfall of the approach
     window = deque(maxlen=max(1, int(round(s.contact_window_s / s.control_dt))))
     table_window = deque(maxlen=window.maxlen)
     last_contacts = ([], [], [], [], [], [])
@@ -401,7 +402,8 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
         # Phases.
         if phase == "close":
             all_stopped_since = (all_stopped_since if all_stopped_since is not None else t) if stopped_all else None
-            if (all_stopped_since is not None and t - all_stopped_since >= s.settle_s) or t - t_close0 >= s.close_timeout_s:
+            settled = all_stopped_since is not None and t - all_stopped_since >= s.settle_s
+            if settled or t - t_close0 >= s.close_timeout_s:
                 phase, t_lift0 = "lift", t
                 phases["lift"] = t
         if phase == "lift":

@@ -185,7 +185,7 @@ def test_finished_job_page(database, tmp_path):
                           sa=0.1 + 0.01 * i, sau=0.05)
             elif i < 11:
                 kw = dict(dbu=0.95 + 0.01 * (i - 8), dbu_se=0.02, dcu=float(rng.uniform(0.6, 0.9)), dcu_se=0.03,
-                          dau=0.01, sa=0.02, trials_run=21)
+                          dau=0.01, sa=0.02, trials_run=21, p_success=1.0, p_success_lo=0.8389, p_success_hi=1.0)
             else:
                 kw = dict(stopped_early="infeasible", failure_reason="infeasible: hand intersects table", trials_run=1)
             cands.append(_candidate(s, job, i, status=CandidateStatus.done, wall_time_s=1.5, **kw))
@@ -205,6 +205,8 @@ def test_finished_job_page(database, tmp_path):
         html = page.text
         # Ranked table with DbU ± 1.96·SE (0.02 → 0.039) and links to the grasp-set downloads.
         assert f"{best_dbu:.3f} ± 0.039" in html
+        # Beside DbU/DcU: p held with its Wilson 95 % interval (20 of 20: [0.839, 1]), never "1.000 ± 0.000".
+        assert html.count("1.00 [0.84, 1.00]") == 3
         assert f'href="/v1/grasp-sets/{gs_id}?format=json"' in html and f'href="/v1/grasp-sets/{gs_id}?format=csv"' in html
         table = html[html.index('id="grasp-table"'):]
         assert [int(x) for x in re.findall(r'<tr data-rank="(\d+)"', table)] == [1, 2, 3]
