@@ -7,8 +7,11 @@
 - **DaU / DbU / DcU**: their means over the perturbed dynamic trials that ran (early termination, Section VI,
   may stop after the nominal trial or after the first ``stage2_samples``).
 
-Standard errors are s/√n (ddof = 1) over the perturbed trials. A failed trial (diverged, infeasible, dropped
-object) scores 0 on every measure. The dynamic part is :func:`sim.evaluation.evaluate_grasp` with the caller's
+Standard errors are s/√n (ddof = 1) over the perturbed trials. A failed trial (diverged, dropped object) scores 0
+on every measure. An infeasible perturbed trial (its retreat pose already collides; for the static closing:
+``start_in_collision``) is left out of DaU, DbU, DcU and SaU unless ``policy.infeasible_as_failure`` counts it as 0,
+the same rule for every U method; ``p_success`` (with its Wilson 95 % interval) and ``n_infeasible`` come from the
+dynamic evaluation. The dynamic part is :func:`sim.evaluation.evaluate_grasp` with the caller's
 generator, so Db/DbU/Dc/DcU are the numbers ``graspset score`` gives for the same generator. SaU uses the dynamic
 trials' perturbations and draws the rest from the same generator afterwards (after the dynamic trials).
 """
@@ -125,8 +128,10 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
     n_edges = static.n_edges if static is not None else DEFAULT_CONE_EDGES
 
     eps_by_trial: dict[int, float] = {}
+    infeasible_by_trial: dict[int, bool] = {}
 
     def on_trial(i: int, result: Any) -> None:
+        infeasible_by_trial[i] = bool(result.infeasible)
         if {"da", "dau"} & methods:
             failed = result.diverged is not None or result.infeasible
             eps_by_trial[i] = 0.0 if failed else ferrari_canny(result.final_contacts, mu, L, n_edges, center=obj.com)
@@ -151,10 +156,11 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
         if "da" in methods:
             scores.da = eps_by_trial.get(0, 0.0)
         if "dau" in methods:
-            perturbed = [eps_by_trial[i] for i in sorted(eps_by_trial) if i >= 1]
+            perturbed = [eps_by_trial[i] for i in sorted(eps_by_trial)
+                         if i >= 1 and (policy.infeasible_as_failure or not infeasible_by_trial.get(i, False))]
             scores.dau, scores.dau_se = _mean_se(perturbed)
         scores.trials = [{"index": t.index, "b": t.measure_b, "c": t.measure_c,
-                          "a": eps_by_trial.get(t.index), "diverged": t.diverged,
+                          "a": eps_by_trial.get(t.index), "diverged": t.diverged, "infeasible": t.infeasible,
                           "translation_m": [float(x) for x in t.translation_m],
                           "rotvec_rad": [float(x) for x in t.rotvec_rad]} for t in gs.trials]
 
@@ -172,9 +178,10 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
             deltas = [perturbation_matrix(t.translation_m, t.rotvec_rad, obj.com) for t in (gs.trials if gs else [])]
             while len(deltas) < policy.n_samples:
                 deltas.append(sample_perturbation(rng, policy.e_p_m, policy.e_r_rad, obj.com))
-            values = [static_epsilon(obj, close_static(scene, hand, grasp, static, perturbation=d), n_edges, L)
-                      for d in deltas[: policy.n_samples]]
-            scores.static_trials += len(values)
+            closed = [close_static(scene, hand, grasp, static, perturbation=d) for d in deltas[: policy.n_samples]]
+            values = [static_epsilon(obj, r, n_edges, L) for r in closed
+                      if policy.infeasible_as_failure or not r.start_in_collision]
+            scores.static_trials += len(closed)
             scores.sau, scores.sau_se = _mean_se(values)
     scores.wall_time_s = time.perf_counter() - t0
     return scores

@@ -32,8 +32,8 @@ def closing_variants(base) -> dict:
     variants = {"base": base}
     toggled = dataclasses.replace(base, breakaway=not base.breakaway)
     variants["breakaway_on" if toggled.breakaway else "breakaway_off"] = toggled
-    if base.target_joints:
-        variants["joint_limits"] = dataclasses.replace(base, target_joints=())
+    if base.target_joints or getattr(base, "use_grasp_targets", False):   # closing to the joint limits instead
+        variants["joint_limits"] = dataclasses.replace(base, target_joints=(), use_grasp_targets=False)
     return variants
 
 

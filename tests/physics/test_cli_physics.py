@@ -123,6 +123,9 @@ def test_score_reads_acronym_with_its_scale_and_gripper_configuration(files, cap
     ours = _run(capsys, ["score", str(files / "box.stl"), "--grasps", str(files / "top.json")] + base)
     acr = _run(capsys, ["score", str(files / "box_mm.stl"), "--grasps", str(files / "top.h5")] + base)
     assert ours[0]["db"] == 1.0  # two finger pads: a secure hold by the jaw's rule (the seed's count: 0.5)
+    # The default 5 cm guarded approach, p_success and all: the same seed gives the same JSON.
+    assert _run(capsys, ["score", str(files / "box.stl"), "--grasps", str(files / "top.json")] + base) == ours
+    assert ours[0]["p_success"] is not None and len(ours[0]["p_success_ci95"]) == 2
     assert acr[0]["trials_run"] == ours[0]["trials_run"] == 4
     assert acr[0]["db"] == ours[0]["db"] and acr[0]["dbu"] == ours[0]["dbu"]
     assert acr[0]["dcu"] == pytest.approx(ours[0]["dcu"], abs=0.02)

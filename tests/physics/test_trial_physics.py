@@ -215,3 +215,31 @@ def test_paper_profile_uses_each_grasps_targets_and_no_breakaway():
     cyl = run_trial(physics_object("cylinder"), hand, BARRETT_GRASPS["cylinder"],
                     TrialSettings.profile("paper", approach_distance_m=barrett_settings().approach_distance_m))
     assert cyl.breakaway_fingers == []
+
+
+def test_perturbed_starts_inside_the_object_become_feasible_approaches():
+    """The jaw's top pinch under 5 mm / 5° errors, the first 100 draws of candidate_rng(8, 0) (what a score run with
+    seed 8 uses for grasp 0): draws 1, 51 and 89 put a finger inside the box at the pre-grasp (infeasible without a
+    retreat, and under the old ≤ 2 cm back-off too: the fingertips are 3 cm down the sides). With the default 5 cm
+    retreat every draw is feasible; draw 1 approaches from outside, is simulated, and gives identical JSON twice."""
+    from sim.approach import sweep_approach
+    from sim.engine import KinematicScene
+    from sim.evaluation import candidate_rng
+    from sim.uncertainty import perturbation_matrix, sample_error
+
+    obj, hand = physics_object("box"), get_hand("parallel_jaw")
+    scene, joints = KinematicScene(obj, hand), hand.resolve_joints(JAW_TOP_PINCH_BOX.joints)
+    rng = candidate_rng(8, 0)
+    deltas = [perturbation_matrix(*sample_error(rng, 0.005, math.radians(5)), obj.com) for _ in range(100)]
+    inside = [i + 1 for i, d in enumerate(deltas)
+              if sweep_approach(scene, d @ JAW_TOP_PINCH_BOX.pose, joints, 0.0, 0.002).infeasible]
+    assert inside == [1, 51, 89]
+    d = TrialSettings()
+    assert not any(sweep_approach(scene, x @ JAW_TOP_PINCH_BOX.pose, joints, d.approach_distance_m,
+                                  d.approach_step_m).infeasible for x in deltas)
+    a = run_trial(obj, hand, JAW_TOP_PINCH_BOX, perturbation=deltas[0])
+    assert not a.infeasible and a.diverged is None and a.sim_time_s > 0 and a.approach_start_m > 0.02
+    b = run_trial(obj, hand, JAW_TOP_PINCH_BOX, perturbation=deltas[0])
+    ja, jb = a.to_json(), b.to_json()
+    ja.pop("wall_time_s"), jb.pop("wall_time_s")
+    assert ja == jb
