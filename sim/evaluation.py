@@ -33,7 +33,7 @@ from .uncertainty import E_P_DEFAULT_M, E_R_DEFAULT_RAD, perturbation_matrix, sa
 #: Stages at which an evaluation can stop before ``n_samples`` perturbed trials.
 STOP_NOMINAL = "nominal"  # the nominal trial failed (B < nominal_min_b)
 STOP_STAGE2 = "stage2"  # mean B of the first stage2_samples perturbed trials < stage2_threshold
-STOP_INFEASIBLE = "infeasible"  # the nominal pre-grasp interpenetrates the object or table
+STOP_INFEASIBLE = "infeasible"  # the nominal retreat pose (approach start) collides with the object or table
 
 
 @dataclass(frozen=True)

@@ -300,7 +300,7 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
         if getattr(nominal, "diverged", None):
             n_diverged += 1
         if getattr(nominal, "infeasible", False):
-            failure_reason = f"infeasible: {getattr(nominal, 'infeasible_reason', None) or 'initial interpenetration'}"
+            failure_reason = f"infeasible: {getattr(nominal, 'infeasible_reason', None) or 'retreat pose collides'}"
         elif getattr(nominal, "diverged", None):
             failure_reason = f"nominal trial diverged: {nominal.diverged}"
         trials.append({"trial_index": 0, "perturbation": None, "b": gs.db, "c": gs.dc,
