@@ -182,6 +182,7 @@ class Job(Base):
     candidates_failed: Mapped[int] = mapped_column(default=0)     # infeasible or evaluation error
     trials_planned: Mapped[int] = mapped_column(sa.BigInteger, default=0)
     trials_done: Mapped[int] = mapped_column(sa.BigInteger, default=0)
+    trials_infeasible: Mapped[int] = mapped_column(sa.BigInteger, default=0, server_default="0")  # retreat collided
     progress: Mapped[float] = mapped_column(default=0.0)          # candidates_done / candidates_planned, 0..1
     error: Mapped[dict[str, Any] | None]                          # problem-style {"type", "title", "detail", ...}
     software_versions: Mapped[dict[str, Any] | None]

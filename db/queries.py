@@ -122,7 +122,7 @@ def create_job(session: Session, *, object_id: int, hand_id: int, settings: Mapp
         "software_versions": dict(software_versions or {}), "executor": executor,
         "created_at": utcnow(), "updated_at": utcnow(),
         "n_chunks": 0, "candidates_done": 0, "stopped_nominal": 0, "stopped_stage2": 0, "ran_full": 0,
-        "candidates_failed": 0, "trials_done": 0, "progress": 0.0, "cancel_requested": False,
+        "candidates_failed": 0, "trials_done": 0, "trials_infeasible": 0, "progress": 0.0, "cancel_requested": False,
     }
     stmt = _insert(session, Job).values(**values)
     if idempotency_key is not None:
@@ -162,6 +162,7 @@ def job_counts(job: Job) -> dict[str, int]:
         "failed": job.candidates_failed,
         "trials_done": job.trials_done,
         "trials_planned": job.trials_planned,
+        "trials_infeasible": job.trials_infeasible or 0,
     }
 
 
@@ -342,6 +343,7 @@ def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, 
         sa.update(Job).where(Job.id == job_id).values(
             candidates_done=Job.candidates_done + 1,
             trials_done=Job.trials_done + int(trials_run),
+            trials_infeasible=Job.trials_infeasible + int(n_infeasible),
             stopped_nominal=Job.stopped_nominal + int(stopped_early == "nominal" and not failed),
             stopped_stage2=Job.stopped_stage2 + int(stopped_early == "stage2" and not failed),
             ran_full=Job.ran_full + int(stopped_early is None and not failed),

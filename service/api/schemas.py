@@ -75,6 +75,8 @@ class JobCounts(BaseModel):
     stopped_stage2: int = Field(description="early termination: first perturbed trials below the threshold")
     ran_full: int = Field(description="candidates that got all perturbed trials")
     candidates_failed: int
+    trials_infeasible: int = Field(0, description="perturbed trials whose retreat pose collided (never simulated; "
+                                                  "left out of DbU/DcU unless uncertainty.infeasible_as_failure)")
 
 
 class SelectedGrasp(BaseModel):

@@ -181,7 +181,8 @@ def _report(db, job, args, *, wall_time_s: float, settings) -> int:
     # The same keys as the API's job "counts", plus the trial totals.
     counts = {**JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
                           stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2, ran_full=job.ran_full,
-                          candidates_failed=job.candidates_failed).model_dump(),
+                          candidates_failed=job.candidates_failed,
+                          trials_infeasible=job.trials_infeasible or 0).model_dump(),
               "trials_done": job.trials_done, "trials_planned": job.trials_planned}
     grasps = [g.model_dump(mode="json") for g in grasp_set.grasps] if grasp_set else []
     if args.json:
@@ -235,7 +236,8 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> 
     console.print(f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
                   f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "
                   f"(worst case {counts['trials_planned']}); early termination: {counts['stopped_nominal']} at the "
-                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples", soft_wrap=True)
+                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples; "
+                  f"{counts['trials_infeasible']} perturbed trials infeasible (retreat pose collides)", soft_wrap=True)
     if job.error:
         console.print(f"[red]error:[/] {job.error.get('detail', job.error)}", soft_wrap=True)
     where = _safe_url(settings.database_url)

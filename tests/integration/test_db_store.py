@@ -120,7 +120,7 @@ def test_retried_writes_neither_duplicate_nor_lose_rows(database):
         assert s.scalar(sa.select(sa.func.count()).select_from(Trial)) == 12
     counts = queries.job_counts(job)
     assert counts == {"candidates_planned": 6, "candidates_done": 6, "stopped_nominal": 1, "stopped_stage2": 1,
-                      "ran_full": 4, "failed": 0, "trials_done": 12, "trials_planned": 30}
+                      "ran_full": 4, "failed": 0, "trials_done": 12, "trials_planned": 30, "trials_infeasible": 0}
     assert math.isclose(job.progress, 1.0)
 
 
@@ -230,6 +230,7 @@ def test_migration_0002_adds_p_success_and_n_infeasible_keeping_rows(database):
         cols = {c["name"] for c in sa.inspect(conn).get_columns("candidates")}
         assert not {"p_success", "p_success_lo", "p_success_hi", "n_infeasible"} & cols
         assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
+        assert "trials_infeasible" not in {c["name"] for c in sa.inspect(conn).get_columns("jobs")}
     database.engine.dispose()
     assert upgrade(database.url) == "0002" == head_revision()
     with database.session() as s:
@@ -244,3 +245,4 @@ def test_migration_0002_adds_p_success_and_n_infeasible_keeping_rows(database):
         assert (c.p_success, c.p_success_lo, c.p_success_hi, c.n_infeasible) == (1.0, 0.7225, 1.0, 3)
         pub = queries.candidate_public(c)
         assert pub["p_success_ci95"] == [0.7225, 1.0] and pub["n_infeasible"] == 3
+        assert queries.job_counts(queries.get_job(s, job.id))["trials_infeasible"] == 3

@@ -314,6 +314,7 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     assert job["failures"] == [{"candidate_index": 5, "status": "failed", "stopped_early": "infeasible",
                                 "reason": "hand intersects the table"}]
     assert job["counts"]["candidates_failed"] == 1
+    assert job["counts"]["trials_infeasible"] == 0 + 1 + 2 + 3 + 4     # candidate i had i infeasible perturbed trials
     gs = client.get(f"/v1/grasp-sets/{gs_id}").json()
     assert [g["rank"] for g in gs["grasps"]] == [1, 2, 3]
     assert gs["grasps"][0]["scores"]["dcu"] == pytest.approx(0.9)
