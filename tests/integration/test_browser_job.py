@@ -15,6 +15,7 @@ import httpx
 import pytest
 
 from tests.conftest import make_box
+from tests.physics.known_grasps import BARRETT_APPROACH_M
 from tests.integration.service_data_helpers import wait_for
 from tests.integration.test_browser_dashboard import Browser, ServerThread, canvas_nonwhite_fraction, chromium_or_skip
 
@@ -22,8 +23,11 @@ pytestmark = pytest.mark.browser
 
 # Small enough for 2 shared cores: 6 candidates × (1 nominal + 2 perturbed) dynamic trials on a convex box (no
 # decomposition). Early termination is off and the rule has no filter, so the set has 3 members whatever the scores.
+# The trial starts at the pre-grasp: the Barrett model before its rebuild cannot retreat 5 cm from a sampled pre-grasp
+# without its converging fingertips colliding (tests/physics/known_grasps.py, BARRETT_APPROACH_M).
 JOB = {"hand": "barrett", "sampling": {"n_candidates": 6, "seed": 3}, "uncertainty": {"n_samples": 2},
-       "early_termination": {"enabled": False}, "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1}
+       "early_termination": {"enabled": False}, "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1,
+       "trial": {"approach_distance_m": BARRETT_APPROACH_M}}
 
 
 def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
