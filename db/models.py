@@ -182,6 +182,7 @@ class Job(Base):
     candidates_failed: Mapped[int] = mapped_column(default=0)     # infeasible or evaluation error
     trials_planned: Mapped[int] = mapped_column(sa.BigInteger, default=0)
     trials_done: Mapped[int] = mapped_column(sa.BigInteger, default=0)
+    trials_infeasible: Mapped[int] = mapped_column(sa.BigInteger, default=0, server_default="0")  # retreat collided
     progress: Mapped[float] = mapped_column(default=0.0)          # candidates_done / candidates_planned, 0..1
     error: Mapped[dict[str, Any] | None]                          # problem-style {"type", "title", "detail", ...}
     software_versions: Mapped[dict[str, Any] | None]
@@ -263,9 +264,15 @@ class Candidate(Base):
     dc: Mapped[float | None]
     dcu: Mapped[float | None]
     dcu_se: Mapped[float | None]
+    # Success probability (issue 8): share of the counted perturbed trials that held the object (B > 0) and its
+    # Wilson 95 % interval [p_success_lo, p_success_hi]; NULL when no perturbed trial was counted (migration 0002).
+    p_success: Mapped[float | None]
+    p_success_lo: Mapped[float | None]
+    p_success_hi: Mapped[float | None]
     trials_run: Mapped[int] = mapped_column(default=0)          # dynamic trials incl. the nominal one
     stopped_early: Mapped[str | None] = mapped_column(sa.String(16))   # None | nominal | stage2 | infeasible
     n_diverged: Mapped[int] = mapped_column(default=0)
+    n_infeasible: Mapped[int] = mapped_column(default=0, server_default="0")   # perturbed trials whose retreat collided
     failure_reason: Mapped[str | None] = mapped_column(sa.Text)        # infeasible / diverged / error reason
     result: Mapped[dict[str, Any] | None]                              # extra per-method detail (trial counts …)
     wall_time_s: Mapped[float | None]

@@ -7,8 +7,11 @@
 - **DaU / DbU / DcU**: their means over the perturbed dynamic trials that ran (early termination, Section VI,
   may stop after the nominal trial or after the first ``stage2_samples``).
 
-Standard errors are s/√n (ddof = 1) over the perturbed trials. A failed trial (diverged, infeasible, dropped
-object) scores 0 on every measure. The dynamic part is :func:`sim.evaluation.evaluate_grasp` with the caller's
+Standard errors are s/√n (ddof = 1) over the perturbed trials. A failed trial (diverged, dropped object) scores 0
+on every measure. An infeasible perturbed trial (its retreat pose already collides; for the static closing:
+``start_in_collision``) is left out of DaU, DbU, DcU and SaU unless ``policy.infeasible_as_failure`` counts it as 0,
+the same rule for every U method; ``p_success`` (with its Wilson 95 % interval) and ``n_infeasible`` come from the
+dynamic evaluation. The dynamic part is :func:`sim.evaluation.evaluate_grasp` with the caller's
 generator, so Db/DbU/Dc/DcU are the numbers ``graspset score`` gives for the same generator. SaU uses the dynamic
 trials' perturbations and draws the rest from the same generator afterwards (after the dynamic trials).
 """
@@ -79,6 +82,10 @@ class MethodScores:
     trials_run: int = 0                  # dynamic trials, including the nominal one
     static_trials: int = 0               # static closings (1 for Sa + the SaU ones)
     stopped_early: str | None = None     # None | "nominal" | "stage2" | "infeasible"
+    p_success: float | None = None       # share of counted perturbed dynamic trials that held (B > 0)
+    p_success_ci95: tuple[float, float] | None = None   # its Wilson 95 % interval
+    n_infeasible: int = 0                # perturbed dynamic trials whose retreat pose collided
+    infeasible_share: float | None = None
     static_start_in_collision: bool | None = None
     trials: list[dict] = field(default_factory=list)
     methods: frozenset[str] = DEFAULT_METHODS
@@ -88,6 +95,9 @@ class MethodScores:
     def to_json(self) -> dict:
         out: dict[str, Any] = {k: getattr(self, k) for k in METHOD_ORDER}
         out.update({k: getattr(self, k) for k in ("sau_se", "dau_se", "dbu_se", "dcu_se")})
+        out.update(p_success=self.p_success,
+                   p_success_ci95=list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
+                   n_infeasible=self.n_infeasible, infeasible_share=self.infeasible_share)
         out.update(trials_run=self.trials_run, static_trials=self.static_trials, stopped_early=self.stopped_early,
                    static_start_in_collision=self.static_start_in_collision,
                    methods=[m for m in METHOD_ORDER if m in self.methods], trials=list(self.trials),
@@ -103,7 +113,7 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
 
     ``settings`` is a :class:`sim.trial_settings.TrialSettings`; ``scene`` a reusable
     :class:`sim.engine.KinematicScene` for ``obj`` + ``hand`` (built when a static method is asked for and none is
-    given); ``static`` the kinematic closing settings (default: no break-away, the dynamic trial's back-off limit).
+    given); ``static`` the kinematic closing settings (default: no break-away, the dynamic trial's approach distance and step).
     ``should_stop`` is passed to the dynamic evaluation (raises ``EvaluationCanceled``). ``trial_fn`` replaces
     :func:`sim.trial.run_trial` (tests).
     """
@@ -113,13 +123,15 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
     mu = settings.mu_hand if getattr(settings, "mu_hand", None) is not None else obj.mu_hand
     L = characteristic_length(obj.mesh.vertices, obj.com)
     if static is None:
-        static = StaticSettings(max_backoff_m=settings.backoff_max_m if settings.backoff else 0.0,
-                                backoff_step_m=settings.backoff_step_m)
+        static = StaticSettings(approach_distance_m=settings.approach_distance_m,
+                                approach_step_m=settings.approach_step_m)
     n_edges = static.n_edges if static is not None else DEFAULT_CONE_EDGES
 
     eps_by_trial: dict[int, float] = {}
+    infeasible_by_trial: dict[int, bool] = {}
 
     def on_trial(i: int, result: Any) -> None:
+        infeasible_by_trial[i] = bool(result.infeasible)
         if {"da", "dau"} & methods:
             failed = result.diverged is not None or result.infeasible
             eps_by_trial[i] = 0.0 if failed else ferrari_canny(result.final_contacts, mu, L, n_edges, center=obj.com)
@@ -131,6 +143,8 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
         scores.grasp_score = gs
         scores.trials_run = gs.trials_run
         scores.stopped_early = gs.stopped_early
+        scores.p_success, scores.p_success_ci95 = gs.p_success, gs.p_success_ci95
+        scores.n_infeasible, scores.infeasible_share = gs.n_infeasible, gs.infeasible_share
         if "db" in methods:
             scores.db = gs.db
         if "dc" in methods:
@@ -142,10 +156,11 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
         if "da" in methods:
             scores.da = eps_by_trial.get(0, 0.0)
         if "dau" in methods:
-            perturbed = [eps_by_trial[i] for i in sorted(eps_by_trial) if i >= 1]
+            perturbed = [eps_by_trial[i] for i in sorted(eps_by_trial)
+                         if i >= 1 and (policy.infeasible_as_failure or not infeasible_by_trial.get(i, False))]
             scores.dau, scores.dau_se = _mean_se(perturbed)
         scores.trials = [{"index": t.index, "b": t.measure_b, "c": t.measure_c,
-                          "a": eps_by_trial.get(t.index), "diverged": t.diverged,
+                          "a": eps_by_trial.get(t.index), "diverged": t.diverged, "infeasible": t.infeasible,
                           "translation_m": [float(x) for x in t.translation_m],
                           "rotvec_rad": [float(x) for x in t.rotvec_rad]} for t in gs.trials]
 
@@ -163,9 +178,10 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
             deltas = [perturbation_matrix(t.translation_m, t.rotvec_rad, obj.com) for t in (gs.trials if gs else [])]
             while len(deltas) < policy.n_samples:
                 deltas.append(sample_perturbation(rng, policy.e_p_m, policy.e_r_rad, obj.com))
-            values = [static_epsilon(obj, close_static(scene, hand, grasp, static, perturbation=d), n_edges, L)
-                      for d in deltas[: policy.n_samples]]
-            scores.static_trials += len(values)
+            closed = [close_static(scene, hand, grasp, static, perturbation=d) for d in deltas[: policy.n_samples]]
+            values = [static_epsilon(obj, r, n_edges, L) for r in closed
+                      if policy.infeasible_as_failure or not r.start_in_collision]
+            scores.static_trials += len(closed)
             scores.sau, scores.sau_se = _mean_se(values)
     scores.wall_time_s = time.perf_counter() - t0
     return scores

@@ -75,6 +75,19 @@ class JobCounts(BaseModel):
     stopped_stage2: int = Field(description="early termination: first perturbed trials below the threshold")
     ran_full: int = Field(description="candidates that got all perturbed trials")
     candidates_failed: int
+    trials_infeasible: int = Field(0, description="perturbed trials whose retreat pose collided (never simulated; "
+                                                  "left out of DbU/DcU unless uncertainty.infeasible_as_failure)")
+
+
+class SelectedGrasp(BaseModel):
+    """A grasp-set member in the job status (the full set is at ``links.grasp_set``)."""
+
+    rank: int
+    candidate_index: int
+    dbu: float | None
+    dcu: float | None
+    p_success: float | None
+    p_success_ci95: list[float] | None
 
 
 class CandidateFailure(BaseModel):
@@ -103,6 +116,8 @@ class JobPublic(BaseModel):
     error: dict[str, Any] | None
     failures: list[CandidateFailure] = Field(default_factory=list,
                                              description="candidates that failed or diverged (first 20; GET one job)")
+    selected: list[SelectedGrasp] = Field(default_factory=list,
+                                          description="the grasp set's first 10 members (GET one job, once succeeded)")
     grasp_set_id: int | None
     executor: str | None
     created_at: datetime
@@ -145,6 +160,10 @@ class GraspPublic(BaseModel):
     pose: GraspPose
     joints: dict[str, Any]
     scores: GraspScores
+    p_success: float | None = Field(None, description="share of the counted perturbed trials that held the object "
+                                                      "(B > 0); None when none was counted")
+    p_success_ci95: list[float] | None = Field(None, description="Wilson 95 % interval [low, high] of p_success")
+    n_infeasible: int = Field(0, description="perturbed trials whose retreat pose collided (left out by default)")
     trials_run: int
     stopped_early: str | None
 

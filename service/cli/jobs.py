@@ -68,6 +68,11 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--e-p-mm", type=float, default=5.0, help="expected position error, mm (seed III-C: 5)")
     p.add_argument("--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (seed III-C: 5)")
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
+    p.add_argument("--profile", choices=("default", "paper"), default="default",
+                   help="trial settings profile: default (the hand as built) or paper (seed Section V-A: break-away "
+                        "off, per-grasp target joint angles)")
+    p.add_argument("--infeasible-as-failure", action="store_true",
+                   help="count perturbed trials whose retreat pose collides as failures (default: left out)")
     p.add_argument("--rule", default="DcU|DbU>=0.9", help='selection rule (default "DcU|DbU>=0.9")')
     p.add_argument("--top-n", type=int, default=30, help="grasp-set size (default 30)")
     p.add_argument("--chunk-size", type=int, metavar="N", help="candidates per work item (default: settings)")
@@ -100,9 +105,10 @@ def cmd_generate(args: argparse.Namespace) -> int:
         _err(f"invalid mesh {args.mesh} ({exc.defect}): {exc.message}")
         return EXIT_INVALID_INPUT
     request = {
-        "object_id": obj.id, "hand": args.hand,
+        "object_id": obj.id, "hand": args.hand, "profile": args.profile,
         "sampling": {"n_candidates": args.candidates, "seed": args.seed},
-        "uncertainty": {"e_p_mm": args.e_p_mm, "e_r_deg": args.e_r_deg, "n_samples": args.samples},
+        "uncertainty": {"e_p_mm": args.e_p_mm, "e_r_deg": args.e_r_deg, "n_samples": args.samples,
+                        "infeasible_as_failure": args.infeasible_as_failure},
         "early_termination": {"enabled": not args.no_early_termination},
         "selection": {"rule": args.rule, "top_n": args.top_n},
     }
@@ -175,7 +181,8 @@ def _report(db, job, args, *, wall_time_s: float, settings) -> int:
     # The same keys as the API's job "counts", plus the trial totals.
     counts = {**JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
                           stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2, ran_full=job.ran_full,
-                          candidates_failed=job.candidates_failed).model_dump(),
+                          candidates_failed=job.candidates_failed,
+                          trials_infeasible=job.trials_infeasible or 0).model_dump(),
               "trials_done": job.trials_done, "trials_planned": job.trials_planned}
     grasps = [g.model_dump(mode="json") for g in grasp_set.grasps] if grasp_set else []
     if args.json:
@@ -201,6 +208,11 @@ def _fmt(v: float | None) -> str:
     return "—" if v is None else f"{v:.3f}"
 
 
+def _fmt_p(p: float | None, ci: list[float] | None) -> str:
+    """``0.90 [0.60, 0.98]``: the success probability and its Wilson 95 % interval (— when none)."""
+    return "—" if p is None or ci is None else f"{p:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
 def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -210,19 +222,22 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> 
     if grasp_set is not None:
         table = Table(title=f"grasp set {grasp_set.id} — rule {grasp_set.rule.get('rule', grasp_set.rule)}, "
                             f"{grasp_set.n_members} grasps (hand {grasp_set.hand})")
-        for col in ("rank", "cand.", "DbU ± 95% CI", "DcU ± 95% CI", "Db", "Dc", "position (mm)", "quaternion (w,x,y,z)"):
+        for col in ("rank", "cand.", "DbU ± 95% CI", "DcU ± 95% CI", "p held [95% CI]", "Db", "Dc", "position (mm)",
+                    "quaternion (w,x,y,z)"):
             table.add_column(col, justify="right" if col not in ("position (mm)", "quaternion (w,x,y,z)") else "left")
         for g in grasp_set.grasps:
             sc = g.scores
             pos = ", ".join(f"{1000 * v:.1f}" for v in g.pose.position_m)
             quat = ", ".join(f"{v:.3f}" for v in g.pose.quaternion_wxyz)
             table.add_row(str(g.rank), str(g.candidate_index), _fmt(sc.dbu) + _ci95(sc.dbu_se),
-                          _fmt(sc.dcu) + _ci95(sc.dcu_se), _fmt(sc.db), _fmt(sc.dc), pos, quat)
+                          _fmt(sc.dcu) + _ci95(sc.dcu_se), _fmt_p(g.p_success, g.p_success_ci95), _fmt(sc.db),
+                          _fmt(sc.dc), pos, quat)
         console.print(table)
     console.print(f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
                   f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "
                   f"(worst case {counts['trials_planned']}); early termination: {counts['stopped_nominal']} at the "
-                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples", soft_wrap=True)
+                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples; "
+                  f"{counts['trials_infeasible']} perturbed trials infeasible (retreat pose collides)", soft_wrap=True)
     if job.error:
         console.print(f"[red]error:[/] {job.error.get('detail', job.error)}", soft_wrap=True)
     where = _safe_url(settings.database_url)

@@ -63,10 +63,32 @@ def _add_object_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
+PROFILES = ("default", "paper")   # sim.trial_settings.PROFILES (kept here so --help does not import sim)
+
+
+def _add_trial_arguments(p: argparse.ArgumentParser) -> None:
+    """The dynamic-trial options shared by ``trial``, ``score``, ``methods`` and ``analyze``."""
+    p.add_argument("--profile", choices=PROFILES, default="default",
+                   help="trial settings profile: default (the hand as built: break-away on, close to stall) or "
+                        "paper (seed Section V-A: break-away off, each grasp's \"targets\" bound the closing)")
+    p.add_argument("--approach-mm", type=_nonneg_float, default=None, metavar="MM",
+                   help="retreat along the hand's -Z the guarded approach starts from (default 50)")
+
+
+def _trial_settings(args: argparse.Namespace, **changes):
+    """The ``TrialSettings`` of the command line: ``--profile`` with ``--approach-mm`` and ``changes`` on top."""
+    from sim.trial_settings import TrialSettings
+
+    if getattr(args, "approach_mm", None) is not None:
+        changes["approach_distance_m"] = args.approach_mm / 1000.0
+    return TrialSettings.profile(getattr(args, "profile", "default"), **changes)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     trial = subparsers.add_parser("trial", help="run one dynamic grasping trial and print its result",
                                   description="Run one dynamic grasping trial (seed Section III-A) of a grasp.")
     _add_object_arguments(trial)
+    _add_trial_arguments(trial)
     trial.add_argument("--grasp", type=Path, required=True, metavar="GRASP.json",
                        help='one grasp: {"pose": 4×4 hand in the object mesh frame, "joints": {...}}')
     trial.add_argument("--perturb-seed", type=_nonneg_int, default=None, metavar="S",
@@ -77,6 +99,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                   description="Score grasps by Monte Carlo dynamic trials with early termination "
                                               "(seed Sections III-C and VI): DbU, DcU and their standard errors.")
     _add_object_arguments(score)
+    _add_trial_arguments(score)
     score.add_argument("--grasps", type=Path, required=True, metavar="FILE",
                        help="our JSON grasp file or an ACRONYM-style HDF5 file")
     score.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials per grasp (default 100)")
@@ -87,8 +110,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     score.add_argument("--no-early-termination", action="store_true", help="always run all N perturbed trials")
     score.add_argument("--stage2-threshold", type=float, default=0.9,
                        help="stop a grasp whose first 10 perturbed trials average B below this (default 0.9)")
-    score.add_argument("--skip-infeasible", action="store_true",
-                       help="leave perturbed trials whose start interpenetrates out of the means (default: B = C = 0)")
+    score.add_argument("--infeasible-as-failure", action="store_true",
+                       help="count perturbed trials whose retreat pose collides as failures, B = C = 0 (default: "
+                            "leave them out of the means and report their count and share)")
     score.set_defaults(handler=run_score_command)
 
 
@@ -136,6 +160,14 @@ def _print_json(data: Any) -> None:
     sys.stdout.write(json.dumps(_jsonable(data), allow_nan=False) + "\n")
 
 
+def _fmt_p(p: float | None, ci: Any) -> str:
+    """Success probability with its 95 % interval, e.g. ``1.00 [0.72, 1.00]`` (``—`` when there is none)."""
+    if p is None or ci is None:
+        return "—"
+    lo, hi = ci
+    return f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
 def _fmt(value: Any, digits: int = 3) -> str:
     if value is None:
         return "—"
@@ -150,6 +182,7 @@ def run_trial_command(args: argparse.Namespace) -> int:
     from sim.grasp_io import read_json_grasps
 
     try:
+        settings = _trial_settings(args)
         grasps = read_json_grasps(args.grasp)
         if len(grasps) != 1:
             from sim.errors import InvalidGrasp
@@ -164,7 +197,6 @@ def run_trial_command(args: argparse.Namespace) -> int:
         return _fail("trial", exc)
 
     from sim.trial import run_trial
-    from sim.trial_settings import TrialSettings
     from sim.uncertainty import sample_error, perturbation_matrix
 
     perturbation, error = None, None
@@ -172,7 +204,7 @@ def run_trial_command(args: argparse.Namespace) -> int:
         dp, dr = sample_error(np.random.default_rng(args.perturb_seed), args.e_p_mm / 1000.0, math.radians(args.e_r_deg))
         perturbation = perturbation_matrix(dp, dr, obj.com)
         error = {"seed": args.perturb_seed, "translation_m": dp.tolist(), "rotvec_rad": dr.tolist()}
-    result = run_trial(obj, hand, grasps[0], TrialSettings(), perturbation=perturbation)
+    result = run_trial(obj, hand, grasps[0], settings, perturbation=perturbation)
     out = dict(result.to_json())
     out["perturbation"] = error
     out["object"] = {"name": obj.name, "sha256": obj.sha256, "mass_kg": obj.mass_kg, "is_convex": obj.is_convex,
@@ -192,7 +224,7 @@ def _print_trial_table(out: dict) -> None:
     table.add_column("field", style="bold")
     table.add_column("value")
     for key in ("measure_b", "measure_c", "measure_c_max", "lifted", "infeasible", "infeasible_reason", "diverged",
-                "backoff_m", "sim_time_s", "wall_time_s"):
+                "approach_start_m", "approach_shortfall_m", "approach_stop", "sim_time_s", "wall_time_s"):
         if key in out:
             table.add_row(key, _fmt(_jsonable(out[key])))
     table.add_row("contact_links", ", ".join(out.get("contact_links") or []) or "—")
@@ -205,7 +237,7 @@ def _print_trial_table(out: dict) -> None:
 
 # ------------------------------------------------------------------------------------------------------------ score
 SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "db", "dc", "dcu_max", "n_infeasible",
-              "n_diverged")
+              "infeasible_share", "n_diverged", "p_success", "p_success_ci95")
 
 
 def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = None):
@@ -250,23 +282,25 @@ def run_score_command(args: argparse.Namespace) -> int:
         policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0, e_r_rad=math.radians(args.e_r_deg),
                                   early_termination=not args.no_early_termination,
                                   stage2_threshold=args.stage2_threshold, keep_trials=False,
-                                  infeasible_as_failure=not args.skip_infeasible)
+                                  infeasible_as_failure=args.infeasible_as_failure)
+        settings = _trial_settings(args)
         obj = _load_object(args, scale=scale)
     except (SimError, ValueError) as exc:
         return _fail("score", exc)
 
     from sim.evaluation import candidate_rng, evaluate_grasp
-    from sim.trial_settings import TrialSettings
 
-    settings = TrialSettings()
     rows = []
     for i, grasp in enumerate(grasps):
         score = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=candidate_rng(args.seed, i))
         row = {"index": i}
         row.update({k: getattr(score, k) for k in SCORE_KEYS})
+        if row["p_success_ci95"] is not None:
+            row["p_success_ci95"] = list(row["p_success_ci95"])
         rows.append(row)
         if not args.json:
             print(f"grasp {i + 1}/{len(grasps)}: DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
+                  f"p {_fmt_p(row['p_success'], row['p_success_ci95'])} "
                   f"({row['trials_run']} trials)", file=sys.stderr)
     if args.json:
         _print_json(rows)
@@ -282,10 +316,11 @@ def _print_score_table(rows: list[dict]) -> None:
     from rich import box
 
     table = Table(title="graspset score", box=box.SIMPLE_HEAD, pad_edge=False)
-    for col in ("#", "Db", "Dc", "DbU", "±SE", "DcU", "±SE", "trials", "infeas", "stopped"):
+    for col in ("#", "Db", "Dc", "DbU", "±SE", "DcU", "±SE", "p held [95% CI]", "trials", "infeas", "stopped"):
         table.add_column(col, justify="right" if col != "stopped" else "left", min_width=10 if col == "stopped" else None)
     for r in rows:
         table.add_row(str(r["index"]), _fmt(r["db"], 2), _fmt(r["dc"], 3), _fmt(r["dbu"]), _fmt(r["dbu_se"]),
-                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), str(r["trials_run"]), str(r.get("n_infeasible", "")),
+                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), _fmt_p(r.get("p_success"), r.get("p_success_ci95")),
+                      str(r["trials_run"]), str(r.get("n_infeasible", "")),
                       r["stopped_early"] or "")
-    Console().print(table)
+    Console(width=None if sys.stdout.isatty() else 140).print(table)   # no truncation in pipes and logs

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ..measures import HoldRule
 from .spec import BoxGeom, HandSpec, JointSpec, LinkSpec, MeshGeom, MotorSpec, PreshapeDof, urdf_origin
 
 DATA_DIR = Path(__file__).parent / "data" / "franka"
@@ -45,6 +46,10 @@ FINGER_BOXES = (
     ((0.0, 7.58e-3, 45.25e-3), (0.0, 0.0, 0.0), (17.5e-3, 15.2e-3, 18.5e-3)),  # rubber tip (the pad)
 )
 FINGER_TIP_Z_M = FINGER_JOINT_Z_M + 45.25e-3 + 18.5e-3 / 2   # top of the rubber tip: 0.1129 m
+
+# Measure B for a parallel jaw (sim.measures): both pads on the object → 1, one pad + body → 0.5.
+JAW_HOLD_RULE = HoldRule(full_links=2, half_links=2, full_requires=("left_finger", "right_finger"),
+                         description="both pads touching, object held -> 1; one pad + body -> 0.5")
 
 GRASP_FORCE_N = 70.0        # [FRANKX] continuous grasp force 70 N
 CLOSING_SPEED_M_S = 0.05    # [FRANKX] speed up to 0.1 m/s; half of it per finger
@@ -93,4 +98,5 @@ def franka_parallel_jaw() -> HandSpec:
         tcp_z_m=TCP_Z_M,
         default_preshapes=({"opening": 2 * FINGER_STROKE_M},),
         description="Franka Emika hand (franka_description collision mesh and finger boxes)",
+        hold_rule=JAW_HOLD_RULE,
     )

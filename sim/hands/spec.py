@@ -16,6 +16,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from ..errors import InvalidGrasp
+from ..measures import SEED_HOLD_RULE, HoldRule
 
 
 @dataclass(frozen=True)
@@ -131,6 +132,7 @@ class HandSpec:
     palm_z_m: float = 0.0   # height (m, along hand +Z) of the palm face an object can rest against
     tcp_z_m: float = 0.0    # height (m, along hand +Z) of the grasp centre between the fingertips (parallel jaws)
     default_preshapes: tuple[dict[str, float], ...] = ()   # the sampler's preshapes (empty: the default joints)
+    hold_rule: HoldRule = SEED_HOLD_RULE   # which contact links make a secure hold (Measure B, sim.measures)
 
     @property
     def link_names(self) -> tuple[str, ...]:

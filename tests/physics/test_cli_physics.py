@@ -11,6 +11,8 @@ import json
 import numpy as np
 import pytest
 
+from sim.trial_settings import TrialSettings
+
 from service.cli import main
 from sim.evaluation import EvaluationCanceled, EvaluationPolicy, candidate_rng, evaluate_grasp
 from sim.geometry import invert, make_pose
@@ -26,7 +28,8 @@ SIDE_GRASP = {"pose": make_pose([RADIUS + 0.005, 0, 0], SIDE_ON_Y_CLOSING).tolis
 AIR_GRASP = {"pose": make_pose([0, 0, 0.4], np.diag([1.0, -1.0, -1.0])).tolist(), "joints": {}}
 TRIAL_KEYS = {"measure_b", "measure_c", "contact_links", "lifted", "diverged", "infeasible",
               "object_pose_in_hand_initial", "object_pose_in_hand_final", "sim_time_s", "wall_time_s"}
-SCORE_KEYS = {"dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early"}
+SCORE_KEYS = {"dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "p_success", "p_success_ci95",
+              "n_infeasible", "infeasible_share"}
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +59,8 @@ def test_trial_json_and_frames(files, capsys):
     assert isinstance(out["lifted"], bool) and isinstance(out["infeasible"], bool) and out["diverged"] is None
     assert all(isinstance(x, str) for x in out["contact_links"]) and out["perturbation"] is None
     assert out["sim_time_s"] > 0 and out["wall_time_s"] > 0
-    # The initial object pose in the hand frame is the inverse of the grasp pose (no back-off was needed).
-    assert out["backoff_m"] == 0.0
+    # The initial object pose in the hand frame is the inverse of the planned grasp pose (Measure C's reference).
+    assert out["approach_start_m"] == 0.0 and out["approach_stop"] == "pre-grasp"
     np.testing.assert_allclose(out["object_pose_in_hand_initial"], invert(np.array(SIDE_GRASP["pose"])), atol=1e-9)
     assert np.array(out["object_pose_in_hand_final"]).shape == (4, 4)
     # This grasp holds the bottle with palm and fingers (issue 2: B = 1, C close to 1).
@@ -68,7 +71,7 @@ def test_trial_json_and_frames(files, capsys):
     assert p["seed"] == 7
     obj = prepare_object(make_cylinder(), mass_kg=0.595)
     delta = perturbation_matrix(p["translation_m"], p["rotvec_rad"], obj.com)
-    assert perturbed["backoff_m"] == 0.0 and not perturbed["infeasible"]  # this seed's pose error clears the bottle
+    assert perturbed["approach_start_m"] == 0.0 and not perturbed["infeasible"]  # this seed's pose error clears the bottle
     np.testing.assert_allclose(perturbed["object_pose_in_hand_initial"],
                                invert(delta @ np.array(SIDE_GRASP["pose"])), atol=1e-9)
     assert 0.0 < np.linalg.norm(p["translation_m"]) < 0.05 and np.linalg.norm(p["rotvec_rad"]) > 0.01
@@ -91,7 +94,16 @@ def test_score_is_bit_identical(files, capsys):
     (row,) = first
     assert SCORE_KEYS <= row.keys() and row["trials_run"] == 3 and row["stopped_early"] is None
     assert row["dbu"] in (0.0, 0.25, 0.5, 0.75, 1.0) and 0.0 <= row["dcu"] <= 1.0
-    assert row["dbu_se"] is not None and row["dbu_se"] >= 0.0
+    # Infeasible perturbed trials are left out of the means (issue 8); with two feasible ones there is an SE.
+    assert row["n_infeasible"] in (0, 1, 2)
+    assert (row["dbu_se"] is not None and row["dbu_se"] >= 0.0) == (row["n_infeasible"] == 0)
+    # p = share of the counted perturbed trials that held (B > 0), with its Wilson interval around it.
+    counted = 2 - row["n_infeasible"]
+    if counted:
+        lo, hi = row["p_success_ci95"]
+        assert row["p_success"] * counted == pytest.approx(round(row["p_success"] * counted)) and lo <= row["p_success"] <= hi
+    else:
+        assert row["p_success"] is None and row["p_success_ci95"] is None
 
 
 
@@ -110,7 +122,10 @@ def test_score_reads_acronym_with_its_scale_and_gripper_configuration(files, cap
     base = ["--mass", "0.175", "--hand", "parallel_jaw", "--samples", "3", "--seed", "4", "--json"]
     ours = _run(capsys, ["score", str(files / "box.stl"), "--grasps", str(files / "top.json")] + base)
     acr = _run(capsys, ["score", str(files / "box_mm.stl"), "--grasps", str(files / "top.h5")] + base)
-    assert ours[0]["db"] == 0.5  # two finger pads: the seed's half credit
+    assert ours[0]["db"] == 1.0  # two finger pads: a secure hold by the jaw's rule (the seed's count: 0.5)
+    # The default 5 cm guarded approach, p_success and all: the same seed gives the same JSON.
+    assert _run(capsys, ["score", str(files / "box.stl"), "--grasps", str(files / "top.json")] + base) == ours
+    assert ours[0]["p_success"] is not None and len(ours[0]["p_success_ci95"]) == 2
     assert acr[0]["trials_run"] == ours[0]["trials_run"] == 4
     assert acr[0]["db"] == ours[0]["db"] and acr[0]["dbu"] == ours[0]["dbu"]
     assert acr[0]["dcu"] == pytest.approx(ours[0]["dcu"], abs=0.02)
@@ -128,7 +143,8 @@ def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
     grasp = Grasp.from_json(SIDE_GRASP)
     seen = []
     with pytest.raises(EvaluationCanceled) as info:
-        evaluate_grasp(obj, hand, grasp, policy=EvaluationPolicy(n_samples=5), rng=candidate_rng(1, 0),
+        evaluate_grasp(obj, hand, grasp, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=5),
+                       rng=candidate_rng(1, 0),
                        should_stop=lambda: len(seen) >= 1, on_trial=lambda i, r: seen.append((i, r)))
     assert [i for i, _ in seen] == [0] and info.value.trials_run == 1
     assert info.value.partial.db == seen[0][1].measure_b == 1.0
@@ -138,14 +154,14 @@ def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
 def test_full_score_follows_the_policy_with_the_real_trial(files):
     obj = prepare_object(make_cylinder(), mass_kg=0.595)
     hand = get_hand("barrett")
-    score = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), policy=EvaluationPolicy(n_samples=20),
-                           rng=candidate_rng(5, 0))
+    score = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), settings=TrialSettings(),
+                           policy=EvaluationPolicy(n_samples=20), rng=candidate_rng(5, 0))
     bs = [t.measure_b for t in score.trials]
     if score.stopped_early == "stage2":
         assert score.trials_run == 11 and np.mean(bs) < 0.9
     else:
         assert score.stopped_early is None and score.trials_run == 21 and np.mean(bs[:10]) >= 0.9
     assert score.dbu == pytest.approx(np.mean(bs))
-    again = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), policy=EvaluationPolicy(n_samples=20),
-                           rng=candidate_rng(5, 0))
+    again = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), settings=TrialSettings(),
+                           policy=EvaluationPolicy(n_samples=20), rng=candidate_rng(5, 0))
     assert again.to_json()["trials"] == score.to_json()["trials"] and again.dbu == score.dbu

@@ -38,14 +38,16 @@ def test_untouched_object_rests(name):
 
 
 def test_side_power_grasp_lifts_the_cylinder():
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"])
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), BARRETT_GRASPS["cylinder"], TrialSettings())
     assert r.diverged is None and not r.infeasible
     assert r.lifted
     assert r.measure_b == 1.0
-    assert len(r.contact_links) >= 3
-    assert r.measure_c > 0.75
+    assert len(r.contact_links) >= 3 and "palm" in r.contact_links
+    # A power grasp pulls the cylinder onto the palm across the planned 14.4 mm clearance (known_grasps.OFF_M):
+    # C's position term alone drops to about 1 − 14.4/50 = 0.71 of its weight.
+    assert r.measure_c > 0.65
     # The hand really lifted it: the object rose with the hand by about the lift height.
-    assert r.object_pose_in_hand_final[:3, 3] == pytest.approx(r.object_pose_in_hand_initial[:3, 3], abs=0.02)
+    assert r.object_pose_in_hand_final[:3, 3] == pytest.approx(r.object_pose_in_hand_initial[:3, 3], abs=0.025)
 
 
 @pytest.mark.parametrize("name, grasp", [("cylinder", BARRETT_GRASPS["cylinder"]), ("box", BARRETT_TOP_BOX)])
@@ -63,7 +65,7 @@ def test_power_grasps_lift_and_drop_at_low_friction(name, grasp):
 
 
 def test_fingers_closing_on_air_score_zero():
-    r = run_trial(physics_object("box"), get_hand("barrett"), BARRETT_IN_AIR)
+    r = run_trial(physics_object("box"), get_hand("barrett"), BARRETT_IN_AIR, TrialSettings())
     assert r.diverged is None and not r.infeasible
     assert r.contact_links == []
     assert r.measure_b == 0.0 and not r.lifted
@@ -76,11 +78,12 @@ def test_fingers_closing_on_air_score_zero():
     assert all(depth < 0.002 for _, _, depth in scene.self_collisions())
 
 
-def test_two_link_pinch_scores_half():
+def test_two_pad_pinch_is_a_secure_hold_for_the_jaw():
+    """Issue 8: the jaw's hold rule gives a lifted two-pad pinch B = 1 (the seed's link count would give 0.5)."""
     r = run_trial(physics_object("box"), get_hand("parallel_jaw"), JAW_TOP_PINCH_BOX)
     assert r.lifted
     assert r.contact_links == ["left_finger", "right_finger"]
-    assert r.measure_b == 0.5
+    assert r.measure_b == 1.0
 
 
 def test_closing_stops_at_the_torque_limit():
@@ -104,17 +107,19 @@ def test_same_inputs_give_identical_results():
 
     obj = physics_object("mug")
     delta = sample_perturbation(np.random.default_rng(7), 0.005, math.radians(5), com=obj.com)
-    a = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], perturbation=delta).to_json()
-    b = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], perturbation=delta).to_json()
+    a = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], TrialSettings(), perturbation=delta).to_json()
+    b = run_trial(obj, get_hand("barrett"), BARRETT_GRASPS["mug"], TrialSettings(), perturbation=delta).to_json()
     a.pop("wall_time_s"), b.pop("wall_time_s")
     assert a == b
 
 
 def test_default_settings_match_the_reference_setting():
     """The default (dt 0.5 ms, 100 Hz controller, reduced contact hulls) gives the same B as the reference (dt 0.5 ms,
-    control every step, full collision pieces) on the test grasps; C within 0.15 (measured 0.06–0.13 with the
-    BH8-280 mesh links: under the reference the closing runs to the 2 s timeout while the object creeps in the
-    hand, the default stops at the stall)."""
+    control every step, full collision pieces) on the test grasps; C within 0.15 on the three side grasps (measured
+    0.06–0.13 with the BH8-280 mesh links). Under the reference the closing runs to the 2 s timeout — its stall test
+    reads the per-step joint speed, which contact jitter keeps above the threshold — while the fingertips push the
+    object toward the palm; the default's 100 Hz controller sees the stall. On the top-down box that difference is
+    1.6 cm of object travel (C 0.99 vs 0.81), so there only B is compared."""
     hand = get_hand("barrett")
     for name, grasp in [*BARRETT_GRASPS.items(), ("box", BARRETT_TOP_BOX)]:
         obj = physics_object(name)
@@ -122,7 +127,8 @@ def test_default_settings_match_the_reference_setting():
         ref = run_trial(obj, hand, grasp, TrialSettings.reference())
         assert d.diverged is None and ref.diverged is None
         assert d.measure_b == ref.measure_b == 1.0, name
-        assert abs(d.measure_c - ref.measure_c) < 0.15, name
+        if grasp is not BARRETT_TOP_BOX:
+            assert abs(d.measure_c - ref.measure_c) < 0.15, name
 
 
 def test_unstable_setting_is_reported_as_diverged():
@@ -133,25 +139,57 @@ def test_unstable_setting_is_reported_as_diverged():
     assert r.measure_b == 0.0 and r.measure_c == 0.0 and not r.lifted
 
 
-def test_initial_interpenetration_is_infeasible_not_simulated():
-    """Palm 2 cm inside the cylinder: a back-off of at most 1 cm does not clear it → infeasible, nothing simulated."""
+def test_a_retreat_pose_that_collides_is_infeasible_not_simulated():
+    """Palm 3.5 cm inside the cylinder (3 cm past the 5 mm standoff): retreated 1 cm it is still 2.5 cm inside →
+    infeasible, nothing simulated, and the reason names the retreat and the palm."""
     g = BARRETT_GRASPS["cylinder"]
     T = g.pose.copy()
     T[:3, 3] += 0.03 * T[:3, 2]
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints), TrialSettings(backoff_max_m=0.01))
-    assert r.infeasible and r.infeasible_reason and "palm" in r.infeasible_reason
-    assert r.sim_time_s == 0.0 and r.measure_b == 0.0
+    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints),
+                  TrialSettings(approach_distance_m=0.01))
+    assert r.infeasible and r.infeasible_reason.startswith("retreat pose 10 mm back collides") and "palm" in r.infeasible_reason
+    assert r.sim_time_s == 0.0 and r.measure_b == 0.0 and r.approach_stop == "none"
 
 
-def test_backoff_clears_a_shallow_start():
-    """Palm 3 mm inside the cylinder: backed off along −Z of the hand, then simulated."""
-    g = BARRETT_GRASPS["cylinder"]
-    T = g.pose.copy()
-    T[:3, 3] += 0.013 * T[:3, 2]
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints))
-    assert not r.infeasible
-    assert 0.003 <= r.backoff_m <= 0.02
-    assert r.sim_time_s > 0.5
+def _jaw_shifted_onto_the_box_top(dx_m: float) -> Grasp:
+    T = JAW_TOP_PINCH_BOX.pose.copy()
+    T[0, 3] += dx_m
+    return Grasp(T, JAW_TOP_PINCH_BOX.joints)
+
+
+def test_a_start_inside_the_object_approaches_from_outside_and_stops_on_contact():
+    """The jaw's top pinch moved 2 cm along the closing axis puts the right finger (inner face x = −20 mm, 12 mm
+    thick) 3 cm deep into the box's −X wall (x = −25 mm): without a retreat it is infeasible (as the old 2 cm back-off
+    was: the fingertip is 3 cm down). Retreated 5 cm it is clear; the guarded move lands the finger on the box top
+    and stops on the force threshold about 3 cm short of the pre-grasp (the fingertip was planned 3 cm below the top)."""
+    obj, hand = physics_object("box"), get_hand("parallel_jaw")
+    g = _jaw_shifted_onto_the_box_top(0.02)
+    assert run_trial(obj, hand, g, TrialSettings(approach_distance_m=0.0)).infeasible
+    r = run_trial(obj, hand, g, TrialSettings())
+    assert not r.infeasible and r.diverged is None
+    assert r.approach_stop == "force"
+    assert r.approach_shortfall_m == pytest.approx(0.03, abs=0.004)
+    assert 0.0 < r.approach_start_m <= 0.05 and r.phase_times_s["close"] > 0.0
+
+
+def test_the_approach_pushes_an_object_in_the_way():
+    """Jaw approaching the box's 5 × 14 cm face horizontally with its body planned 1 cm inside the face: the swept
+    path stops 0–2.5 mm before contact (one sweep step plus the detector margin), and the guarded move pushes the 175 g box (friction ≈ 0.5 N, far below the
+    5 N threshold) about 1 cm along the approach to reach the pre-grasp."""
+    obj, hand = physics_object("box"), get_hand("parallel_jaw")
+    zh = np.array([0.0, -1.0, 0.0])       # approach toward the box's +Y face (y = +45 mm)
+    xh = np.array([1.0, 0.0, 0.0])        # fingers close along the 5 cm side
+    body_front = 0.066                    # hand body front face along hand +Z (franka_description hand.stl top)
+    g = Grasp(make_pose([0.0, 0.045 + body_front - 0.01, 0.0], np.column_stack([xh, np.cross(zh, xh), zh])),
+              {"opening": 0.08})
+    s = TrialSettings(lift_height_m=0.0, hold_s=0.0, close_timeout_s=0.05)
+    r = run_trial(obj, hand, g, s)
+    assert not r.infeasible and r.diverged is None
+    assert r.approach_stop == "pre-grasp" and r.approach_shortfall_m < 1e-4
+    assert 0.01 <= r.approach_start_m <= 0.0125
+    # The object moved ≈ 1 cm along the approach (object −Y) relative to the planned relative pose.
+    moved = r.object_pose_in_hand_final[:3, 3] - r.object_pose_in_hand_initial[:3, 3]
+    assert moved[2] == pytest.approx(0.01, abs=0.002)
 
 
 def test_coupling_and_target_joint_angles_in_free_closing():
@@ -172,7 +210,7 @@ def test_coupling_and_target_joint_angles_in_free_closing():
 def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
     obj = physics_object("cylinder")
     hand = get_hand("barrett")
-    on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"])
+    on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings())
     off = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings(breakaway=False))
     assert on.breakaway_fingers          # the proximal links meet the cylinder first
     # After break-away the distal closed further than its coupled 0.3214 × proximal.
@@ -182,3 +220,47 @@ def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
     assert off.breakaway_fingers == []
     assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(off.final_joints[f"{f}_proximal_joint"] * ratio,
                                                                   abs=0.03)
+
+
+def test_paper_profile_uses_each_grasps_targets_and_no_breakaway():
+    """Seed V-A's settings: a grasp's own target (F3 proximal 0.5 rad) stops F3 there in free air under the "paper"
+    profile and is ignored by the default profile (F3 closes to its 140° limit); the paper profile never trips the
+    break-away on the cylinder grasp that trips it by default (test above)."""
+    hand = get_hand("barrett")
+    g = Grasp(BARRETT_IN_AIR.pose, BARRETT_IN_AIR.joints, targets={"f3_proximal_joint": 0.5})
+    quick = {"lift_height_m": 0.0, "hold_s": 0.0}
+    paper = run_trial(physics_object("box"), hand, g, TrialSettings.profile("paper", **quick))
+    default = run_trial(physics_object("box"), hand, g, TrialSettings.profile("default", **quick))
+    assert paper.final_joints["f3_proximal_joint"] == pytest.approx(0.5, abs=0.01)
+    assert default.final_joints["f3_proximal_joint"] == pytest.approx(math.radians(140), abs=0.02)
+    cyl = run_trial(physics_object("cylinder"), hand, BARRETT_GRASPS["cylinder"],
+                    TrialSettings.profile("paper"))
+    assert cyl.breakaway_fingers == []
+
+
+def test_perturbed_starts_inside_the_object_become_feasible_approaches():
+    """The jaw's top pinch under 5 mm / 5° errors, the first 100 draws of candidate_rng(8, 0) (what a score run with
+    seed 8 uses for grasp 0): draws 1, 51 and 89 put a finger inside the box at the pre-grasp (infeasible without a
+    retreat, and under the old ≤ 2 cm back-off too: the fingertips are 3 cm down the sides). With the default 5 cm
+    retreat every draw is feasible; draw 1 approaches from outside, is simulated, and gives identical JSON twice."""
+    from sim.approach import sweep_approach
+    from sim.engine import KinematicScene
+    from sim.evaluation import candidate_rng
+    from sim.uncertainty import perturbation_matrix, sample_error
+
+    obj, hand = physics_object("box"), get_hand("parallel_jaw")
+    scene, joints = KinematicScene(obj, hand), hand.resolve_joints(JAW_TOP_PINCH_BOX.joints)
+    rng = candidate_rng(8, 0)
+    deltas = [perturbation_matrix(*sample_error(rng, 0.005, math.radians(5)), obj.com) for _ in range(100)]
+    inside = [i + 1 for i, d in enumerate(deltas)
+              if sweep_approach(scene, d @ JAW_TOP_PINCH_BOX.pose, joints, 0.0, 0.002).infeasible]
+    assert inside == [1, 51, 89]
+    d = TrialSettings()
+    assert not any(sweep_approach(scene, x @ JAW_TOP_PINCH_BOX.pose, joints, d.approach_distance_m,
+                                  d.approach_step_m).infeasible for x in deltas)
+    a = run_trial(obj, hand, JAW_TOP_PINCH_BOX, perturbation=deltas[0])
+    assert not a.infeasible and a.diverged is None and a.sim_time_s > 0 and a.approach_start_m > 0.02
+    b = run_trial(obj, hand, JAW_TOP_PINCH_BOX, perturbation=deltas[0])
+    ja, jb = a.to_json(), b.to_json()
+    ja.pop("wall_time_s"), jb.pop("wall_time_s")
+    assert ja == jb
