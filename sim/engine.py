@@ -34,6 +34,7 @@ from .hulls import reduce_hull, shape_dir, support_hull
 TABLE_EXTENTS_M = (2.0, 2.0, 0.1)  # the fixed table box; its top face is the plane z = 0
 GRAVITY_M_S2 = 9.81                # standard gravity
 DETECTORS = ("ode", "fcl", "bullet", "dart")
+FRICTION_MODELS = ("cone", "pyramid")   # see "Friction cone" below and docs/friction.md
 
 _shape_lock = threading.Lock()
 _mesh_shape_cache: dict[str, list] = {}
@@ -236,6 +237,59 @@ def _ignore_hand_pairs(flt, hand: HandSpec, model: _HandModel) -> None:
         flt.addBodyNodePairToBlackList(model.bodies[a], model.bodies[b])
 
 
+# --- Friction cone -------------------------------------------------------------------------------------------------
+# DART's boxed LCP (Dantzig, PGS fallback) bounds each contact's friction impulse in two tangent directions
+# separately, |f1| ≤ μ fn and |f2| ≤ μ fn: a pyramid whose capacity along a direction at angle θ to its edges is
+# μ fn / max(|cos θ|, |sin θ|) — √2·μ fn on the diagonals (measured: a block resists 1.00 μmg along x, 1.42 μmg at
+# 45°). dartpy 6.20 binds neither the per-ShapeNode first friction direction nor separate μ1/μ2, and the NSGS
+# solver's true cone made our trials 5–120× slower and changed their outcomes (docs/friction.md). So the "cone"
+# model keeps the pyramid and rescales it: every few steps each ShapeNode whose μ we own (the table, every hand
+# link) gets μ' = μ · mean_k max(|u_k·t1_k|, |u_k·t2_k|), u_k being the direction of contact k's tangential force
+# in the last step and (t1_k, t2_k) DART's tangent basis of that contact (ContactConstraint::getTangentBasisMatrixODE,
+# dart/constraint/ContactConstraint.cpp), the mean weighted by |f_t,k|. The box's capacity along u_k is then exactly
+# μ fn: slip starts at μ fn in every direction, and while sliding |f_t| settles at μ fn (a fixed point of the
+# update). Not modelled: the friction force's direction while sliding (a box corner, not −v̂) and torsion within one
+# ShapeNode's contact patch beyond the weighted mean.
+
+#: Steps between two updates of the compensated coefficients (the trial's controller also runs every 10 steps by
+#: default; updating every step gave the same slide onsets and sliding forces at ~2x the trial time, docs/friction.md).
+FRICTION_UPDATE_EVERY = 10
+#: Tangential force (N) below which a contact carries no direction information and is ignored by the update.
+FRICTION_MIN_TANGENTIAL_N = 1e-6
+_TANGENT_EPS2 = 1e-12   # DART_CONTACT_CONSTRAINT_EPSILON_SQUARED in ContactConstraint.cpp
+
+
+def dart_tangent_basis(normals: np.ndarray) -> np.ndarray:
+    """DART's two friction directions (k, 2, 3) for contact ``normals`` (k, 3), world frame, as
+    ``ContactConstraint::getTangentBasisMatrixODE`` builds them with the default first friction direction (world
+    +Z): t2 = unit(n × Z) (falling back to n × X, n × Y), t1 = t2 rotated +90° about n, i.e. n × t2."""
+    n = np.asarray(normals, float).reshape(-1, 3)
+    t2 = np.cross(n, np.array([0.0, 0.0, 1.0]))
+    for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
+        small = np.einsum("ij,ij->i", t2, t2) < _TANGENT_EPS2
+        if not small.any():
+            break
+        t2[small] = np.cross(n[small], axis)
+    t2 /= np.linalg.norm(t2, axis=1, keepdims=True)
+    t1 = np.cross(n, t2)
+    return np.stack([t1, t2], axis=1)
+
+
+def pyramid_capacity_ratio(normals: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For contacts with world ``normals`` (k, 3) and contact ``forces`` (k, 3, N): ``max(|u·t1|, |u·t2|)`` per
+    contact (1 along a pyramid edge, 1/√2 on a diagonal), u = the tangential force's direction, and the tangential
+    force magnitude |f_t| (N). μ·ratio is the coefficient whose pyramid holds exactly μ fn along u."""
+    n = np.asarray(normals, float).reshape(-1, 3)
+    f = np.asarray(forces, float).reshape(-1, 3)
+    ft = f - np.einsum("ij,ij->i", f, n)[:, None] * n
+    mag = np.linalg.norm(ft, axis=1)
+    D = dart_tangent_basis(n)
+    comp = np.abs(np.einsum("kij,kj->ki", D, ft))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(mag > 0, comp.max(axis=1) / mag, 1.0)
+    return np.clip(ratio, 1.0 / np.sqrt(2.0), 1.0), mag
+
+
 _ENV = {"object", "table"}
 
 
@@ -385,15 +439,19 @@ class DynamicScene:
     ``dt`` (s) is the integration step. ``support_tol_m`` (None: off) makes the object touch the table through
     its convex hull reduced within that tolerance (:func:`support_hull`) instead of its collision pieces;
     ``piece_tol_m`` reduces each collision piece's hull the same way for the hand contacts. ``matrix_free`` turns on the constraint solver's matrix-free contact option
-    (field notes: much faster with many contacts, at the price of slow creep at rest).
+    (field notes: much faster with many contacts, at the price of slow creep at rest). ``friction`` is ``"cone"``
+    (Coulomb's cone: DART's friction pyramid with the compensated coefficients of the "Friction cone" block above,
+    updated by :meth:`step`) or ``"pyramid"`` (DART's box as is: up to √2·μ along the diagonals).
     """
 
     def __init__(self, obj, hand: HandSpec, T_obj_hand: np.ndarray, q0: dict[str, float], *, dt: float,
                  detector: str = "ode", matrix_free: bool = False, mu_hand: float | None = None,
                  mu_table: float | None = None, support_tol_m: float | None = 0.001,
-                 piece_tol_m: float | None = None):
+                 piece_tol_m: float | None = None, friction: str = "cone"):
         if not (1e-5 <= dt <= 0.05):
             raise InvalidSettings(f"dt={dt} s is outside [1e-5, 0.05]")
+        if friction not in FRICTION_MODELS:
+            raise InvalidSettings(f"unknown friction model {friction!r}; one of {FRICTION_MODELS}")
         mu_hand = obj.mu_hand if mu_hand is None else mu_hand
         mu_table = obj.mu_table if mu_table is None else mu_table
         self.hand = hand
@@ -461,6 +519,7 @@ class DynamicScene:
         self._chain_mask = {link: np.isin(np.arange(len(self.finger_joints)), idx).astype(float)
                             for link, idx in self._chain.items()}
         self._axes_local = np.array([hand.joint(n).axis for n in self.finger_joints], float)
+        self._init_friction_cone(friction, mu_hand, mu_table)
 
     # --- state ---------------------------------------------------------------------------------------------------
     @property
@@ -538,9 +597,73 @@ class DynamicScene:
         self._hand.root_joint.setCommands(self._twist)
 
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` steps keeping the actuator commands (``step(False)``: field notes)."""
+        """Advance ``n`` steps keeping the actuator commands (``step(False)``: field notes); with the ``"cone"``
+        friction model the compensated coefficients are updated every :data:`FRICTION_UPDATE_EVERY` steps."""
         for _ in range(n):
             self.world.step(False)
+            if self._cone:
+                self._steps_since_friction += 1
+                if self._steps_since_friction >= FRICTION_UPDATE_EVERY:
+                    self._update_friction_cone()
+
+    # --- friction cone (see the "Friction cone" block above DynamicScene) ------------------------------------------
+    def _init_friction_cone(self, friction: str, mu_hand: float, mu_table: float) -> None:
+        """The ShapeNodes whose coefficient the cone model rescales, with their nominal μ: the table's (it sets
+        every object–table pair: object shapes carry max(μ_hand, μ_table) and pairs take the min) and every hand
+        link's (hand–object pairs)."""
+        self.friction = friction
+        self._cone = friction == "cone"
+        self._steps_since_friction = 0
+        self._fr_index: dict[int, int] = {}
+        nodes, mus = [], []
+        for skel, mu in ((self._table, mu_table), (self._hand.skel, mu_hand)):
+            for i in range(skel.getNumBodyNodes()):
+                for sn in skel.getBodyNode(i).getShapeNodes():
+                    self._fr_index[id(sn)] = len(nodes)
+                    nodes.append(sn)
+                    mus.append(float(mu))
+        self._fr_nodes = nodes
+        self._fr_mu = np.array(mus)
+        self._fr_scale = np.ones(len(nodes))
+
+    def _update_friction_cone(self) -> None:
+        """Rescale each owned ShapeNode's μ from the last step's contact forces (``pyramid_capacity_ratio``); a node
+        without tangentially loaded contacts keeps its last coefficient."""
+        self._steps_since_friction = 0
+        contacts = self.world.getLastCollisionResult().getContacts()
+        if not contacts:
+            return
+        index = self._fr_index
+        groups, normals, forces = [], [], []
+        for c in contacts:
+            # Only object–table and object–link contacts: exactly one side is a ShapeNode we own.
+            g1 = index.get(id(c.collisionObject1.getShapeFrame()))
+            g2 = index.get(id(c.collisionObject2.getShapeFrame()))
+            if (g1 is None) == (g2 is None):
+                continue
+            groups.append(g1 if g2 is None else g2)
+            normals.append(c.normal)
+            forces.append(c.force)
+        if not groups:
+            return
+        ratio, mag = pyramid_capacity_ratio(np.array(normals), np.array(forces))
+        loaded = mag > FRICTION_MIN_TANGENTIAL_N
+        if not loaded.any():
+            return
+        g = np.asarray(groups)[loaded]
+        w = mag[loaded]
+        m = len(self._fr_nodes)
+        wsum = np.bincount(g, weights=w, minlength=m)
+        scale = np.bincount(g, weights=w * ratio[loaded], minlength=m)
+        for k in np.flatnonzero(wsum > 0):
+            s = float(scale[k] / wsum[k])
+            if s != self._fr_scale[k]:
+                self._fr_scale[k] = s
+                self._fr_nodes[k].getDynamicsAspect().setFrictionCoeff(float(self._fr_mu[k] * s))
+
+    def friction_coefficients(self) -> dict[str, float]:
+        """The coefficient each owned ShapeNode (``"table#0"``, ``"<link>#<i>"``) has now (see ``friction``)."""
+        return {sn.getName(): float(mu * s) for sn, mu, s in zip(self._fr_nodes, self._fr_mu, self._fr_scale)}
 
     # --- contacts ------------------------------------------------------------------------------------------------
     def hand_contacts(self) -> tuple[list[str], list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
