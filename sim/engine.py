@@ -596,6 +596,15 @@ class DynamicScene:
         self._twist[3:] = linear_world
         self._hand.root_joint.setCommands(self._twist)
 
+    def apply_object_force(self, force_world: np.ndarray, point_world: np.ndarray | None = None) -> None:
+        """A constant external force (N, world frame) on the object at ``point_world`` (m, world; default its centre
+        of mass; the body point there now), kept over the following steps until set again (zero removes it). The trial never pushes the object
+        this way; the friction tests do (tests/physics/test_friction_cone.py)."""
+        T = self.object_pose()
+        p_local = (np.asarray(self._obj_body.getLocalCOM(), float) if point_world is None
+                   else invert(T) @ np.append(np.asarray(point_world, float), 1.0))[:3]
+        self._obj_body.setExtForce(np.asarray(force_world, float), p_local, False, True)
+
     def step(self, n: int = 1) -> None:
         """Advance ``n`` steps keeping the actuator commands (``step(False)``: field notes); with the ``"cone"``
         friction model the compensated coefficients are updated every :data:`FRICTION_UPDATE_EVERY` steps."""

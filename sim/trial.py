@@ -208,7 +208,8 @@ def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = Trial
     scene = DynamicScene(obj, hand, T_obj_hand, hand.initial_joint_positions(pre), dt=settings.dt,
                          detector=settings.detector, matrix_free=settings.matrix_free,
                          mu_hand=settings.mu_hand, mu_table=settings.mu_table,
-                         support_tol_m=settings.support_tol_m, piece_tol_m=settings.piece_tol_m)
+                         support_tol_m=settings.support_tol_m, piece_tol_m=settings.piece_tol_m,
+                         friction=settings.friction)
     try:
         return _simulate(scene, obj, hand, settings, T0, backoff, wall0, T_world_obj)
     except SimulationDiverged as e:

@@ -53,6 +53,9 @@ class TrialSettings:
     # Contact and friction (None: the object's values, seed Table II defaults).
     mu_hand: float | None = None
     mu_table: float | None = None
+    friction: str = "cone"            # "cone": Coulomb's cone (DART's pyramid with compensated coefficients, slide
+                                      # onset within 1 % of μ fn in every direction, docs/friction.md); "pyramid":
+                                      # DART's box as is (up to √2·μ fn on its diagonals; the model before issue 8)
 
     # Initial interpenetration: back off along −Z of the hand before declaring the trial infeasible.
     backoff: bool = True
@@ -83,6 +86,7 @@ class TrialSettings:
             (self.lift_height_m >= 0 and self.lift_speed_m_s > 0 and self.lift_accel_m_s2 > 0, "bad lift profile"),
             (self.mu_hand is None or self.mu_hand >= 0, "mu_hand must be ≥ 0"),
             (self.mu_table is None or self.mu_table >= 0, "mu_table must be ≥ 0"),
+            (self.friction in ("cone", "pyramid"), "friction must be cone|pyramid"),
             (self.backoff_step_m > 0 and self.backoff_max_m >= 0, "bad back-off"),
             (self.c_limit_m > 0 and self.c_limit_rad > 0, "C limits must be > 0"),
         ]
