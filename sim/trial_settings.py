@@ -50,7 +50,7 @@ class TrialSettings:
     lift_accel_m_s2: float = 4.0
     hold_s: float = 0.10
 
-    # Contact and friction (None: the object's values, seed Table II defaults).
+    # Contact and friction (None: the object's own values — set at ingest, see sim.objects for the defaults).
     mu_hand: float | None = None
     mu_table: float | None = None
     friction: str = "cone"            # "cone": Coulomb's cone (DART's pyramid with compensated coefficients, slide
@@ -101,6 +101,19 @@ class TrialSettings:
 
     def replace(self, **changes) -> "TrialSettings":
         return replace(self, **changes)
+
+    def effective_friction(self, mu_hand_object: float, mu_table_object: float) -> dict:
+        """The friction a trial uses for an object whose own coefficients are ``mu_hand_object`` (hand–object) and
+        ``mu_table_object`` (object–table): these settings' ``mu_hand`` / ``mu_table`` where given, else the
+        object's. JSON-ready: ``{"mu_hand", "mu_table", "mu_hand_source", "mu_table_source", "model"}`` with sources
+        ``"object"`` | ``"trial settings"`` and ``model`` = :attr:`friction`."""
+        return {
+            "mu_hand": float(mu_hand_object if self.mu_hand is None else self.mu_hand),
+            "mu_table": float(mu_table_object if self.mu_table is None else self.mu_table),
+            "mu_hand_source": "object" if self.mu_hand is None else "trial settings",
+            "mu_table_source": "object" if self.mu_table is None else "trial settings",
+            "model": self.friction,
+        }
 
     def to_json(self) -> dict:
         d = asdict(self)

@@ -12,6 +12,12 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 
+#: Key of ``jobs.settings`` under which the worker's plan step records what the job's trials actually use, beside
+#: the submitted body: ``{"friction": {"mu_hand", "mu_table", "mu_hand_source", "mu_table_source", "model"}}`` (see
+#: ``sim.trial_settings.TrialSettings.effective_friction``). Not part of a request; idempotent re-posts ignore it.
+EFFECTIVE_KEY = "effective"
+
+
 class _Group(BaseModel):
     model_config = ConfigDict(extra="forbid")
 

@@ -31,6 +31,7 @@ from db.models import CandidateStatus, ChunkStatus, Hand, Job, JobStatus, Object
 from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
+from .job_settings import EFFECTIVE_KEY
 from .runtime import get_database
 from .settings import Settings, get_settings
 
@@ -183,6 +184,9 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         job.candidates_planned = len(rows)
         job.trials_planned = len(rows) * (1 + n_samples)
         job.software_versions = {**(job.software_versions or {}), "worker": _worker_versions()}
+        # The physics the trials will use, beside the submitted body (GET /v1/jobs/{id} shows it as "friction").
+        job.settings = {**job.settings, EFFECTIVE_KEY: {
+            "friction": _trial_settings(job_settings).effective_friction(obj.mu_hand, obj.mu_table)}}
         hand_row = s.get(Hand, hand_id)
         if not hand_row.joint_names:
             hand_row.joint_names = list(hand.preshape_dofs)

@@ -21,6 +21,7 @@ from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic
 from service.api.security import ReadAccess, SubmitAccess
 from worker import enqueue
+from worker.job_settings import EFFECTIVE_KEY
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
@@ -41,6 +42,7 @@ def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime
                          ran_full=job.ran_full, candidates_failed=job.candidates_failed),
         trials_done=job.trials_done, trials_planned=job.trials_planned, progress=job.progress, trials_per_s=rate,
         eta_s=eta, error=job.error, grasp_set_id=grasp_set_id, executor=job.executor, created_at=job.created_at,
+        friction=(job.settings.get(EFFECTIVE_KEY) or {}).get("friction"),
         started_at=job.started_at, finished_at=job.finished_at, links=links,
     )
 
@@ -84,7 +86,8 @@ def create_job(
         raise ProblemError(422, "unknown-hand", f"{exc}; see GET /v1/hands") from exc
     except enqueue.UnknownObject as exc:
         raise ProblemError(422, "unknown-object", f"{exc}; upload it with POST /v1/objects") from exc
-    if not created and job.settings != body.stored_settings():
+    submitted = {k: v for k, v in job.settings.items() if k != EFFECTIVE_KEY}
+    if not created and submitted != body.stored_settings():
         raise ProblemError(409, "idempotency-key-reused", "this Idempotency-Key was used for a different job body",
                            job_id=job.id)
     if created:

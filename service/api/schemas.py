@@ -101,6 +101,11 @@ class JobPublic(BaseModel):
     trials_per_s: float | None
     eta_s: float | None = Field(description="estimated seconds to completion from the candidate rate")
     error: dict[str, Any] | None
+    friction: dict[str, Any] | None = Field(
+        None, description="the friction the job's trials use, recorded when the job is planned (null before): "
+                          "mu_hand (hand–object) and mu_table (object–table) Coulomb coefficients, where each comes "
+                          "from ('object' = the object's stored values, 'trial settings' = the job's trial "
+                          "overrides) and the friction model ('cone' | 'pyramid')")
     failures: list[CandidateFailure] = Field(default_factory=list,
                                              description="candidates that failed or diverged (first 20; GET one job)")
     grasp_set_id: int | None
