@@ -3,6 +3,7 @@ and at the reference setting (dt 0.5 ms, controller every step, full collision p
 2 worker processes, and the peak RSS per process.
 
     .venv/bin/python benchmarks/trial_speed.py --json            # prints the JSON the acceptance check reads
+    .venv/bin/python benchmarks/trial_speed.py --json --friction pyramid   # DART's box as is (before issue 8)
 
 Each object's grasp set is its five test grasps (``BARRETT_GRASP_SETS`` in tests/physics/known_grasps.py);
 ``outcomes`` lists each grasp's Measure B in that order. Also reported (extra keys): CPU seconds, whether the
@@ -61,20 +62,20 @@ def _worker_init() -> None:
         run_trial(physics_object(name), get_hand("barrett"), BARRETT_GRASPS[name])
 
 
-def _worker_trial(job: tuple[str, int]) -> float:
+def _worker_trial(job: tuple[str, int, str]) -> float:
     from sim.hands import get_hand
     from sim.trial import run_trial
     from sim.trial_settings import TrialSettings
     from tests.physics.known_grasps import BARRETT_GRASP_SETS, physics_object
 
-    name, k = job
+    name, k, friction = job
     grasps = BARRETT_GRASP_SETS[name]
-    run_trial(physics_object(name), get_hand("barrett"), grasps[k % len(grasps)], TrialSettings())
+    run_trial(physics_object(name), get_hand("barrett"), grasps[k % len(grasps)], TrialSettings(friction=friction))
     return _rss_mb()
 
 
-def _throughput(workers: int, n_trials: int) -> tuple[float, float]:
-    jobs = [(OBJECTS[i % 3], i // 3) for i in range(n_trials)]
+def _throughput(workers: int, n_trials: int, friction: str = "cone") -> tuple[float, float]:
+    jobs = [(OBJECTS[i % 3], i // 3, friction) for i in range(n_trials)]
     with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
         list(pool.map(_worker_init_ping, range(workers * 2)))   # wait until every worker is initialised
         t0 = time.perf_counter()
@@ -93,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print only the JSON result")
     ap.add_argument("--repeats", type=int, default=2, help="default-setting runs of each test grasp (timing)")
     ap.add_argument("--throughput-trials", type=int, default=18, help="trials per throughput measurement")
+    ap.add_argument("--friction", choices=("cone", "pyramid"), default="cone",
+                    help="TrialSettings.friction for every timed trial (default: the default setting's)")
     args = ap.parse_args(argv)
 
     from sim.trial_settings import TrialSettings
@@ -100,18 +103,19 @@ def main(argv: list[str] | None = None) -> int:
     _worker_init()   # warm caches in this process too, so both settings are timed on equal terms
     result: dict = {"objects": {}}
     for name in OBJECTS:
-        d = _run(name, TrialSettings(), args.repeats)
-        ref = _run(name, TrialSettings.reference(), 1)
+        d = _run(name, TrialSettings(friction=args.friction), args.repeats)
+        ref = _run(name, TrialSettings.reference(friction=args.friction), 1)
         result["objects"][name] = {"default": d, "reference": ref, "speedup": ref["median_s"] / d["median_s"],
                                    "same_outcomes": d["outcomes"] == ref["outcomes"]}
         if not args.json:
             print(name, json.dumps(result["objects"][name]), file=sys.stderr, flush=True)
-    tps1, rss1 = _throughput(1, args.throughput_trials)
-    tps2, rss2 = _throughput(2, args.throughput_trials)
+    tps1, rss1 = _throughput(1, args.throughput_trials, args.friction)
+    tps2, rss2 = _throughput(2, args.throughput_trials, args.friction)
     result["trials_per_s"] = {"1": tps1, "2": tps2}
     result["peak_rss_mb"] = max(rss1, rss2, _rss_mb())
     result["scaling_2_over_1"] = tps2 / tps1
-    result["settings"] = {"default": TrialSettings().to_json(), "reference": TrialSettings.reference().to_json()}
+    result["settings"] = {"default": TrialSettings(friction=args.friction).to_json(),
+                          "reference": TrialSettings.reference(friction=args.friction).to_json()}
     result["load_average"] = list(os.getloadavg())
     print(json.dumps(result, indent=None if args.json else 2))
     return 0

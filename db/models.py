@@ -128,8 +128,8 @@ class Object(Base):
     volume_m3: Mapped[float | None]
     extents_m: Mapped[list[Any] | None]                                       # bounding-box extents [3], m
     mass_kg: Mapped[float]
-    mu_hand: Mapped[float] = mapped_column(default=0.5)                       # seed Table II
-    mu_table: Mapped[float] = mapped_column(default=0.3)                      # seed Table II
+    mu_hand: Mapped[float] = mapped_column(default=0.5)   # hand–object μ; default = seed Table II Pop-Tarts (static)
+    mu_table: Mapped[float] = mapped_column(default=0.3)  # object–table μ; default = seed Table II Pop-Tarts (static)
     com_m: Mapped[list[Any] | None]                                           # [3], mesh frame
     inertia_kgm2: Mapped[list[Any] | None]                                    # 3×3 about the COM, mesh axes
     rest: Mapped[str] = mapped_column(sa.String(32), default="as-is")        # resting-pose rule

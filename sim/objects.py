@@ -4,8 +4,12 @@ Frames (see docs/CONTRACTS.md): the *object mesh frame* is the file's frame scal
 The *world* has the table top at z = 0, +Z up. ``ObjectModel.T_world_obj`` is the resting pose of the mesh frame in
 the world.
 
-Defaults for friction are the seed's Table II (Kim et al., IEEE T-RO 2013): finger tip μ_s = 0.5 and table
-μ_s = 0.3 for the Pop-tarts box and the Fuze bottle.
+Friction is per object (``mu_hand`` hand–object, ``mu_table`` object–table; one Coulomb coefficient per pair, the
+static value). The defaults 0.5 / 0.3 are the seed's Table II (Kim et al., IEEE T-RO 2013) static coefficients of the
+Pop-Tarts box (finger tip 0.50, table 0.30; the Fuze bottle got the same, chosen rather than measured: footnote 9).
+They are not every object's: Table II's plastic mug is 0.47 / 0.39 (finger, static / dynamic) and 0.19 / 0.14
+(table), the watering can 0.40 / 0.30 and 0.23 / 0.14, the long box 1.53 / 0.45 and 0.36 / 0.19. Give an object's
+own values at ingest (``--mu-hand`` / ``--mu-table``, ``mu_hand`` / ``mu_table`` form fields).
 """
 
 from __future__ import annotations
@@ -24,9 +28,19 @@ import trimesh
 
 from .errors import InvalidMesh, InvalidSettings
 
-# Seed Table II (friction coefficients used in the simulation), static values for Pop-tarts / Fuze bottle.
+#: Default hand–object / object–table Coulomb coefficients: seed Table II, static, Pop-Tarts box (finger tip 0.50,
+#: table 0.30). Not the mug's (0.47 / 0.19): see the module docstring.
 MU_HAND_DEFAULT = 0.5
 MU_TABLE_DEFAULT = 0.3
+
+#: Seed Table II in full (object: ((finger tip μ_s, μ_d), (table μ_s, μ_d))), for reference and tests.
+SEED_TABLE_II_MU = {
+    "pop-tarts": ((0.50, 0.30), (0.30, 0.20)),
+    "fuze bottle": ((0.50, 0.30), (0.30, 0.20)),
+    "mug": ((0.47, 0.39), (0.19, 0.14)),
+    "watering can": ((0.40, 0.30), (0.23, 0.14)),
+    "long box": ((1.53, 0.45), (0.36, 0.19)),
+}
 
 #: Length of one unit of each accepted input unit, in metres (1 in = 0.0254 m exactly, NIST SP 811).
 UNIT_SCALE_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
@@ -192,8 +206,8 @@ class ObjectModel:
     mass_kg: float
     com: np.ndarray  # (3,) centre of mass, object mesh frame, m
     inertia: np.ndarray  # (3,3) about the COM, axes of the mesh frame, kg·m²
-    mu_hand: float  # hand–object Coulomb friction (seed Table II default 0.5)
-    mu_table: float  # object–table Coulomb friction (seed Table II default 0.3)
+    mu_hand: float  # hand–object Coulomb friction (default MU_HAND_DEFAULT: Table II Pop-Tarts, not the mug's 0.47)
+    mu_table: float  # object–table Coulomb friction (default MU_TABLE_DEFAULT: Table II Pop-Tarts, not the mug's 0.19)
     T_world_obj: np.ndarray  # resting pose of the mesh frame on the table (top at z = 0)
     collision_pieces: tuple[trimesh.Trimesh, ...] = field(repr=False)  # convex pieces, object mesh frame
     is_convex: bool = True

@@ -48,9 +48,9 @@ def _add_object_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hand", choices=HANDS, required=True, help="robot hand")
     p.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m", help="unit of the mesh file (default m)")
     p.add_argument("--mu-hand", type=_nonneg_float, default=0.5, metavar="MU",
-                   help="hand–object friction (default 0.5, seed Table II)")
+                   help="hand–object friction (default 0.5: seed Table II Pop-Tarts; mug 0.47)")
     p.add_argument("--mu-table", type=_nonneg_float, default=0.3, metavar="MU",
-                   help="object–table friction (default 0.3, seed Table II)")
+                   help="object–table friction (default 0.3: seed Table II Pop-Tarts; mug 0.19)")
     p.add_argument("--rest", choices=("as-is", "stable"), default="as-is",
                    help="resting pose: the mesh as given (+Z up) or its most probable stable pose")
     p.add_argument("--allow-multiple-bodies", action="store_true", help="accept a mesh made of several bodies")
