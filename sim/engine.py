@@ -262,16 +262,18 @@ _TANGENT_EPS2 = 1e-12   # DART_CONTACT_CONSTRAINT_EPSILON_SQUARED in ContactCons
 def dart_tangent_basis(normals: np.ndarray) -> np.ndarray:
     """DART's two friction directions (k, 2, 3) for contact ``normals`` (k, 3), world frame, as
     ``ContactConstraint::getTangentBasisMatrixODE`` builds them with the default first friction direction (world
-    +Z): t2 = unit(n × Z) (falling back to n × X, n × Y), t1 = t2 rotated +90° about n, i.e. n × t2."""
+    +Z): t2 = unit(n × Z) (falling back to n × X, then n × Y), t1 = t2 rotated +90° about n, i.e. n × t2."""
     n = np.asarray(normals, float).reshape(-1, 3)
-    t2 = np.cross(n, np.array([0.0, 0.0, 1.0]))
-    for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
-        small = np.einsum("ij,ij->i", t2, t2) < _TANGENT_EPS2
-        if not small.any():
-            break
-        t2[small] = np.cross(n[small], axis)
-    t2 /= np.linalg.norm(t2, axis=1, keepdims=True)
-    t1 = np.cross(n, t2)
+    x, y, z = n[:, 0], n[:, 1], n[:, 2]
+    zero = np.zeros_like(x)
+    t2 = np.stack([y, -x, zero], axis=1)                             # n × Z
+    small = x * x + y * y < _TANGENT_EPS2
+    if small.any():
+        t2[small] = np.stack([zero, z, -y], axis=1)[small]           # n × X
+        small &= y * y + z * z < _TANGENT_EPS2
+        t2[small] = np.stack([-z, zero, x], axis=1)[small]           # n × Y
+    t2 /= np.sqrt(np.einsum("ij,ij->i", t2, t2))[:, None]
+    t1 = np.stack([y * t2[:, 2] - z * t2[:, 1], z * t2[:, 0] - x * t2[:, 2], x * t2[:, 1] - y * t2[:, 0]], axis=1)
     return np.stack([t1, t2], axis=1)
 
 
@@ -282,9 +284,8 @@ def pyramid_capacity_ratio(normals: np.ndarray, forces: np.ndarray) -> tuple[np.
     n = np.asarray(normals, float).reshape(-1, 3)
     f = np.asarray(forces, float).reshape(-1, 3)
     ft = f - np.einsum("ij,ij->i", f, n)[:, None] * n
-    mag = np.linalg.norm(ft, axis=1)
-    D = dart_tangent_basis(n)
-    comp = np.abs(np.einsum("kij,kj->ki", D, ft))
+    mag = np.sqrt(np.einsum("ij,ij->i", ft, ft))
+    comp = np.abs(np.einsum("kij,kj->ki", dart_tangent_basis(n), ft))
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(mag > 0, comp.max(axis=1) / mag, 1.0)
     return np.clip(ratio, 1.0 / np.sqrt(2.0), 1.0), mag
@@ -642,17 +643,16 @@ class DynamicScene:
         contacts = self.world.getLastCollisionResult().getContacts()
         if not contacts:
             return
-        index = self._fr_index
+        get = self._fr_index.get
         groups, normals, forces = [], [], []
         for c in contacts:
             # Only object–table and object–link contacts: exactly one side is a ShapeNode we own.
-            g1 = index.get(id(c.collisionObject1.getShapeFrame()))
-            g2 = index.get(id(c.collisionObject2.getShapeFrame()))
-            if (g1 is None) == (g2 is None):
-                continue
-            groups.append(g1 if g2 is None else g2)
-            normals.append(c.normal)
-            forces.append(c.force)
+            g1 = get(id(c.collisionObject1.getShapeFrame()))
+            g2 = get(id(c.collisionObject2.getShapeFrame()))
+            if (g1 is None) != (g2 is None):
+                groups.append(g2 if g1 is None else g1)
+                normals.append(c.normal)
+                forces.append(c.force)
         if not groups:
             return
         ratio, mag = pyramid_capacity_ratio(np.array(normals), np.array(forces))
