@@ -251,8 +251,8 @@ def _ignore_hand_pairs(flt, hand: HandSpec, model: _HandModel) -> None:
 # update). Not modelled: the friction force's direction while sliding (a box corner, not −v̂) and torsion within one
 # ShapeNode's contact patch beyond the weighted mean.
 
-#: Steps between two updates of the compensated coefficients (the trial's controller also runs every 10 steps by
-#: default; updating every step gave the same slide onsets and sliding forces at ~2x the trial time, docs/friction.md).
+#: Steps between two updates of the compensated coefficients (5 ms at the trial's default dt of 0.5 ms; its controller
+#: runs every 20 steps). Updating every step gave the same slide onsets and sliding forces at ~2x the trial time.
 FRICTION_UPDATE_EVERY = 10
 #: Tangential force (N) below which a contact carries no direction information and is ignored by the update.
 FRICTION_MIN_TANGENTIAL_N = 1e-6
@@ -598,9 +598,9 @@ class DynamicScene:
         self._hand.root_joint.setCommands(self._twist)
 
     def apply_object_force(self, force_world: np.ndarray, point_world: np.ndarray | None = None) -> None:
-        """A constant external force (N, world frame) on the object at ``point_world`` (m, world; default its centre
-        of mass; the body point there now), kept over the following steps until set again (zero removes it). The trial never pushes the object
-        this way; the friction tests do (tests/physics/test_friction_cone.py)."""
+        """A constant external force (N, world frame) on the object, applied at the body point now at ``point_world``
+        (m, world; default the centre of mass) and kept over the following steps until set again (zero removes it).
+        The trial never pushes the object this way; the friction tests do (tests/physics/test_friction_cone.py)."""
         T = self.object_pose()
         p_local = (np.asarray(self._obj_body.getLocalCOM(), float) if point_world is None
                    else invert(T) @ np.append(np.asarray(point_world, float), 1.0))[:3]

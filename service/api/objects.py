@@ -50,8 +50,10 @@ def create_object(
     file: Annotated[UploadFile, File(description="mesh file: STL, OBJ, PLY, OFF, GLB, GLTF (embedded), DAE")],
     units: Annotated[Literal["m", "cm", "mm", "in"], Form(description="unit of the file's coordinates")],
     mass_kg: Annotated[float, Form(gt=0, le=1000, description="object mass, kg")],
-    mu_hand: Annotated[float, Form(ge=0, le=10, description="hand–object Coulomb friction (default 0.5: seed Table II, Pop-Tarts; the mug is 0.47)")] = 0.5,
-    mu_table: Annotated[float, Form(ge=0, le=10, description="object–table Coulomb friction (default 0.3: seed Table II, Pop-Tarts; the mug is 0.19)")] = 0.3,
+    mu_hand: Annotated[float, Form(ge=0, le=10, description="hand–object Coulomb friction (default 0.5: seed "
+                                                            "Table II, Pop-Tarts; the mug is 0.47)")] = 0.5,
+    mu_table: Annotated[float, Form(ge=0, le=10, description="object–table Coulomb friction (default 0.3: seed "
+                                                             "Table II, Pop-Tarts; the mug is 0.19)")] = 0.3,
     name: Annotated[str | None, Form(max_length=200)] = None,
     format: Annotated[str | None, Form(description="file type when the file name has no suffix")] = None,
 ) -> ObjectPublic:

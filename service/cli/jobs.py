@@ -59,8 +59,10 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mass", type=float, required=True, metavar="KG", help="object mass, kg")
     p.add_argument("--hand", required=True, help="hand name (barrett, parallel_jaw)")
     p.add_argument("--units", default="m", choices=("m", "cm", "mm", "in"), help="unit of the mesh file (default m)")
-    p.add_argument("--mu-hand", type=float, default=0.5, help="hand–object friction (default 0.5: seed Table II Pop-Tarts; mug 0.47)")
-    p.add_argument("--mu-table", type=float, default=0.3, help="object–table friction (default 0.3: seed Table II Pop-Tarts; mug 0.19)")
+    p.add_argument("--mu-hand", type=float, default=0.5,
+                   help="hand–object friction (default 0.5: seed Table II Pop-Tarts; mug 0.47)")
+    p.add_argument("--mu-table", type=float, default=0.3,
+                   help="object–table friction (default 0.3: seed Table II Pop-Tarts; mug 0.19)")
     p.add_argument("--name", help="object name (default: the file name)")
     p.add_argument("--candidates", type=int, default=1000, metavar="N", help="candidates (seed VI: 1000)")
     p.add_argument("--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (seed: 100)")

@@ -93,7 +93,7 @@ def test_sliding_block_feels_mu_m_g(direction_deg):
 
 
 def test_the_pyramid_model_resists_too_much_on_its_diagonal():
-    """What the cone corrects: DART's box as is holds the block at 45° against 1.3 μmg (its capacity there is √2 μmg)."""
+    """What the cone corrects: DART's box as is holds the block at 45° against 1.3 μmg (its capacity there: √2 μmg)."""
     assert np.linalg.norm(_push(_block_scene("pyramid"), 1.3, 45.0, 0.3)) < 0.2e-3
 
 
