@@ -4,6 +4,7 @@ and at the reference setting (dt 0.5 ms, controller every step, full collision p
 
     .venv/bin/python benchmarks/trial_speed.py --json            # prints the JSON the acceptance check reads
     .venv/bin/python benchmarks/trial_speed.py --json --approach-mm 0   # trials start at the pre-grasp (no retreat)
+    .venv/bin/python benchmarks/trial_speed.py --json --friction pyramid   # DART's box as is (before issue 8)
 
 Each object's grasp set is its five test grasps (``BARRETT_GRASP_SETS`` in tests/physics/known_grasps.py);
 ``outcomes`` lists each grasp's Measure B in that order. Also reported (extra keys): CPU seconds, whether the
@@ -107,9 +108,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--approach-mm", type=float, default=None,
                     help="retreat of the guarded approach in mm (default: TrialSettings' 50 mm; the Barrett model "
                          "before the rebuild needs 0, see tests/physics/known_grasps.py)")
+    ap.add_argument("--friction", choices=("cone", "pyramid"), default="cone",
+                    help="TrialSettings.friction for every timed trial (default: the default setting's)")
     args = ap.parse_args(argv)
     if args.approach_mm is not None:
         _CHANGES["approach_distance_m"] = args.approach_mm / 1000.0
+    _CHANGES["friction"] = args.friction
 
     from sim.trial_settings import TrialSettings
 
@@ -122,8 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                                    "same_outcomes": d["outcomes"] == ref["outcomes"]}
         if not args.json:
             print(name, json.dumps(result["objects"][name]), file=sys.stderr, flush=True)
-    tps1, rss1 = _throughput(1, args.throughput_trials)
-    tps2, rss2 = _throughput(2, args.throughput_trials)
+    tps1, rss1 = _throughput(1, args.throughput_trials, args.friction)
+    tps2, rss2 = _throughput(2, args.throughput_trials, args.friction)
     result["trials_per_s"] = {"1": tps1, "2": tps2}
     result["peak_rss_mb"] = max(rss1, rss2, _rss_mb())
     result["scaling_2_over_1"] = tps2 / tps1

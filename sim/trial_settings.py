@@ -50,9 +50,12 @@ class TrialSettings:
     lift_accel_m_s2: float = 4.0
     hold_s: float = 0.10
 
-    # Contact and friction (None: the object's values, seed Table II defaults).
+    # Contact and friction (None: the object's own values — set at ingest, see sim.objects for the defaults).
     mu_hand: float | None = None
     mu_table: float | None = None
+    friction: str = "cone"            # "cone": Coulomb's cone (DART's pyramid with compensated coefficients, slide
+                                      # onset within 1 % of μ fn in every direction, docs/friction.md); "pyramid":
+                                      # DART's box as is (up to √2·μ fn on its diagonals; the model before issue 8)
 
     # Approach (issue 8): every trial starts with the open hand retreated along its −Z from the (perturbed) planned
     # pre-grasp and moves along +Z to it as a guarded move, stopping at the pre-grasp or when the net contact force on
@@ -93,6 +96,7 @@ class TrialSettings:
             (self.mu_table is None or self.mu_table >= 0, "mu_table must be ≥ 0"),
             (self.approach_distance_m >= 0 and self.approach_speed_m_s > 0 and self.approach_step_m > 0
              and self.approach_max_force_n > 0 and self.approach_guard_s >= 0, "bad approach settings"),
+            (self.friction in ("cone", "pyramid"), "friction must be cone|pyramid"),
             (self.c_limit_m > 0 and self.c_limit_rad > 0, "C limits must be > 0"),
         ]
         for ok, msg in checks:
@@ -106,6 +110,19 @@ class TrialSettings:
 
     def replace(self, **changes) -> "TrialSettings":
         return replace(self, **changes)
+
+    def effective_friction(self, mu_hand_object: float, mu_table_object: float) -> dict:
+        """The friction a trial uses for an object whose own coefficients are ``mu_hand_object`` (hand–object) and
+        ``mu_table_object`` (object–table): these settings' ``mu_hand`` / ``mu_table`` where given, else the
+        object's. JSON-ready: ``{"mu_hand", "mu_table", "mu_hand_source", "mu_table_source", "model"}`` with sources
+        ``"object"`` | ``"trial settings"`` and ``model`` = :attr:`friction`."""
+        return {
+            "mu_hand": float(mu_hand_object if self.mu_hand is None else self.mu_hand),
+            "mu_table": float(mu_table_object if self.mu_table is None else self.mu_table),
+            "mu_hand_source": "object" if self.mu_hand is None else "trial settings",
+            "mu_table_source": "object" if self.mu_table is None else "trial settings",
+            "model": self.friction,
+        }
 
     def to_json(self) -> dict:
         d = asdict(self)
