@@ -176,6 +176,7 @@ class Job(Base):
     n_chunks: Mapped[int] = mapped_column(default=0)
     candidates_planned: Mapped[int] = mapped_column(default=0)
     candidates_done: Mapped[int] = mapped_column(default=0)       # evaluated (any outcome)
+    stopped_prefilter: Mapped[int] = mapped_column(default=0)     # static pre-filter: no two opposing fingers touch
     stopped_nominal: Mapped[int] = mapped_column(default=0)       # early termination: nominal trial failed
     stopped_stage2: Mapped[int] = mapped_column(default=0)        # early termination: first perturbed trials < threshold
     ran_full: Mapped[int] = mapped_column(default=0)              # got all N perturbed trials
@@ -275,6 +276,8 @@ class Candidate(Base):
     n_infeasible: Mapped[int] = mapped_column(default=0, server_default="0")   # perturbed trials whose retreat collided
     failure_reason: Mapped[str | None] = mapped_column(sa.Text)        # infeasible / diverged / error reason
     result: Mapped[dict[str, Any] | None]                              # extra per-method detail (trial counts …)
+    provenance: Mapped[dict[str, Any] | None]   # sampler, ray / surface point, approach, roll, standoff, preshape,
+                                                # and (once evaluated) the pre-filter's verdict
     wall_time_s: Mapped[float | None]
     worker: Mapped[str | None] = mapped_column(sa.String(200))
     evaluated_at: Mapped[datetime | None]

@@ -121,7 +121,8 @@ def create_job(session: Session, *, object_id: int, hand_id: int, settings: Mapp
         "trials_planned": int(n_candidates) * (1 + int(n_samples)),
         "software_versions": dict(software_versions or {}), "executor": executor,
         "created_at": utcnow(), "updated_at": utcnow(),
-        "n_chunks": 0, "candidates_done": 0, "stopped_nominal": 0, "stopped_stage2": 0, "ran_full": 0,
+        "n_chunks": 0, "candidates_done": 0, "stopped_prefilter": 0, "stopped_nominal": 0, "stopped_stage2": 0,
+        "ran_full": 0,
         "candidates_failed": 0, "trials_done": 0, "trials_infeasible": 0, "progress": 0.0, "cancel_requested": False,
     }
     stmt = _insert(session, Job).values(**values)
@@ -156,6 +157,7 @@ def job_counts(job: Job) -> dict[str, int]:
     return {
         "candidates_planned": job.candidates_planned,
         "candidates_done": job.candidates_done,
+        "stopped_prefilter": job.stopped_prefilter or 0,
         "stopped_nominal": job.stopped_nominal,
         "stopped_stage2": job.stopped_stage2,
         "ran_full": job.ran_full,
@@ -313,8 +315,11 @@ def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, 
                            scores: Mapping[str, float | None], trials_run: int, stopped_early: str | None,
                            n_diverged: int = 0, n_infeasible: int = 0, failure_reason: str | None = None,
                            result: Mapping[str, Any] | None = None, wall_time_s: float | None = None,
-                           worker: str | None = None, trials: Sequence[Mapping[str, Any]] = ()) -> bool:
+                           worker: str | None = None, trials: Sequence[Mapping[str, Any]] = (),
+                           prefilter: Mapping[str, Any] | None = None) -> bool:
     """Record a candidate's evaluation once. Returns False (and changes nothing) if it was already recorded.
+
+    ``prefilter`` (the static pre-filter's verdict, JSON) is added to the candidate's ``provenance``.
 
     ``scores`` maps method columns (``sa`` … ``dcu``, ``*_se``, ``p_success``, ``p_success_lo``/``_hi``) to values; ``trials`` are optional per-trial rows
     (``trial_index, perturbation, b, c, c_max, a, diverged, infeasible``). The job's counters are bumped in the
@@ -334,6 +339,9 @@ def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, 
     )
     if res.rowcount != 1:
         return False
+    if prefilter is not None:
+        cand = session.get(Candidate, candidate_id)
+        cand.provenance = {**(cand.provenance or {}), "prefilter": dict(prefilter)}
     if trials:
         trial_rows = [{"candidate_id": candidate_id, "infeasible": False, **t} for t in trials]
         session.execute(_insert(session, Trial).on_conflict_do_nothing(
@@ -344,6 +352,7 @@ def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, 
             candidates_done=Job.candidates_done + 1,
             trials_done=Job.trials_done + int(trials_run),
             trials_infeasible=Job.trials_infeasible + int(n_infeasible),
+            stopped_prefilter=Job.stopped_prefilter + int(stopped_early == "prefilter" and not failed),
             stopped_nominal=Job.stopped_nominal + int(stopped_early == "nominal" and not failed),
             stopped_stage2=Job.stopped_stage2 + int(stopped_early == "stage2" and not failed),
             ran_full=Job.ran_full + int(stopped_early is None and not failed),

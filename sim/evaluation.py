@@ -33,6 +33,7 @@ from .uncertainty import E_P_DEFAULT_M, E_R_DEFAULT_RAD, perturbation_matrix, sa
 #: Stages at which an evaluation can stop before ``n_samples`` perturbed trials.
 STOP_NOMINAL = "nominal"  # the nominal trial failed (B < nominal_min_b)
 STOP_STAGE2 = "stage2"  # mean B of the first stage2_samples perturbed trials < stage2_threshold
+STOP_PREFILTER = "prefilter"  # the static pre-filter found no two opposing fingers touching (sim.static_grasp.prefilter)
 STOP_INFEASIBLE = "infeasible"  # the nominal retreat pose (approach start) collides with the object or table
 
 
@@ -47,6 +48,7 @@ class EvaluationPolicy:
     nominal_min_b: float = 0.5  # the nominal trial "fails" if its B is below this (i.e. B = 0)
     stage2_samples: int = 10  # perturbed trials after which the stage-2 check runs
     stage2_threshold: float = 0.9  # stop if the mean B of those trials is below this
+    prefilter: bool = True  # a static closing must touch with two opposing fingers before any dynamic trial runs
     keep_trials: bool = True  # keep per-trial records (and their TrialResults) in the GraspScore
     # An infeasible perturbed trial (its retreat pose already collides, so a robot could not even start the approach;
     # sim.trial) is left out of the means and the stage-2 check (False, the default since issue 8; it is still

@@ -2,6 +2,9 @@
 
 - **Sa**: static (kinematic) closing on the fixed object + Measure A (Ferrari–Canny ε) — "the existing method".
 - **SaU**: the mean of Sa over perturbed relative poses (Section III-C).
+- **Pre-filter** (``policy.prefilter``, on by default; not in the seed): before any method runs, a kinematic
+  closing must touch the object with two opposing fingers (or a finger and the palm,
+  :func:`sim.static_grasp.prefilter`); a candidate that fails is ``stopped_early = "prefilter"`` with no scores.
 - **Da / Db / Dc**: Measures A / B / C of the nominal (unperturbed) dynamic trial (Section III-A); Da is ε of the
   trial's final contacts (after lift and hold, object mesh frame).
 - **DaU / DbU / DcU**: their means over the perturbed dynamic trials that ran (early termination, Section VI,
@@ -26,9 +29,9 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import InvalidSettings
-from .evaluation import EvaluationPolicy, GraspScore, evaluate_grasp
+from .evaluation import STOP_PREFILTER, EvaluationPolicy, GraspScore, evaluate_grasp
 from .grasp import Grasp
-from .static_grasp import StaticSettings, close_static, static_epsilon
+from .static_grasp import StaticSettings, close_static, prefilter, static_epsilon
 from .uncertainty import perturbation_matrix, sample_perturbation
 from .wrench import DEFAULT_CONE_EDGES, characteristic_length, ferrari_canny
 
@@ -81,7 +84,8 @@ class MethodScores:
     dcu_se: float | None = None
     trials_run: int = 0                  # dynamic trials, including the nominal one
     static_trials: int = 0               # static closings (1 for Sa + the SaU ones)
-    stopped_early: str | None = None     # None | "nominal" | "stage2" | "infeasible"
+    stopped_early: str | None = None     # None | "prefilter" | "nominal" | "stage2" | "infeasible"
+    prefilter: dict | None = None        # the static pre-filter's verdict (sim.static_grasp.PrefilterResult JSON)
     p_success: float | None = None       # share of counted perturbed dynamic trials that held (B > 0)
     p_success_ci95: tuple[float, float] | None = None   # its Wilson 95 % interval
     n_infeasible: int = 0                # perturbed dynamic trials whose retreat pose collided
@@ -99,7 +103,7 @@ class MethodScores:
                    p_success_ci95=list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
                    n_infeasible=self.n_infeasible, infeasible_share=self.infeasible_share)
         out.update(trials_run=self.trials_run, static_trials=self.static_trials, stopped_early=self.stopped_early,
-                   static_start_in_collision=self.static_start_in_collision,
+                   static_start_in_collision=self.static_start_in_collision, prefilter=self.prefilter,
                    methods=[m for m in METHOD_ORDER if m in self.methods], trials=list(self.trials),
                    wall_time_s=self.wall_time_s)
         return out
@@ -126,6 +130,19 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
         static = StaticSettings(approach_distance_m=settings.approach_distance_m,
                                 approach_step_m=settings.approach_step_m)
     n_edges = static.n_edges if static is not None else DEFAULT_CONE_EDGES
+
+    if policy.prefilter:
+        # Stage 0 (before the seed's early termination): a kinematic closing on the fixed object, milliseconds.
+        if scene is None:
+            from .engine import KinematicScene
+
+            scene = KinematicScene(obj, hand)
+        verdict = prefilter(scene, hand, grasp, static)
+        scores.prefilter = verdict.to_json()
+        if not verdict.passed:
+            scores.stopped_early = STOP_PREFILTER
+            scores.wall_time_s = time.perf_counter() - t0
+            return scores
 
     eps_by_trial: dict[int, float] = {}
     infeasible_by_trial: dict[int, bool] = {}

@@ -39,6 +39,8 @@ class EarlyTermination(_Group):
     enabled: bool = True
     stage2_samples: int = Field(10, ge=1, le=10_000, description="perturbed trials before the stage-2 check")
     stage2_threshold: float = Field(0.9, ge=0, le=1, description="mean B required to continue past stage 2")
+    prefilter: bool = Field(True, description="static pre-filter before the nominal trial: a kinematic closing must "
+                                              "touch the object with two opposing fingers (or a finger and the palm)")
 
 
 class Selection(_Group):

@@ -72,7 +72,9 @@ def load_object_model(row: Object, settings: Settings):
     the convex decomposition is cached on local disk in ``settings.cache_dir``)."""
     from sim.objects import load_mesh, prepare_object
 
-    key = (row.id, row.sha256)
+    # Keyed by everything the model is built from: another database (or a re-stored row) with the same id and mesh
+    # but another mass or friction must not get a stale model.
+    key = (row.id, row.sha256, row.mass_kg, row.mu_hand, row.mu_table, row.rest, row.name)
     model = _object_cache.get(key)
     if model is None:
         mesh = load_mesh(row.mesh_bytes, file_type=row.mesh_format, units="m")
@@ -95,6 +97,7 @@ def _policy(job_settings: dict[str, Any], keep_trials: bool):
         early_termination=bool(et.get("enabled", True)),
         stage2_samples=int(et.get("stage2_samples", 10)),
         stage2_threshold=float(et.get("stage2_threshold", 0.9)),
+        prefilter=bool(et.get("prefilter", True)),
         keep_trials=keep_trials,
         infeasible_as_failure=bool(unc.get("infeasible_as_failure", False)),
     )
@@ -156,7 +159,7 @@ def _settings_problem(job_settings: dict[str, Any], settings: Settings) -> str |
 
 def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
     from sim.hands import get_hand
-    from sim.sampler import SamplerSettings, sample_candidates
+    from sim.sampler import SamplerSettings, sample_candidate_pool
 
     with db.session() as s:
         job = queries.get_job(s, job_id)
@@ -169,14 +172,17 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         obj = load_object_model(obj_row, settings)
     hand = get_hand(hand_name)
     rng = np.random.default_rng(int(seed))
-    grasps = sample_candidates(obj, hand, n, rng, SamplerSettings(**(job_settings.get("sampler") or {})))
+    summary: dict[str, Any] = {}
+    pool = sample_candidate_pool(obj, hand, n, rng, SamplerSettings(**(job_settings.get("sampler") or {})),
+                                 summary=summary)
     rows = []
-    for i, g in enumerate(grasps):
+    for i, c in enumerate(pool):
+        g = c.grasp
         p, q = pose_to_pos_quat(g.pose)
         rows.append({"index": i, "chunk_index": i // chunk_size, "object_id": object_id, "hand_id": hand_id,
                      "px": float(p[0]), "py": float(p[1]), "pz": float(p[2]),
                      "qw": float(q[0]), "qx": float(q[1]), "qy": float(q[2]), "qz": float(q[3]),
-                     "pose": g.pose.tolist(), "joints": dict(g.joints)})
+                     "pose": g.pose.tolist(), "joints": dict(g.joints), "provenance": c.provenance()})
     n_samples = int(job_settings.get("uncertainty", {}).get("n_samples", 100))
     with db.write() as s:
         queries.insert_candidates(s, job_id, rows)
@@ -186,8 +192,10 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         job.trials_planned = len(rows) * (1 + n_samples)
         job.software_versions = {**(job.software_versions or {}), "worker": _worker_versions()}
         # The physics the trials will use, beside the submitted body (GET /v1/jobs/{id} shows it as "friction").
+        # and how the candidates were sampled (sampler, near-duplicates merged, distinct approach directions).
         job.settings = {**job.settings, EFFECTIVE_KEY: {
-            "friction": _trial_settings(job_settings).effective_friction(obj.mu_hand, obj.mu_table)}}
+            "friction": _trial_settings(job_settings).effective_friction(obj.mu_hand, obj.mu_table),
+            "sampler": summary}}
         hand_row = s.get(Hand, hand_id)
         if not hand_row.joint_names:
             hand_row.joint_names = list(hand.preshape_dofs)
@@ -323,7 +331,7 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
     if gs is not None and gs.dcu_max is not None:
         extra["dcu_max"] = gs.dcu_max
     return {"scores": score_cols, "trials_run": int(data.get("trials_run") or 0),
-            "stopped_early": data.get("stopped_early"), "n_diverged": n_diverged,
+            "stopped_early": data.get("stopped_early"), "n_diverged": n_diverged, "prefilter": data.get("prefilter"),
             "n_infeasible": int(data.get("n_infeasible") or 0), "failure_reason": failure_reason,
             "result": extra, "trials": trials if keep_trials else []}
 

@@ -14,7 +14,8 @@ SCORE_FIELDS = tuple(GraspScores.model_fields)
 
 CSV_COLUMNS = ("rank", "candidate_id", "job_id", "candidate_index", "px", "py", "pz", "qw", "qx", "qy", "qz",
                *SCORE_FIELDS, "p_success", "p_success_lo", "p_success_hi", "n_infeasible", "trials_run",
-               "stopped_early", "joints")
+               "stopped_early", "joints", "sampler", "face", "approach_x", "approach_y", "approach_z", "roll_rad",
+               "standoff_m", "prefilter_passed", "provenance")
 
 
 def p_success_ci95(c: Candidate) -> list[float] | None:
@@ -28,8 +29,18 @@ def grasp_public(c: Candidate, rank: int | None = None) -> GraspPublic:
         pose=GraspPose(position_m=[c.px, c.py, c.pz], quaternion_wxyz=[c.qw, c.qx, c.qy, c.qz], matrix=c.pose),
         joints=c.joints or {}, scores=GraspScores(**{f: getattr(c, f) for f in SCORE_FIELDS}),
         p_success=c.p_success, p_success_ci95=p_success_ci95(c), n_infeasible=c.n_infeasible or 0,
-        trials_run=c.trials_run, stopped_early=c.stopped_early,
+        trials_run=c.trials_run, stopped_early=c.stopped_early, provenance=c.provenance,
     )
+
+
+def _provenance_cells(prov: dict | None) -> list:
+    """The provenance columns of a CSV row (empty cells when the candidate has none)."""
+    if not prov:
+        return [""] * 9
+    approach = prov.get("approach") or ["", "", ""]
+    pf = (prov.get("prefilter") or {}).get("passed")
+    return [prov.get("sampler", ""), prov.get("face", ""), *approach, prov.get("roll_rad", ""),
+            prov.get("standoff_m", ""), "" if pf is None else int(bool(pf)), json.dumps(prov, sort_keys=True)]
 
 
 def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
@@ -44,5 +55,5 @@ def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
         w.writerow([g.rank, g.candidate_id, g.job_id, g.candidate_index, *p, *q,
                     *("" if scores[f] is None else scores[f] for f in SCORE_FIELDS),
                     "" if g.p_success is None else g.p_success, lo, hi, g.n_infeasible, g.trials_run,
-                    g.stopped_early or "", json.dumps(g.joints, sort_keys=True)])
+                    g.stopped_early or "", json.dumps(g.joints, sort_keys=True), *_provenance_cells(g.provenance)])
     return out.getvalue()

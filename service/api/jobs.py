@@ -40,12 +40,13 @@ def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime
         id=job.id, status=JobStatus(job.status).value, object_id=job.object_id, hand=hand_name, settings=job.settings,
         seed=job.seed,
         counts=JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
-                         stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2,
+                         stopped_prefilter=job.stopped_prefilter or 0, stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2,
                          ran_full=job.ran_full, candidates_failed=job.candidates_failed,
                          trials_infeasible=job.trials_infeasible or 0),
         trials_done=job.trials_done, trials_planned=job.trials_planned, progress=job.progress, trials_per_s=rate,
         eta_s=eta, error=job.error, grasp_set_id=grasp_set_id, executor=job.executor, created_at=job.created_at,
         friction=(job.settings.get(EFFECTIVE_KEY) or {}).get("friction"),
+        sampler=(job.settings.get(EFFECTIVE_KEY) or {}).get("sampler"),
         started_at=job.started_at, finished_at=job.finished_at, links=links,
     )
 

@@ -71,6 +71,7 @@ class ObjectsPublic(BaseModel):
 class JobCounts(BaseModel):
     candidates_planned: int
     candidates_done: int
+    stopped_prefilter: int = Field(0, description="static pre-filter: no two opposing fingers touched the object")
     stopped_nominal: int = Field(description="early termination: nominal trial failed")
     stopped_stage2: int = Field(description="early termination: first perturbed trials below the threshold")
     ran_full: int = Field(description="candidates that got all perturbed trials")
@@ -119,6 +120,10 @@ class JobPublic(BaseModel):
                           "mu_hand (hand–object) and mu_table (object–table) Coulomb coefficients, where each comes "
                           "from ('object' = the object's stored values, 'trial settings' = the job's trial "
                           "overrides) and the friction model ('cone' | 'pyramid')")
+    sampler: dict[str, Any] | None = Field(
+        None, description="how the candidates were sampled, recorded when the job is planned (null before): method "
+                          "('openrave' | 'antipodal'), requested, returned, merged_duplicates (near-duplicates merged "
+                          "before simulation), approach_directions (distinct within 30°)")
     failures: list[CandidateFailure] = Field(default_factory=list,
                                              description="candidates that failed or diverged (first 20; GET one job)")
     selected: list[SelectedGrasp] = Field(default_factory=list,
@@ -171,6 +176,11 @@ class GraspPublic(BaseModel):
     n_infeasible: int = Field(0, description="perturbed trials whose retreat pose collided (left out by default)")
     trials_run: int
     stopped_early: str | None
+    provenance: dict[str, Any] | None = Field(
+        None, description="how the candidate was made: sampler ('openrave' | 'antipodal'), face, point (m, object "
+                          "frame), approach (unit, object frame), roll_rad, standoff_m, standoff_mode, preshape, "
+                          "contact2 / width_m (antipodal), and prefilter {passed, fingers, links, reason} once "
+                          "evaluated")
 
 
 class GraspsPublic(BaseModel):

@@ -182,7 +182,7 @@ def _report(db, job, args, *, wall_time_s: float, settings) -> int:
     status = JobStatus(job.status)
     # The same keys as the API's job "counts", plus the trial totals.
     counts = {**JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
-                          stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2, ran_full=job.ran_full,
+                          stopped_prefilter=job.stopped_prefilter or 0, stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2, ran_full=job.ran_full,
                           candidates_failed=job.candidates_failed,
                           trials_infeasible=job.trials_infeasible or 0).model_dump(),
               "trials_done": job.trials_done, "trials_planned": job.trials_planned}
@@ -237,7 +237,8 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings) -> 
         console.print(table)
     console.print(f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
                   f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "
-                  f"(worst case {counts['trials_planned']}); early termination: {counts['stopped_nominal']} at the "
+                  f"(worst case {counts['trials_planned']}); {counts['stopped_prefilter']} dropped by the "
+                  f"pre-filter; early termination: {counts['stopped_nominal']} at the "
                   f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples; "
                   f"{counts['trials_infeasible']} perturbed trials infeasible (retreat pose collides)", soft_wrap=True)
     if job.error:

@@ -103,6 +103,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     score.add_argument("--grasps", type=Path, required=True, metavar="FILE",
                        help="our JSON grasp file or an ACRONYM-style HDF5 file")
     score.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials per grasp (default 100)")
+    score.add_argument("--prefilter", action="store_true",
+                       help="skip grasps whose kinematic closing does not touch with two opposing fingers (jobs do "
+                            "this by default; off here so every grasp of the file is scored)")
     score.add_argument("--seed", type=int, default=0, metavar="S", help="seed; grasp i uses default_rng([S, i])")
     score.add_argument("--limit", type=_nonneg_int, default=None, metavar="K", help="score only the first K grasps")
     score.add_argument("--mesh-scale", type=_positive_float, default=None, metavar="FACTOR",
@@ -282,7 +285,7 @@ def run_score_command(args: argparse.Namespace) -> int:
         policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0, e_r_rad=math.radians(args.e_r_deg),
                                   early_termination=not args.no_early_termination,
                                   stage2_threshold=args.stage2_threshold, keep_trials=False,
-                                  infeasible_as_failure=args.infeasible_as_failure)
+                                  infeasible_as_failure=args.infeasible_as_failure, prefilter=args.prefilter)
         settings = _trial_settings(args)
         obj = _load_object(args, scale=scale)
     except (SimError, ValueError) as exc:

@@ -74,6 +74,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_object_arguments(meth)
     _add_evaluation_arguments(meth)
     meth.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials (default 100)")
+    meth.add_argument("--prefilter", action="store_true",
+                      help="skip candidates whose kinematic closing does not touch with two opposing fingers (jobs "
+                           "do this by default; off here so every method scores every grasp)")
     meth.add_argument("--methods", default="all", help="'all' (default), 'default' (all but SaU) or e.g. 'sa,dbu'")
     meth.add_argument("--no-early-termination", action="store_true", help="always run all N perturbed trials")
     meth.add_argument("--trials", action="store_true", help="include the per-trial records in the JSON")
@@ -186,7 +189,8 @@ def run_methods_command(args: argparse.Namespace) -> int:
 
         methods = parse_methods(args.methods)
         policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0,
-                                  e_r_rad=math.radians(args.e_r_deg), early_termination=not args.no_early_termination)
+                                  e_r_rad=math.radians(args.e_r_deg), early_termination=not args.no_early_termination,
+                                  prefilter=args.prefilter)
         obj, hand, grasps, settings = _load_grasps_for(args)
     except (SimError, ValueError) as exc:
         return _fail("methods", exc)

@@ -22,7 +22,7 @@ from .svg import FunnelStage, ScatterPoint
 # Two-sided 95 % normal quantile: the dashboard shows mean ± 1.96·SE as the confidence interval.
 Z95 = 1.959963984540054
 
-STAGE_ORDER = ("nominal", "stage2", "full", "failed")
+STAGE_ORDER = ("prefilter", "nominal", "stage2", "full", "failed")
 
 
 def _status(v: Any) -> str:
@@ -63,6 +63,7 @@ def job_summary(job: Job, object_name: str | None, hand_name: str | None) -> dic
     done = int(job.candidates_done or 0)
     failed = int(job.candidates_failed or 0)
     nominal, stage2, full = int(job.stopped_nominal or 0), int(job.stopped_stage2 or 0), int(job.ran_full or 0)
+    prefiltered = int(job.stopped_prefilter or 0)
     elapsed = _seconds(job.started_at, job.finished_at)
     trials_done, trials_planned = int(job.trials_done or 0), int(job.trials_planned or 0)
     rate = trials_done / elapsed if elapsed and elapsed > 0 else None
@@ -71,6 +72,8 @@ def job_summary(job: Job, object_name: str | None, hand_name: str | None) -> dic
         eta = elapsed / done * (planned - done)
     denom = max(planned, 1)
     segments = [
+        {"stage": "prefilter", "label": "pre-filter: no opposing contacts", "count": prefiltered,
+         "pct": 100.0 * prefiltered / denom},
         {"stage": "nominal", "label": "stopped at nominal", "count": nominal, "pct": 100.0 * nominal / denom},
         {"stage": "stage2", "label": "stopped after first 10", "count": stage2, "pct": 100.0 * stage2 / denom},
         {"stage": "full", "label": "ran full N", "count": full, "pct": 100.0 * full / denom},
@@ -91,6 +94,7 @@ def job_summary(job: Job, object_name: str | None, hand_name: str | None) -> dic
         "candidates_planned": planned,
         "candidates_done": done,
         "candidates_failed": failed,
+        "stopped_prefilter": prefiltered,
         "stopped_nominal": nominal,
         "stopped_stage2": stage2,
         "ran_full": full,

@@ -52,7 +52,7 @@ def run_sensitivity(obj, hand, grasps: Sequence, out_dir: str | Path, *, setting
                      "variants": list(variants), "cells": []}
     for vname, vsettings in variants.items():
         for number, (ep_mm, er_deg) in enumerate(uncertainty, start=1):
-            policy = EvaluationPolicy(n_samples=samples, e_p_m=ep_mm / 1000.0, e_r_rad=math.radians(er_deg),
+            policy = EvaluationPolicy(n_samples=samples, e_p_m=ep_mm / 1000.0, e_r_rad=math.radians(er_deg), prefilter=False,
                                       early_termination=False, keep_trials=False)
             rows = []
             for gi, grasp in zip(indices, grasps):

@@ -206,7 +206,8 @@ def test_live_progress_and_job_page(tmp_path, artifacts_dir):
             assert page.evaluate("() => window.__noReload") == 1
             widths = page.eval_on_selector_all(f'tr[data-job-id="{running_id}"] .seg',
                                                "els => els.map(e => parseFloat(e.style.width))")
-            assert widths[0] == pytest.approx(100 * (2 + 14 // 3) / 20) and widths[2] == pytest.approx(100 * 4 / 20)
+            # segments: pre-filter (none here), nominal, stage 2, full, failed
+            assert widths[1] == pytest.approx(100 * (2 + 14 // 3) / 20) and widths[3] == pytest.approx(100 * 4 / 20)
             browser.screenshot(artifacts_dir, "dashboard-jobs.png")
 
             page.click(f'tr[data-job-id="{done_id}"] a.job-link')

@@ -32,7 +32,8 @@ def test_generate_json_on_sqlite(tmp_path, mug_mesh):
     assert result["status"] == "succeeded" and result["wall_time_s"] > 0
     counts = result["counts"]
     assert counts["candidates_planned"] == 2 and counts["candidates_done"] == 2
-    assert counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"] + counts["candidates_failed"] == 2
+    assert (counts["stopped_prefilter"] + counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"]
+            + counts["candidates_failed"]) == 2
     assert 2 <= counts["trials_done"] <= counts["trials_planned"] == 2 * (1 + 2)
     ranks = [g["rank"] for g in result["grasp_set"]]
     assert ranks == list(range(1, len(ranks) + 1)) and len(ranks) <= 30
@@ -46,6 +47,13 @@ def test_generate_json_on_sqlite(tmp_path, mug_mesh):
         assert conn.scalar(sa.select(sa.func.count()).select_from(Object)) == 1
         idx = conn.scalars(sa.select(Candidate.index).where(Candidate.job_id == result["job_id"])).all()
         assert sorted(idx) == list(range(2))
+        # Every candidate carries its provenance, and after evaluation the pre-filter's verdict.
+        for prov, stopped in conn.execute(sa.select(Candidate.provenance, Candidate.stopped_early)
+                                          .where(Candidate.job_id == result["job_id"])):
+            assert prov["sampler"] == "openrave" and len(prov["approach"]) == 3 and "roll_rad" in prov
+            assert prov["prefilter"]["passed"] is (stopped != "prefilter")
+        assert conn.scalar(sa.select(Job.stopped_prefilter)) == sum(
+            1 for s in conn.scalars(sa.select(Candidate.stopped_early)) if s == "prefilter")
         assert conn.scalar(sa.select(sa.func.count()).select_from(GraspSetMember)) == len(ranks)
     engine.dispose()
 

@@ -145,8 +145,8 @@ def test_jobs_in_every_state(database, tmp_path):
         # Running job: stage split of the bar (of 40 planned) and its rate/ETA.
         jobs = {j["id"]: j for j in client.get("/dashboard/api/jobs").json()["jobs"]}
         r = jobs[ids["running"]]
-        assert [s["count"] for s in r["segments"]] == [4, 3, 2, 1]
-        assert r["segments"][0]["pct"] == pytest.approx(10.0)
+        assert [s["count"] for s in r["segments"]] == [0, 4, 3, 2, 1]   # pre-filter, nominal, stage 2, full, failed
+        assert r["segments"][1]["pct"] == pytest.approx(10.0)
         assert r["trials_per_s"] == pytest.approx(95 / 50, rel=0.1)
         assert r["eta_s"] == pytest.approx(50 / 10 * 30, rel=0.1)
         assert "95 / 840" in page

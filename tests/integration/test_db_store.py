@@ -119,7 +119,8 @@ def test_retried_writes_neither_duplicate_nor_lose_rows(database):
         assert queries.count_trials(s, job.id) == 12
         assert s.scalar(sa.select(sa.func.count()).select_from(Trial)) == 12
     counts = queries.job_counts(job)
-    assert counts == {"candidates_planned": 6, "candidates_done": 6, "stopped_nominal": 1, "stopped_stage2": 1,
+    assert counts == {"candidates_planned": 6, "candidates_done": 6, "stopped_prefilter": 0, "stopped_nominal": 1,
+                      "stopped_stage2": 1,
                       "ran_full": 4, "failed": 0, "trials_done": 12, "trials_planned": 30, "trials_infeasible": 0}
     assert math.isclose(job.progress, 1.0)
 
@@ -232,7 +233,7 @@ def test_migration_0002_adds_p_success_and_n_infeasible_keeping_rows(database):
         assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
         assert "trials_infeasible" not in {c["name"] for c in sa.inspect(conn).get_columns("jobs")}
     database.engine.dispose()
-    assert upgrade(database.url) == "0002" == head_revision()
+    assert upgrade(database.url) == head_revision()
     with database.session() as s:
         old = queries.list_candidates(s, job.id)
         assert [(c.p_success, c.p_success_lo, c.n_infeasible) for c in old] == [(None, None, 0)] * 2
@@ -246,3 +247,34 @@ def test_migration_0002_adds_p_success_and_n_infeasible_keeping_rows(database):
         pub = queries.candidate_public(c)
         assert pub["p_success_ci95"] == [0.7225, 1.0] and pub["n_infeasible"] == 3
         assert queries.job_counts(queries.get_job(s, job.id))["trials_infeasible"] == 3
+
+
+def test_migration_0003_adds_provenance_and_prefilter_counts_keeping_rows(database):
+    """0003 ↔ 0002 with data: downgrading drops candidates.provenance and jobs.stopped_prefilter and keeps the rows;
+    upgrading again gives old rows NULL provenance and 0 pre-filter rejects; a pre-filter verdict lands in the
+    provenance and the job's count."""
+    job, _, obj_id, hand_id = _job(database, n=2)
+    rows = [{**r, "provenance": {"sampler": "openrave", "face": "+z"}} for r in _rows(obj_id, hand_id, 2)]
+    with database.write() as s:
+        queries.insert_candidates(s, job.id, rows)
+    from db.migrate import downgrade
+
+    downgrade(database.url, "0002")
+    with database.engine.connect() as conn:
+        assert "provenance" not in {c["name"] for c in sa.inspect(conn).get_columns("candidates")}
+        assert "stopped_prefilter" not in {c["name"] for c in sa.inspect(conn).get_columns("jobs")}
+        assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
+    database.engine.dispose()
+    assert upgrade(database.url) == "0003" == head_revision()
+    with database.write() as s:
+        old = queries.list_candidates(s, job.id)
+        assert [c.provenance for c in old] == [None, None]
+        assert queries.get_job(s, job.id).stopped_prefilter == 0
+        assert queries.write_candidate_result(s, old[0].id, job.id, status=CandidateStatus.done, scores={},
+                                              trials_run=0, stopped_early="prefilter",
+                                              prefilter={"passed": False, "reason": "closes on air"})
+    with database.session() as s:
+        c = queries.get_candidate(s, old[0].id)
+        assert c.provenance == {"prefilter": {"passed": False, "reason": "closes on air"}}
+        job = queries.get_job(s, job.id)
+        assert job.stopped_prefilter == 1 and queries.job_counts(job)["stopped_prefilter"] == 1
