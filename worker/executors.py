@@ -165,6 +165,7 @@ class _Task:
     path: str
     args: tuple
     attempts: int = 0
+    transient_failures: int = 0
     future: cf.Future | None = field(default=None, repr=False)
 
 
@@ -287,7 +288,19 @@ class LocalExecutor(Executor):
         broken = isinstance(exc, cf.process.BrokenProcessPool)
         if task.job_id in self._canceled:
             return broken
-        if task.attempts <= self.settings.retry_max:
+        from .retry import backoff_delay, is_transient
+
+        if is_transient(exc):  # the database was away: not the task's fault, retry later without spending a try
+            task.attempts -= 1
+            task.transient_failures += 1
+            delay = backoff_delay(task.transient_failures - 1, base_s=self.settings.retry_backoff_base_s,
+                                  cap_s=self.settings.retry_backoff_cap_s)
+            log.warning("local task %s%s: transient %s; retry in %.1f s", task.path, task.args[:2],
+                        type(exc).__name__, delay)
+            timer = threading.Timer(delay, self._inbox.put, args=(task,))
+            timer.daemon = True
+            timer.start()
+        elif task.attempts <= self.settings.retry_max:
             log.warning("local task %s%s failed (%s); retry %d", task.path, task.args[:2], exc, task.attempts)
             self._inbox.put(task)
         else:

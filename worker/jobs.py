@@ -27,10 +27,11 @@ import numpy as np
 import sqlalchemy as sa
 
 from db import queries
-from db.models import CandidateStatus, ChunkStatus, Hand, Job, JobStatus, Object
+from db.models import Candidate, CandidateStatus, ChunkStatus, Hand, Job, JobStatus, Object
 from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
+from .retry import is_transient, retry_transient
 from .runtime import get_database
 from .settings import Settings, get_settings
 
@@ -102,6 +103,25 @@ def _trial_settings(job_settings: dict[str, Any]):
     from sim.trial_settings import TrialSettings
 
     return TrialSettings(**(job_settings.get("trial") or {}))
+
+
+def _timeout_exceptions() -> tuple[type[BaseException], ...]:
+    """Exceptions that end the whole chunk, never one candidate: RQ's death penalty (``JobTimeoutException`` derives
+    from ``Exception``, so a per-candidate ``except Exception`` would swallow it and run on without a deadline)."""
+    try:
+        from rq.timeouts import BaseTimeoutException
+    except ImportError:  # embedded mode without rq installed
+        return ()
+    return (BaseTimeoutException,)
+
+
+def _write_retrying(db: Database, settings: Settings, what: str, fn) -> Any:
+    """``fn(session)`` in one write transaction, retried with backoff while the database is unreachable."""
+    def attempt():
+        with db.write() as s:
+            return fn(s)
+    return retry_transient(attempt, what=what, window_s=settings.transient_retry_window_s,
+                           base_s=settings.retry_backoff_base_s, cap_s=settings.retry_backoff_cap_s)
 
 
 def _worker_versions() -> dict[str, str]:
@@ -201,8 +221,13 @@ class _CancelWatch:
         now = time.monotonic()
         if not self.canceled and now - self._last >= self.interval_s:
             self._last = now
-            with self.db.session() as s:
-                self.canceled = queries.is_cancel_requested(s, self.job_id)
+            try:
+                with self.db.session() as s:
+                    self.canceled = queries.is_cancel_requested(s, self.job_id)
+            except Exception as exc:  # the database is away: keep simulating, the writes retry on their own
+                if not is_transient(exc):
+                    raise
+                log.warning("cancel check of job %s skipped: %s", self.job_id, type(exc).__name__)
         return self.canceled
 
 
@@ -240,6 +265,7 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
     policy = _policy(job_settings, settings.keep_trials)
     watch = _CancelWatch(db, job_id, settings.cancel_check_interval_s)
     evaluated = 0
+    passthrough = (EvaluationCanceled, sa.exc.SQLAlchemyError, *_timeout_exceptions())
     for cand_id, index, pose, joints in pending:
         if watch():
             break
@@ -250,33 +276,43 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
                                         rng=candidate_rng(seed, index), should_stop=watch)
         except EvaluationCanceled:
             break
-        except sa.exc.SQLAlchemyError:
+        except passthrough:  # a timeout or the database: the whole chunk stops (and is retried / fails)
             raise
         except Exception as exc:  # a candidate that cannot be evaluated fails alone, with its reason
+            if is_transient(exc):
+                raise
             log.exception("candidate %s/%d failed", job_id, index)
-            with db.write() as s:
-                queries.write_candidate_result(
-                    s, cand_id, job_id, status=CandidateStatus.failed, scores={}, trials_run=0, stopped_early=None,
-                    failure_reason=f"{type(exc).__name__}: {exc}",
-                    result={"error": traceback.format_exception_only(type(exc), exc)[-1].strip()},
-                    wall_time_s=time.perf_counter() - t0, worker=worker)
-                queries.touch_chunk(s, job_id, chunk_index)
+            failure = {"status": CandidateStatus.failed, "scores": {}, "trials_run": 0, "stopped_early": None,
+                       "failure_reason": f"{type(exc).__name__}: {exc}",
+                       "result": {"error": traceback.format_exception_only(type(exc), exc)[-1].strip()}}
+            wall = time.perf_counter() - t0
+            _write_retrying(db, settings, f"store failed candidate {job_id}/{index}", lambda s, f=failure, w=wall: (
+                queries.write_candidate_result(s, cand_id, job_id, wall_time_s=w, worker=worker, **f),
+                queries.touch_chunk(s, job_id, chunk_index)))
             evaluated += 1
             continue
         record = candidate_record(scores, keep_trials=settings.keep_trials)
-        with db.write() as s:
-            queries.write_candidate_result(s, cand_id, job_id, status=CandidateStatus.done,
-                                           wall_time_s=time.perf_counter() - t0, worker=worker, **record)
-            queries.touch_chunk(s, job_id, chunk_index)
+        wall = time.perf_counter() - t0
+        _write_retrying(db, settings, f"store candidate {job_id}/{index}", lambda s, r=record, w=wall: (
+            queries.write_candidate_result(s, cand_id, job_id, status=CandidateStatus.done, wall_time_s=w,
+                                           worker=worker, **r),
+            queries.touch_chunk(s, job_id, chunk_index)))
         evaluated += 1
     if watch.canceled:
-        with db.write() as s:
-            queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled)
+        _write_retrying(db, settings, f"cancel chunk {job_id}/{chunk_index}",
+                        lambda s: queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled))
         return {"status": "canceled", "evaluated": evaluated, "finalized": False}
-    with db.write() as s:
+
+    def finish(s):
+        left = s.scalar(sa.select(sa.func.count()).select_from(Candidate).where(
+            Candidate.job_id == job_id, Candidate.index >= chunk.start, Candidate.index < chunk.stop,
+            Candidate.status == CandidateStatus.pending))
+        if left:  # never mark a chunk done with holes (a candidate skipped by an error path)
+            raise RuntimeError(f"chunk {chunk_index} still has {left} unevaluated candidates")
         queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.succeeded)
-        counts = queries.chunk_status_counts(s, job_id)
-        n_chunks = queries.get_job(s, job_id).n_chunks
+        return queries.chunk_status_counts(s, job_id), queries.get_job(s, job_id).n_chunks
+
+    counts, n_chunks = _write_retrying(db, settings, f"finish chunk {job_id}/{chunk_index}", finish)
     finalized = False
     if counts.get(ChunkStatus.succeeded.value, 0) == n_chunks:
         finalized = finalize_job(job_id, database_url) is not None
@@ -342,6 +378,8 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
         counts = queries.chunk_status_counts(s, job_id)
         if counts.get(ChunkStatus.succeeded.value, 0) != job.n_chunks:
             return None
+        if queries.count_candidates(s, job_id, CandidateStatus.pending):
+            return None  # a succeeded job never has unevaluated candidates (the reconciler re-runs their chunks)
         sel = dict(job.settings.get("selection") or {})
         rows = [c for c in queries.list_candidates(s, job_id) if CandidateStatus(c.status) == CandidateStatus.done]
         table = [{k: getattr(c, k) for k in queries.ORDERABLE} for c in rows]

@@ -39,7 +39,18 @@ class Settings(BaseSettings):
                                                             "retried and skips the candidates already written")
     result_ttl_s: int = Field(600, ge=0, description="how long RQ keeps a finished entry (s); results live in SQL")
     failure_ttl_s: int = Field(7 * 24 * 3600, ge=60, description="how long RQ keeps a failed entry (s)")
-    retry_max: int = Field(3, ge=0, description="RQ retries of a chunk (crash, lost worker)")
+    retry_max: int = Field(3, ge=0, description="RQ retries of a chunk (crash, lost worker, bug); database and "
+                                                "Redis outages do not spend them (see transient_retry_window_s)")
+    retry_backoff_base_s: float = Field(0.5, ge=0, description="first backoff delay ceiling (s); doubles per "
+                                                               "attempt, full jitter (worker.retry)")
+    retry_backoff_cap_s: float = Field(10.0, ge=0, description="largest backoff delay (s)")
+    transient_retry_window_s: float = Field(300.0, ge=0,
+                                            description="a step retries a database/Redis outage in-process this "
+                                                        "long (s) before handing it back to the queue (which "
+                                                        "re-runs it without spending retry_max)")
+    crash_retry_base_s: float = Field(1.0, ge=0, description="a queue entry retried after a crash waits up to "
+                                                             "base·2^(attempt-1) s (full jitter) before it runs")
+    crash_retry_cap_s: float = Field(30.0, ge=0, description="largest wait before a crash retry (s)")
     reaper_interval_s: float = Field(10.0, gt=0, description="StartedJobRegistry.cleanup() period (s)")
     reconcile_interval_s: float = Field(30.0, gt=0, description="DB ↔ queue reconciliation period (s)")
     job_monitoring_interval_s: int = Field(10, ge=1,

@@ -1,0 +1,124 @@
+"""Fault tests against real processes (issue 10): a private PostgreSQL cluster and private Redis servers that the
+test stops and restarts, real ``python -m worker.rq_worker`` subprocesses. Each test prints one line of the fault
+table — submitted / succeeded / lost / duplicated and the time to recover — and asserts 0 lost, 0 duplicated.
+
+Slow (``-m slow``): each takes 20–120 s on a quiet 2-core machine.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+import uuid
+
+import pytest
+
+from db import queries
+from db.migrate import upgrade
+from db.models import JobStatus
+from worker import enqueue
+from worker.executors import RQExecutor
+from worker.runtime import get_database
+from worker.settings import Settings
+
+from .fault_helpers import PrivatePostgres, PrivateRedis, row_report
+from .service_data_helpers import (
+    child_pids,
+    delete_queue_keys,
+    job_body,
+    start_worker,
+    stop_workers,
+    store_object,
+    wait_for,
+    worker_env,
+)
+
+pytestmark = [pytest.mark.slow, pytest.mark.redis, pytest.mark.postgres]
+CACHE = os.path.expanduser("~/.cache/graspset")
+ARTIFACT_ROOT = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+                             "test-artifacts")
+
+
+def _record(name: str, report: dict, **extra) -> None:
+    """Print the fault-table line and append it to test-artifacts/fault_table.jsonl."""
+    line = {"fault": name, **report, **extra}
+    print("FAULT", json.dumps(line))
+    os.makedirs(ARTIFACT_ROOT, exist_ok=True)
+    with open(os.path.join(ARTIFACT_ROOT, "fault_table.jsonl"), "a") as f:
+        f.write(json.dumps(line) + "\n")
+
+
+@pytest.fixture()
+def private_pg():
+    import shutil
+    import tempfile
+
+    root = tempfile.mkdtemp(prefix="graspset-fault-pg.")  # /tmp/pytest-of-root is not traversable by postgres
+    os.chmod(root, 0o755)
+    try:
+        pg = PrivatePostgres(os.path.join(root, "pgroot"))
+    except RuntimeError as exc:
+        pytest.skip(str(exc))
+    yield pg
+    from worker import runtime
+
+    runtime.reset()
+    pg.close()
+    shutil.rmtree(root, ignore_errors=True)
+
+
+def _setup(tmp_path, box_mesh, database_url, redis_url, **env_extra):
+    upgrade(database_url)
+    queue = f"gs-fault-{uuid.uuid4().hex[:8]}"
+    settings = Settings(database_url=database_url, redis_url=redis_url, queue_name=queue, retry_max=3)
+    db = get_database(database_url)
+    ex = RQExecutor(settings)
+    oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
+    env = worker_env(redis_url, database_url, queue, CACHE, **env_extra)
+    return {"db": db, "ex": ex, "oid": oid, "env": env, "queue": queue, "logs": tmp_path, "settings": settings}
+
+
+def _submit(ctx, n=4, samples=8, chunk_size=4, **kw):
+    job, _ = enqueue.submit(ctx["db"], ctx["ex"], job_body(ctx["oid"], n=n, samples=samples, chunk_size=chunk_size,
+                                                            early=False, **kw))
+    return job.id
+
+
+def _done(db, job_id):
+    with db.session() as s:
+        return queries.get_job(s, job_id).candidates_done
+
+
+def _status(db, job_id):
+    with db.session() as s:
+        return JobStatus(queries.get_job(s, job_id).status)
+
+
+def test_postgres_stopped_10s_mid_chunk(tmp_path, box_mesh, private_pg, redis_url):
+    ctx = _setup(tmp_path, box_mesh, private_pg.url, redis_url)
+    w = start_worker(ctx["env"], f"w-pg-{uuid.uuid4().hex[:4]}", tmp_path)
+    try:
+        job_id = _submit(ctx, n=6, samples=8, chunk_size=6)
+        wait_for(lambda: _done(ctx["db"], job_id) >= 1, 240, what="a candidate written")
+        private_pg.stop("fast")
+        t_down = time.monotonic()
+        time.sleep(10)
+        private_pg.start()
+        t_up = time.monotonic()
+        job = enqueue.wait_for_job(ctx["db"], job_id, timeout_s=300)
+        recovered = time.monotonic() - t_up
+        report = row_report(ctx["db"], [job_id])
+        _record("PostgreSQL stopped 10 s mid-chunk", report, outage_s=round(t_up - t_down, 1),
+                finished_after_restart_s=round(recovered, 1))
+        assert JobStatus(job.status) == JobStatus.succeeded, job.error
+        assert report["lost"] == 0 and report["duplicated"] == 0
+        with ctx["db"].session() as s:
+            attempts = {c.index: c.attempts for c in queries.list_chunks(s, job_id)}
+        assert w.poll() is None
+        print("chunk attempts", attempts)
+    finally:
+        stop_workers([w])
+        delete_queue_keys(redis_url, ctx["queue"], [])
+        ctx["ex"].close()
