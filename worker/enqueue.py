@@ -19,7 +19,11 @@ from db.session import Database
 
 from .executors import Executor, LocalExecutor, RQExecutor
 from .job_settings import JobRequest, JobSettings
+from .limits import JobLimitError, check_job
 from .settings import Settings, get_settings
+
+
+__all__ = ["JobLimitError", "UnknownHand", "UnknownObject", "cancel", "create_job", "make_executor", "submit"]
 
 
 class UnknownObject(LookupError):
@@ -60,6 +64,8 @@ def create_job(database: Database, request: JobRequest | Mapping[str, Any], *, i
     settings = settings or get_settings()
     req = request if isinstance(request, JobRequest) else JobRequest.model_validate(dict(request))
     job_settings: JobSettings = req.settings()
+    body_settings = job_settings.model_dump(mode="json")
+    check_job(body_settings, settings)  # JobLimitError (a ValueError) before anything is stored
     with database.write() as s:
         if idempotency_key is not None:
             existing = s.scalars(sa.select(Job).where(Job.idempotency_key == idempotency_key)).one_or_none()
@@ -70,7 +76,7 @@ def create_job(database: Database, request: JobRequest | Mapping[str, Any], *, i
         hand = queries.get_hand(s, req.hand)
         if hand is None:
             raise UnknownHand(f"unknown hand {req.hand!r}")
-        body = {"object_id": req.object_id, "hand": req.hand, **job_settings.model_dump(mode="json")}
+        body = {"object_id": req.object_id, "hand": req.hand, **body_settings}
         return queries.create_job(
             s, object_id=req.object_id, hand_id=hand.id, settings=body, seed=job_settings.sampling.seed,
             idempotency_key=idempotency_key, chunk_size=job_settings.chunk_size or settings.chunk_size,

@@ -163,6 +163,12 @@ def _settings_problem(job_settings: dict[str, Any], settings: Settings) -> str |
     from sim.errors import SimError
     from sim.sampler import SamplerSettings
 
+    from .limits import JobLimitError, check_job
+
+    try:
+        check_job(job_settings, settings)
+    except JobLimitError as exc:
+        return str(exc)
     try:
         _trial_settings(job_settings)
         _policy(job_settings, settings.keep_trials)

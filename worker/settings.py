@@ -58,6 +58,12 @@ class Settings(BaseSettings):
                                                        "after this + 60 s, then the reaper re-queues it")
     worker_max_jobs: int = Field(100, ge=1, description="a `graspset worker` process exits (and is restarted) "
                                                         "after this many chunks")
+    max_trials_per_job: int = Field(2_000_000, ge=1, description="n_candidates × (1 + n_samples) ceiling checked at "
+                                                                 "submit (422 above it)")
+    max_trial_sim_s: float = Field(60.0, gt=0, description="ceiling on one trial's simulated time (closing timeout "
+                                                           "+ settle + lift + hold), s")
+    max_trial_steps: int = Field(1_000_000, ge=1, description="ceiling on one trial's integration steps "
+                                                              "(simulated time / dt)")
     keep_trials: bool = Field(True, description="store per-trial rows")
     cancel_check_interval_s: float = Field(1.0, ge=0, description="how often a running chunk polls the cancel flag")
 

@@ -80,6 +80,8 @@ def create_job(
             # A concurrent request with the same Idempotency-Key committed first: this one is its replay.
             job, created = enqueue.create_job(db, body, idempotency_key=idempotency_key, settings=settings,
                                               executor_kind=getattr(executor, "kind", None))
+    except enqueue.JobLimitError as exc:
+        raise ProblemError(422, "job-limits", str(exc), title="Job outside the limits", errors=exc.errors) from exc
     except enqueue.UnknownHand as exc:
         raise ProblemError(422, "unknown-hand", f"{exc}; see GET /v1/hands") from exc
     except enqueue.UnknownObject as exc:

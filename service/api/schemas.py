@@ -18,7 +18,10 @@ from worker.job_settings import JobRequest
 
 class JobCreate(JobRequest):
     """``POST /v1/jobs``: every group is optional but ``object_id`` and ``hand`` (the worker's :class:`JobRequest`,
-    plus an early check of the selection rule's grammar)."""
+    plus an early check of the selection rule's grammar; the limits of :mod:`worker.limits` are checked on submit)."""
+
+    object_id: int = Field(ge=1, le=2**63 - 1, description="id of an uploaded object (POST /v1/objects)")
+    hand: str = Field(min_length=1, max_length=200, description="hand name (GET /v1/hands)")
 
     @model_validator(mode="after")
     def _check_rule(self) -> "JobCreate":

@@ -120,7 +120,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     try:
         try:
             job, _ = enqueue.submit(db, executor, body, settings=settings)
-        except (enqueue.UnknownHand, enqueue.UnknownObject) as exc:
+        except (enqueue.UnknownHand, enqueue.UnknownObject, enqueue.JobLimitError) as exc:
             _err(str(exc))
             return EXIT_INVALID_INPUT
         job = _wait_with_progress(db, enqueue, executor, job.id, quiet=args.json, timeout_s=args.timeout)

@@ -123,7 +123,7 @@ class PrivateRedis:
 
 
 def row_report(db, job_ids: list[str]) -> dict[str, int]:
-    """submitted / succeeded / lost (a job not succeeded, or a candidate without its one evaluated row) /
+    """submitted / succeeded / failed (with a reason) / lost (still open, or succeeded with holes) /
     duplicated (more than one row for a (job, candidate index), (candidate, trial index) or grasp set per job)."""
     out = {"submitted": len(job_ids), "succeeded": 0, "lost": 0, "duplicated": 0, "failed": 0}
     with db.session() as s:
@@ -142,7 +142,10 @@ def row_report(db, job_ids: list[str]) -> dict[str, int]:
             pending = s.scalar(sa.select(sa.func.count()).select_from(Candidate).where(
                 Candidate.job_id == job_id, Candidate.status == "pending"))
             missing = max(job.candidates_planned - len(set(idx)), 0)
-            lost = status != JobStatus.succeeded or pending > 0 or missing > 0 or n_sets == 0
+            # Lost = silently lost: a job still open (hung) or "succeeded" with holes. A job failed with its
+            # reason is counted under "failed".
+            lost = (not status.is_terminal) or (status == JobStatus.succeeded
+                                                and (pending > 0 or missing > 0 or n_sets == 0))
             out["lost"] += bool(lost)
             out["duplicated"] += dup
     return out

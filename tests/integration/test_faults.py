@@ -122,3 +122,32 @@ def test_postgres_stopped_10s_mid_chunk(tmp_path, box_mesh, private_pg, redis_ur
         stop_workers([w])
         delete_queue_keys(redis_url, ctx["queue"], [])
         ctx["ex"].close()
+
+
+def test_hung_chunk_past_its_timeout_fails_the_job_with_that_reason(tmp_path, box_mesh, pg_url, redis_url):
+    """RQ's JobTimeoutException is not swallowed per candidate: each attempt of a chunk whose one candidate outlives
+    job_timeout_s dies; after the last retry the job is failed saying so — never succeeded with the hole."""
+    ctx = _setup(tmp_path, box_mesh, pg_url, redis_url, GRASPSET_JOB_TIMEOUT_S="10", GRASPSET_RETRY_MAX="1",
+                 GRASPSET_CRASH_RETRY_BASE_S="0.1")
+    ctx["ex"].settings = ctx["settings"].model_copy(update={"job_timeout_s": 10, "retry_max": 1})
+    w = start_worker(ctx["env"], f"w-to-{uuid.uuid4().hex[:4]}", tmp_path)
+    try:
+        t0 = time.monotonic()
+        job_id = _submit(ctx, n=2, samples=200, chunk_size=2,
+                         trial={"dt": 0.002, "close_timeout_s": 1.0, "lift_height_m": 0.05, "hold_s": 10.0})
+        job = enqueue.wait_for_job(ctx["db"], job_id, timeout_s=240)
+        elapsed = time.monotonic() - t0
+        report = row_report(ctx["db"], [job_id])
+        _record("chunk hung past job_timeout_s (10 s, retry_max 1)", report, outcome=JobStatus(job.status).value,
+                reason=(job.error or {}).get("detail", "")[:120], finished_s=round(elapsed, 1))
+        assert JobStatus(job.status) == JobStatus.failed
+        assert "timed out" in job.error["detail"]
+        assert report["duplicated"] == 0
+        with ctx["db"].session() as s:
+            assert queries.grasp_set_id_for_job(s, job_id) is None
+            assert [c.attempts for c in queries.list_chunks(s, job_id)] == [2]
+        assert w.poll() is None
+    finally:
+        stop_workers([w])
+        delete_queue_keys(redis_url, ctx["queue"], [])
+        ctx["ex"].close()

@@ -1,0 +1,116 @@
+"""Issue 10 at the HTTP layer (SQLite, no Redis, a recording executor): job limits checked at submit (422),
+integer bounds on ids and offsets, body size limits on JSON routes (413), mesh-scale edge cases (422 naming the
+defect), security headers, CSRF protection of form posts, the dashboard's session cookie."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+import sqlalchemy as sa
+import trimesh
+from fastapi.testclient import TestClient
+
+from db.models import Job
+from service.app import create_app
+from worker.limits import JobLimitError, check_job
+from worker.settings import Settings
+
+PROBLEM = "application/problem+json"
+
+
+class RecordingExecutor:
+    kind = "local"
+
+    def __init__(self) -> None:
+        self.submitted: list[str] = []
+
+    def submit_job(self, job_id: str) -> None:
+        self.submitted.append(job_id)
+
+    def cancel_job(self, job_id: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _stl(mesh: trimesh.Trimesh) -> bytes:
+    buf = io.BytesIO()
+    mesh.export(buf, file_type="stl")
+    return buf.getvalue()
+
+
+def _settings(tmp_path, **kw) -> Settings:
+    return Settings(database_url=f"sqlite:///{tmp_path}/api.db", redis_url=None, max_upload_bytes=400_000,
+                    cache_dir=tmp_path / "cache", **kw)
+
+
+@pytest.fixture()
+def env(tmp_path):
+    executor = RecordingExecutor()
+    app = create_app(_settings(tmp_path), executor=executor, dashboard=False)
+    with TestClient(app) as client:
+        yield client, executor, app
+
+
+def _problem(r, status: int, slug: str | None = None) -> dict:
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith(PROBLEM), r.headers["content-type"]
+    body = r.json()
+    assert body["status"] == status
+    if slug is not None:
+        assert body["type"] == f"urn:graspset:problem:{slug}", body
+    return body
+
+
+def _object_id(client, box=True) -> int:
+    r = client.post("/v1/objects", files={"file": ("box.stl", _stl(trimesh.creation.box(extents=(0.05, 0.09, 0.14))))},
+                    data={"units": "m", "mass_kg": "0.1"})
+    assert r.status_code in (200, 201), r.text
+    return r.json()["id"]
+
+
+def _n_jobs(app) -> int:
+    with app.state.db.session() as s:
+        return s.scalar(sa.select(sa.func.count()).select_from(Job))
+
+
+# ------------------------------------------------------------------------------------------------ job limits
+def test_limits_unit(tmp_path):
+    s = _settings(tmp_path)
+    check_job({}, s)  # the seed's defaults are inside every limit
+    with pytest.raises(JobLimitError, match="trials"):
+        check_job({"sampling": {"n_candidates": 100_000}, "uncertainty": {"n_samples": 10_000}}, s)
+    with pytest.raises(JobLimitError, match="hold_s"):
+        check_job({"trial": {"hold_s": 1e9}}, s)
+    with pytest.raises(JobLimitError, match="simulate"):
+        check_job({"trial": {"close_timeout_s": 30, "hold_s": 10, "lift_speed_m_s": 0.02, "lift_height_m": 1}}, s)
+    with pytest.raises(JobLimitError, match="steps"):
+        check_job({"trial": {"dt": 1e-5, "close_timeout_s": 20}}, s)
+    with pytest.raises(JobLimitError, match="unknown measure"):
+        check_job({"selection": {"rule": "__class__|DbU>=0.9"}}, s)
+    with pytest.raises(JobLimitError, match="TypeError"):
+        check_job({"trial": {"no_such_field": 1}}, s)
+    with pytest.raises(JobLimitError, match="grid_spacing_m"):
+        check_job({"sampler": {"grid_spacing_m": 1e-9}}, s)
+    assert check_job({"sampling": {"n_candidates": 10}}, _settings(tmp_path, max_trials_per_job=2000)) is None
+    with pytest.raises(JobLimitError):
+        check_job({"sampling": {"n_candidates": 100}}, _settings(tmp_path, max_trials_per_job=2000))
+
+
+@pytest.mark.parametrize("body, needle", [
+    ({"sampling": {"n_candidates": 100_000}, "uncertainty": {"n_samples": 10_000}}, "trials"),
+    ({"trial": {"hold_s": 1e9}}, "hold_s"),
+    ({"trial": {"close_timeout_s": 1e9}}, "close_timeout_s"),
+    ({"trial": {"lift_speed_m_s": 1e-9}}, "lift_speed_m_s"),
+    ({"selection": {"rule": "__class__|DbU>=0.9"}}, "unknown measure"),
+    ({"selection": {"rule": "DcU|nope>=0.9"}}, "unknown measure"),
+])
+def test_submit_outside_the_limits_is_422_and_stores_nothing(env, body, needle):
+    client, executor, app = env
+    oid = _object_id(client)
+    r = client.post("/v1/jobs", json={"object_id": oid, "hand": "barrett", **body})
+    p = _problem(r, 422)
+    assert needle in p["detail"] or needle in str(p.get("errors"))
+    assert _n_jobs(app) == 0 and executor.submitted == []
