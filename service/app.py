@@ -88,7 +88,8 @@ def create_app(settings: Any | None = None, *, executor: Any | None = None, data
     app.state.api_keys = ApiKeys(read=_secret_values(settings.api_keys_read),
                                  submit=_secret_values(settings.api_keys_submit))
     install_problem_handlers(app)
-    app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes, prefixes=("/v1/objects",))
+    app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes, prefixes=("/v1/objects",),
+                       max_other_bytes=getattr(settings, "max_json_bytes", None))
     for module in (health, objects, jobs, grasp_sets, hands):
         app.include_router(module.router)
     _install_docs(app)

@@ -110,6 +110,15 @@ def _is_volume(mesh: trimesh.Trimesh) -> bool:
     return bool(mesh.is_volume and mesh.volume > 0 and np.all(np.isfinite(mesh.center_mass)))
 
 
+def _check_extent(extent: float) -> None:
+    if not (math.isfinite(extent) and MIN_EXTENT_M <= extent <= MAX_EXTENT_M):
+        raise InvalidMesh(
+            "absurd-size",
+            f"the object's largest extent is {extent:.4g} m, outside {MIN_EXTENT_M * 1e3:g} mm–{MAX_EXTENT_M:g} m; "
+            "check the units",
+        )
+
+
 def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bodies: bool = False,
                   max_faces: int = 500_000) -> trimesh.Trimesh:
     """A validated, processed mesh from raw arrays (metres). Raises :class:`InvalidMesh` naming the defect.
@@ -131,17 +140,15 @@ def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bod
     if len(faces) > max_faces:
         raise InvalidMesh("too-many-faces", f"the mesh has {len(faces)} faces; the limit is {max_faces}")
 
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True, validate=True)
-    if mesh.is_empty:
-        raise InvalidMesh("empty", "the mesh has no non-degenerate triangles")
+    # Size first, on the raw referenced vertices: trimesh's vertex merging (tolerance 1e-8 m) collapses a mesh
+    # scaled ×1e-9 to nothing (extents None) and overflows on ×1e30, so checking after processing misreports both.
+    used = vertices[np.unique(faces)]
+    _check_extent(float(np.max(np.ptp(used, axis=0))))
 
-    extent = float(np.max(mesh.extents))
-    if not MIN_EXTENT_M <= extent <= MAX_EXTENT_M:
-        raise InvalidMesh(
-            "absurd-size",
-            f"the object's largest extent is {extent:.4g} m, outside {MIN_EXTENT_M * 1e3:g} mm–{MAX_EXTENT_M:g} m; "
-            "check the units",
-        )
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True, validate=True)
+    if mesh.is_empty or mesh.extents is None:
+        raise InvalidMesh("empty", "the mesh has no non-degenerate triangles")
+    _check_extent(float(np.max(mesh.extents)))
 
     if not _is_volume(mesh):
         repaired = _try_repair(mesh)

@@ -76,7 +76,9 @@ class Settings(BaseSettings):
                             description="local disk cache (convex decompositions of objects)")
 
     # --- API (used by service/)
-    max_upload_bytes: int = Field(50 * 1024 * 1024, ge=1024)
+    max_upload_bytes: int = Field(50 * 1024 * 1024, ge=1024, description="mesh upload body limit (413 above)")
+    max_json_bytes: int = Field(1024 * 1024, ge=1024, description="body limit of every other POST/PUT/PATCH "
+                                                                   "(JSON job bodies, forms); 413 above")
     api_keys_read: list[str] = Field(default_factory=list, description="X-API-Key values allowed to read")
     api_keys_submit: list[str] = Field(default_factory=list, description="keys allowed to submit and read; "
                                                                           "both lists empty = open API")

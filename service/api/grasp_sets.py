@@ -8,7 +8,7 @@ import sqlalchemy as sa
 from fastapi import APIRouter, Query, Response
 
 from db.models import Candidate, GraspSet, GraspSetMember, Hand
-from service.api.deps import SessionDep
+from service.api.deps import IdPath, SessionDep
 from service.api.grasp_views import grasp_public, grasps_csv
 from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import GraspSetPublic
@@ -37,7 +37,7 @@ def load_grasp_set(session, grasp_set_id: int) -> GraspSetPublic:
 
 @router.get("/{grasp_set_id}", response_model=GraspSetPublic, dependencies=[ReadAccess],
             responses={200: {"content": {"text/csv": {}}}, **problem_responses(404)})
-def get_grasp_set(grasp_set_id: int, session: SessionDep,
+def get_grasp_set(grasp_set_id: IdPath, session: SessionDep,
                   format: Annotated[Literal["json", "csv"], Query()] = "json") -> GraspSetPublic | Response:
     """Ranked grasps (rank 1 = best) with all scores; ``format=csv`` gives one row per grasp."""
     gs = load_grasp_set(session, grasp_set_id)

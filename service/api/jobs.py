@@ -16,7 +16,7 @@ from sqlalchemy.exc import IntegrityError
 
 from db import queries
 from db.models import Candidate, GraspSet, Hand, Job, JobStatus
-from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
+from service.api.deps import MAX_DB_INT, DatabaseDep, ExecutorDep, JobIdPath, OffsetQuery, SessionDep
 from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic
 from service.api.security import ReadAccess, SubmitAccess
@@ -103,9 +103,9 @@ def create_job(
 def list_jobs(
     session: SessionDep,
     status: Annotated[list[JobStatus] | None, Query(description="filter by status (repeatable)")] = None,
-    object_id: Annotated[int | None, Query(ge=1)] = None,
+    object_id: Annotated[int | None, Query(ge=1, le=MAX_DB_INT)] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: OffsetQuery = 0,
 ) -> JobsPublic:
     """Jobs, newest first."""
     q = (sa.select(Job, Hand.name, GraspSet.id).join(Hand, Hand.id == Job.hand_id)
@@ -123,14 +123,14 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobPublic, dependencies=[ReadAccess], responses=problem_responses(404))
-def get_job(job_id: str, session: SessionDep) -> JobPublic:
+def get_job(job_id: JobIdPath, session: SessionDep) -> JobPublic:
     """Status, per-stage counts, trials done/planned, trials/s, ETA, errors; ``grasp_set_id`` once succeeded."""
     return load_job_public(session, job_id)
 
 
 @router.delete("/{job_id}", response_model=JobPublic, dependencies=[SubmitAccess],
                responses=problem_responses(401, 403, 404, 409))
-def cancel_job(job_id: str, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
+def cancel_job(job_id: JobIdPath, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
     """Cancel a queued or running job: status ``canceled`` at once; queued work is dropped and running chunks stop
     at their next candidate. A finished job is a 409 problem."""
     with db.session() as s:

@@ -11,7 +11,7 @@ from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
 
 from db import queries
 from db.models import Hand, Object
-from service.api.deps import DatabaseDep, SessionDep
+from service.api.deps import DatabaseDep, IdPath, OffsetQuery, SessionDep
 from service.api.grasp_views import grasp_public
 from service.api.ingest import file_type_from_name, ingest_object
 from service.api.problems import ProblemError, problem_responses
@@ -69,7 +69,7 @@ def create_object(
 
 @router.get("", response_model=ObjectsPublic, dependencies=[ReadAccess])
 def list_objects(session: SessionDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-                 offset: Annotated[int, Query(ge=0)] = 0) -> ObjectsPublic:
+                 offset: OffsetQuery = 0) -> ObjectsPublic:
     rows = session.scalars(sa.select(Object).order_by(Object.id.desc()).limit(limit).offset(offset)).all()
     total = session.scalar(sa.select(sa.func.count()).select_from(Object)) or 0
     return ObjectsPublic(data=[object_public(o) for o in rows], count=total)
@@ -77,13 +77,13 @@ def list_objects(session: SessionDep, limit: Annotated[int, Query(ge=1, le=1000)
 
 @router.get("/{object_id}", response_model=ObjectPublic, dependencies=[ReadAccess],
             responses=problem_responses(404))
-def get_object(object_id: int, session: SessionDep) -> ObjectPublic:
+def get_object(object_id: IdPath, session: SessionDep) -> ObjectPublic:
     return object_public(_get_object(session, object_id))
 
 
 @router.get("/{object_id}/mesh", dependencies=[ReadAccess], response_class=Response,
             responses={200: {"content": {"application/octet-stream": {}}}, **problem_responses(404)})
-def get_object_mesh(object_id: int, session: SessionDep,
+def get_object_mesh(object_id: IdPath, session: SessionDep,
                     format: Annotated[Literal["ply", "stl", "obj", "glb"], Query()] = "ply") -> Response:
     """The canonical mesh (metres, object mesh frame); ``format`` converts it on the way out."""
     obj = _get_object(session, object_id)
@@ -101,7 +101,7 @@ def get_object_mesh(object_id: int, session: SessionDep,
 @router.get("/{object_id}/grasps", response_model=GraspsPublic, dependencies=[ReadAccess],
             responses=problem_responses(404, 422))
 def planner_query(
-    object_id: int, session: SessionDep,
+    object_id: IdPath, session: SessionDep,
     hand: Annotated[str, Query(description="hand name, e.g. barrett")],
     min_dbu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DbU ≥ this")] = None,
     min_dcu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DcU ≥ this")] = None,

@@ -109,8 +109,16 @@ async def _invalid_mesh_handler(request: Request, exc: Exception) -> JSONRespons
                             type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
 
 
+async def _unexpected_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    """The last resort (Starlette's ServerErrorMiddleware calls it, then logs the exception): a 500 problem that
+    names no internals."""
+    return problem_response(request, 500, detail="an unexpected error occurred; it has been logged",
+                            type_=TYPE_PREFIX + "internal-error")
+
+
 def install_problem_handlers(app: FastAPI) -> None:
     """Register the handlers so no error leaves the API as anything but problem+json."""
+    app.add_exception_handler(Exception, _unexpected_error_handler)
     app.add_exception_handler(ProblemError, _problem_error_handler)
     app.add_exception_handler(StarletteHTTPException, _http_error_handler)
     app.add_exception_handler(RequestValidationError, _validation_error_handler)

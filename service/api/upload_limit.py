@@ -1,4 +1,5 @@
-"""An ASGI middleware that caps request bodies on upload paths, while they stream.
+"""An ASGI middleware that caps request bodies while they stream: ``max_bytes`` on upload paths (meshes), a much
+smaller ``max_other_bytes`` on every other POST/PUT/PATCH (JSON bodies, forms).
 
 FastAPI/Starlette put no cap on multipart *file* parts, so the limit is enforced here twice: a declared
 ``Content-Length`` above the limit is refused before any byte is read, and a body without one (chunked) is
@@ -19,30 +20,36 @@ class UploadTooLarge(HTTPException):
     """Raised from ``receive`` once the streamed body passes the limit; FastAPI re-raises HTTP errors from there."""
 
     def __init__(self, limit: int) -> None:
-        super().__init__(status_code=413, detail=f"upload larger than the limit of {limit} bytes")
+        super().__init__(status_code=413, detail=f"request body larger than the limit of {limit} bytes")
         self.slug = "upload-too-large"
         self.extra = {"limit_bytes": limit}
 
 
 class UploadLimitMiddleware:
-    """Refuse bodies larger than ``max_bytes`` on POST/PUT requests whose path starts with one of ``prefixes``."""
+    """Refuse bodies larger than ``max_bytes`` on POST/PUT requests whose path starts with one of ``prefixes``, and
+    larger than ``max_other_bytes`` (if given) on every other POST/PUT/PATCH."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int, prefixes: tuple[str, ...] = ("/v1/objects",)) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, prefixes: tuple[str, ...] = ("/v1/objects",),
+                 max_other_bytes: int | None = None) -> None:
         self.app = app
         self.max_bytes = int(max_bytes)
         self.prefixes = prefixes
+        self.max_other_bytes = None if max_other_bytes is None else int(max_other_bytes)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if (scope["type"] != "http" or scope.get("method") not in ("POST", "PUT")
-                or not scope.get("path", "").startswith(self.prefixes)):
+        if scope["type"] != "http" or scope.get("method") not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        is_upload = scope.get("path", "").startswith(self.prefixes) and scope.get("method") in ("POST", "PUT")
+        limit = self.max_bytes if is_upload else self.max_other_bytes
+        if limit is None:
             await self.app(scope, receive, send)
             return
         declared = _content_length(scope)
-        if declared is not None and declared > self.max_bytes:
-            await _send_413(scope, send, self.max_bytes)
+        if declared is not None and declared > limit:
+            await _send_413(scope, send, limit)
             return
         seen = 0
-        limit = self.max_bytes
 
         async def counting_receive() -> Message:
             nonlocal seen
@@ -71,7 +78,7 @@ async def _send_413(scope: Scope, send: Send, limit: int) -> None:
         "type": TYPE_PREFIX + "upload-too-large",
         "title": "Content Too Large",
         "status": 413,
-        "detail": f"upload larger than the limit of {limit} bytes",
+        "detail": f"request body larger than the limit of {limit} bytes",
         "instance": scope.get("path"),
         "limit_bytes": limit,
     }).encode()

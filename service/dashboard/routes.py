@@ -24,6 +24,7 @@ from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
 
 from db.models import Candidate, Chunk, GraspSetMember, Hand, Job, Object
+from service.api.deps import IdPath, JobIdPath, RankPath
 from worker.artefacts import available_ranks, data_dir_of, read_artefact
 from worker.status import ExecutorStatus, executor_status
 
@@ -190,7 +191,7 @@ def _flatten(d: Any, prefix: str = "") -> list[tuple[str, str]]:
 
 
 @router.get("/dashboard/jobs/{job_id}", response_class=HTMLResponse)
-def job_page(request: Request, job_id: str) -> HTMLResponse:
+def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
     with _db(request).session() as s:
         row = s.execute(sa.select(Job, Object.name, Hand.name).join(Object, Object.id == Job.object_id, isouter=True)
                         .join(Hand, Hand.id == Job.hand_id, isouter=True).where(Job.id == job_id)).first()
@@ -234,7 +235,7 @@ def _error_text(err: Any) -> str:
 
 
 @router.get("/dashboard/jobs/{job_id}/grasps/{rank}", response_class=HTMLResponse)
-def grasp_page(request: Request, job_id: str, rank: int) -> HTMLResponse:
+def grasp_page(request: Request, job_id: JobIdPath, rank: RankPath) -> HTMLResponse:
     with _db(request).session() as s:
         job = s.get(Job, job_id)
         if job is None:
@@ -250,7 +251,7 @@ def grasp_page(request: Request, job_id: str, rank: int) -> HTMLResponse:
 
 
 @router.get("/dashboard/jobs/{job_id}/candidates.csv")
-def candidates_csv(request: Request, job_id: str) -> Response:
+def candidates_csv(request: Request, job_id: JobIdPath) -> Response:
     """Every candidate of the job with all eight methods' scores (one row per candidate index)."""
     cols = ["index", "status", "stopped_early", "trials_run", "px", "py", "pz", "qw", "qx", "qy", "qz",
             "sa", "sau", "sau_se", "da", "dau", "dau_se", "db", "dbu", "dbu_se", "dc", "dcu", "dcu_se",
@@ -273,7 +274,7 @@ def candidates_csv(request: Request, job_id: str) -> Response:
 
 
 @router.get("/dashboard/artefacts/{job_id}/{rank}.{kind}")
-def artefact(request: Request, job_id: str, rank: int, kind: str) -> Response:
+def artefact(request: Request, job_id: JobIdPath, rank: RankPath, kind: str) -> Response:
     """A grasp's GLB scene or PNG thumbnail, as the worker stored it; 404 (plain text) if it was never made."""
     data_dir = _data_dir(request)
     data = read_artefact(data_dir, job_id, rank, kind) if data_dir else None
@@ -295,7 +296,7 @@ def _fmt_vec(v: Any, scale: float = 1.0, digits: int = 4) -> str:
 
 
 @router.get("/dashboard/objects/{object_id}", response_class=HTMLResponse)
-def object_page(request: Request, object_id: int) -> HTMLResponse:
+def object_page(request: Request, object_id: IdPath) -> HTMLResponse:
     with _db(request).session() as s:
         obj = s.get(Object, object_id)
         if obj is None:
@@ -351,7 +352,7 @@ def _mesh_glb(sha256: str, mesh_format: str, mesh_bytes: bytes, T_world_obj: tup
 
 
 @router.get("/dashboard/objects/{object_id}/mesh.glb")
-def object_mesh_glb(request: Request, object_id: int) -> Response:
+def object_mesh_glb(request: Request, object_id: IdPath) -> Response:
     """The stored canonical mesh (metres) at its resting pose, as GLB for the viewer."""
     with _db(request).session() as s:
         obj = s.get(Object, object_id)
@@ -364,7 +365,7 @@ def object_mesh_glb(request: Request, object_id: int) -> Response:
 
 # ------------------------------------------------------------------------------------------- keys and cancel
 @router.post("/dashboard/jobs/{job_id}/cancel")
-def cancel_from_dashboard(request: Request, job_id: str) -> JSONResponse:
+def cancel_from_dashboard(request: Request, job_id: JobIdPath) -> JSONResponse:
     """Cancel for a dashboard session when the API has keys: needs a submit key and the dashboard's header."""
     if request.headers.get(auth.CSRF_HEADER) is None:
         return JSONResponse({"detail": f"missing {auth.CSRF_HEADER} header"}, status_code=403)

@@ -114,3 +114,50 @@ def test_submit_outside_the_limits_is_422_and_stores_nothing(env, body, needle):
     p = _problem(r, 422)
     assert needle in p["detail"] or needle in str(p.get("errors"))
     assert _n_jobs(app) == 0 and executor.submitted == []
+
+
+# ------------------------------------------------------------------------------- every error a problem+json
+@pytest.mark.parametrize("path", [
+    "/v1/grasp-sets/59521483584705847296", f"/v1/grasp-sets/{2**63}", "/v1/grasp-sets/0",
+    f"/v1/objects/{2**63}", f"/v1/objects/{2**64}/mesh", f"/v1/objects/{2**63}/grasps?hand=barrett",
+    f"/v1/jobs?object_id={2**63}", f"/v1/jobs?offset={2**63}", f"/v1/objects?offset={10**30}",
+    "/v1/jobs/" + "x" * 65, "/v1/jobs/a%20b",
+])
+def test_out_of_range_ids_and_offsets_are_422(env, path):
+    client, _, _ = env
+    _problem(client.get(path), 422, "validation")
+
+
+def test_huge_object_id_in_a_job_body_is_422(env):
+    client, _, app = env
+    _problem(client.post("/v1/jobs", json={"object_id": 2**63, "hand": "barrett"}), 422, "validation")
+    assert _n_jobs(app) == 0
+
+
+def test_json_body_over_the_limit_is_413_and_stores_nothing(env):
+    client, executor, app = env
+    oid = _object_id(client)
+    body = {"object_id": oid, "hand": "barrett", "trial": {"target_joints": [["j", 0.0]] * 200_000}}
+    r = client.post("/v1/jobs", json=body)
+    _problem(r, 413, "upload-too-large")
+    assert _n_jobs(app) == 0 and executor.submitted == []
+    # chunked (no Content-Length) is counted as it streams
+    import json as _json
+
+    data = _json.dumps(body).encode()
+
+    def gen():
+        for i in range(0, len(data), 65536):
+            yield data[i:i + 65536]
+    r = client.post("/v1/jobs", content=gen(), headers={"content-type": "application/json"})
+    _problem(r, 413)
+    assert _n_jobs(app) == 0
+
+
+@pytest.mark.parametrize("scale", [1e-9, 1e-7, 1e-4, 1e12, 1e30])
+def test_mesh_scale_edge_cases_are_422_absurd_size(env, scale):
+    client, _, _ = env
+    m = trimesh.creation.box(extents=(0.05, 0.09, 0.14))
+    m.apply_scale(scale)
+    r = client.post("/v1/objects", files={"file": ("tiny.stl", _stl(m))}, data={"units": "m", "mass_kg": "0.1"})
+    assert _problem(r, 422, "invalid-mesh")["defect"] == "absurd-size"
