@@ -44,6 +44,16 @@ def _make_executor(settings: Any) -> Any:
     return make_executor(settings)
 
 
+def _start_reaper(settings: Any, executor: Any) -> Any:
+    """In RQ mode the API runs the reaper/reconciler too (a thread; the API never forks), behind the workers' Redis
+    lock, so work is recovered even when every worker died."""
+    if getattr(executor, "kind", None) != "rq" or not getattr(settings, "api_reaper", False):
+        return None
+    from worker.reaper import Reaper
+
+    return Reaper(settings).start()
+
+
 def create_app(settings: Any | None = None, *, executor: Any | None = None, database: Any | None = None,
                dashboard: bool = True) -> FastAPI:
     """Build the API. ``settings`` defaults to :func:`worker.settings.get_settings`; ``executor``/``database`` may be
@@ -66,9 +76,12 @@ def create_app(settings: Any | None = None, *, executor: Any | None = None, data
         own_executor = executor is None
         app.state.db = db
         app.state.executor = _make_executor(settings) if own_executor else executor
+        reaper = _start_reaper(settings, app.state.executor)
         try:
             yield
         finally:
+            if reaper is not None:
+                reaper.stop()
             if own_executor:
                 close = getattr(app.state.executor, "close", None)
                 if close is not None:

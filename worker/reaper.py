@@ -152,3 +152,51 @@ class Reaper:
                 log.exception("reaper pass failed")
 
 
+
+
+def _process_main(settings_json: str, parent_pid: int) -> None:
+    """Body of the reaper process: :func:`maintain_once` every period until the parent worker is gone."""
+    import os
+    import time
+
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    settings = Settings.model_validate_json(settings_json)
+    executor = None
+    while os.getppid() == parent_pid:
+        try:
+            if executor is None:
+                executor = RQExecutor(settings)
+            maintain_once(settings, executor)
+        except Exception:  # Redis or the DB away: try again next period
+            log.warning("reaper pass failed", exc_info=True)
+        time.sleep(settings.reaper_interval_s)
+
+
+class ReaperProcess:
+    """The reaper in its own *spawned* process (a fresh interpreter), for ``graspset worker``: the forking worker
+    parent then has no thread of ours that could hold a lock (SQLAlchemy's configure mutex, a connection pool's,
+    logging's) at the moment RQ forks a work-horse. It exits when its parent does."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self._proc = None
+
+    def start(self) -> ReaperProcess:
+        import multiprocessing as mp
+        import os
+
+        ctx = mp.get_context("spawn")
+        self._proc = ctx.Process(target=_process_main, args=(self.settings.model_dump_json(), os.getpid()),
+                                 name="graspset-reaper", daemon=True)
+        self._proc.start()
+        return self
+
+    def ensure_alive(self) -> None:
+        if self._proc is not None and not self._proc.is_alive():
+            log.warning("reaper process exited (%s); starting a new one", self._proc.exitcode)
+            self.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        if self._proc is not None and self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(timeout)

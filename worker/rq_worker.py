@@ -4,6 +4,15 @@ Each chunk runs in a freshly forked work-horse (RQ's default ``Worker``), which 
 fork (:mod:`worker.runtime`); ``sim``/dartpy are imported once in the parent so horses start warm. The parent
 re-registers (a new ``Worker``) every ``settings.worker_max_jobs`` chunks. SIGTERM/SIGINT = warm shutdown.
 
+Fork safety: the parent forks a horse per chunk, so it must hold no lock another thread could own at the fork. The
+SQLAlchemy mappers are configured before anything else (their configure mutex once deadlocked a horse), and the
+reaper/reconciler runs in its *own spawned process* (:func:`worker.reaper.run_process`), not a thread of the parent.
+
+Redis outages: RQ's ``Worker.work()`` raises ``redis.ConnectionError`` out of its loop when Redis is away for more
+than about a second; :func:`run` waits for a running horse to end, backs off (full jitter) and starts a new
+``Worker`` once Redis answers again. Chunks keep their DB rows; entries lost with Redis are re-queued by the
+reconciler.
+
 Run it as ``graspset worker`` or ``python -m worker.rq_worker`` (settings from ``GRASPSET_*``).
 """
 
@@ -14,9 +23,15 @@ import logging
 import os
 import socket
 import sys
+import time
 import uuid
 
-from .reaper import Reaper
+from redis.exceptions import ConnectionError as RedisConnectionError
+from rq.exceptions import StopRequested
+from redis.exceptions import TimeoutError as RedisTimeoutError
+
+from .reaper import ReaperProcess
+from .retry import backoff_delay
 from .settings import Settings, get_settings
 
 log = logging.getLogger(__name__)
@@ -44,24 +59,70 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
         from db.migrate import upgrade
 
         upgrade(settings.database_url)
-    conn = Redis.from_url(settings.redis_url)
+    import sqlalchemy.orm
+
+    import db.models  # noqa: F401
+
+    sqlalchemy.orm.configure_mappers()  # before any thread or fork: no horse inherits the configure mutex held
+    conn = Redis.from_url(settings.redis_url, health_check_interval=30)
     queue = Queue(settings.queue_name, connection=conn, serializer=JSONSerializer)
-    reaper = Reaper(settings, connection=conn).start() if with_reaper else None
+    reaper = ReaperProcess(settings).start() if with_reaper else None
     base = name or f"graspset-{socket.gethostname()}-{os.getpid()}"
+    outage = 0
     try:
         while True:
-            w = Worker([queue], connection=conn, serializer=JSONSerializer,
-                       name=f"{base}-{uuid.uuid4().hex[:6]}",
-                       job_monitoring_interval=settings.job_monitoring_interval_s)
-            w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
-                   with_scheduler=False)
+            if reaper is not None:
+                reaper.ensure_alive()
+            w = None
+            try:
+                w = Worker([queue], connection=conn, serializer=JSONSerializer,
+                           name=f"{base}-{uuid.uuid4().hex[:6]}",
+                           job_monitoring_interval=settings.job_monitoring_interval_s)  # talks to Redis
+                w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
+                       with_scheduler=False)
+            except (RedisConnectionError, RedisTimeoutError) as exc:
+                if w is not None and _stop_requested(w):
+                    return 0
+                if w is not None:
+                    _wait_for_horse(w, settings.job_timeout_s)
+                delay = backoff_delay(outage, base_s=1.0, cap_s=settings.redis_reconnect_cap_s)
+                outage += 1
+                log.warning("worker %s: Redis unreachable (%s); reconnecting in %.1f s (attempt %d)", base,
+                            type(exc).__name__, delay, outage)
+                try:
+                    time.sleep(delay)
+                except StopRequested:  # SIGTERM while waiting for Redis: RQ's handler of the last Worker
+                    return 0
+                continue
+            outage = 0
             # RQ has no public "stopped by a signal" flag; a warm shutdown sets the request date.
-            if burst or once or w._stop_requested or getattr(w, "_shutdown_requested_date", None):
+            if burst or once or _stop_requested(w):
                 return 0
             log.info("worker %s reached its job limit; re-registering", w.name)
     finally:
         if reaper is not None:
             reaper.stop()
+
+
+def _stop_requested(w) -> bool:
+    return bool(w._stop_requested or getattr(w, "_shutdown_requested_date", None))
+
+
+def _wait_for_horse(w, timeout_s: float) -> None:
+    """A horse may still be evaluating when its parent lost Redis: let it finish its chunk (its writes go to SQL)
+    before a new Worker forks another one (no two chunks on one worker's core)."""
+    pid = getattr(w, "horse_pid", 0) or 0
+    if pid <= 0:
+        return
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            done, _ = os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if done:
+            return
+        time.sleep(0.5)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -52,6 +52,13 @@ class Settings(BaseSettings):
                                                              "base·2^(attempt-1) s (full jitter) before it runs")
     crash_retry_cap_s: float = Field(30.0, ge=0, description="largest wait before a crash retry (s)")
     reaper_interval_s: float = Field(10.0, gt=0, description="StartedJobRegistry.cleanup() period (s)")
+    redis_reconnect_cap_s: float = Field(10.0, gt=0, description="largest wait between a worker's attempts to "
+                                                                 "reach Redis again after an outage (s)")
+    stuck_after_s: float = Field(900.0, gt=0, description="/healthz reports a queued/running job as stuck when "
+                                                          "neither it nor any of its chunks moved for this long")
+    api_reaper: bool = Field(True, description="the API process also runs the reaper/reconciler (RQ mode), behind "
+                                               "the same Redis lock as the workers, so jobs recover with no worker "
+                                               "left alive to do it")
     reconcile_interval_s: float = Field(30.0, gt=0, description="DB ↔ queue reconciliation period (s)")
     job_monitoring_interval_s: int = Field(10, ge=1,
                                            description="RQ heartbeat period; a dead worker's chunk expires "

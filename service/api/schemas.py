@@ -186,3 +186,6 @@ class Health(BaseModel):
     database: bool
     redis: bool | None = Field(description="None when no Redis is configured (embedded executor)")
     executor: str
+    stuck_jobs: int | None = Field(None, description="queued/running jobs with no progress for stuck_after_s "
+                                                     "(None when the database is unreachable)")
+    stuck_job_ids: list[str] = Field(default_factory=list, description="up to 20 of them, oldest first")

@@ -104,6 +104,21 @@ def child_pids(pid: int) -> list[int]:
     return out
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read()
+    except OSError:
+        return b""
+
+
+def horse_pids(worker_pid: int) -> list[int]:
+    """The work-horses of a ``graspset worker``: its forked children (same command line as the parent), not the
+    spawned reaper process (a fresh ``multiprocessing`` interpreter)."""
+    parent = _cmdline(worker_pid)
+    return [pid for pid in child_pids(worker_pid) if parent and _cmdline(pid) == parent]
+
+
 def wait_for(predicate, timeout_s: float, poll_s: float = 0.2, what: str = "condition"):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

@@ -51,7 +51,8 @@ def _stl(mesh) -> bytes:
 def test_submission_idempotency_and_cancel_on_pg_redis(pg_redis_app, mug_mesh):
     client, app, queue = pg_redis_app
     health = client.get("/healthz").json()
-    assert health == {"status": "ok", "database": True, "redis": True, "executor": "rq"}
+    assert {k: health[k] for k in ("status", "database", "redis", "executor")} == {
+        "status": "ok", "database": True, "redis": True, "executor": "rq"}
 
     mug = mug_mesh.copy()
     mug.apply_translation([0.0, 0.0, 1e-3 * (uuid.uuid4().int % 1000)])  # a mesh no other test of the session uses

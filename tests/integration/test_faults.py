@@ -25,7 +25,7 @@ from worker.settings import Settings
 
 from .fault_helpers import PrivatePostgres, PrivateRedis, row_report
 from .service_data_helpers import (
-    child_pids,
+    horse_pids,
     delete_queue_keys,
     job_body,
     start_worker,
@@ -150,4 +150,73 @@ def test_hung_chunk_past_its_timeout_fails_the_job_with_that_reason(tmp_path, bo
     finally:
         stop_workers([w])
         delete_queue_keys(redis_url, ctx["queue"], [])
+        ctx["ex"].close()
+
+
+def _start_worker(env, name, log_dir, *extra):
+    import subprocess
+    import sys
+
+    from .service_data_helpers import ROOT
+
+    log = open(log_dir / f"{name}.log", "wb")
+    return subprocess.Popen([sys.executable, "-m", "worker.rq_worker", "--name", name, *extra], env=env, cwd=ROOT,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+@pytest.fixture()
+def private_redis_factory(tmp_path):
+    made = []
+
+    def make(aof: bool):
+        r = PrivateRedis(tmp_path / f"redis-{len(made)}", aof=aof)
+        made.append(r)
+        return r
+    yield make
+    for r in made:
+        r.close()
+
+
+@pytest.mark.parametrize("aof", [True, False], ids=["aof-on", "aof-off"])
+def test_redis_restarted_mid_job(tmp_path, box_mesh, pg_url, private_redis_factory, aof):
+    """Redis killed mid-chunk and back after 5 s. Workers run without their own reaper: the API process's reaper
+    (the app's lifespan, in this test process) re-queues what Redis lost (AOF off) — recovery with no worker's
+    reaper alive. The workers themselves ride out the outage (same processes before and after)."""
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+
+    redis = private_redis_factory(aof)
+    ctx = _setup(tmp_path, box_mesh, pg_url, redis.url)
+    api_settings = ctx["settings"].model_copy(update={"reaper_interval_s": 2.0, "reconcile_interval_s": 5.0,
+                                                      "job_monitoring_interval_s": 5})
+    workers = [_start_worker(ctx["env"], f"w-r{i}-{uuid.uuid4().hex[:4]}", tmp_path, "--no-reaper")
+               for i in range(2)]
+    app = create_app(api_settings, database=ctx["db"], dashboard=False)
+    try:
+        with TestClient(app) as client:
+            ids = []
+            for seed in (1, 2):
+                body = job_body(ctx["oid"], n=4, samples=6, chunk_size=2, early=False, seed=seed)
+                r = client.post("/v1/jobs", json=body)
+                assert r.status_code == 202, r.text
+                ids.append(r.json()["id"])
+            wait_for(lambda: _done(ctx["db"], ids[0]) >= 1, 240, what="a candidate written")
+            redis.kill()
+            t_down = time.monotonic()
+            time.sleep(5)
+            redis.start()
+            t_up = time.monotonic()
+            for j in ids:
+                enqueue.wait_for_job(ctx["db"], j, timeout_s=300)
+            recovered = time.monotonic() - t_up
+            report = row_report(ctx["db"], ids)
+            _record(f"Redis killed 5 s mid-job (AOF {'on' if aof else 'off'}), API reaper only", report,
+                    outage_s=round(t_up - t_down, 1), finished_after_restart_s=round(recovered, 1),
+                    workers_survived=sum(w.poll() is None for w in workers))
+            assert report["succeeded"] == len(ids), [(_status(ctx["db"], j)) for j in ids]
+            assert report["lost"] == 0 and report["duplicated"] == 0
+            assert all(w.poll() is None for w in workers), "a worker died with the Redis outage"
+    finally:
+        stop_workers(workers)
         ctx["ex"].close()

@@ -24,7 +24,7 @@ from worker.settings import Settings
 
 from .service_data_helpers import (
     assert_exact_rows,
-    child_pids,
+    horse_pids,
     delete_queue_keys,
     job_body,
     start_worker,
@@ -65,7 +65,7 @@ def _job(db, job_id):
 
 
 def _running_horse(proc) -> int | None:
-    kids = child_pids(proc.pid)
+    kids = horse_pids(proc.pid)
     return kids[0] if kids else None
 
 

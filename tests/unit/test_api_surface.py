@@ -347,7 +347,7 @@ def test_hands_and_health(env):
     assert {h["name"] for h in hands["data"]} >= {"barrett", "parallel_jaw"}
     h = client.get("/healthz")
     assert h.status_code == 200 and h.json() == {"status": "ok", "database": True, "redis": None,
-                                                 "executor": "local"}
+                                                 "executor": "local", "stuck_jobs": 0, "stuck_job_ids": []}
 
 
 def test_health_reports_unreachable_redis(tmp_path):

@@ -161,3 +161,30 @@ def test_mesh_scale_edge_cases_are_422_absurd_size(env, scale):
     m.apply_scale(scale)
     r = client.post("/v1/objects", files={"file": ("tiny.stl", _stl(m))}, data={"units": "m", "mass_kg": "0.1"})
     assert _problem(r, 422, "invalid-mesh")["defect"] == "absurd-size"
+
+
+# -------------------------------------------------------------------------------------------- health
+def test_healthz_reports_stuck_jobs_as_degraded(env):
+    from datetime import timedelta
+
+    from db import queries
+    from db.models import utcnow
+
+    client, _, app = env
+    assert client.get("/healthz").json()["stuck_jobs"] == 0
+    oid = _object_id(client)
+    r = client.post("/v1/jobs", json={"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": 5}})
+    job_id = r.json()["id"]
+    h = client.get("/healthz").json()
+    assert h["status"] == "ok" and h["stuck_jobs"] == 0  # fresh: not stuck
+    with app.state.db.write() as s:
+        s.execute(sa.update(Job).where(Job.id == job_id).values(updated_at=utcnow() - timedelta(hours=2)))
+    r = client.get("/healthz")
+    assert r.status_code == 200
+    h = r.json()
+    assert h["status"] == "degraded" and h["stuck_jobs"] == 1 and h["stuck_job_ids"] == [job_id]
+    with app.state.db.write() as s:  # a chunk that beat recently makes it live again
+        queries.create_chunks(s, job_id, 5, 5)
+        queries.claim_chunk(s, job_id, 0, "w")
+        s.execute(sa.update(Job).where(Job.id == job_id).values(updated_at=utcnow() - timedelta(hours=2)))
+    assert client.get("/healthz").json()["stuck_jobs"] == 0
