@@ -182,7 +182,7 @@ class LocalExecutor(Executor):
         self.n_workers = n_workers or settings.local_workers
         self._ctx = mp.get_context("forkserver")
         # The fork server imports the job modules once; every pool process forked from it starts warm.
-        self._ctx.set_forkserver_preload(["worker.jobs", "sim.methods", "sim.sampler", "sim.selection"])
+        self._ctx.set_forkserver_preload(["worker.jobs", "sim.methods", "sim.sampler", "sim.selection", "sim.objects"])
         self._pool = self._new_pool()
         self._inbox: queue_mod.Queue[_Task | None] = queue_mod.Queue()
         self._tasks: list[_Task] = []

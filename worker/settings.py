@@ -84,6 +84,13 @@ class Settings(BaseSettings):
 
     # --- API (used by service/)
     max_upload_bytes: int = Field(50 * 1024 * 1024, ge=1024, description="mesh upload body limit (413 above)")
+    max_faces: int = Field(500_000, ge=4, description="face limit of an uploaded mesh (declared counts are checked "
+                                                      "before parsing)")
+    upload_parse_memory_bytes: int = Field(1024 * 1024 * 1024, ge=64 * 1024 * 1024,
+                                           description="address space an upload's parser child may add (RLIMIT_AS); "
+                                                       "above it the upload is a 413")
+    upload_parse_timeout_s: float = Field(30.0, gt=0, description="wall-clock limit of an upload's parser child "
+                                                                  "(422 parse-timeout above it)")
     max_json_bytes: int = Field(1024 * 1024, ge=1024, description="body limit of every other POST/PUT/PATCH "
                                                                    "(JSON job bodies, forms); 413 above")
     api_keys_read: list[str] = Field(default_factory=list, description="X-API-Key values allowed to read")

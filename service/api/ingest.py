@@ -71,10 +71,12 @@ def _check_property(name: str, value: float) -> float:
 
 
 def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass_kg: float, mu_hand: float = 0.5,
-                  mu_table: float = 0.3, name: str | None = None) -> IngestResult:
+                  mu_table: float = 0.3, name: str | None = None, parse=None) -> IngestResult:
     """Validate ``data`` and store it as an object, or return the existing object with the same canonical mesh.
 
     ``units`` is the unit of the file's coordinates (m, cm, mm, in); mass in kg; frictions are Coulomb coefficients.
+    ``parse(data, file_type=, units=)`` loads and validates the mesh: :func:`sim.objects.load_mesh` in this process
+    by default; the API passes :func:`service.api.mesh_parse.parse_bounded` (a child with memory/time limits).
     """
     from sim.objects import load_mesh, mesh_sha256
 
@@ -87,7 +89,7 @@ def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass
         if known is not None:
             return IngestResult(known, False)
 
-    mesh = load_mesh(data, file_type=file_type, units=units)
+    mesh = (parse or load_mesh)(data, file_type=file_type, units=units)
     sha = mesh_sha256(mesh)
     with db.session() as s:
         known = s.scalars(sa.select(Object).where(Object.sha256 == sha)).first()

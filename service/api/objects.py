@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import io
 from pathlib import Path
 from typing import Annotated, Literal
@@ -14,6 +15,7 @@ from db.models import Hand, Object
 from service.api.deps import DatabaseDep, IdPath, OffsetQuery, SessionDep
 from service.api.grasp_views import grasp_public
 from service.api.ingest import file_type_from_name, ingest_object
+from service.api.mesh_parse import parse_bounded
 from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import GraspsPublic, ObjectPublic, ObjectsPublic
 from service.api.security import ReadAccess, SubmitAccess
@@ -59,8 +61,12 @@ def create_object(
     413 past the upload limit, 422 problem+json naming the defect for an invalid mesh (nothing is stored)."""
     file_type = file_type_from_name(file.filename, format)
     data = file.file.read()
+    settings = request.app.state.settings
+    parse = functools.partial(parse_bounded, max_faces=getattr(settings, "max_faces", 500_000),
+                              memory_bytes=getattr(settings, "upload_parse_memory_bytes", 1 << 30),
+                              timeout_s=getattr(settings, "upload_parse_timeout_s", 30.0))
     result = ingest_object(db, data, file_type=file_type, units=units, mass_kg=mass_kg, mu_hand=mu_hand,
-                           mu_table=mu_table, name=name or Path(file.filename or "object").stem)
+                           mu_table=mu_table, name=name or Path(file.filename or "object").stem, parse=parse)
     response.headers["Location"] = f"/v1/objects/{result.object.id}"
     if not result.created:
         response.status_code = 200

@@ -105,8 +105,9 @@ async def _validation_error_handler(request: Request, exc: Exception) -> JSONRes
 
 async def _invalid_mesh_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, InvalidMesh)
-    return problem_response(request, 422, title="Invalid mesh", detail=exc.message,
-                            type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
+    status = int(getattr(exc, "http_status", 422))  # 413 when parsing it would need more memory than allowed
+    return problem_response(request, status, title="Invalid mesh" if status == 422 else "Mesh too complex",
+                            detail=exc.message, type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
 
 
 async def _unexpected_error_handler(request: Request, exc: Exception) -> JSONResponse:
