@@ -24,6 +24,7 @@ from service.api import grasp_sets, hands, health, jobs, objects
 from service.api.problems import install_problem_handlers
 from service.api.security import ApiKeys
 from service.api.upload_limit import UploadLimitMiddleware
+from service.api.web_security import CrossSiteRequestMiddleware, SecurityHeadersMiddleware, SessionTokens
 
 log = logging.getLogger(__name__)
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -103,6 +104,14 @@ def create_app(settings: Any | None = None, *, executor: Any | None = None, data
     install_problem_handlers(app)
     app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes, prefixes=("/v1/objects",),
                        max_other_bytes=getattr(settings, "max_json_bytes", None))
+    trusted = tuple(getattr(settings, "trusted_proxies", ()) or ())
+    app.add_middleware(CrossSiteRequestMiddleware, allowed_origins=getattr(settings, "allowed_origins", ()) or (),
+                       trusted_proxies=trusted)
+    app.add_middleware(SecurityHeadersMiddleware)  # outermost: also on 403/413 answered by the ones inside
+    secret = getattr(settings, "session_secret", None)
+    app.state.sessions = SessionTokens(app.state.api_keys,
+                                       secret=secret.get_secret_value() if hasattr(secret, "get_secret_value")
+                                       else secret, ttl_s=getattr(settings, "session_ttl_s", 12 * 3600))
     for module in (health, objects, jobs, grasp_sets, hands):
         app.include_router(module.router)
     _install_docs(app)

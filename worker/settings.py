@@ -10,7 +10,7 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, model_validator
+from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -96,6 +96,16 @@ class Settings(BaseSettings):
     api_keys_read: list[str] = Field(default_factory=list, description="X-API-Key values allowed to read")
     api_keys_submit: list[str] = Field(default_factory=list, description="keys allowed to submit and read; "
                                                                           "both lists empty = open API")
+    trusted_proxies: list[str] = Field(default_factory=list,
+                                       description="peer IPs whose X-Forwarded-Proto/-Host are believed (a TLS "
+                                                   "proxy): the dashboard cookie is Secure when it says https")
+    allowed_origins: list[str] = Field(default_factory=list, description="extra browser origins allowed to POST/"
+                                                                         "DELETE (CSRF check); own origin always")
+    cookie_secure: bool | None = Field(None, description="force the dashboard cookie's Secure flag on/off; None = "
+                                                         "from the request (https, or a trusted proxy's header)")
+    session_secret: SecretStr | None = Field(None, description="HMAC secret of dashboard session tokens; unset = "
+                                                               "derived from the API keys")
+    session_ttl_s: float = Field(12 * 3600, gt=0, description="lifetime of a dashboard session (s)")
     host: str = "127.0.0.1"
     port: int = 8000
 

@@ -1,7 +1,8 @@
 """Dashboard access when the API has keys (``settings.api_keys_read`` / ``api_keys_submit``).
 
-A browser cannot attach an ``X-API-Key`` header to page loads, so the dashboard also accepts the key from a cookie
-set by its login form (HttpOnly, SameSite=Strict). Read keys open the pages; cancelling needs a submit key and goes
+A browser cannot attach an ``X-API-Key`` header to page loads, so the dashboard also accepts a session cookie set by
+its login form (HttpOnly, SameSite=Strict, Secure over TLS or behind a trusted TLS proxy). The cookie holds a signed
+session token (:class:`service.api.web_security.SessionTokens`: scope, key fingerprint, expiry), never the key. Read keys open the pages; cancelling needs a submit key and goes
 through ``POST /dashboard/jobs/{id}/cancel`` with a custom header (not sendable cross-site without CORS) against CSRF.
 With no keys configured everything is open and the cancel button calls ``DELETE /v1/jobs/{id}`` directly.
 """
@@ -12,7 +13,7 @@ from urllib.parse import quote
 
 from fastapi import Request
 
-COOKIE = "graspset_key"
+COOKIE = "graspset_session"
 CSRF_HEADER = "X-Graspset-Dashboard"
 
 
@@ -26,8 +27,11 @@ def scope(request: Request) -> str | None:
     keys = getattr(request.app.state, "api_keys", None)
     if keys is None or not keys.enabled:
         return "submit"
-    key = request.headers.get("x-api-key") or request.cookies.get(COOKIE)
-    return keys.scope_of(key) if key else None
+    key = request.headers.get("x-api-key")
+    if key:
+        return keys.scope_of(key)
+    sessions = getattr(request.app.state, "sessions", None)
+    return sessions.scope_of(request.cookies.get(COOKIE)) if sessions is not None else None
 
 
 def login_url(request: Request) -> str:

@@ -397,9 +397,16 @@ async def login(request: Request) -> Response:
         return RedirectResponse(target, status_code=303)
     if not key or keys.scope_of(key) is None:
         return _render(request, "login.html", {"next": target, "error": "That key is not known."}, status_code=401)
+    from service.api.web_security import request_is_https
+
+    settings = request.app.state.settings
+    token = request.app.state.sessions.issue(key)
+    secure = getattr(settings, "cookie_secure", None)
+    if secure is None:
+        secure = request_is_https(request, getattr(settings, "trusted_proxies", ()) or ())
     resp = RedirectResponse(target, status_code=303)
-    resp.set_cookie(auth.COOKIE, key, httponly=True, samesite="strict", secure=request.url.scheme == "https",
-                    path="/")
+    resp.set_cookie(auth.COOKIE, token, httponly=True, samesite="strict", secure=bool(secure), path="/",
+                    max_age=int(request.app.state.sessions.ttl_s))
     return resp
 
 

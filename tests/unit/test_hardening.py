@@ -188,3 +188,99 @@ def test_healthz_reports_stuck_jobs_as_degraded(env):
         queries.claim_chunk(s, job_id, 0, "w")
         s.execute(sa.update(Job).where(Job.id == job_id).values(updated_at=utcnow() - timedelta(hours=2)))
     assert client.get("/healthz").json()["stuck_jobs"] == 0
+
+
+# ------------------------------------------------------------------------------------- browser protections
+def test_security_headers_on_every_response(env):
+    client, _, _ = env
+    for r in (client.get("/healthz"), client.get("/v1/objects/999"), client.get("/v1/objects/0"),
+              client.post("/v1/jobs", content=b"x" * (2 << 20), headers={"content-type": "application/json"}),
+              client.get("/docs")):
+        assert r.headers["x-content-type-options"] == "nosniff", r.request.url
+        assert r.headers["x-frame-options"] == "DENY"
+        assert "frame-ancestors 'none'" in r.headers["content-security-policy"]
+
+
+def test_cross_site_form_posts_are_refused(env):
+    client, executor, app = env
+    stl = _stl(trimesh.creation.box(extents=(0.05, 0.09, 0.14)))
+    form = {"units": "m", "mass_kg": "0.1"}
+    r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form,
+                    headers={"Origin": "http://evil.example"})
+    _problem(r, 403, "cross-origin-request")
+    r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form, headers={"Sec-Fetch-Site": "cross-site"})
+    _problem(r, 403, "cross-origin-request")
+    r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form, headers={"Origin": "null"})
+    _problem(r, 403, "cross-origin-request")
+    with app.state.db.session() as s:
+        from db.models import Object
+
+        assert s.scalar(sa.select(sa.func.count()).select_from(Object)) == 0
+    # Same origin (the dashboard, Swagger UI) and non-browser clients (no Origin) pass.
+    r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form,
+                    headers={"Origin": "http://testserver", "Sec-Fetch-Site": "same-origin"})
+    assert r.status_code == 201, r.text
+    oid = r.json()["id"]
+    r = client.post("/v1/jobs", json={"object_id": oid, "hand": "barrett"}, headers={"Origin": "https://evil.example"})
+    _problem(r, 403, "cross-origin-request")
+    r = client.post("/v1/jobs", json={"object_id": oid, "hand": "barrett"})
+    assert r.status_code == 202
+    _problem(client.delete(f"/v1/jobs/{r.json()['id']}", headers={"Origin": "http://evil.example"}), 403)
+    assert client.get("/healthz", headers={"Origin": "http://evil.example"}).status_code == 200  # reads are fine
+
+
+def test_allowed_origins_setting(tmp_path):
+    app = create_app(_settings(tmp_path, allowed_origins=["https://ui.example"]), executor=RecordingExecutor(),
+                     dashboard=False)
+    with TestClient(app) as client:
+        r = client.post("/v1/jobs", json={"object_id": 1, "hand": "barrett"}, headers={"Origin": "https://ui.example"})
+        assert r.status_code == 422  # past the CSRF check (no such object)
+
+
+def _keyed_app(tmp_path, **kw):
+    return create_app(_settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"], **kw),
+                      executor=RecordingExecutor())
+
+
+def test_dashboard_cookie_holds_a_session_token_not_the_key(tmp_path):
+    from service.dashboard import auth
+
+    app = _keyed_app(tmp_path)
+    with TestClient(app) as client:
+        r = client.post("/dashboard/login", data={"key": "submit-key-1", "next": "/dashboard"}, follow_redirects=False)
+        assert r.status_code == 303
+        cookie = r.cookies.get(auth.COOKIE)
+        assert cookie and "submit-key-1" not in cookie
+        import base64
+
+        payload = cookie.split(".")[0]
+        assert b"submit-key-1" not in base64.urlsafe_b64decode(payload + "=" * (-len(payload) % 4))
+        set_cookie = r.headers["set-cookie"].lower()
+        assert "httponly" in set_cookie and "samesite=strict" in set_cookie and "secure" not in set_cookie
+        client.cookies.set(auth.COOKIE, cookie)
+        assert client.get("/dashboard", follow_redirects=False).status_code == 200
+        client.cookies.set(auth.COOKIE, cookie[:-2] + ("AA" if not cookie.endswith("AA") else "BB"))
+        assert client.get("/dashboard", follow_redirects=False).status_code in (303, 401)  # tampered
+        client.cookies.set(auth.COOKIE, "submit-key-1")  # the raw key is not a session
+        assert client.get("/dashboard", follow_redirects=False).status_code in (303, 401)
+    # Removing the key from the settings ends its sessions.
+    app2 = create_app(_settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["other-key"],
+                                session_secret="s3cret"), executor=RecordingExecutor())
+    app3 = create_app(_settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"],
+                                session_secret="s3cret"), executor=RecordingExecutor())
+    token = app3.state.sessions.issue("submit-key-1")
+    assert app3.state.sessions.scope_of(token) == "submit"
+    assert app2.state.sessions.scope_of(token) is None
+
+
+def test_cookie_secure_behind_a_trusted_tls_proxy(tmp_path):
+    from service.dashboard import auth
+
+    with TestClient(_keyed_app(tmp_path, trusted_proxies=["testclient"])) as client:
+        r = client.post("/dashboard/login", data={"key": "read-key-1"}, headers={"X-Forwarded-Proto": "https"},
+                        follow_redirects=False)
+        assert "secure" in r.headers["set-cookie"].lower()
+    with TestClient(_keyed_app(tmp_path / "b")) as client:  # an untrusted peer's header is ignored
+        r = client.post("/dashboard/login", data={"key": "read-key-1"}, headers={"X-Forwarded-Proto": "https"},
+                        follow_redirects=False)
+        assert r.cookies.get(auth.COOKIE) and "secure" not in r.headers["set-cookie"].lower()
