@@ -133,6 +133,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-jobs", type=int, default=None, help="exit 0 after this many chunks (a supervisor "
                                                                    "restarts the process)")
     args = parser.parse_args(argv)
+    import faulthandler
+    import signal
+
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: every thread's stack to stderr
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     return run(burst=args.burst, with_reaper=not args.no_reaper, name=args.name, max_jobs=args.max_jobs,
                once=args.max_jobs is not None)

@@ -220,3 +220,102 @@ def test_redis_restarted_mid_job(tmp_path, box_mesh, pg_url, private_redis_facto
     finally:
         stop_workers(workers)
         ctx["ex"].close()
+
+
+def _mid_chunk(ctx, job_id, worker):
+    def ready():
+        hs = horse_pids(worker.pid)
+        return hs[0] if hs and _done(ctx["db"], job_id) >= 1 else None
+    return wait_for(ready, 240, poll_s=0.1, what="a chunk in progress")
+
+
+def _attempts(db, job_id):
+    with db.session() as s:
+        return {c.index: c.attempts for c in queries.list_chunks(s, job_id)}
+
+
+@pytest.mark.parametrize("mode", ["warm", "cold"])
+def test_sigterm_mid_chunk(tmp_path, box_mesh, pg_url, redis_url, mode):
+    """Warm: one SIGTERM — the worker finishes the running chunk, then exits. Cold: a second SIGTERM kills the
+    horse; the abandoned entry is re-queued by a surviving worker's reaper after the heartbeat TTL (5 + 60 s)."""
+    ctx = _setup(tmp_path, box_mesh, pg_url, redis_url)
+    w1 = start_worker(ctx["env"], f"w-t1-{uuid.uuid4().hex[:4]}", tmp_path)
+    w2 = None
+    try:
+        job_id = _submit(ctx, n=6, samples=8, chunk_size=6)
+        _mid_chunk(ctx, job_id, w1)
+        t_sig = time.monotonic()
+        w1.send_signal(signal.SIGTERM)
+        if mode == "cold":
+            time.sleep(1.5)  # RQ ignores a second signal within 1 s of the first
+            w1.send_signal(signal.SIGTERM)
+        w1.wait(timeout=300)
+        exited_s = time.monotonic() - t_sig
+        w2 = start_worker(ctx["env"], f"w-t2-{uuid.uuid4().hex[:4]}", tmp_path)
+        job = enqueue.wait_for_job(ctx["db"], job_id, timeout_s=300)
+        recovered = time.monotonic() - t_sig
+        report = row_report(ctx["db"], [job_id])
+        attempts = _attempts(ctx["db"], job_id)
+        _record(f"SIGTERM mid-chunk ({mode})", report, worker_exited_s=round(exited_s, 1),
+                job_done_after_signal_s=round(recovered, 1), chunk_attempts=max(attempts.values()))
+        assert JobStatus(job.status) == JobStatus.succeeded, job.error
+        assert report["lost"] == 0 and report["duplicated"] == 0
+        if mode == "warm":
+            assert attempts == {0: 1}, attempts  # the running chunk finished before the worker left
+        else:
+            assert attempts[0] >= 2, attempts  # the horse was killed; the chunk ran again
+    finally:
+        stop_workers([w for w in (w1, w2) if w is not None])
+        delete_queue_keys(redis_url, ctx["queue"], [])
+        ctx["ex"].close()
+
+
+def test_orphan_horse(tmp_path, box_mesh, pg_url, redis_url):
+    """SIGKILL the worker parent only: its horse runs on as an orphan and finishes the chunk; a new worker's reaper
+    later re-queues the entry (heartbeat TTL), whose run finds the chunk done. No duplicate rows."""
+    ctx = _setup(tmp_path, box_mesh, pg_url, redis_url)
+    w1 = start_worker(ctx["env"], f"w-o1-{uuid.uuid4().hex[:4]}", tmp_path)
+    w2 = None
+    try:
+        job_id = _submit(ctx, n=6, samples=8, chunk_size=3)
+        horse = _mid_chunk(ctx, job_id, w1)
+        t_kill = time.monotonic()
+        os.kill(w1.pid, signal.SIGKILL)
+        w1.wait(timeout=10)
+        w2 = start_worker(ctx["env"], f"w-o2-{uuid.uuid4().hex[:4]}", tmp_path)
+        job = enqueue.wait_for_job(ctx["db"], job_id, timeout_s=300)
+        recovered = time.monotonic() - t_kill
+        # let the reaper re-run the orphan's entry (after the TTL) and check nothing doubled
+        time.sleep(2)
+        report = row_report(ctx["db"], [job_id])
+        orphan_alive = os.path.exists(f"/proc/{horse}")
+        _record("orphan horse (parent SIGKILLed)", report, job_done_after_kill_s=round(recovered, 1),
+                orphan_still_running=orphan_alive)
+        assert JobStatus(job.status) == JobStatus.succeeded, job.error
+        assert report["lost"] == 0 and report["duplicated"] == 0
+    finally:
+        stop_workers([w for w in (w1, w2) if w is not None])
+        delete_queue_keys(redis_url, ctx["queue"], [])
+        ctx["ex"].close()
+
+
+def test_crash_between_insert_and_enqueue(tmp_path, box_mesh, pg_url, redis_url):
+    """The API committed the job row and died before enqueueing: the reconciler (in the worker's reaper process)
+    enqueues it after its grace period."""
+    ctx = _setup(tmp_path, box_mesh, pg_url, redis_url)
+    w = start_worker(ctx["env"], f"w-c-{uuid.uuid4().hex[:4]}", tmp_path)
+    try:
+        t0 = time.monotonic()
+        job, created = enqueue.create_job(ctx["db"], job_body(ctx["oid"], n=2, samples=4, chunk_size=2, early=False),
+                                          settings=ctx["settings"], executor_kind="rq")
+        assert created
+        job = enqueue.wait_for_job(ctx["db"], job.id, timeout_s=240)
+        recovered = time.monotonic() - t0
+        report = row_report(ctx["db"], [job.id])
+        _record("crash between insert and enqueue", report, job_done_after_insert_s=round(recovered, 1))
+        assert JobStatus(job.status) == JobStatus.succeeded, job.error
+        assert report["lost"] == 0 and report["duplicated"] == 0
+    finally:
+        stop_workers([w])
+        delete_queue_keys(redis_url, ctx["queue"], [])
+        ctx["ex"].close()
