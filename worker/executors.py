@@ -16,6 +16,7 @@ import concurrent.futures as cf
 import importlib
 import logging
 import multiprocessing as mp
+import os
 import queue as queue_mod
 import threading
 import time
@@ -159,6 +160,16 @@ def _db_n_chunks(database_url: str, job_id: str) -> int:
 
 
 # ---------------------------------------------------------------------------------------------------- local
+def _apply_settings_env(env: dict[str, str]) -> None:
+    """Pool-process initializer: exactly the parent's GRASPSET_* environment, and settings read afresh."""
+    for k in [k for k in os.environ if k.startswith("GRASPSET_") and k not in env]:
+        del os.environ[k]
+    os.environ.update(env)
+    from .settings import get_settings
+
+    get_settings.cache_clear()
+
+
 @dataclass
 class _Task:
     job_id: str
@@ -193,8 +204,12 @@ class LocalExecutor(Executor):
         self._driver.start()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
+        # The fork server may have been started earlier (by another executor or the upload parser) with another
+        # environment; pool processes take this executor's GRASPSET_* variables explicitly.
+        env = {k: v for k, v in os.environ.items() if k.startswith("GRASPSET_")}
         return cf.ProcessPoolExecutor(self.n_workers, mp_context=self._ctx,
-                                      max_tasks_per_child=self.settings.local_max_tasks_per_child)
+                                      max_tasks_per_child=self.settings.local_max_tasks_per_child,
+                                      initializer=_apply_settings_env, initargs=(env,))
 
     # -- interface
     def submit_job(self, job_id: str) -> None:

@@ -127,7 +127,13 @@ def test_a_killed_pool_process_is_replaced_and_the_job_succeeds(embedded, box_me
 def test_invalid_trial_settings_fail_the_job_at_plan_time(embedded, box_mesh):
     db, _ex, url = embedded
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
-    job, _ = enqueue.create_job(db, job_body(oid, n=2, samples=1, trial={"dt": 5.0}))
+    with pytest.raises(enqueue.JobLimitError, match="dt"):  # refused at submit (worker.limits) ...
+        enqueue.create_job(db, job_body(oid, n=2, samples=1, trial={"dt": 5.0}))
+    body = job_body(oid, n=2, samples=1, trial={"dt": 5.0})
+    with db.write() as s:  # ... and, if a row got in anyway (older API, direct SQL), at plan time
+        hand = queries.get_hand(s, "barrett")
+        job, _ = queries.create_job(s, object_id=oid, hand_id=hand.id, settings=body, seed=1, n_candidates=2,
+                                    n_samples=1)
     assert plan_job(job.id, url) == {"chunks": []}
     with db.session() as s:
         job = queries.get_job(s, job.id)

@@ -60,7 +60,8 @@ def test_serve_embedded_runs_a_job_without_redis(served, mug_mesh):
     base, tmp_path = served
     c = httpx.Client(base_url=base, timeout=30)
     health = c.get("/healthz").json()
-    assert health == {"status": "ok", "database": True, "redis": None, "executor": "local"}
+    assert {k: health[k] for k in ("status", "database", "redis", "executor")} == {
+        "status": "ok", "database": True, "redis": None, "executor": "local"}
     assert "swagger-ui-bundle.js" in c.get("/docs").text
 
     buf = io.BytesIO()
