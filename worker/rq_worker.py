@@ -45,7 +45,7 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
     with ``once``, returns 0 so a supervisor (``graspset worker``) can start a fresh process.
     """
     from redis import Redis
-    from rq import Queue, Worker
+    from rq import Queue
     from rq.serializers import JSONSerializer
 
     settings = settings or get_settings()
@@ -75,7 +75,7 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
                 reaper.ensure_alive()
             w = None
             try:
-                w = Worker([queue], connection=conn, serializer=JSONSerializer,
+                w = _worker_class()([queue], connection=conn, serializer=JSONSerializer,
                            name=f"{base}-{uuid.uuid4().hex[:6]}",
                            job_monitoring_interval=settings.job_monitoring_interval_s)  # talks to Redis
                 w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
@@ -102,6 +102,22 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
     finally:
         if reaper is not None:
             reaper.stop()
+
+
+def _worker_class():
+    """RQ's ``Worker`` with a 1 s pub/sub poll: RQ starts its command listener with ``sleep_time=60`` and redis-py's
+    ``PubSubWorkerThread.stop()`` joins it without a timeout, so every shutdown (warm or cold) waited up to 60 s for
+    that thread (measured: a cold SIGTERM took 61 s to exit)."""
+    from rq import Worker
+
+    class GraspsetWorker(Worker):
+        def subscribe(self):
+            self.pubsub = self.connection.pubsub()
+            self.pubsub.subscribe(**{self.pubsub_channel_name: self.handle_payload})
+            self.pubsub_thread = self.pubsub.run_in_thread(sleep_time=1.0, daemon=True,
+                                                           exception_handler=self._pubsub_exception_handler)
+
+    return GraspsetWorker
 
 
 def _stop_requested(w) -> bool:
