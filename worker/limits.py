@@ -56,6 +56,12 @@ SAMPLER_BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "box_padding_m": (0.0, 0.5),
     "approach_step_m": (1e-4, 0.5),
     "approach_fine_iterations": (0, 50),
+    # fields of the antipodal sampler (sim/sampler.py on main); bounds apply when the field is given
+    "surface_rays": (0, 100_000),
+    "antipodal_approaches": (1, 64),
+    "antipodal_max_points": (1, 200_000),
+    "dedup_position_m": (0.0, 0.1),
+    "dedup_angle_rad": (0.0, math.pi),
 }
 SAMPLER_MAX_LENGTHS = {"standoffs_m": 32, "rolls_rad": 64, "preshapes": 64, "faces": 6}
 MAX_TARGET_JOINTS = 64

@@ -74,3 +74,47 @@ def test_window_gives_up_with_the_transient_error():
     with pytest.raises(redis.exceptions.ConnectionError):
         retry_transient(down, window_s=30, sleep=sleep, clock=clock)
     assert 30 <= now[0] <= 45
+
+
+class _FakeRQJob:
+    def __init__(self, retries_left):
+        self.retries_left = retries_left
+        self.id = "gs-x-c00000"
+        self.worker_name = "w"
+
+
+def _patch_tasks(monkeypatch, current, run_chunk):
+    from worker import jobs, rq_tasks
+    from worker.settings import Settings
+
+    failed = []
+    monkeypatch.setattr(rq_tasks, "_current", lambda: current)
+    monkeypatch.setattr(rq_tasks, "get_settings", lambda: Settings(transient_retry_window_s=0, retry_max=3,
+                                                                   crash_retry_base_s=0, database_url="sqlite://"))
+    monkeypatch.setattr(jobs, "run_chunk", run_chunk)
+    monkeypatch.setattr(jobs, "fail_job", lambda job_id, detail, *a, **k: failed.append(detail))
+    return rq_tasks, failed
+
+
+def test_an_outage_outlasting_the_window_refunds_the_retry(monkeypatch):
+    current = _FakeRQJob(retries_left=0)  # even on the last attempt
+
+    def down(*a, **k):
+        raise _op_error()
+    rq_tasks, failed = _patch_tasks(monkeypatch, current, down)
+    with pytest.raises(sqlalchemy.exc.OperationalError):
+        rq_tasks.chunk("job", 0)
+    assert current.retries_left == 1 and failed == []  # RQ will run it again; the job is not failed
+
+
+def test_a_timeout_on_the_last_attempt_fails_the_job_saying_so(monkeypatch):
+    from rq.timeouts import JobTimeoutException
+
+    current = _FakeRQJob(retries_left=0)
+
+    def slow(*a, **k):
+        raise JobTimeoutException("Task exceeded maximum timeout value (10 seconds)")
+    rq_tasks, failed = _patch_tasks(monkeypatch, current, slow)
+    with pytest.raises(JobTimeoutException):
+        rq_tasks.chunk("job", 0)
+    assert current.retries_left == 0 and len(failed) == 1 and "timed out" in failed[0]
