@@ -27,40 +27,36 @@ class _Recorder:
         pass
 
 
-def _app(tmp_path_factory):
-    import trimesh
-    from fastapi.testclient import TestClient
+def _make_app():
+    """Cheap at collection: the app object only (no lifespan, no database until the fixture below runs it)."""
+    import tempfile
+    from pathlib import Path
 
     from service.app import create_app
     from worker.settings import Settings
 
-    d = tmp_path_factory.mktemp("fuzz")
-    app = create_app(Settings(database_url=f"sqlite:///{d}/f.db", redis_url=None, cache_dir=d / "cache",
-                              max_upload_bytes=200_000), executor=_Recorder(), dashboard=False)
-    client = TestClient(app)
-    client.__enter__()  # run the lifespan (migrations, app.state) for the whole module
-    buf = io.BytesIO()
-    trimesh.creation.box(extents=(0.05, 0.09, 0.14)).export(buf, file_type="stl")
-    r = client.post("/v1/objects", files={"file": ("b.stl", buf.getvalue())}, data={"units": "m", "mass_kg": "0.1"})
-    assert r.status_code == 201
-    return app, client
+    d = Path(tempfile.mkdtemp(prefix="graspset-fuzz."))
+    return create_app(Settings(database_url=f"sqlite:///{d}/f.db", redis_url=None, cache_dir=d / "cache",
+                               max_upload_bytes=200_000), executor=_Recorder(), dashboard=False)
 
 
-def _schema():
-    import pathlib
-    import tempfile
-
-    tmp = pathlib.Path(tempfile.mkdtemp(prefix="graspset-fuzz."))
-
-    class _Factory:
-        def mktemp(self, name):
-            (tmp / name).mkdir()
-            return tmp / name
-    app, client = _app(_Factory())
-    return schemathesis.openapi.from_asgi("/openapi.json", app)
+APP = _make_app()
+schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
 
 
-schema = _schema()
+@pytest.fixture(scope="module", autouse=True)
+def _running_app():
+    """The app's lifespan (migrations, app.state) for the whole module, with one uploaded object to refer to."""
+    import trimesh
+    from fastapi.testclient import TestClient
+
+    with TestClient(APP) as client:
+        buf = io.BytesIO()
+        trimesh.creation.box(extents=(0.05, 0.09, 0.14)).export(buf, file_type="stl")
+        r = client.post("/v1/objects", files={"file": ("b.stl", buf.getvalue())},
+                        data={"units": "m", "mass_kg": "0.1"})
+        assert r.status_code == 201
+        yield
 
 
 @schema.parametrize()
