@@ -24,6 +24,7 @@ from service.api import grasp_sets, hands, health, jobs, objects
 from service.api.problems import install_problem_handlers
 from service.api.security import ApiKeys
 from service.api.upload_limit import UploadLimitMiddleware
+from service.api.web_security import CrossSiteRequestMiddleware, SecurityHeadersMiddleware, SessionTokens
 
 log = logging.getLogger(__name__)
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -42,6 +43,16 @@ def _make_executor(settings: Any) -> Any:
     from worker.enqueue import make_executor
 
     return make_executor(settings)
+
+
+def _start_reaper(settings: Any, executor: Any) -> Any:
+    """In RQ mode the API runs the reaper/reconciler too (a thread; the API never forks), behind the workers' Redis
+    lock, so work is recovered even when every worker died."""
+    if getattr(executor, "kind", None) != "rq" or not getattr(settings, "api_reaper", False):
+        return None
+    from worker.reaper import Reaper
+
+    return Reaper(settings).start()
 
 
 def create_app(settings: Any | None = None, *, executor: Any | None = None, database: Any | None = None,
@@ -66,9 +77,12 @@ def create_app(settings: Any | None = None, *, executor: Any | None = None, data
         own_executor = executor is None
         app.state.db = db
         app.state.executor = _make_executor(settings) if own_executor else executor
+        reaper = _start_reaper(settings, app.state.executor)
         try:
             yield
         finally:
+            if reaper is not None:
+                reaper.stop()
             if own_executor:
                 close = getattr(app.state.executor, "close", None)
                 if close is not None:
@@ -88,7 +102,16 @@ def create_app(settings: Any | None = None, *, executor: Any | None = None, data
     app.state.api_keys = ApiKeys(read=_secret_values(settings.api_keys_read),
                                  submit=_secret_values(settings.api_keys_submit))
     install_problem_handlers(app)
-    app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes, prefixes=("/v1/objects",))
+    app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes, prefixes=("/v1/objects",),
+                       max_other_bytes=getattr(settings, "max_json_bytes", None))
+    trusted = tuple(getattr(settings, "trusted_proxies", ()) or ())
+    app.add_middleware(CrossSiteRequestMiddleware, allowed_origins=getattr(settings, "allowed_origins", ()) or (),
+                       trusted_proxies=trusted)
+    app.add_middleware(SecurityHeadersMiddleware)  # outermost: also on 403/413 answered by the ones inside
+    secret = getattr(settings, "session_secret", None)
+    app.state.sessions = SessionTokens(app.state.api_keys,
+                                       secret=secret.get_secret_value() if hasattr(secret, "get_secret_value")
+                                       else secret, ttl_s=getattr(settings, "session_ttl_s", 12 * 3600))
     for module in (health, objects, jobs, grasp_sets, hands):
         app.include_router(module.router)
     _install_docs(app)

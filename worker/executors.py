@@ -16,6 +16,7 @@ import concurrent.futures as cf
 import importlib
 import logging
 import multiprocessing as mp
+import os
 import queue as queue_mod
 import threading
 import time
@@ -159,12 +160,23 @@ def _db_n_chunks(database_url: str, job_id: str) -> int:
 
 
 # ---------------------------------------------------------------------------------------------------- local
+def _apply_settings_env(env: dict[str, str]) -> None:
+    """Pool-process initializer: exactly the parent's GRASPSET_* environment, and settings read afresh."""
+    for k in [k for k in os.environ if k.startswith("GRASPSET_") and k not in env]:
+        del os.environ[k]
+    os.environ.update(env)
+    from .settings import get_settings
+
+    get_settings.cache_clear()
+
+
 @dataclass
 class _Task:
     job_id: str
     path: str
     args: tuple
     attempts: int = 0
+    transient_failures: int = 0
     future: cf.Future | None = field(default=None, repr=False)
 
 
@@ -181,7 +193,7 @@ class LocalExecutor(Executor):
         self.n_workers = n_workers or settings.local_workers
         self._ctx = mp.get_context("forkserver")
         # The fork server imports the job modules once; every pool process forked from it starts warm.
-        self._ctx.set_forkserver_preload(["worker.jobs", "sim.methods", "sim.sampler", "sim.selection"])
+        self._ctx.set_forkserver_preload(["worker.jobs", "sim.methods", "sim.sampler", "sim.selection", "sim.objects"])
         self._pool = self._new_pool()
         self._inbox: queue_mod.Queue[_Task | None] = queue_mod.Queue()
         self._tasks: list[_Task] = []
@@ -192,8 +204,12 @@ class LocalExecutor(Executor):
         self._driver.start()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
+        # The fork server may have been started earlier (by another executor or the upload parser) with another
+        # environment; pool processes take this executor's GRASPSET_* variables explicitly.
+        env = {k: v for k, v in os.environ.items() if k.startswith("GRASPSET_")}
         return cf.ProcessPoolExecutor(self.n_workers, mp_context=self._ctx,
-                                      max_tasks_per_child=self.settings.local_max_tasks_per_child)
+                                      max_tasks_per_child=self.settings.local_max_tasks_per_child,
+                                      initializer=_apply_settings_env, initargs=(env,))
 
     # -- interface
     def submit_job(self, job_id: str) -> None:
@@ -287,7 +303,19 @@ class LocalExecutor(Executor):
         broken = isinstance(exc, cf.process.BrokenProcessPool)
         if task.job_id in self._canceled:
             return broken
-        if task.attempts <= self.settings.retry_max:
+        from .retry import backoff_delay, is_transient
+
+        if is_transient(exc):  # the database was away: not the task's fault, retry later without spending a try
+            task.attempts -= 1
+            task.transient_failures += 1
+            delay = backoff_delay(task.transient_failures - 1, base_s=self.settings.retry_backoff_base_s,
+                                  cap_s=self.settings.retry_backoff_cap_s)
+            log.warning("local task %s%s: transient %s; retry in %.1f s", task.path, task.args[:2],
+                        type(exc).__name__, delay)
+            timer = threading.Timer(delay, self._inbox.put, args=(task,))
+            timer.daemon = True
+            timer.start()
+        elif task.attempts <= self.settings.retry_max:
             log.warning("local task %s%s failed (%s); retry %d", task.path, task.args[:2], exc, task.attempts)
             self._inbox.put(task)
         else:

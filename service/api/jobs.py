@@ -16,7 +16,7 @@ from sqlalchemy.exc import IntegrityError
 
 from db import queries
 from db.models import Candidate, GraspSet, GraspSetMember, Hand, Job, JobStatus
-from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
+from service.api.deps import MAX_DB_INT, DatabaseDep, ExecutorDep, JobIdPath, OffsetQuery, SessionDep
 from service.api.problems import ProblemError, problem_responses
 from service.api.grasp_views import p_success_ci95
 from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic, SelectedGrasp
@@ -93,6 +93,8 @@ def create_job(
             # A concurrent request with the same Idempotency-Key committed first: this one is its replay.
             job, created = enqueue.create_job(db, body, idempotency_key=idempotency_key, settings=settings,
                                               executor_kind=getattr(executor, "kind", None))
+    except enqueue.JobLimitError as exc:
+        raise ProblemError(422, "job-limits", str(exc), title="Job outside the limits", errors=exc.errors) from exc
     except enqueue.UnknownHand as exc:
         raise ProblemError(422, "unknown-hand", f"{exc}; see GET /v1/hands") from exc
     except enqueue.UnknownObject as exc:
@@ -115,9 +117,9 @@ def create_job(
 def list_jobs(
     session: SessionDep,
     status: Annotated[list[JobStatus] | None, Query(description="filter by status (repeatable)")] = None,
-    object_id: Annotated[int | None, Query(ge=1)] = None,
+    object_id: Annotated[int | None, Query(ge=1, le=MAX_DB_INT)] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: OffsetQuery = 0,
 ) -> JobsPublic:
     """Jobs, newest first."""
     q = (sa.select(Job, Hand.name, GraspSet.id).join(Hand, Hand.id == Job.hand_id)
@@ -135,14 +137,14 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobPublic, dependencies=[ReadAccess], responses=problem_responses(404))
-def get_job(job_id: str, session: SessionDep) -> JobPublic:
+def get_job(job_id: JobIdPath, session: SessionDep) -> JobPublic:
     """Status, per-stage counts, trials done/planned, trials/s, ETA, errors; ``grasp_set_id`` once succeeded."""
     return load_job_public(session, job_id)
 
 
 @router.delete("/{job_id}", response_model=JobPublic, dependencies=[SubmitAccess],
                responses=problem_responses(401, 403, 404, 409))
-def cancel_job(job_id: str, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
+def cancel_job(job_id: JobIdPath, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
     """Cancel a queued or running job: status ``canceled`` at once; queued work is dropped and running chunks stop
     at their next candidate. A finished job is a 409 problem."""
     with db.session() as s:
