@@ -128,8 +128,8 @@ class Object(Base):
     volume_m3: Mapped[float | None]
     extents_m: Mapped[list[Any] | None]                                       # bounding-box extents [3], m
     mass_kg: Mapped[float]
-    mu_hand: Mapped[float] = mapped_column(default=0.5)                       # seed Table II
-    mu_table: Mapped[float] = mapped_column(default=0.3)                      # seed Table II
+    mu_hand: Mapped[float] = mapped_column(default=0.5)   # hand–object μ; default = seed Table II Pop-Tarts (static)
+    mu_table: Mapped[float] = mapped_column(default=0.3)  # object–table μ; default = seed Table II Pop-Tarts (static)
     com_m: Mapped[list[Any] | None]                                           # [3], mesh frame
     inertia_kgm2: Mapped[list[Any] | None]                                    # 3×3 about the COM, mesh axes
     rest: Mapped[str] = mapped_column(sa.String(32), default="as-is")        # resting-pose rule
@@ -176,12 +176,14 @@ class Job(Base):
     n_chunks: Mapped[int] = mapped_column(default=0)
     candidates_planned: Mapped[int] = mapped_column(default=0)
     candidates_done: Mapped[int] = mapped_column(default=0)       # evaluated (any outcome)
+    stopped_prefilter: Mapped[int] = mapped_column(default=0)     # static pre-filter: no two opposing fingers touch
     stopped_nominal: Mapped[int] = mapped_column(default=0)       # early termination: nominal trial failed
     stopped_stage2: Mapped[int] = mapped_column(default=0)        # early termination: first perturbed trials < threshold
     ran_full: Mapped[int] = mapped_column(default=0)              # got all N perturbed trials
     candidates_failed: Mapped[int] = mapped_column(default=0)     # infeasible or evaluation error
     trials_planned: Mapped[int] = mapped_column(sa.BigInteger, default=0)
     trials_done: Mapped[int] = mapped_column(sa.BigInteger, default=0)
+    trials_infeasible: Mapped[int] = mapped_column(sa.BigInteger, default=0, server_default="0")  # retreat collided
     progress: Mapped[float] = mapped_column(default=0.0)          # candidates_done / candidates_planned, 0..1
     error: Mapped[dict[str, Any] | None]                          # problem-style {"type", "title", "detail", ...}
     software_versions: Mapped[dict[str, Any] | None]
@@ -263,11 +265,19 @@ class Candidate(Base):
     dc: Mapped[float | None]
     dcu: Mapped[float | None]
     dcu_se: Mapped[float | None]
+    # Success probability (issue 8): share of the counted perturbed trials that held the object (B > 0) and its
+    # Wilson 95 % interval [p_success_lo, p_success_hi]; NULL when no perturbed trial was counted (migration 0002).
+    p_success: Mapped[float | None]
+    p_success_lo: Mapped[float | None]
+    p_success_hi: Mapped[float | None]
     trials_run: Mapped[int] = mapped_column(default=0)          # dynamic trials incl. the nominal one
     stopped_early: Mapped[str | None] = mapped_column(sa.String(16))   # None | nominal | stage2 | infeasible
     n_diverged: Mapped[int] = mapped_column(default=0)
+    n_infeasible: Mapped[int] = mapped_column(default=0, server_default="0")   # perturbed trials whose retreat collided
     failure_reason: Mapped[str | None] = mapped_column(sa.Text)        # infeasible / diverged / error reason
     result: Mapped[dict[str, Any] | None]                              # extra per-method detail (trial counts …)
+    provenance: Mapped[dict[str, Any] | None]   # sampler, ray / surface point, approach, roll, standoff, preshape,
+                                                # and (once evaluated) the pre-filter's verdict
     wall_time_s: Mapped[float | None]
     worker: Mapped[str | None] = mapped_column(sa.String(200))
     evaluated_at: Mapped[datetime | None]

@@ -2,8 +2,17 @@
 
 For one grasp: a nominal (unperturbed) dynamic trial, then up to ``n_samples`` trials from perturbed relative poses
 (:mod:`sim.uncertainty`). DbU / DcU are the means of Measure B / C over the perturbed trials, with standard errors
-s/sqrt(n) (s = sample standard deviation, ddof = 1). Early termination (seed Section VI): stop when the nominal
+s/sqrt(n) (s = sample standard deviation, ddof = 1), and the success probability p = the share of the counted
+perturbed trials that held the object (B > 0) with its Wilson 95 % interval (:func:`sim.stats.wilson_interval`;
+issue 8). Early termination (seed Section VI): stop when the nominal
 trial fails, or when the mean B of the first ``stage2_samples`` perturbed trials is below ``stage2_threshold``.
+
+Infeasible trials (the retreat pose of the approach already collides, :mod:`sim.trial`): a perturbed one is left
+out of the means and of the stage-2 mean by default (``infeasible_as_failure=False``) and counted in
+``n_infeasible`` / ``infeasible_share``; if none of the first ``stage2_samples`` is feasible, stage 2 stops. An
+infeasible *nominal* trial means the planned grasp itself cannot be approached: with early termination the
+candidate stops at once as ``"infeasible"`` (Db = Dc = 0, no U scores), like a failed nominal trial; without it, the
+perturbed trials run as usual and Db = Dc = 0.
 
 Determinism: all randomness comes from the generator passed in (use :func:`candidate_rng`), drawn in trial order, so
 the same inputs give bit-identical scores regardless of chunking, retries or worker.
@@ -18,12 +27,14 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import InvalidSettings, SimError
+from .stats import wilson_interval
 from .uncertainty import E_P_DEFAULT_M, E_R_DEFAULT_RAD, perturbation_matrix, sample_error
 
 #: Stages at which an evaluation can stop before ``n_samples`` perturbed trials.
 STOP_NOMINAL = "nominal"  # the nominal trial failed (B < nominal_min_b)
 STOP_STAGE2 = "stage2"  # mean B of the first stage2_samples perturbed trials < stage2_threshold
-STOP_INFEASIBLE = "infeasible"  # the nominal pre-grasp interpenetrates the object or table
+STOP_PREFILTER = "prefilter"  # the static pre-filter found no two opposing fingers touching (sim.static_grasp.prefilter)
+STOP_INFEASIBLE = "infeasible"  # the nominal retreat pose (approach start) collides with the object or table
 
 
 @dataclass(frozen=True)
@@ -37,10 +48,12 @@ class EvaluationPolicy:
     nominal_min_b: float = 0.5  # the nominal trial "fails" if its B is below this (i.e. B = 0)
     stage2_samples: int = 10  # perturbed trials after which the stage-2 check runs
     stage2_threshold: float = 0.9  # stop if the mean B of those trials is below this
+    prefilter: bool = True  # a static closing must touch with two opposing fingers before any dynamic trial runs
     keep_trials: bool = True  # keep per-trial records (and their TrialResults) in the GraspScore
-    # A perturbed trial whose start interpenetrates (after the trial's back-off) counts as a failure, B = C = 0
-    # (True), or is left out of the means and the stage-2 check (False; it is still counted in n_infeasible).
-    infeasible_as_failure: bool = True
+    # An infeasible perturbed trial (its retreat pose already collides, so a robot could not even start the approach;
+    # sim.trial) is left out of the means and the stage-2 check (False, the default since issue 8; it is still
+    # counted in n_infeasible and reported as a share), or counts as a failure, B = C = 0 (True: the rule before).
+    infeasible_as_failure: bool = False
 
     def __post_init__(self) -> None:
         if int(self.n_samples) != self.n_samples or self.n_samples < 0:
@@ -100,12 +113,29 @@ class GraspScore:
     stopped_early: str | None  # None | "nominal" | "stage2" | "infeasible"
     nominal: Any  # TrialResult of the nominal trial
     trials: list[TrialRecord] = field(default_factory=list)
-    n_infeasible: int = 0  # perturbed trials whose start interpenetrated
+    n_infeasible: int = 0  # perturbed trials whose retreat pose collided (never simulated)
     n_diverged: int = 0  # perturbed trials that diverged
+    n_held: int = 0  # counted perturbed trials that held the object (B > 0)
+    n_counted: int = 0  # perturbed trials in the means (all run, less the infeasible ones unless they count)
+
+    @property
+    def p_success(self) -> float | None:
+        """Share of the counted perturbed trials that held the object (B > 0); None if none was counted."""
+        return self.n_held / self.n_counted if self.n_counted else None
+
+    @property
+    def p_success_ci95(self) -> tuple[float, float] | None:
+        """Wilson 95 % interval ``(low, high)`` of :attr:`p_success` (None if no trial was counted)."""
+        return wilson_interval(self.n_held, self.n_counted) if self.n_counted else None
 
     @property
     def perturbed_run(self) -> int:
         return self.trials_run - 1
+
+    @property
+    def infeasible_share(self) -> float | None:
+        """n_infeasible / perturbed trials run (None if none ran)."""
+        return self.n_infeasible / self.perturbed_run if self.perturbed_run > 0 else None
 
     def to_json(self) -> dict:
         nominal = self.nominal.to_json() if hasattr(self.nominal, "to_json") else None
@@ -114,7 +144,11 @@ class GraspScore:
             "dbu": self.dbu, "dbu_se": self.dbu_se, "dcu": self.dcu, "dcu_se": self.dcu_se, "dcu_max": self.dcu_max,
             "dcu_max_se": self.dcu_max_se,
             "trials_run": self.trials_run, "stopped_early": self.stopped_early,
-            "n_infeasible": self.n_infeasible, "n_diverged": self.n_diverged,
+            "n_infeasible": self.n_infeasible, "infeasible_share": self.infeasible_share,
+            "n_diverged": self.n_diverged,
+            "p_success": self.p_success,
+            "p_success_ci95": list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
+            "n_held": self.n_held, "n_counted": self.n_counted,
             "nominal": nominal, "trials": [t.to_json() for t in self.trials],
         }
 
@@ -186,7 +220,7 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
         return GraspScore(db=db, dc=dc, dbu=dbu, dbu_se=dbu_se, dcu=dcu, dcu_se=dcu_se, dcu_max=dcu_max,
                           dcu_max_se=dcu_max_se, trials_run=1 + counts["run"], stopped_early=stopped, nominal=nominal,
                           trials=list(records) if policy.keep_trials else [], n_infeasible=counts["infeasible"],
-                          n_diverged=counts["diverged"])
+                          n_diverged=counts["diverged"], n_held=sum(1 for b in bs if b > 0), n_counted=len(bs))
 
     if policy.early_termination:
         if nominal.infeasible:

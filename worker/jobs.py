@@ -27,10 +27,12 @@ import numpy as np
 import sqlalchemy as sa
 
 from db import queries
-from db.models import CandidateStatus, ChunkStatus, Hand, Job, JobStatus, Object
+from db.models import Candidate, CandidateStatus, ChunkStatus, Hand, Job, JobStatus, Object
 from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
+from .job_settings import EFFECTIVE_KEY
+from .retry import is_transient, retry_transient
 from .runtime import get_database
 from .settings import Settings, get_settings
 
@@ -71,7 +73,9 @@ def load_object_model(row: Object, settings: Settings):
     the convex decomposition is cached on local disk in ``settings.cache_dir``)."""
     from sim.objects import load_mesh, prepare_object
 
-    key = (row.id, row.sha256)
+    # Keyed by everything the model is built from: another database (or a re-stored row) with the same id and mesh
+    # but another mass or friction must not get a stale model.
+    key = (row.id, row.sha256, row.mass_kg, row.mu_hand, row.mu_table, row.rest, row.name)
     model = _object_cache.get(key)
     if model is None:
         # validated at ingest (with the uploader's allow_multiple_bodies choice): accept what was stored
@@ -95,14 +99,35 @@ def _policy(job_settings: dict[str, Any], keep_trials: bool):
         early_termination=bool(et.get("enabled", True)),
         stage2_samples=int(et.get("stage2_samples", 10)),
         stage2_threshold=float(et.get("stage2_threshold", 0.9)),
+        prefilter=bool(et.get("prefilter", True)),
         keep_trials=keep_trials,
+        infeasible_as_failure=bool(unc.get("infeasible_as_failure", False)),
     )
 
 
 def _trial_settings(job_settings: dict[str, Any]):
     from sim.trial_settings import TrialSettings
 
-    return TrialSettings(**(job_settings.get("trial") or {}))
+    return TrialSettings.profile(job_settings.get("profile") or "default", **(job_settings.get("trial") or {}))
+
+
+def _timeout_exceptions() -> tuple[type[BaseException], ...]:
+    """Exceptions that end the whole chunk, never one candidate: RQ's death penalty (``JobTimeoutException`` derives
+    from ``Exception``, so a per-candidate ``except Exception`` would swallow it and run on without a deadline)."""
+    try:
+        from rq.timeouts import BaseTimeoutException
+    except ImportError:  # embedded mode without rq installed
+        return ()
+    return (BaseTimeoutException,)
+
+
+def _write_retrying(db: Database, settings: Settings, what: str, fn) -> Any:
+    """``fn(session)`` in one write transaction, retried with backoff while the database is unreachable."""
+    def attempt():
+        with db.write() as s:
+            return fn(s)
+    return retry_transient(attempt, what=what, window_s=settings.transient_retry_window_s,
+                           base_s=settings.retry_backoff_base_s, cap_s=settings.retry_backoff_cap_s)
 
 
 def _worker_versions() -> dict[str, str]:
@@ -144,6 +169,12 @@ def _settings_problem(job_settings: dict[str, Any], settings: Settings) -> str |
     from sim.errors import SimError
     from sim.sampler import SamplerSettings
 
+    from .limits import JobLimitError, check_job
+
+    try:
+        check_job(job_settings, settings)
+    except JobLimitError as exc:
+        return str(exc)
     try:
         _trial_settings(job_settings)
         _policy(job_settings, settings.keep_trials)
@@ -155,7 +186,7 @@ def _settings_problem(job_settings: dict[str, Any], settings: Settings) -> str |
 
 def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
     from sim.hands import get_hand
-    from sim.sampler import SamplerSettings, sample_candidates
+    from sim.sampler import SamplerSettings, sample_candidate_pool
 
     with db.session() as s:
         job = queries.get_job(s, job_id)
@@ -168,14 +199,17 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         obj = load_object_model(obj_row, settings)
     hand = get_hand(hand_name)
     rng = np.random.default_rng(int(seed))
-    grasps = sample_candidates(obj, hand, n, rng, SamplerSettings(**(job_settings.get("sampler") or {})))
+    summary: dict[str, Any] = {}
+    pool = sample_candidate_pool(obj, hand, n, rng, SamplerSettings(**(job_settings.get("sampler") or {})),
+                                 summary=summary)
     rows = []
-    for i, g in enumerate(grasps):
+    for i, c in enumerate(pool):
+        g = c.grasp
         p, q = pose_to_pos_quat(g.pose)
         rows.append({"index": i, "chunk_index": i // chunk_size, "object_id": object_id, "hand_id": hand_id,
                      "px": float(p[0]), "py": float(p[1]), "pz": float(p[2]),
                      "qw": float(q[0]), "qx": float(q[1]), "qy": float(q[2]), "qz": float(q[3]),
-                     "pose": g.pose.tolist(), "joints": dict(g.joints)})
+                     "pose": g.pose.tolist(), "joints": dict(g.joints), "provenance": c.provenance()})
     n_samples = int(job_settings.get("uncertainty", {}).get("n_samples", 100))
     with db.write() as s:
         queries.insert_candidates(s, job_id, rows)
@@ -184,6 +218,11 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         job.candidates_planned = len(rows)
         job.trials_planned = len(rows) * (1 + n_samples)
         job.software_versions = {**(job.software_versions or {}), "worker": _worker_versions()}
+        # The physics the trials will use, beside the submitted body (GET /v1/jobs/{id} shows it as "friction").
+        # and how the candidates were sampled (sampler, near-duplicates merged, distinct approach directions).
+        job.settings = {**job.settings, EFFECTIVE_KEY: {
+            "friction": _trial_settings(job_settings).effective_friction(obj.mu_hand, obj.mu_table),
+            "sampler": summary}}
         hand_row = s.get(Hand, hand_id)
         if not hand_row.joint_names:
             hand_row.joint_names = list(hand.preshape_dofs)
@@ -202,8 +241,13 @@ class _CancelWatch:
         now = time.monotonic()
         if not self.canceled and now - self._last >= self.interval_s:
             self._last = now
-            with self.db.session() as s:
-                self.canceled = queries.is_cancel_requested(s, self.job_id)
+            try:
+                with self.db.session() as s:
+                    self.canceled = queries.is_cancel_requested(s, self.job_id)
+            except Exception as exc:  # the database is away: keep simulating, the writes retry on their own
+                if not is_transient(exc):
+                    raise
+                log.warning("cancel check of job %s skipped: %s", self.job_id, type(exc).__name__)
         return self.canceled
 
 
@@ -241,6 +285,7 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
     policy = _policy(job_settings, settings.keep_trials)
     watch = _CancelWatch(db, job_id, settings.cancel_check_interval_s)
     evaluated = 0
+    passthrough = (EvaluationCanceled, sa.exc.SQLAlchemyError, *_timeout_exceptions())
     for cand_id, index, pose, joints in pending:
         if watch():
             break
@@ -251,33 +296,43 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
                                         rng=candidate_rng(seed, index), should_stop=watch)
         except EvaluationCanceled:
             break
-        except sa.exc.SQLAlchemyError:
+        except passthrough:  # a timeout or the database: the whole chunk stops (and is retried / fails)
             raise
         except Exception as exc:  # a candidate that cannot be evaluated fails alone, with its reason
+            if is_transient(exc):
+                raise
             log.exception("candidate %s/%d failed", job_id, index)
-            with db.write() as s:
-                queries.write_candidate_result(
-                    s, cand_id, job_id, status=CandidateStatus.failed, scores={}, trials_run=0, stopped_early=None,
-                    failure_reason=f"{type(exc).__name__}: {exc}",
-                    result={"error": traceback.format_exception_only(type(exc), exc)[-1].strip()},
-                    wall_time_s=time.perf_counter() - t0, worker=worker)
-                queries.touch_chunk(s, job_id, chunk_index)
+            failure = {"status": CandidateStatus.failed, "scores": {}, "trials_run": 0, "stopped_early": None,
+                       "failure_reason": f"{type(exc).__name__}: {exc}",
+                       "result": {"error": traceback.format_exception_only(type(exc), exc)[-1].strip()}}
+            wall = time.perf_counter() - t0
+            _write_retrying(db, settings, f"store failed candidate {job_id}/{index}", lambda s, f=failure, w=wall: (
+                queries.write_candidate_result(s, cand_id, job_id, wall_time_s=w, worker=worker, **f),
+                queries.touch_chunk(s, job_id, chunk_index)))
             evaluated += 1
             continue
         record = candidate_record(scores, keep_trials=settings.keep_trials)
-        with db.write() as s:
-            queries.write_candidate_result(s, cand_id, job_id, status=CandidateStatus.done,
-                                           wall_time_s=time.perf_counter() - t0, worker=worker, **record)
-            queries.touch_chunk(s, job_id, chunk_index)
+        wall = time.perf_counter() - t0
+        _write_retrying(db, settings, f"store candidate {job_id}/{index}", lambda s, r=record, w=wall: (
+            queries.write_candidate_result(s, cand_id, job_id, status=CandidateStatus.done, wall_time_s=w,
+                                           worker=worker, **r),
+            queries.touch_chunk(s, job_id, chunk_index)))
         evaluated += 1
     if watch.canceled:
-        with db.write() as s:
-            queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled)
+        _write_retrying(db, settings, f"cancel chunk {job_id}/{chunk_index}",
+                        lambda s: queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled))
         return {"status": "canceled", "evaluated": evaluated, "finalized": False}
-    with db.write() as s:
+
+    def finish(s):
+        left = s.scalar(sa.select(sa.func.count()).select_from(Candidate).where(
+            Candidate.job_id == job_id, Candidate.index >= chunk.start, Candidate.index < chunk.stop,
+            Candidate.status == CandidateStatus.pending))
+        if left:  # never mark a chunk done with holes (a candidate skipped by an error path)
+            raise RuntimeError(f"chunk {chunk_index} still has {left} unevaluated candidates")
         queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.succeeded)
-        counts = queries.chunk_status_counts(s, job_id)
-        n_chunks = queries.get_job(s, job_id).n_chunks
+        return queries.chunk_status_counts(s, job_id), queries.get_job(s, job_id).n_chunks
+
+    counts, n_chunks = _write_retrying(db, settings, f"finish chunk {job_id}/{chunk_index}", finish)
     finalized = False
     if counts.get(ChunkStatus.succeeded.value, 0) == n_chunks:
         finalized = finalize_job(job_id, database_url) is not None
@@ -288,6 +343,8 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
     """``db.queries.write_candidate_result`` keyword arguments from a ``sim.methods.MethodScores``."""
     data = scores.to_json()
     score_cols = {k: data.get(k) for k in queries.ORDERABLE if k != "trials_run" and k in data}
+    ci = data.get("p_success_ci95")
+    score_cols["p_success_lo"], score_cols["p_success_hi"] = (ci[0], ci[1]) if ci is not None else (None, None)
     gs = getattr(scores, "grasp_score", None)
     trials: list[dict[str, Any]] = []
     n_diverged = 0
@@ -298,7 +355,7 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
         if getattr(nominal, "diverged", None):
             n_diverged += 1
         if getattr(nominal, "infeasible", False):
-            failure_reason = f"infeasible: {getattr(nominal, 'infeasible_reason', None) or 'initial interpenetration'}"
+            failure_reason = f"infeasible: {getattr(nominal, 'infeasible_reason', None) or 'retreat pose collides'}"
         elif getattr(nominal, "diverged", None):
             failure_reason = f"nominal trial diverged: {nominal.diverged}"
         trials.append({"trial_index": 0, "perturbation": None, "b": gs.db, "c": gs.dc,
@@ -312,11 +369,13 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
                            "perturbation": [float(x) for x in t.translation_m] + [float(x) for x in t.rotvec_rad],
                            "b": t.measure_b, "c": t.measure_c, "c_max": t.measure_c_max,
                            "a": a_by_index.get(int(t.index)), "diverged": t.diverged, "infeasible": bool(t.infeasible)})
-    extra = {k: data[k] for k in ("static_trials", "static_start_in_collision", "wall_time_s", "dcu_max") if k in data}
+    extra = {k: data[k] for k in ("static_trials", "static_start_in_collision", "wall_time_s", "dcu_max",
+                                  "infeasible_share") if k in data}
     if gs is not None and gs.dcu_max is not None:
         extra["dcu_max"] = gs.dcu_max
     return {"scores": score_cols, "trials_run": int(data.get("trials_run") or 0),
-            "stopped_early": data.get("stopped_early"), "n_diverged": n_diverged, "failure_reason": failure_reason,
+            "stopped_early": data.get("stopped_early"), "n_diverged": n_diverged, "prefilter": data.get("prefilter"),
+            "n_infeasible": int(data.get("n_infeasible") or 0), "failure_reason": failure_reason,
             "result": extra, "trials": trials if keep_trials else []}
 
 
@@ -343,6 +402,8 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
         counts = queries.chunk_status_counts(s, job_id)
         if counts.get(ChunkStatus.succeeded.value, 0) != job.n_chunks:
             return None
+        if queries.count_candidates(s, job_id, CandidateStatus.pending):
+            return None  # a succeeded job never has unevaluated candidates (the reconciler re-runs their chunks)
         sel = dict(job.settings.get("selection") or {})
         rows = [c for c in queries.list_candidates(s, job_id) if CandidateStatus(c.status) == CandidateStatus.done]
         table = [{k: getattr(c, k) for k in queries.ORDERABLE} for c in rows]

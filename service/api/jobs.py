@@ -15,17 +15,20 @@ from fastapi import APIRouter, Header, Query, Request, Response
 from sqlalchemy.exc import IntegrityError
 
 from db import queries
-from db.models import Candidate, GraspSet, Hand, Job, JobStatus
-from service.api.deps import DatabaseDep, ExecutorDep, SessionDep
+from db.models import Candidate, GraspSet, GraspSetMember, Hand, Job, JobStatus
+from service.api.deps import MAX_DB_INT, DatabaseDep, ExecutorDep, JobIdPath, OffsetQuery, SessionDep
 from service.api.problems import ProblemError, problem_responses
-from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic
+from service.api.grasp_views import p_success_ci95
+from service.api.schemas import CandidateFailure, JobCounts, JobCreate, JobPublic, JobsPublic, SelectedGrasp
 from service.api.security import ReadAccess, SubmitAccess
 from service.explain import explain_job
 from worker import enqueue
+from worker.job_settings import EFFECTIVE_KEY
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 MAX_FAILURES = 20  # candidate failures listed in GET /v1/jobs/{id}
+MAX_SELECTED = 10  # grasp-set members listed in GET /v1/jobs/{id}
 
 
 def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime | None = None) -> JobPublic:
@@ -38,10 +41,13 @@ def job_public(job: Job, hand_name: str, grasp_set_id: int | None, now: datetime
         id=job.id, status=JobStatus(job.status).value, object_id=job.object_id, hand=hand_name, settings=job.settings,
         seed=job.seed,
         counts=JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
-                         stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2,
-                         ran_full=job.ran_full, candidates_failed=job.candidates_failed),
+                         stopped_prefilter=job.stopped_prefilter or 0, stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2,
+                         ran_full=job.ran_full, candidates_failed=job.candidates_failed,
+                         trials_infeasible=job.trials_infeasible or 0),
         trials_done=job.trials_done, trials_planned=job.trials_planned, progress=job.progress, trials_per_s=rate,
         eta_s=eta, error=job.error, grasp_set_id=grasp_set_id, executor=job.executor, created_at=job.created_at,
+        friction=(job.settings.get(EFFECTIVE_KEY) or {}).get("friction"),
+        sampler=(job.settings.get(EFFECTIVE_KEY) or {}).get("sampler"),
         started_at=job.started_at, finished_at=job.finished_at, links=links,
     )
 
@@ -61,6 +67,13 @@ def load_job_public(session, job_id: str) -> JobPublic:
     ).all()
     out.failures = [CandidateFailure(candidate_index=i, status=getattr(st, "value", st), stopped_early=se, reason=r)
                     for i, st, se, r in failed]
+    if out.grasp_set_id is not None:
+        members = session.execute(
+            sa.select(GraspSetMember.rank, Candidate).join(Candidate, Candidate.id == GraspSetMember.candidate_id)
+            .where(GraspSetMember.grasp_set_id == out.grasp_set_id).order_by(GraspSetMember.rank).limit(MAX_SELECTED)
+        ).all()
+        out.selected = [SelectedGrasp(rank=rank, candidate_index=c.index, dbu=c.dbu, dcu=c.dcu, p_success=c.p_success,
+                                      p_success_ci95=p_success_ci95(c)) for rank, c in members]
     out.explanation = explain_job(session, row[0])
     return out
 
@@ -82,11 +95,14 @@ def create_job(
             # A concurrent request with the same Idempotency-Key committed first: this one is its replay.
             job, created = enqueue.create_job(db, body, idempotency_key=idempotency_key, settings=settings,
                                               executor_kind=getattr(executor, "kind", None))
+    except enqueue.JobLimitError as exc:
+        raise ProblemError(422, "job-limits", str(exc), title="Job outside the limits", errors=exc.errors) from exc
     except enqueue.UnknownHand as exc:
         raise ProblemError(422, "unknown-hand", f"{exc}; see GET /v1/hands") from exc
     except enqueue.UnknownObject as exc:
         raise ProblemError(422, "unknown-object", f"{exc}; upload it with POST /v1/objects") from exc
-    if not created and job.settings != body.stored_settings():
+    submitted = {k: v for k, v in job.settings.items() if k != EFFECTIVE_KEY}
+    if not created and submitted != body.stored_settings():
         raise ProblemError(409, "idempotency-key-reused", "this Idempotency-Key was used for a different job body",
                            job_id=job.id)
     if created:
@@ -103,9 +119,9 @@ def create_job(
 def list_jobs(
     session: SessionDep,
     status: Annotated[list[JobStatus] | None, Query(description="filter by status (repeatable)")] = None,
-    object_id: Annotated[int | None, Query(ge=1)] = None,
+    object_id: Annotated[int | None, Query(ge=1, le=MAX_DB_INT)] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: OffsetQuery = 0,
 ) -> JobsPublic:
     """Jobs, newest first."""
     q = (sa.select(Job, Hand.name, GraspSet.id).join(Hand, Hand.id == Job.hand_id)
@@ -123,14 +139,14 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobPublic, dependencies=[ReadAccess], responses=problem_responses(404))
-def get_job(job_id: str, session: SessionDep) -> JobPublic:
+def get_job(job_id: JobIdPath, session: SessionDep) -> JobPublic:
     """Status, per-stage counts, trials done/planned, trials/s, ETA, errors; ``grasp_set_id`` once succeeded."""
     return load_job_public(session, job_id)
 
 
 @router.delete("/{job_id}", response_model=JobPublic, dependencies=[SubmitAccess],
                responses=problem_responses(401, 403, 404, 409))
-def cancel_job(job_id: str, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
+def cancel_job(job_id: JobIdPath, db: DatabaseDep, executor: ExecutorDep) -> JobPublic:
     """Cancel a queued or running job: status ``canceled`` at once; queued work is dropped and running chunks stop
     at their next candidate. A finished job is a 409 problem."""
     with db.session() as s:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import io
 from pathlib import Path
 from typing import Annotated, Literal
@@ -11,9 +12,10 @@ from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
 
 from db import queries
 from db.models import Hand, Object
-from service.api.deps import DatabaseDep, SessionDep
+from service.api.deps import DatabaseDep, IdPath, OffsetQuery, SessionDep
 from service.api.grasp_views import grasp_public
 from service.api.ingest import file_type_from_name, ingest_object
+from service.api.mesh_parse import parse_bounded
 from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import GraspsPublic, ObjectPublic, ObjectsPublic
 from service.api.security import ReadAccess, SubmitAccess
@@ -50,8 +52,10 @@ def create_object(
     file: Annotated[UploadFile, File(description="mesh file: STL, OBJ, PLY, OFF, GLB, GLTF (embedded), DAE")],
     units: Annotated[Literal["m", "cm", "mm", "in"], Form(description="unit of the file's coordinates")],
     mass_kg: Annotated[float, Form(gt=0, le=1000, description="object mass, kg")],
-    mu_hand: Annotated[float, Form(ge=0, le=10, description="hand–object Coulomb friction (Kim et al. 2013, Table II: 0.5)")] = 0.5,
-    mu_table: Annotated[float, Form(ge=0, le=10, description="object–table Coulomb friction (Kim et al. 2013, Table II: 0.3)")] = 0.3,
+    mu_hand: Annotated[float, Form(ge=0, le=10, description="hand–object Coulomb friction (default 0.5: Kim et "
+                                                            "al. 2013, Table II, Pop-Tarts; the mug is 0.47)")] = 0.5,
+    mu_table: Annotated[float, Form(ge=0, le=10, description="object–table Coulomb friction (default 0.3: Kim "
+                                                             "et al. 2013, Table II, Pop-Tarts; the mug is 0.19)")] = 0.3,
     name: Annotated[str | None, Form(max_length=200)] = None,
     format: Annotated[str | None, Form(description="file type when the file name has no suffix")] = None,
     allow_multiple_bodies: Annotated[bool, Form(description="accept pieces more than 0.5 mm apart as one rigid "
@@ -61,8 +65,12 @@ def create_object(
     413 past the upload limit, 422 problem+json naming the defect for an invalid mesh (nothing is stored)."""
     file_type = file_type_from_name(file.filename, format)
     data = file.file.read()
+    settings = request.app.state.settings
+    parse = functools.partial(parse_bounded, max_faces=getattr(settings, "max_faces", 500_000),
+                              memory_bytes=getattr(settings, "upload_parse_memory_bytes", 1 << 30),
+                              timeout_s=getattr(settings, "upload_parse_timeout_s", 30.0))
     result = ingest_object(db, data, file_type=file_type, units=units, mass_kg=mass_kg, mu_hand=mu_hand,
-                           mu_table=mu_table, name=name or Path(file.filename or "object").stem,
+                           mu_table=mu_table, name=name or Path(file.filename or "object").stem, parse=parse,
                            allow_multiple_bodies=allow_multiple_bodies)
     response.headers["Location"] = f"/v1/objects/{result.object.id}"
     if not result.created:
@@ -72,7 +80,7 @@ def create_object(
 
 @router.get("", response_model=ObjectsPublic, dependencies=[ReadAccess])
 def list_objects(session: SessionDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-                 offset: Annotated[int, Query(ge=0)] = 0) -> ObjectsPublic:
+                 offset: OffsetQuery = 0) -> ObjectsPublic:
     rows = session.scalars(sa.select(Object).order_by(Object.id.desc()).limit(limit).offset(offset)).all()
     total = session.scalar(sa.select(sa.func.count()).select_from(Object)) or 0
     return ObjectsPublic(data=[object_public(o) for o in rows], count=total)
@@ -80,13 +88,13 @@ def list_objects(session: SessionDep, limit: Annotated[int, Query(ge=1, le=1000)
 
 @router.get("/{object_id}", response_model=ObjectPublic, dependencies=[ReadAccess],
             responses=problem_responses(404))
-def get_object(object_id: int, session: SessionDep) -> ObjectPublic:
+def get_object(object_id: IdPath, session: SessionDep) -> ObjectPublic:
     return object_public(_get_object(session, object_id))
 
 
 @router.get("/{object_id}/mesh", dependencies=[ReadAccess], response_class=Response,
             responses={200: {"content": {"application/octet-stream": {}}}, **problem_responses(404)})
-def get_object_mesh(object_id: int, session: SessionDep,
+def get_object_mesh(object_id: IdPath, session: SessionDep,
                     format: Annotated[Literal["ply", "stl", "obj", "glb"], Query()] = "ply") -> Response:
     """The canonical mesh (metres, object mesh frame); ``format`` converts it on the way out."""
     obj = _get_object(session, object_id)
@@ -104,10 +112,13 @@ def get_object_mesh(object_id: int, session: SessionDep,
 @router.get("/{object_id}/grasps", response_model=GraspsPublic, dependencies=[ReadAccess],
             responses=problem_responses(404, 422))
 def planner_query(
-    object_id: int, session: SessionDep,
+    object_id: IdPath, session: SessionDep,
     hand: Annotated[str, Query(description="hand name, e.g. barrett")],
     min_dbu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DbU ≥ this")] = None,
     min_dcu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DcU ≥ this")] = None,
+    min_success: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with p_success ≥ this")] = None,
+    min_success_lo: Annotated[float | None, Query(
+        ge=0, le=1, description="keep grasps whose p_success 95 % interval starts at or above this")] = None,
     order_by: Annotated[Literal[ORDERABLE], Query(description="score to order by, best first")] = "dcu",  # type: ignore[valid-type]
     limit: Annotated[int, Query(ge=1, le=10_000)] = 30,
 ) -> GraspsPublic:
@@ -116,6 +127,7 @@ def planner_query(
     hand_row = session.scalars(sa.select(Hand).where(Hand.name == hand)).first()
     if hand_row is None:
         raise ProblemError(422, "unknown-hand", f"no hand named {hand!r}; see GET /v1/hands")
-    mins = {k: v for k, v in (("dbu", min_dbu), ("dcu", min_dcu)) if v is not None}
+    mins = {k: v for k, v in (("dbu", min_dbu), ("dcu", min_dcu), ("p_success", min_success),
+                              ("p_success_lo", min_success_lo)) if v is not None}
     rows = queries.top_grasps(session, object_id, hand_row.id, order_by=order_by, min_scores=mins, limit=limit)
     return GraspsPublic(data=[grasp_public(c) for c in rows], count=len(rows))

@@ -110,8 +110,16 @@ async def _validation_error_handler(request: Request, exc: Exception) -> JSONRes
 
 async def _invalid_mesh_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, InvalidMesh)
-    return problem_response(request, 422, title="Invalid mesh", detail=exc.message,
-                            type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
+    status = int(getattr(exc, "http_status", 422))  # 413 when parsing it would need more memory than allowed
+    return problem_response(request, status, title="Invalid mesh" if status == 422 else "Mesh too complex",
+                            detail=exc.message, type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
+
+
+async def _unexpected_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    """The last resort (Starlette's ServerErrorMiddleware calls it, then logs the exception): a 500 problem that
+    names no internals."""
+    return problem_response(request, 500, detail="an unexpected error occurred; it has been logged",
+                            type_=TYPE_PREFIX + "internal-error")
 
 
 async def _unhandled_error_handler(request: Request, exc: Exception) -> JSONResponse:
@@ -122,6 +130,7 @@ async def _unhandled_error_handler(request: Request, exc: Exception) -> JSONResp
 
 def install_problem_handlers(app: FastAPI) -> None:
     """Register the handlers so no error leaves the API as anything but problem+json."""
+    app.add_exception_handler(Exception, _unexpected_error_handler)
     app.add_exception_handler(ProblemError, _problem_error_handler)
     app.add_exception_handler(Exception, _unhandled_error_handler)
     app.add_exception_handler(StarletteHTTPException, _http_error_handler)

@@ -14,8 +14,8 @@ import math
 import sys
 from pathlib import Path
 
-from .physics import (_add_object_arguments, _read_grasp_file, _fail, _fmt, _jsonable, _load_object, _nonneg_int, _positive_float,
-                      _print_json)
+from .physics import (_add_object_arguments, _add_trial_arguments, _fail, _fmt, _fmt_p, _jsonable, _load_object, _nonneg_int,
+                      _positive_float, _print_json, _read_grasp_file, _trial_settings)
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -39,8 +39,9 @@ def _add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grasps", type=Path, required=True, metavar="FILE", help="our JSON grasp file or ACRONYM HDF5")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed; grasp i uses default_rng([S, i])")
     p.add_argument("--limit", type=_nonneg_int, default=None, metavar="K", help="use only the first K grasps")
+    _add_trial_arguments(p)
     p.add_argument("--breakaway", choices=("on", "off"), default=None,
-                   help="dynamic trials: Barrett break-away (default: the trial settings' default)")
+                   help="dynamic trials: Barrett break-away (default: the profile's)")
     p.add_argument("--matrix-free", action="store_true",
                    help="dynamic trials: DART's matrix-free contact solver (~10x faster on meshes, slight creep)")
 
@@ -73,6 +74,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_object_arguments(meth)
     _add_evaluation_arguments(meth)
     meth.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials (default 100)")
+    meth.add_argument("--prefilter", action="store_true",
+                      help="skip candidates whose kinematic closing does not touch with two opposing fingers (jobs "
+                           "do this by default; off here so every method scores every grasp)")
     meth.add_argument("--methods", default="all", help="'all' (default), 'default' (all but SaU) or e.g. 'sa,dbu'")
     meth.add_argument("--no-early-termination", action="store_true", help="always run all N perturbed trials")
     meth.add_argument("--trials", action="store_true", help="include the per-trial records in the JSON")
@@ -168,14 +172,11 @@ def run_candidates_command(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------------------------------------- methods
 def _load_grasps_for(args: argparse.Namespace):
     """(obj, hand, grasps, trial settings) for the evaluation commands, or an exit status."""
-    from sim.trial_settings import TrialSettings
-
     grasps, scale, hand = _read_grasp_file(args)
-    import dataclasses
-
-    settings = TrialSettings(matrix_free=bool(args.matrix_free))
+    changes: dict = {"matrix_free": bool(args.matrix_free)}
     if args.breakaway is not None:
-        settings = dataclasses.replace(settings, breakaway=args.breakaway == "on")
+        changes["breakaway"] = args.breakaway == "on"
+    settings = _trial_settings(args, **changes)
     return _load_object(args, scale=scale), hand, grasps, settings
 
 
@@ -188,7 +189,8 @@ def run_methods_command(args: argparse.Namespace) -> int:
 
         methods = parse_methods(args.methods)
         policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0,
-                                  e_r_rad=math.radians(args.e_r_deg), early_termination=not args.no_early_termination)
+                                  e_r_rad=math.radians(args.e_r_deg), early_termination=not args.no_early_termination,
+                                  prefilter=args.prefilter)
         obj, hand, grasps, settings = _load_grasps_for(args)
     except (SimError, ValueError) as exc:
         return _fail("methods", exc)
@@ -209,6 +211,7 @@ def run_methods_command(args: argparse.Namespace) -> int:
         if args.out is not None:     # rewritten after every grasp so a long run leaves its partial results
             _write_rows(args.out, rows)
         print(f"grasp {i + 1}/{len(grasps)}: Sa {_fmt(row['sa'])} DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
+              f"p {_fmt_p(row.get('p_success'), row.get('p_success_ci95'))} "
               f"({row['trials_run']} dynamic, {row['static_trials']} static, {row['wall_time_s']:.1f} s)",
               file=sys.stderr)
     if args.out is not None:
@@ -232,12 +235,12 @@ def _print_methods_table(rows: list[dict]) -> None:
     from rich.table import Table
 
     table = Table(title="graspset methods")
-    for col in ("#", "Sa", "SaU", "Da", "DaU", "Db", "DbU", "Dc", "DcU", "trials", "stopped"):
+    for col in ("#", "Sa", "SaU", "Da", "DaU", "Db", "DbU", "Dc", "DcU", "p held [95% CI]", "trials", "stopped"):
         table.add_column(col, justify="left" if col == "stopped" else "right")
     for r in rows:
         table.add_row(str(r["grasp_index"]), *(_fmt(r[k]) for k in ("sa", "sau", "da", "dau", "db", "dbu", "dc", "dcu")),
-                      str(r["trials_run"]), r["stopped_early"] or "")
-    Console().print(table)
+                      _fmt_p(r.get("p_success"), r.get("p_success_ci95")), str(r["trials_run"]), r["stopped_early"] or "")
+    Console(width=None if sys.stdout.isatty() else 160).print(table)   # no truncation in pipes and logs
 
 
 # ---------------------------------------------------------------------------------------------------------- analyze

@@ -32,8 +32,8 @@ def closing_variants(base) -> dict:
     variants = {"base": base}
     toggled = dataclasses.replace(base, breakaway=not base.breakaway)
     variants["breakaway_on" if toggled.breakaway else "breakaway_off"] = toggled
-    if base.target_joints:
-        variants["joint_limits"] = dataclasses.replace(base, target_joints=())
+    if base.target_joints or getattr(base, "use_grasp_targets", False):   # closing to the joint limits instead
+        variants["joint_limits"] = dataclasses.replace(base, target_joints=(), use_grasp_targets=False)
     return variants
 
 
@@ -52,7 +52,7 @@ def run_sensitivity(obj, hand, grasps: Sequence, out_dir: str | Path, *, setting
                      "variants": list(variants), "cells": []}
     for vname, vsettings in variants.items():
         for number, (ep_mm, er_deg) in enumerate(uncertainty, start=1):
-            policy = EvaluationPolicy(n_samples=samples, e_p_m=ep_mm / 1000.0, e_r_rad=math.radians(er_deg),
+            policy = EvaluationPolicy(n_samples=samples, e_p_m=ep_mm / 1000.0, e_r_rad=math.radians(er_deg), prefilter=False,
                                       early_termination=False, keep_trials=False)
             rows = []
             for gi, grasp in zip(indices, grasps):

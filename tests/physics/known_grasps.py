@@ -38,27 +38,32 @@ def barrett_side_grasp(x: float, y: float, z: float, azimuth_deg: float, spread:
     return Grasp(make_pose([x, y, z], np.column_stack([xh, np.cross(zh, xh), zh])), {"spread": spread})
 
 
+# The BH8-280's knuckles and F3 post stand 11.4 mm proud of its palm face (HERB meshes): the side grasps put the
+# palm face that much plus 3 mm off the surface.
+OFF_M = 0.0114 + 0.003
+
 # Barrett test grasps: palm a few mm off the side face (box: its 9 cm face; cylinder; mug: opposite the handle).
 BARRETT_GRASPS = {
-    "box": barrett_side_grasp(0.0, 0.048, 0.0, 90.0),
-    "cylinder": barrett_side_grasp(0.0465, 0.0, 0.0, 0.0),
-    "mug": barrett_side_grasp(-0.042, 0.0, 0.0475, 180.0),
+    "box": barrett_side_grasp(0.0, 0.045 + OFF_M, 0.0, 90.0),
+    "cylinder": barrett_side_grasp(0.0365 + OFF_M, 0.0, 0.0, 0.0),
+    "mug": barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.0475, 180.0),
 }
 
-# Barrett from above the box (top face at z = +0.07), palm 3 mm over it, fingers closing across its 5 cm width.
-BARRETT_TOP_BOX = Grasp(make_pose([0.0, 0.0, 0.073], Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.pi / 2)),
+# Barrett from above the box (top face at z = +0.07), fingers closing across its 5 cm width; the palm face 15 mm
+# over the top, so the knuckles and the F3 post (11 mm proud of the palm face, HERB meshes) clear it by 4 mm.
+BARRETT_TOP_BOX = Grasp(make_pose([0.0, 0.0, 0.085], Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.pi / 2)),
                         {"spread": 0.0})
 
-# More collision-free Barrett grasps per object (palm 3 mm off the surface; other heights and azimuths), used by
+# More collision-free Barrett grasps per object (the same clearance; other heights and azimuths), used by
 # benchmarks/trial_speed.py.
 BARRETT_GRASP_SETS = {
-    "box": [BARRETT_GRASPS["box"], barrett_side_grasp(0.0, 0.048, 0.03, 90.0), barrett_side_grasp(0.0, 0.048, 0.015, 90.0),
-            barrett_side_grasp(0.0, -0.048, 0.0, 270.0), barrett_side_grasp(0.0, -0.048, 0.03, 270.0)],
-    "cylinder": [barrett_side_grasp(0.0465 * math.cos(math.radians(a)), 0.0465 * math.sin(math.radians(a)), z, a)
+    "box": [BARRETT_GRASPS["box"], barrett_side_grasp(0.0, (0.045 + OFF_M), 0.03, 90.0), barrett_side_grasp(0.0, (0.045 + OFF_M), 0.015, 90.0),
+            barrett_side_grasp(0.0, -(0.045 + OFF_M), 0.0, 270.0), barrett_side_grasp(0.0, -(0.045 + OFF_M), 0.03, 270.0)],
+    "cylinder": [barrett_side_grasp((0.0365 + OFF_M) * math.cos(math.radians(a)), (0.0365 + OFF_M) * math.sin(math.radians(a)), z, a)
                  for a, z in ((0, 0.0), (72, 0.04), (144, -0.04), (216, 0.02), (288, -0.02))],
-    "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.043, 0.0, 0.05, 180.0), barrett_side_grasp(-0.043, 0.0, 0.07, 180.0),
-            barrett_side_grasp(-0.061 * math.cos(math.radians(30)), -0.061 * math.sin(math.radians(30)), 0.05, 210.0),
-            barrett_side_grasp(-0.043, 0.0, 0.06, 180.0)],
+    "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.05, 180.0), barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.07, 180.0),
+            barrett_side_grasp(-(0.061 + OFF_M) * math.cos(math.radians(30)), -(0.061 + OFF_M) * math.sin(math.radians(30)), 0.05, 210.0),
+            barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.06, 180.0)],
 }
 
 # Parallel jaw from above the box (top face at z = +0.07), fingertips 3 cm down its 5 cm sides: a two-link pinch.

@@ -20,6 +20,7 @@ from fastapi.testclient import TestClient
 from db import queries
 from db.models import CandidateStatus, Job, Object
 from service.app import create_app
+from sim.stats import wilson_interval
 from worker.settings import Settings
 
 PROBLEM = "application/problem+json"
@@ -197,8 +198,9 @@ def test_job_defaults_location_and_status(env, box_mesh):
     assert job["status"] == "queued" and job["grasp_set_id"] is None
     s = job["settings"]
     assert s["sampling"] == {"n_candidates": 1000, "seed": 0}
-    assert s["uncertainty"] == {"e_p_mm": 5.0, "e_r_deg": 5.0, "n_samples": 100}
-    assert s["early_termination"] == {"enabled": True, "stage2_samples": 10, "stage2_threshold": 0.9}
+    assert s["uncertainty"] == {"e_p_mm": 5.0, "e_r_deg": 5.0, "n_samples": 100, "infeasible_as_failure": False}
+    assert s["profile"] == "default"
+    assert s["early_termination"] == {"enabled": True, "stage2_samples": 10, "stage2_threshold": 0.9, "prefilter": True}
     assert s["selection"] == {"rule": "DcU|DbU>=0.9", "top_n": 30}
     assert job["counts"]["candidates_planned"] == 1000 and job["trials_planned"] == 1000 * 101
     assert executor.submitted == [job["id"]]
@@ -285,10 +287,13 @@ def _finished_job(app, object_id: int, n: int = 5) -> tuple[str, int]:
     with db.write() as s:
         cands = queries.list_candidates(s, job_id)
         for c in cands:
+            lo, hi = wilson_interval(6 + c.index, 10)      # candidate i held 6 + i of 10 counted perturbed trials
             queries.write_candidate_result(s, c.id, job_id, status=CandidateStatus.done,
                                            scores={"db": 1.0, "dc": 0.9, "dbu": 0.5 + 0.1 * c.index,
-                                                   "dbu_se": 0.05, "dcu": 0.9 - 0.1 * c.index, "dcu_se": 0.02},
-                                           trials_run=5, stopped_early=None)
+                                                   "dbu_se": 0.05, "dcu": 0.9 - 0.1 * c.index, "dcu_se": 0.02,
+                                                   "p_success": (6 + c.index) / 10, "p_success_lo": lo,
+                                                   "p_success_hi": hi},
+                                           trials_run=5, stopped_early=None, n_infeasible=c.index)
         extra = rows[0] | {"index": n, "pz": 0.3}
         queries.insert_candidates(s, job_id, [extra])
         bad = [c for c in queries.list_candidates(s, job_id) if c.index == n][0]
@@ -309,6 +314,7 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     assert job["failures"] == [{"candidate_index": 5, "status": "failed", "stopped_early": "infeasible",
                                 "reason": "hand intersects the table"}]
     assert job["counts"]["candidates_failed"] == 1
+    assert job["counts"]["trials_infeasible"] == 0 + 1 + 2 + 3 + 4     # candidate i had i infeasible perturbed trials
     gs = client.get(f"/v1/grasp-sets/{gs_id}").json()
     assert [g["rank"] for g in gs["grasps"]] == [1, 2, 3]
     assert gs["grasps"][0]["scores"]["dcu"] == pytest.approx(0.9)
@@ -318,6 +324,13 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     rows = list(csv.DictReader(io.StringIO(r.text)))
     assert [int(x["rank"]) for x in rows] == [1, 2, 3] and float(rows[1]["dbu"]) == pytest.approx(0.6)
     assert json.loads(rows[0]["joints"]) == {"spread": 0.0}
+    # Success probability with its Wilson 95 % interval (issue 8): JSON, CSV, the job status.
+    g0 = gs["grasps"][0]
+    assert g0["p_success"] == pytest.approx(0.6) and g0["n_infeasible"] == 0
+    assert g0["p_success_ci95"] == pytest.approx([0.3127, 0.8318], abs=1e-4)     # Wilson 6/10
+    assert float(rows[0]["p_success_lo"]) == pytest.approx(0.3127, abs=1e-4) and rows[0]["p_success"] == "0.6"
+    assert [m["p_success"] for m in job["selected"]] == pytest.approx([0.6, 0.7, 0.8])
+    assert job["selected"][0]["p_success_ci95"] == pytest.approx(g0["p_success_ci95"])
     _assert_problem(client.get("/v1/grasp-sets/999"), 404, "not-found")
 
     # Planner query: DbU ≥ 0.7 leaves candidates 2, 3, 4; ordered by DcU (descending) → 2, 3.
@@ -326,6 +339,12 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     assert [g["candidate_index"] for g in q["data"]] == [2, 3]
     q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "order_by": "dbu", "limit": 10}).json()
     assert [g["candidate_index"] for g in q["data"]] == [4, 3, 2, 1, 0]
+    # 10 of 10 held (candidate 4): p = 1 with the interval [0.722, 1], not "1 ± 0"; min_success filters on p.
+    q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_success": 0.85, "order_by": "p_success"}).json()
+    assert [g["candidate_index"] for g in q["data"]] == [4, 3]
+    assert q["data"][0]["p_success"] == 1.0 and q["data"][0]["p_success_ci95"] == pytest.approx([0.7225, 1.0], abs=1e-4)
+    q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_success_lo": 0.59}).json()
+    assert sorted(g["candidate_index"] for g in q["data"]) == [3, 4]                 # Wilson lows 0.596, 0.722
     _assert_problem(client.get(f"/v1/objects/{oid}/grasps", params={"hand": "nope"}), 422, "unknown-hand")
     _assert_problem(client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "order_by": "x"}), 422)
     _assert_problem(client.get("/v1/objects/999/grasps", params={"hand": "barrett"}), 404)
@@ -347,7 +366,7 @@ def test_hands_and_health(env):
     assert {h["name"] for h in hands["data"]} >= {"barrett", "parallel_jaw"}
     h = client.get("/healthz")
     assert h.status_code == 200 and h.json() == {"status": "ok", "database": True, "redis": None,
-                                                 "executor": "local"}
+                                                 "executor": "local", "stuck_jobs": 0, "stuck_job_ids": []}
 
 
 def test_health_reports_unreachable_redis(tmp_path):
