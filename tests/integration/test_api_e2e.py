@@ -104,9 +104,11 @@ def _run_job(client, app, start_worker, tmp_path, mug_mesh, *, n_candidates, n_s
 def _check_results(client, app, oid, job, n_candidates, n_samples):
     counts = job["counts"]
     assert counts["candidates_planned"] == counts["candidates_done"] == n_candidates
-    assert (counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"]
+    assert (counts["stopped_prefilter"] + counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"]
             + counts["candidates_failed"]) == n_candidates
-    assert n_candidates <= job["trials_done"] <= job["trials_planned"] == n_candidates * (1 + n_samples)
+    # a candidate the pre-filter drops runs no trial
+    assert (n_candidates - counts["stopped_prefilter"] <= job["trials_done"] <= job["trials_planned"]
+            == n_candidates * (1 + n_samples))
     assert job["trials_per_s"] > 0 and job["eta_s"] == 0.0
 
     gs = client.get(f"/v1/grasp-sets/{job['grasp_set_id']}").json()

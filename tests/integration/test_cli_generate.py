@@ -40,7 +40,7 @@ def test_generate_json_on_sqlite(tmp_path, mug_mesh):
     assert counts["candidates_planned"] == 2 and counts["candidates_done"] == 2
     assert (counts["stopped_prefilter"] + counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"]
             + counts["candidates_failed"]) == 2
-    assert 2 <= counts["trials_done"] <= counts["trials_planned"] == 2 * (1 + 2)
+    assert 2 - counts["stopped_prefilter"] <= counts["trials_done"] <= counts["trials_planned"] == 2 * (1 + 2)
     ranks = [g["rank"] for g in result["grasp_set"]]
     assert ranks == list(range(1, len(ranks) + 1)) and len(ranks) <= 30
     for g in result["grasp_set"]:

@@ -91,7 +91,13 @@ def test_static_only_runs_no_dynamic_trial(box, jaw, grasp):
 
 def test_a_missed_grasp_stops_after_the_nominal_trial(box, jaw):
     miss = Grasp(make_pose([0.3, 0, 0.16], TOP), {})            # 30 cm beside the box
-    s = evaluate_candidate(box, jaw, miss, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=10),
+    # By default the static pre-filter drops it before any dynamic trial: the jaw closes on air.
+    pre = evaluate_candidate(box, jaw, miss, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=10),
+                             rng=np.random.default_rng(5))
+    assert pre.stopped_early == "prefilter" and pre.trials_run == 0 and pre.db is None
+    assert pre.prefilter["passed"] is False and pre.prefilter["reason"] == "closes on air"
+    s = evaluate_candidate(box, jaw, miss, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=10,
+                                                                                               prefilter=False),
                            rng=np.random.default_rng(5))
     assert s.stopped_early == "nominal" and s.trials_run == 1
     assert s.db == 0.0 and s.da == 0.0 and s.sa == 0.0
