@@ -46,7 +46,10 @@ OFF_M = 0.0114 + 0.003
 BARRETT_GRASPS = {
     "box": barrett_side_grasp(0.0, 0.045 + OFF_M, 0.0, 90.0),
     "cylinder": barrett_side_grasp(0.0365 + OFF_M, 0.0, 0.0, 0.0),
-    "mug": barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.0475, 180.0),
+    # mug: the BH8-280's palm is 89 mm across and its base 13 cm behind the palm face at the 5 cm retreat, where a 5°
+    # error about the mug's COM moves it ~11 mm: the palm centre stays 70 mm above the table (at mid-height, 47.5 mm,
+    # 39 % of the perturbed retreat poses touched the table; at 60 mm, 11 %)
+    "mug": barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.07, 180.0),
 }
 
 # Barrett from above the box (top face at z = +0.07), fingers closing across its 5 cm width; the palm face 15 mm
@@ -61,9 +64,9 @@ BARRETT_GRASP_SETS = {
             barrett_side_grasp(0.0, -(0.045 + OFF_M), 0.0, 270.0), barrett_side_grasp(0.0, -(0.045 + OFF_M), 0.03, 270.0)],
     "cylinder": [barrett_side_grasp((0.0365 + OFF_M) * math.cos(math.radians(a)), (0.0365 + OFF_M) * math.sin(math.radians(a)), z, a)
                  for a, z in ((0, 0.0), (72, 0.04), (144, -0.04), (216, 0.02), (288, -0.02))],
-    "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.05, 180.0), barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.07, 180.0),
-            barrett_side_grasp(-(0.061 + OFF_M) * math.cos(math.radians(30)), -(0.061 + OFF_M) * math.sin(math.radians(30)), 0.05, 210.0),
-            barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.06, 180.0)],
+    "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.075, 180.0), barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.08, 180.0),
+            barrett_side_grasp(-(0.061 + OFF_M) * math.cos(math.radians(30)), -(0.061 + OFF_M) * math.sin(math.radians(30)), 0.07, 210.0),
+            barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.072, 180.0)],
 }
 
 # Parallel jaw from above the box (top face at z = +0.07), fingertips 3 cm down its 5 cm sides: a two-link pinch.

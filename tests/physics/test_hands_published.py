@@ -197,3 +197,28 @@ def test_franka_pads_stroke_and_body_match_franka_description():
     # ACRONYM's gripper marker: fingertips at x = ±0.041 m up to z = 0.112 m.
     tip = dict(hand.link_meshes(hand.initial_joint_positions({})))["left_finger"].bounds
     assert tip[0][0] == pytest.approx(0.041, abs=1.5e-3) and tip[1][2] == pytest.approx(0.112, abs=1.5e-3)
+
+
+def test_few_perturbed_retreats_of_the_known_grasps_collide():
+    """Issue target: with 5 mm / 5° errors at most 10 % of the known grasps' perturbed trials are infeasible (their
+    5 cm retreat pose already touches the object or the table). Measured: Barrett box 2 %, cylinder 0 %, mug 3 %,
+    jaw top pinch 0 % (benchmarks/infeasible_share.py; the hand before the rebuild: 100 / 100 / 100 %)."""
+    from sim.approach import sweep_approach
+    from sim.evaluation import candidate_rng
+    from sim.trial_settings import TrialSettings
+    from sim.uncertainty import perturbation_matrix, sample_error
+    from tests.physics.known_grasps import BARRETT_GRASPS, JAW_TOP_PINCH_BOX, physics_object
+
+    s = TrialSettings()
+    cases = [("barrett", name, g) for name, g in BARRETT_GRASPS.items()] + [("parallel_jaw", "box", JAW_TOP_PINCH_BOX)]
+    infeasible = total = 0
+    for g_index, (hand_name, obj_name, grasp) in enumerate(cases):
+        obj, hand = physics_object(obj_name), get_hand(hand_name)
+        scene, joints = KinematicScene(obj, hand), hand.resolve_joints(grasp.joints)
+        rng = candidate_rng(0, g_index)
+        for _ in range(50):
+            d = perturbation_matrix(*sample_error(rng, 0.005, math.radians(5)), obj.com)
+            infeasible += sweep_approach(scene, d @ grasp.pose, joints, s.approach_distance_m,
+                                         s.approach_step_m).infeasible
+            total += 1
+    assert infeasible / total <= 0.10, f"{infeasible}/{total} perturbed retreat poses collide"
