@@ -126,8 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                                    "same_outcomes": d["outcomes"] == ref["outcomes"]}
         if not args.json:
             print(name, json.dumps(result["objects"][name]), file=sys.stderr, flush=True)
-    tps1, rss1 = _throughput(1, args.throughput_trials, args.friction)
-    tps2, rss2 = _throughput(2, args.throughput_trials, args.friction)
+    tps1, rss1 = _throughput(1, args.throughput_trials)
+    tps2, rss2 = _throughput(2, args.throughput_trials)
     result["trials_per_s"] = {"1": tps1, "2": tps2}
     result["peak_rss_mb"] = max(rss1, rss2, _rss_mb())
     result["scaling_2_over_1"] = tps2 / tps1
