@@ -51,6 +51,9 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
     settings = settings or get_settings()
     if not settings.redis_url:
         raise SystemExit("graspset worker needs a Redis URL (GRASPSET_REDIS_URL)")
+    base = name or f"graspset-{socket.gethostname()}-{os.getpid()}"
+    conn = Redis.from_url(settings.redis_url, health_check_interval=30)
+    _announce_start(conn, base, settings)
     from . import jobs, rq_tasks  # noqa: F401
 
     jobs.preload()  # warm imports (sim, dartpy) before the horses fork
@@ -64,10 +67,8 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
     import db.models  # noqa: F401
 
     sqlalchemy.orm.configure_mappers()  # before any thread or fork: no horse inherits the configure mutex held
-    conn = Redis.from_url(settings.redis_url, health_check_interval=30)
     queue = Queue(settings.queue_name, connection=conn, serializer=JSONSerializer)
     reaper = ReaperProcess(settings).start() if with_reaper else None
-    base = name or f"graspset-{socket.gethostname()}-{os.getpid()}"
     outage = 0
     try:
         while True:
@@ -78,6 +79,7 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
                 w = _worker_class()([queue], connection=conn, serializer=JSONSerializer,
                            name=f"{base}-{uuid.uuid4().hex[:6]}",
                            job_monitoring_interval=settings.job_monitoring_interval_s)  # talks to Redis
+                _clear_start(conn, base)   # registers at once in work(): the marker is no longer needed
                 w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
                        with_scheduler=False)
             except (RedisConnectionError, RedisTimeoutError) as exc:
@@ -100,8 +102,55 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
                 return 0
             log.info("worker %s reached its job limit; re-registering", w.name)
     finally:
+        _clear_start(conn, base)
         if reaper is not None:
             reaper.stop()
+
+
+#: Redis key prefix of a worker that has started but not yet registered (imports, warm-up and migrations take ~15 s);
+#: ``graspset worker --check`` counts it as up.
+STARTING_KEY = "graspset:worker-starting:"
+STARTING_TTL_S = 300
+
+
+def _safe_url(url: str | None) -> str:
+    """A connection URL with its password replaced by ``***``."""
+    from urllib.parse import urlsplit, urlunsplit
+
+    if not url:
+        return "-"
+    parts = urlsplit(url)
+    if parts.password:
+        netloc = parts.netloc.replace(f":{parts.password}@", ":***@")
+        parts = parts._replace(netloc=netloc)
+    return urlunsplit(parts)
+
+
+def _announce_start(conn, base: str, settings: Settings) -> None:
+    """One start-up line on stderr (name, queue, Redis, database, versions) and the "starting" marker in Redis."""
+    from .enqueue import software_versions
+
+    versions = software_versions()
+    try:
+        import rq
+
+        versions["rq"] = rq.__version__
+    except (ImportError, AttributeError):
+        pass
+    print(f"graspset worker {base}: queue {settings.queue_name!r}, Redis {_safe_url(settings.redis_url)}, database "
+          f"{_safe_url(settings.database_url)}; " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())),
+          file=sys.stderr, flush=True)
+    try:
+        conn.set(STARTING_KEY + base, str(time.time()), ex=STARTING_TTL_S)
+    except (RedisConnectionError, RedisTimeoutError):
+        pass  # the loop below waits for Redis anyway
+
+
+def _clear_start(conn, base: str) -> None:
+    try:
+        conn.delete(STARTING_KEY + base)
+    except (RedisConnectionError, RedisTimeoutError):
+        pass
 
 
 def _worker_class():

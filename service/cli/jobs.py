@@ -497,15 +497,19 @@ def _worker_check(settings, name: str | None) -> int:
     from rq import Worker
 
     prefix = _worker_name_prefix(name)
+    from worker.rq_worker import STARTING_KEY
+
     conn = Redis.from_url(settings.redis_url, socket_timeout=5, socket_connect_timeout=5)
     try:
         names = [w.name for w in Worker.all(connection=conn)]
+        starting = [k.decode() for k in conn.scan_iter(match=f"{STARTING_KEY}{prefix}*", count=100)]
     except Exception as exc:  # noqa: BLE001 - unreachable Redis = unhealthy
         _err(f"cannot list workers: {exc}")
         return 1
     finally:
         conn.close()
-    return 0 if any(n.startswith(prefix) for n in names) else 1
+    # A worker that has started (its marker) but is still importing and warming up counts as up.
+    return 0 if any(n.startswith(prefix) for n in names) or starting else 1
 
 
 # -------------------------------------------------------------------------------------------------------- jobs
