@@ -3,6 +3,7 @@ row-count invariants, real RQ worker subprocesses and their work-horses, and Red
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -155,3 +156,41 @@ def delete_queue_keys(redis_url: str, queue: str, job_ids: list[str]) -> None:
         for key in r.scan_iter(match=pat, count=500):
             r.delete(key)
     r.close()
+
+
+@contextlib.contextmanager
+def serving(tmp_path: Path, db_url: str, env_extra: dict[str, str], *, startup_s: float = 90,
+            healthy: tuple[int, ...] = (200,)):
+    """A real ``graspset serve`` subprocess (no dashboard) on a free loopback port, its log in ``tmp_path/serve.log``;
+    yields ``(base_url, proc)`` once ``/healthz`` answers one of ``healthy`` and stops it afterwards."""
+    import httpx
+
+    from .fault_helpers import free_port
+
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
+    env.update(GRASPSET_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT), **env_extra)
+    log = open(tmp_path / "serve.log", "wb")
+    proc = subprocess.Popen([sys.executable, "-m", "service", "serve", "--host", "127.0.0.1", "--port", str(port),
+                             "--no-dashboard", "--db", db_url, "--log-level", "warning"],
+                            cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + startup_s
+        while True:
+            try:
+                if httpx.get(f"{base}/healthz", timeout=2).status_code in healthy:
+                    break
+            except httpx.TransportError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"serve did not start: {(tmp_path / 'serve.log').read_text()[-3000:]}")
+            time.sleep(0.3)
+        yield base, proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()

@@ -5,17 +5,14 @@ The summary (one line per upload) goes to test-artifacts/malformed_corpus.json."
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import httpx
 import pytest
 
-from .fault_helpers import free_port
 from .malformed_corpus import corpus
+from .service_data_helpers import serving
 
 ROOT = Path(__file__).resolve().parents[2]
 MAX_UPLOAD = 8 * 1024 * 1024
@@ -31,35 +28,10 @@ def _vm(pid: int, key: str) -> int:
 
 @pytest.fixture()
 def server(tmp_path):
-    port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
-    env.update(GRASPSET_CACHE_DIR=str(tmp_path / "cache"), GRASPSET_LOCAL_WORKERS="1",
-               GRASPSET_MAX_UPLOAD_BYTES=str(MAX_UPLOAD), GRASPSET_UPLOAD_PARSE_MEMORY_BYTES=str(512 << 20),
-               GRASPSET_UPLOAD_PARSE_TIMEOUT_S="20", PYTHONPATH=str(ROOT))
-    log = open(tmp_path / "serve.log", "wb")
-    proc = subprocess.Popen([sys.executable, "-m", "service", "serve", "--host", "127.0.0.1", "--port", str(port),
-                             "--no-dashboard", "--db", f"sqlite:///{tmp_path}/c.db", "--log-level", "warning"],
-                            cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            try:
-                if httpx.get(f"{base}/healthz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise AssertionError((tmp_path / "serve.log").read_text()[-3000:])
-            time.sleep(0.3)
-        yield base, proc
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
+    with serving(tmp_path, f"sqlite:///{tmp_path}/c.db", {
+            "GRASPSET_LOCAL_WORKERS": "1", "GRASPSET_MAX_UPLOAD_BYTES": str(MAX_UPLOAD),
+            "GRASPSET_UPLOAD_PARSE_MEMORY_BYTES": str(512 << 20), "GRASPSET_UPLOAD_PARSE_TIMEOUT_S": "20"}) as served:
+        yield served
 
 
 def test_malformed_corpus_is_refused_cleanly(server, box_mesh):

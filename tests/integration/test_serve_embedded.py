@@ -4,56 +4,23 @@ canceled while it runs, then a small job run by the local process pool through t
 from __future__ import annotations
 
 import io
-import os
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import httpx
 import pytest
 
+from .service_data_helpers import serving
+
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture()
 def served(tmp_path):
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
-    env.update(GRASPSET_CACHE_DIR=str(tmp_path / "cache"), GRASPSET_LOCAL_WORKERS="2")
-    log = open(tmp_path / "serve.log", "wb")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service", "serve", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
-         "--db", f"sqlite:///{tmp_path}/serve.db", "--log-level", "warning"],
-        cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT,
-    )
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"{base}/healthz", timeout=2).status_code in (200, 503):
-                    break
-            except httpx.TransportError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise AssertionError(f"serve did not start: {(tmp_path / 'serve.log').read_text()[-3000:]}")
-            time.sleep(0.3)
+    # 503 is a healthy answer here too: a fresh embedded store may report degraded while its pool warms up
+    with serving(tmp_path, f"sqlite:///{tmp_path}/serve.db", {"GRASPSET_LOCAL_WORKERS": "2"}, startup_s=60,
+                 healthy=(200, 503)) as (base, _proc):
         yield base, tmp_path
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
 
 
 def test_serve_embedded_runs_a_job_without_redis(served, mug_mesh):

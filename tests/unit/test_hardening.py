@@ -4,8 +4,6 @@ defect), security headers, CSRF protection of form posts, the dashboard's sessio
 
 from __future__ import annotations
 
-import io
-
 import pytest
 import sqlalchemy as sa
 import trimesh
@@ -16,29 +14,9 @@ from service.app import create_app
 from worker.limits import JobLimitError, check_job
 from worker.settings import Settings
 
+from .test_api_surface import RecordingExecutor, _stl
+
 PROBLEM = "application/problem+json"
-
-
-class RecordingExecutor:
-    kind = "local"
-
-    def __init__(self) -> None:
-        self.submitted: list[str] = []
-
-    def submit_job(self, job_id: str) -> None:
-        self.submitted.append(job_id)
-
-    def cancel_job(self, job_id: str) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _stl(mesh: trimesh.Trimesh) -> bytes:
-    buf = io.BytesIO()
-    mesh.export(buf, file_type="stl")
-    return buf.getvalue()
 
 
 def _settings(tmp_path, **kw) -> Settings:
