@@ -294,6 +294,9 @@ def pyramid_capacity_ratio(normals: np.ndarray, forces: np.ndarray) -> tuple[np.
 _ENV = {"object", "table"}
 
 
+_LIMIT_SNAP = 1e-9   # rad or m: a position error this small is rounding, not a load (see set_finger_servo)
+
+
 def _shape_owner(contact_object) -> str:
     """The ``link#i`` name of the ShapeNode behind a collision object → the link (or "object"/"table") name."""
     return contact_object.getShapeFrame().getName().split("#", 1)[0]
@@ -580,8 +583,20 @@ class DynamicScene:
 
     # --- commands ------------------------------------------------------------------------------------------------
     def set_finger_servo(self, velocities: np.ndarray, force_limits: np.ndarray) -> None:
-        """Servo command per finger joint: target velocity (rad/s or m/s) and symmetric force limit (N·m or N)."""
+        """Servo command per finger joint: target velocity (rad/s or m/s) and symmetric force limit (N·m or N).
+
+        A joint that rounding has left a hair (< ``_LIMIT_SNAP``) beyond the position limit it is commanded away
+        from is put back on the limit first: DART's joint constraint replaces the servo row by the limit row while
+        the position is past the limit, so a joint at −2e-15 rad below a lower limit of 0 never follows a positive
+        command (measured: a Barrett distal starting at 0 stayed there while its proximal closed 140°)."""
         for j, v, f in zip(self._finger, velocities, force_limits):
+            if v > 0.0 or v < 0.0:
+                q = j.getPosition(0)
+                lo, hi = j.getPositionLowerLimit(0), j.getPositionUpperLimit(0)
+                if v > 0.0 and lo - _LIMIT_SNAP < q < lo:
+                    j.setPosition(0, lo)
+                elif v < 0.0 and hi < q < hi + _LIMIT_SNAP:
+                    j.setPosition(0, hi)
             j.setForceUpperLimit(0, float(f))
             j.setForceLowerLimit(0, -float(f))
             j.setCommand(0, float(v))

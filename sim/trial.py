@@ -165,7 +165,8 @@ class _Motor:
     name: str
     broken: bool = False
     still_since: float | None = None
-    stopped: bool = False
+    stopped: bool = False          # stopped now (eq. 1 at τ ≥ τm, at its limits, or stalled for stall_time_s)
+    has_stopped: bool = False      # stopped at least once since the closing (or its break-away) began
     q0: np.ndarray | None = None   # joint positions the coupling is measured from
 
 
@@ -367,6 +368,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
             if m.breakaway_idx is not None and not m.broken:
                 if -g[m.breakaway_idx] >= m.breakaway_torque:
                     m.broken = True
+                    m.has_stopped = False
                     m.q0 = q.copy()   # the distal now closes from where it is
             active = [(i, r * (m.speedup if m.broken else 1.0)) for i, r in zip(m.idx, m.ratio)
                       if not (m.broken and i == m.breakaway_idx)]
@@ -380,7 +382,11 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
             else:
                 m.still_since = None
             m.stopped = m.still_since is not None and (t - m.still_since >= s.stall_time_s or v <= 0.0 or at_limit)
-            stopped_all &= m.stopped
+            # The closing is over once every motor has stopped, even if stick-slip restarts one for a moment
+            # (the law keeps running through lift and hold): a distal creeping along the surface after reaching τm
+            # otherwise kept the closing going to close_timeout_s.
+            m.has_stopped |= m.stopped
+            stopped_all &= m.has_stopped
             i0, r0 = active[0]
             for i, r in active:
                 vel[i] = r * cmd

@@ -42,9 +42,11 @@ def barrett_side_grasp(x: float, y: float, z: float, azimuth_deg: float, spread:
 # palm face that much plus 3 mm off the surface.
 OFF_M = 0.0114 + 0.003
 
-# Barrett test grasps: palm a few mm off the side face (box: its 9 cm face; cylinder; mug: opposite the handle).
+# Barrett test grasps: palm a few mm off the side face (box: its 9 × 14 cm face, the fingers closing across its 5 cm
+# depth; cylinder; mug: opposite the handle).
+BOX_X_M = 0.025 + OFF_M
 BARRETT_GRASPS = {
-    "box": barrett_side_grasp(0.0, 0.045 + OFF_M, 0.0, 90.0),
+    "box": barrett_side_grasp(BOX_X_M, 0.0, 0.0, 0.0),
     "cylinder": barrett_side_grasp(0.0365 + OFF_M, 0.0, 0.0, 0.0),
     # mug: the BH8-280's palm is 89 mm across and its base 13 cm behind the palm face at the 5 cm retreat, where a 5°
     # error about the mug's COM moves it ~11 mm: the palm centre stays 70 mm above the table (at mid-height, 47.5 mm,
@@ -52,16 +54,17 @@ BARRETT_GRASPS = {
     "mug": barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.07, 180.0),
 }
 
-# Barrett from above the box (top face at z = +0.07), fingers closing across its 5 cm width; the palm face 15 mm
-# over the top, so the knuckles and the F3 post (11 mm proud of the palm face, HERB meshes) clear it by 4 mm.
-BARRETT_TOP_BOX = Grasp(make_pose([0.0, 0.0, 0.085], Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.pi / 2)),
-                        {"spread": 0.0})
+# Barrett from above the box (top face at z = +0.07), F3 closing across its 5 cm width against F1/F2 in the tripod
+# preshape (spread 60°, OpenRAVE's first Barrett–mug preshape); the palm face 15.4 mm over the top, so the knuckles and
+# the F3 post (11.4 mm proud of the palm face, HERB meshes) clear it by 4 mm.
+BARRETT_TOP_BOX = Grasp(make_pose([0.0, 0.0, 0.0854], Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.pi / 2)),
+                        {"spread": math.pi / 3})
 
 # More collision-free Barrett grasps per object (the same clearance; other heights and azimuths), used by
 # benchmarks/trial_speed.py.
 BARRETT_GRASP_SETS = {
-    "box": [BARRETT_GRASPS["box"], barrett_side_grasp(0.0, (0.045 + OFF_M), 0.03, 90.0), barrett_side_grasp(0.0, (0.045 + OFF_M), 0.015, 90.0),
-            barrett_side_grasp(0.0, -(0.045 + OFF_M), 0.0, 270.0), barrett_side_grasp(0.0, -(0.045 + OFF_M), 0.03, 270.0)],
+    "box": [BARRETT_GRASPS["box"], barrett_side_grasp(BOX_X_M, 0.0, 0.015, 0.0), barrett_side_grasp(-BOX_X_M, 0.0, 0.0, 180.0),
+            barrett_side_grasp(-BOX_X_M, 0.0, 0.015, 180.0), barrett_side_grasp(-BOX_X_M, 0.0, 0.03, 180.0)],
     "cylinder": [barrett_side_grasp((0.0365 + OFF_M) * math.cos(math.radians(a)), (0.0365 + OFF_M) * math.sin(math.radians(a)), z, a)
                  for a, z in ((0, 0.0), (72, 0.04), (144, -0.04), (216, 0.02), (288, -0.02))],
     "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.075, 180.0), barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.08, 180.0),
