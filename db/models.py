@@ -16,6 +16,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import sqlalchemy as sa
+from sqlalchemy import String, Text
 from sqlalchemy.dialects import postgresql
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -97,8 +98,15 @@ class CandidateStatus(str, enum.Enum):
 
 
 def _enum(cls: type[enum.Enum], name: str) -> sa.Enum:
-    return sa.Enum(cls, name=name, native_enum=False, create_constraint=True, length=16,
-                   values_callable=lambda e: [m.value for m in e], validate_strings=True)
+    return sa.Enum(
+        cls,
+        name=name,
+        native_enum=False,
+        create_constraint=True,
+        length=16,
+        values_callable=lambda e: [m.value for m in e],
+        validate_strings=True,
+    )
 
 
 class Base(DeclarativeBase):
@@ -119,23 +127,23 @@ class Object(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     sha256: Mapped[str] = mapped_column(sa.String(64), unique=True)
     name: Mapped[str] = mapped_column(sa.String(200), default="object")
-    units_in: Mapped[str] = mapped_column(sa.String(8), default="m")           # units of the uploaded file
-    mesh_format: Mapped[str] = mapped_column(sa.String(16), default="ply")     # format of mesh_bytes
+    units_in: Mapped[str] = mapped_column(sa.String(8), default="m")  # units of the uploaded file
+    mesh_format: Mapped[str] = mapped_column(sa.String(16), default="ply")  # format of mesh_bytes
     mesh_bytes: Mapped[bytes] = mapped_column(sa.LargeBinary)
     source_sha256: Mapped[str | None] = mapped_column(sa.String(64), index=True)  # hash of the uploaded bytes
     n_vertices: Mapped[int] = mapped_column(default=0)
     n_faces: Mapped[int] = mapped_column(default=0)
     volume_m3: Mapped[float | None]
-    extents_m: Mapped[list[Any] | None]                                       # bounding-box extents [3], m
+    extents_m: Mapped[list[Any] | None]  # bounding-box extents [3], m
     mass_kg: Mapped[float]
-    mu_hand: Mapped[float] = mapped_column(default=0.5)   # hand–object μ; default = seed Table II Pop-Tarts (static)
+    mu_hand: Mapped[float] = mapped_column(default=0.5)  # hand–object μ; default = seed Table II Pop-Tarts (static)
     mu_table: Mapped[float] = mapped_column(default=0.3)  # object–table μ; default = seed Table II Pop-Tarts (static)
-    com_m: Mapped[list[Any] | None]                                           # [3], mesh frame
-    inertia_kgm2: Mapped[list[Any] | None]                                    # 3×3 about the COM, mesh axes
-    rest: Mapped[str] = mapped_column(sa.String(32), default="as-is")        # resting-pose rule
-    T_world_obj: Mapped[list[Any] | None]                                     # 4×4 resting pose on the table
+    com_m: Mapped[list[Any] | None]  # [3], mesh frame
+    inertia_kgm2: Mapped[list[Any] | None]  # 3×3 about the COM, mesh axes
+    rest: Mapped[str] = mapped_column(sa.String(32), default="as-is")  # resting-pose rule
+    T_world_obj: Mapped[list[Any] | None]  # 4×4 resting pose on the table
     is_convex: Mapped[bool | None]
-    info: Mapped[dict[str, Any] | None]                                       # anything else (repair log …)
+    info: Mapped[dict[str, Any] | None]  # anything else (repair log …)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -148,8 +156,8 @@ class Hand(Base):
     name: Mapped[str] = mapped_column(sa.String(100), unique=True)
     version: Mapped[str] = mapped_column(sa.String(40), default="1")
     description: Mapped[str | None] = mapped_column(sa.Text)
-    joint_names: Mapped[list[Any] | None]                                     # preshape DOF order
-    spec: Mapped[dict[str, Any] | None]                                       # engine-neutral summary / URDF hash
+    joint_names: Mapped[list[Any] | None]  # preshape DOF order
+    spec: Mapped[dict[str, Any] | None]  # engine-neutral summary / URDF hash
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -175,19 +183,19 @@ class Job(Base):
     chunk_size: Mapped[int] = mapped_column(default=10)
     n_chunks: Mapped[int] = mapped_column(default=0)
     candidates_planned: Mapped[int] = mapped_column(default=0)
-    candidates_done: Mapped[int] = mapped_column(default=0)       # evaluated (any outcome)
-    stopped_prefilter: Mapped[int] = mapped_column(default=0)     # static pre-filter: no two opposing fingers touch
-    stopped_nominal: Mapped[int] = mapped_column(default=0)       # early termination: nominal trial failed
-    stopped_stage2: Mapped[int] = mapped_column(default=0)        # early termination: first perturbed trials < threshold
-    ran_full: Mapped[int] = mapped_column(default=0)              # got all N perturbed trials
-    candidates_failed: Mapped[int] = mapped_column(default=0)     # infeasible or evaluation error
+    candidates_done: Mapped[int] = mapped_column(default=0)  # evaluated (any outcome)
+    stopped_prefilter: Mapped[int] = mapped_column(default=0)  # static pre-filter: no two opposing fingers touch
+    stopped_nominal: Mapped[int] = mapped_column(default=0)  # early termination: nominal trial failed
+    stopped_stage2: Mapped[int] = mapped_column(default=0)  # early termination: first perturbed trials < threshold
+    ran_full: Mapped[int] = mapped_column(default=0)  # got all N perturbed trials
+    candidates_failed: Mapped[int] = mapped_column(default=0)  # infeasible or evaluation error
     trials_planned: Mapped[int] = mapped_column(sa.BigInteger, default=0)
     trials_done: Mapped[int] = mapped_column(sa.BigInteger, default=0)
     trials_infeasible: Mapped[int] = mapped_column(sa.BigInteger, default=0, server_default="0")  # retreat collided
-    progress: Mapped[float] = mapped_column(default=0.0)          # candidates_done / candidates_planned, 0..1
-    error: Mapped[dict[str, Any] | None]                          # problem-style {"type", "title", "detail", ...}
+    progress: Mapped[float] = mapped_column(default=0.0)  # candidates_done / candidates_planned, 0..1
+    error: Mapped[dict[str, Any] | None]  # problem-style {"type", "title", "detail", ...}
     software_versions: Mapped[dict[str, Any] | None]
-    executor: Mapped[str | None] = mapped_column(sa.String(16))   # "rq" | "local"
+    executor: Mapped[str | None] = mapped_column(sa.String(16))  # "rq" | "local"
     cancel_requested: Mapped[bool] = mapped_column(default=False)
     created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
     started_at: Mapped[datetime | None]
@@ -240,10 +248,11 @@ class Candidate(Base):
     job_id: Mapped[str] = mapped_column(sa.ForeignKey("jobs.id", ondelete="CASCADE"))
     index: Mapped[int]
     chunk_index: Mapped[int]
-    object_id: Mapped[int] = mapped_column(sa.ForeignKey("objects.id"))   # denormalised for the planner query
+    object_id: Mapped[int] = mapped_column(sa.ForeignKey("objects.id"))  # denormalised for the planner query
     hand_id: Mapped[int] = mapped_column(sa.ForeignKey("hands.id"))
-    status: Mapped[CandidateStatus] = mapped_column(_enum(CandidateStatus, "candidate_status"),
-                                                    default=CandidateStatus.pending)
+    status: Mapped[CandidateStatus] = mapped_column(
+        _enum(CandidateStatus, "candidate_status"), default=CandidateStatus.pending
+    )
     px: Mapped[float]
     py: Mapped[float]
     pz: Mapped[float]
@@ -251,8 +260,8 @@ class Candidate(Base):
     qx: Mapped[float]
     qy: Mapped[float]
     qz: Mapped[float]
-    pose: Mapped[list[Any]]                      # the same T_obj_hand as a 4×4 nested list
-    joints: Mapped[dict[str, Any]]               # preshape DOF values (rad / m) by name
+    pose: Mapped[list[Any]]  # the same T_obj_hand as a 4×4 nested list
+    joints: Mapped[dict[str, Any]]  # preshape DOF values (rad / m) by name
     sa: Mapped[float | None]
     sau: Mapped[float | None]
     sau_se: Mapped[float | None]
@@ -270,16 +279,17 @@ class Candidate(Base):
     p_success: Mapped[float | None]
     p_success_lo: Mapped[float | None]
     p_success_hi: Mapped[float | None]
-    trials_run: Mapped[int] = mapped_column(default=0)          # dynamic trials incl. the nominal one
-    stopped_early: Mapped[str | None] = mapped_column(sa.String(16))   # None | nominal | stage2 | infeasible
+    # (String/Text, not sa.String/sa.Text, below: the column `sa` above shadows the module in this class body)
+    trials_run: Mapped[int] = mapped_column(default=0)  # dynamic trials incl. the nominal one
+    stopped_early: Mapped[str | None] = mapped_column(String(16))  # None | nominal | stage2 | infeasible
     n_diverged: Mapped[int] = mapped_column(default=0)
-    n_infeasible: Mapped[int] = mapped_column(default=0, server_default="0")   # perturbed trials whose retreat collided
-    failure_reason: Mapped[str | None] = mapped_column(sa.Text)        # infeasible / diverged / error reason
-    result: Mapped[dict[str, Any] | None]                              # extra per-method detail (trial counts …)
-    provenance: Mapped[dict[str, Any] | None]   # sampler, ray / surface point, approach, roll, standoff, preshape,
-                                                # and (once evaluated) the pre-filter's verdict
+    n_infeasible: Mapped[int] = mapped_column(default=0, server_default="0")  # perturbed trials whose retreat collided
+    failure_reason: Mapped[str | None] = mapped_column(Text)  # infeasible / diverged / error reason
+    result: Mapped[dict[str, Any] | None]  # extra per-method detail (trial counts …)
+    provenance: Mapped[dict[str, Any] | None]  # sampler, ray / surface point, approach, roll, standoff, preshape,
+    # and (once evaluated) the pre-filter's verdict
     wall_time_s: Mapped[float | None]
-    worker: Mapped[str | None] = mapped_column(sa.String(200))
+    worker: Mapped[str | None] = mapped_column(String(200))
     evaluated_at: Mapped[datetime | None]
 
 

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import datetime
-from typing import Any
+from typing import Any, cast
 
 import sqlalchemy as sa
 from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.engine import CursorResult
 from sqlalchemy.orm import Session, selectinload
 
 from .models import (
@@ -37,8 +38,16 @@ from .models import (
 
 #: Columns the planner query may order or filter by (the eight methods, their SEs, the success probability and its
 #: Wilson 95 % bounds, trials run).
-ORDERABLE = SCORE_COLUMNS + ("sau_se", "dau_se", "dbu_se", "dcu_se", "p_success", "p_success_lo", "p_success_hi",
-                             "trials_run")
+ORDERABLE = SCORE_COLUMNS + (
+    "sau_se",
+    "dau_se",
+    "dbu_se",
+    "dcu_se",
+    "p_success",
+    "p_success_lo",
+    "p_success_hi",
+    "trials_run",
+)
 
 
 def _insert(session: Session, table):
@@ -51,17 +60,30 @@ def _insert(session: Session, table):
     raise NotImplementedError(f"unsupported database dialect {name!r}")
 
 
+def _rowcount(result: Any) -> int:
+    """Rows an ``UPDATE`` matched (``Session.execute`` is typed as returning a plain ``Result``)."""
+    return cast(CursorResult[Any], result).rowcount
+
+
 # ----------------------------------------------------------------------------------------------------- objects
-def get_or_create_object(session: Session, *, sha256: str, mesh_bytes: bytes, mass_kg: float,
-                         mesh_format: str = "ply", **fields: Any) -> tuple[Object, bool]:
+def get_or_create_object(
+    session: Session, *, sha256: str, mesh_bytes: bytes, mass_kg: float, mesh_format: str = "ply", **fields: Any
+) -> tuple[Object, bool]:
     """The object with this canonical-mesh ``sha256``, inserting it if new. Returns ``(object, created)``.
 
     ``fields`` are other :class:`db.models.Object` columns (``name``, ``units_in``, ``mu_hand``, ``com_m`` …).
     """
-    values = {"sha256": sha256, "mesh_bytes": mesh_bytes, "mass_kg": float(mass_kg), "mesh_format": mesh_format,
-              "created_at": utcnow(), **fields}
-    stmt = (_insert(session, Object).values(**values).on_conflict_do_nothing(index_elements=["sha256"])
-            .returning(Object.id))
+    values = {
+        "sha256": sha256,
+        "mesh_bytes": mesh_bytes,
+        "mass_kg": float(mass_kg),
+        "mesh_format": mesh_format,
+        "created_at": utcnow(),
+        **fields,
+    }
+    stmt = (
+        _insert(session, Object).values(**values).on_conflict_do_nothing(index_elements=["sha256"]).returning(Object.id)
+    )
     created = session.execute(stmt).scalar() is not None
     obj = session.scalars(sa.select(Object).where(Object.sha256 == sha256)).one()
     return obj, created
@@ -77,8 +99,13 @@ def object_by_sha256(session: Session, sha256: str) -> Object | None:
 
 def list_objects(session: Session, *, limit: int = 100, offset: int = 0) -> list[Object]:
     """Objects, newest first; ``mesh_bytes`` is deferred (not loaded) for listing."""
-    stmt = (sa.select(Object).options(sa.orm.defer(Object.mesh_bytes))
-            .order_by(Object.id.desc()).limit(limit).offset(offset))
+    stmt = (
+        sa.select(Object)
+        .options(sa.orm.defer(Object.mesh_bytes))
+        .order_by(Object.id.desc())
+        .limit(limit)
+        .offset(offset)
+    )
     return list(session.scalars(stmt))
 
 
@@ -93,8 +120,9 @@ def list_hands(session: Session) -> list[Hand]:
 
 def ensure_hand(session: Session, name: str, **fields: Any) -> Hand:
     """The hand row named ``name``, created if missing; given ``fields`` (``joint_names``, ``spec`` …) are set."""
-    stmt = _insert(session, Hand).values(name=name, version=fields.get("version", "1"), created_at=utcnow(),
-                                         description=fields.get("description"))
+    stmt = _insert(session, Hand).values(
+        name=name, version=fields.get("version", "1"), created_at=utcnow(), description=fields.get("description")
+    )
     session.execute(stmt.on_conflict_do_nothing(index_elements=["name"]))
     hand = session.scalars(sa.select(Hand).where(Hand.name == name)).one()
     for key, value in fields.items():
@@ -104,10 +132,21 @@ def ensure_hand(session: Session, name: str, **fields: Any) -> Hand:
 
 
 # -------------------------------------------------------------------------------------------------------- jobs
-def create_job(session: Session, *, object_id: int, hand_id: int, settings: Mapping[str, Any], seed: int,
-               idempotency_key: str | None = None, chunk_size: int = 10, n_candidates: int,
-               n_samples: int, software_versions: Mapping[str, Any] | None = None,
-               executor: str | None = None, job_id: str | None = None) -> tuple[Job, bool]:
+def create_job(
+    session: Session,
+    *,
+    object_id: int,
+    hand_id: int,
+    settings: Mapping[str, Any],
+    seed: int,
+    idempotency_key: str | None = None,
+    chunk_size: int = 10,
+    n_candidates: int,
+    n_samples: int,
+    software_versions: Mapping[str, Any] | None = None,
+    executor: str | None = None,
+    job_id: str | None = None,
+) -> tuple[Job, bool]:
     """Insert a queued job; with an ``idempotency_key`` already used, return that job instead.
 
     Returns ``(job, created)``. ``trials_planned`` = ``n_candidates × (1 + n_samples)`` (the worst case).
@@ -115,22 +154,38 @@ def create_job(session: Session, *, object_id: int, hand_id: int, settings: Mapp
     from .models import new_job_id
 
     values = {
-        "id": job_id or new_job_id(), "idempotency_key": idempotency_key, "object_id": object_id,
-        "hand_id": hand_id, "settings": dict(settings), "seed": int(seed), "chunk_size": int(chunk_size),
-        "status": JobStatus.queued.value, "candidates_planned": int(n_candidates),
+        "id": job_id or new_job_id(),
+        "idempotency_key": idempotency_key,
+        "object_id": object_id,
+        "hand_id": hand_id,
+        "settings": dict(settings),
+        "seed": int(seed),
+        "chunk_size": int(chunk_size),
+        "status": JobStatus.queued.value,
+        "candidates_planned": int(n_candidates),
         "trials_planned": int(n_candidates) * (1 + int(n_samples)),
-        "software_versions": dict(software_versions or {}), "executor": executor,
-        "created_at": utcnow(), "updated_at": utcnow(),
-        "n_chunks": 0, "candidates_done": 0, "stopped_prefilter": 0, "stopped_nominal": 0, "stopped_stage2": 0,
+        "software_versions": dict(software_versions or {}),
+        "executor": executor,
+        "created_at": utcnow(),
+        "updated_at": utcnow(),
+        "n_chunks": 0,
+        "candidates_done": 0,
+        "stopped_prefilter": 0,
+        "stopped_nominal": 0,
+        "stopped_stage2": 0,
         "ran_full": 0,
-        "candidates_failed": 0, "trials_done": 0, "trials_infeasible": 0, "progress": 0.0, "cancel_requested": False,
+        "candidates_failed": 0,
+        "trials_done": 0,
+        "trials_infeasible": 0,
+        "progress": 0.0,
+        "cancel_requested": False,
     }
     stmt = _insert(session, Job).values(**values)
     if idempotency_key is not None:
         stmt = stmt.on_conflict_do_nothing(index_elements=["idempotency_key"])
     created = session.execute(stmt.returning(Job.id)).scalar() is not None
     if created:
-        job = session.get(Job, values["id"])
+        job = session.get_one(Job, values["id"])
     else:
         job = session.scalars(sa.select(Job).where(Job.idempotency_key == idempotency_key)).one()
     return job, created
@@ -140,8 +195,14 @@ def get_job(session: Session, job_id: str) -> Job | None:
     return session.get(Job, job_id)
 
 
-def list_jobs(session: Session, *, status: JobStatus | str | Sequence[JobStatus | str] | None = None,
-              object_id: int | None = None, limit: int = 100, offset: int = 0) -> list[Job]:
+def list_jobs(
+    session: Session,
+    *,
+    status: JobStatus | str | Sequence[JobStatus | str] | None = None,
+    object_id: int | None = None,
+    limit: int = 100,
+    offset: int = 0,
+) -> list[Job]:
     """Jobs, newest first, optionally filtered by status (one or several) and object."""
     stmt = sa.select(Job)
     if status is not None:
@@ -189,14 +250,17 @@ def job_rate(job: Job, now: datetime | None = None) -> tuple[float | None, float
 
 def request_cancel(session: Session, job_id: str) -> Job | None:
     """Mark a job canceled and flag it so running chunks stop at the next check (a job already succeeded, failed
-    or canceled is left as it is). Returns the job (None if unknown). Queued queue entries are dropped by the executor (``worker.enqueue``).
+    or canceled is left as it is). Returns the job (None if unknown). Queued queue entries are dropped by the
+    executor (``Executor.cancel_job``).
     """
     session.execute(
-        sa.update(Job).where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
+        sa.update(Job)
+        .where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
         .values(status=JobStatus.canceled, cancel_requested=True, finished_at=utcnow(), updated_at=utcnow())
     )
     session.execute(
-        sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.status == ChunkStatus.queued)
+        sa.update(Chunk)
+        .where(Chunk.job_id == job_id, Chunk.status == ChunkStatus.queued)
         .values(status=ChunkStatus.canceled)
     )
     job = session.get(Job, job_id)
@@ -212,28 +276,38 @@ def is_cancel_requested(session: Session, job_id: str) -> bool:
 def mark_job_running(session: Session, job_id: str) -> bool:
     """queued → running (sets ``started_at``); True if this call made the transition."""
     res = session.execute(
-        sa.update(Job).where(Job.id == job_id, Job.status == JobStatus.queued)
+        sa.update(Job)
+        .where(Job.id == job_id, Job.status == JobStatus.queued)
         .values(status=JobStatus.running, started_at=utcnow(), updated_at=utcnow())
     )
-    return res.rowcount == 1
+    return _rowcount(res) == 1
 
 
 def mark_job_failed(session: Session, job_id: str, error: Mapping[str, Any]) -> bool:
     """Any non-terminal status → failed with a problem-style ``error``; True if this call did it."""
     res = session.execute(
-        sa.update(Job).where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
+        sa.update(Job)
+        .where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
         .values(status=JobStatus.failed, error=dict(error), finished_at=utcnow(), updated_at=utcnow())
     )
-    return res.rowcount == 1
+    return _rowcount(res) == 1
 
 
 # ------------------------------------------------------------------------------------------------------ chunks
 def create_chunks(session: Session, job_id: str, n_candidates: int, chunk_size: int) -> int:
     """Insert the chunk rows ``[0, n)`` of a job (idempotent); returns the number of chunks."""
     n_chunks = (n_candidates + chunk_size - 1) // chunk_size
-    rows = [{"job_id": job_id, "index": i, "start": i * chunk_size,
-             "stop": min((i + 1) * chunk_size, n_candidates), "status": ChunkStatus.queued.value, "attempts": 0}
-            for i in range(n_chunks)]
+    rows = [
+        {
+            "job_id": job_id,
+            "index": i,
+            "start": i * chunk_size,
+            "stop": min((i + 1) * chunk_size, n_candidates),
+            "status": ChunkStatus.queued.value,
+            "attempts": 0,
+        }
+        for i in range(n_chunks)
+    ]
     if rows:
         session.execute(_insert(session, Chunk).on_conflict_do_nothing(index_elements=["job_id", "index"]), rows)
     session.execute(sa.update(Job).where(Job.id == job_id).values(n_chunks=n_chunks))
@@ -248,37 +322,50 @@ def list_chunks(session: Session, job_id: str) -> list[Chunk]:
     return list(session.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index)))
 
 
-def claim_chunk(session: Session, job_id: str, index: int, worker: str | None,
-                queue_job_id: str | None = None) -> Chunk | None:
+def claim_chunk(
+    session: Session, job_id: str, index: int, worker: str | None, queue_job_id: str | None = None
+) -> Chunk | None:
     """Mark a chunk running for this attempt (attempts += 1). None if it is already finished/canceled."""
     res = session.execute(
         sa.update(Chunk)
-        .where(Chunk.job_id == job_id, Chunk.index == index,
-               Chunk.status.in_([ChunkStatus.queued, ChunkStatus.running, ChunkStatus.failed]))
-        .values(status=ChunkStatus.running, attempts=Chunk.attempts + 1, worker=worker, started_at=utcnow(),
-                heartbeat_at=utcnow(), queue_job_id=queue_job_id, error=None)
+        .where(
+            Chunk.job_id == job_id,
+            Chunk.index == index,
+            Chunk.status.in_([ChunkStatus.queued, ChunkStatus.running, ChunkStatus.failed]),
+        )
+        .values(
+            status=ChunkStatus.running,
+            attempts=Chunk.attempts + 1,
+            worker=worker,
+            started_at=utcnow(),
+            heartbeat_at=utcnow(),
+            queue_job_id=queue_job_id,
+            error=None,
+        )
     )
-    if res.rowcount != 1:
+    if _rowcount(res) != 1:
         return None
     return get_chunk(session, job_id, index)
 
 
-def finish_chunk(session: Session, job_id: str, index: int, status: ChunkStatus,
-                 error: Mapping[str, Any] | None = None) -> None:
+def finish_chunk(
+    session: Session, job_id: str, index: int, status: ChunkStatus, error: Mapping[str, Any] | None = None
+) -> None:
     session.execute(
-        sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.index == index, Chunk.status != ChunkStatus.succeeded)
+        sa.update(Chunk)
+        .where(Chunk.job_id == job_id, Chunk.index == index, Chunk.status != ChunkStatus.succeeded)
         .values(status=status, finished_at=utcnow(), error=dict(error) if error else None)
     )
 
 
 def touch_chunk(session: Session, job_id: str, index: int) -> None:
-    session.execute(sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.index == index)
-                    .values(heartbeat_at=utcnow()))
+    session.execute(sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.index == index).values(heartbeat_at=utcnow()))
 
 
 def chunk_status_counts(session: Session, job_id: str) -> dict[str, int]:
-    rows = session.execute(sa.select(Chunk.status, sa.func.count()).where(Chunk.job_id == job_id)
-                           .group_by(Chunk.status)).all()
+    rows = session.execute(
+        sa.select(Chunk.status, sa.func.count()).where(Chunk.job_id == job_id).group_by(Chunk.status)
+    ).all()
     return {ChunkStatus(s).value: int(n) for s, n in rows}
 
 
@@ -288,9 +375,17 @@ def insert_candidates(session: Session, job_id: str, rows: Iterable[Mapping[str,
 
     Each row: ``index, chunk_index, object_id, hand_id, px…qz, pose (4×4 list), joints (dict)``.
     """
-    rows = [{**r, "job_id": job_id, "status": CandidateStatus.pending.value, "trials_run": 0, "n_diverged": 0,
-             "n_infeasible": 0}
-            for r in rows]
+    rows = [
+        {
+            **r,
+            "job_id": job_id,
+            "status": CandidateStatus.pending.value,
+            "trials_run": 0,
+            "n_diverged": 0,
+            "n_infeasible": 0,
+        }
+        for r in rows
+    ]
     if not rows:
         return 0
     before = count_candidates(session, job_id)
@@ -302,28 +397,43 @@ def count_candidates(session: Session, job_id: str, status: CandidateStatus | No
     stmt = sa.select(sa.func.count()).select_from(Candidate).where(Candidate.job_id == job_id)
     if status is not None:
         stmt = stmt.where(Candidate.status == status)
-    return int(session.scalar(stmt))
+    return int(session.scalar(stmt) or 0)
 
 
 def chunk_candidates(session: Session, job_id: str, start: int, stop: int) -> list[Candidate]:
-    stmt = (sa.select(Candidate).where(Candidate.job_id == job_id, Candidate.index >= start, Candidate.index < stop)
-            .order_by(Candidate.index))
+    stmt = (
+        sa.select(Candidate)
+        .where(Candidate.job_id == job_id, Candidate.index >= start, Candidate.index < stop)
+        .order_by(Candidate.index)
+    )
     return list(session.scalars(stmt))
 
 
-def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, status: CandidateStatus,
-                           scores: Mapping[str, float | None], trials_run: int, stopped_early: str | None,
-                           n_diverged: int = 0, n_infeasible: int = 0, failure_reason: str | None = None,
-                           result: Mapping[str, Any] | None = None, wall_time_s: float | None = None,
-                           worker: str | None = None, trials: Sequence[Mapping[str, Any]] = (),
-                           prefilter: Mapping[str, Any] | None = None) -> bool:
+def write_candidate_result(
+    session: Session,
+    candidate_id: int,
+    job_id: str,
+    *,
+    status: CandidateStatus,
+    scores: Mapping[str, float | None],
+    trials_run: int,
+    stopped_early: str | None,
+    n_diverged: int = 0,
+    n_infeasible: int = 0,
+    failure_reason: str | None = None,
+    result: Mapping[str, Any] | None = None,
+    wall_time_s: float | None = None,
+    worker: str | None = None,
+    trials: Sequence[Mapping[str, Any]] = (),
+    prefilter: Mapping[str, Any] | None = None,
+) -> bool:
     """Record a candidate's evaluation once. Returns False (and changes nothing) if it was already recorded.
 
     ``prefilter`` (the static pre-filter's verdict, JSON) is added to the candidate's ``provenance``.
 
-    ``scores`` maps method columns (``sa`` … ``dcu``, ``*_se``, ``p_success``, ``p_success_lo``/``_hi``) to values; ``trials`` are optional per-trial rows
-    (``trial_index, perturbation, b, c, c_max, a, diverged, infeasible``). The job's counters are bumped in the
-    same transaction, so they stay exact under retries.
+    ``scores`` maps method columns (``sa`` … ``dcu``, ``*_se``, ``p_success``, ``p_success_lo``/``_hi``) to values;
+    ``trials`` are optional per-trial rows (``trial_index, perturbation, b, c, c_max, a, diverged, infeasible``).
+    The job's counters are bumped in the same transaction, so they stay exact under retries.
     """
     bad = set(scores) - set(ORDERABLE)
     if bad:
@@ -331,24 +441,35 @@ def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, 
     res = session.execute(
         sa.update(Candidate)
         .where(Candidate.id == candidate_id, Candidate.status == CandidateStatus.pending)
-        .values(status=status, trials_run=int(trials_run), stopped_early=stopped_early, n_diverged=int(n_diverged),
-                n_infeasible=int(n_infeasible),
-                failure_reason=failure_reason, result=dict(result) if result is not None else None,
-                wall_time_s=wall_time_s, worker=worker, evaluated_at=utcnow(),
-                **{k: (None if v is None else float(v)) for k, v in scores.items()})
+        .values(
+            status=status,
+            trials_run=int(trials_run),
+            stopped_early=stopped_early,
+            n_diverged=int(n_diverged),
+            n_infeasible=int(n_infeasible),
+            failure_reason=failure_reason,
+            result=dict(result) if result is not None else None,
+            wall_time_s=wall_time_s,
+            worker=worker,
+            evaluated_at=utcnow(),
+            **{k: (None if v is None else float(v)) for k, v in scores.items()},
+        )
     )
-    if res.rowcount != 1:
+    if _rowcount(res) != 1:
         return False
     if prefilter is not None:
-        cand = session.get(Candidate, candidate_id)
+        cand = session.get_one(Candidate, candidate_id)
         cand.provenance = {**(cand.provenance or {}), "prefilter": dict(prefilter)}
     if trials:
         trial_rows = [{"candidate_id": candidate_id, "infeasible": False, **t} for t in trials]
-        session.execute(_insert(session, Trial).on_conflict_do_nothing(
-            index_elements=["candidate_id", "trial_index"]), trial_rows)
+        session.execute(
+            _insert(session, Trial).on_conflict_do_nothing(index_elements=["candidate_id", "trial_index"]), trial_rows
+        )
     failed = status == CandidateStatus.failed or stopped_early == "infeasible"
     session.execute(
-        sa.update(Job).where(Job.id == job_id).values(
+        sa.update(Job)
+        .where(Job.id == job_id)
+        .values(
             candidates_done=Job.candidates_done + 1,
             trials_done=Job.trials_done + int(trials_run),
             trials_infeasible=Job.trials_infeasible + int(n_infeasible),
@@ -357,8 +478,10 @@ def write_candidate_result(session: Session, candidate_id: int, job_id: str, *, 
             stopped_stage2=Job.stopped_stage2 + int(stopped_early == "stage2" and not failed),
             ran_full=Job.ran_full + int(stopped_early is None and not failed),
             candidates_failed=Job.candidates_failed + int(failed),
-            progress=sa.case((Job.candidates_planned > 0,
-                              sa.cast(Job.candidates_done + 1, sa.Float) / Job.candidates_planned), else_=1.0),
+            progress=sa.case(
+                (Job.candidates_planned > 0, sa.cast(Job.candidates_done + 1, sa.Float) / Job.candidates_planned),
+                else_=1.0,
+            ),
             updated_at=utcnow(),
         )
     )
@@ -374,23 +497,35 @@ def list_candidates(session: Session, job_id: str) -> list[Candidate]:
 
 
 def count_trials(session: Session, job_id: str) -> int:
-    stmt = (sa.select(sa.func.count()).select_from(Trial).join(Candidate, Trial.candidate_id == Candidate.id)
-            .where(Candidate.job_id == job_id))
-    return int(session.scalar(stmt))
+    stmt = (
+        sa.select(sa.func.count())
+        .select_from(Trial)
+        .join(Candidate, Trial.candidate_id == Candidate.id)
+        .where(Candidate.job_id == job_id)
+    )
+    return int(session.scalar(stmt) or 0)
 
 
 def candidate_public(c: Candidate) -> dict[str, Any]:
     """A candidate as a JSON-ready dict (pose as position + quaternion w,x,y,z and 4×4, all scores)."""
     return {
-        "id": c.id, "job_id": c.job_id, "index": c.index, "status": CandidateStatus(c.status).value,
-        "position_m": [c.px, c.py, c.pz], "quaternion_wxyz": [c.qw, c.qx, c.qy, c.qz], "pose": c.pose,
+        "id": c.id,
+        "job_id": c.job_id,
+        "index": c.index,
+        "status": CandidateStatus(c.status).value,
+        "position_m": [c.px, c.py, c.pz],
+        "quaternion_wxyz": [c.qw, c.qx, c.qy, c.qz],
+        "pose": c.pose,
         "joints": c.joints,
         "scores": {k: getattr(c, k) for k in SCORE_COLUMNS},
         "standard_errors": {k: getattr(c, f"{k}_se") for k in ("sau", "dau", "dbu", "dcu")},
         "p_success": c.p_success,
         "p_success_ci95": [c.p_success_lo, c.p_success_hi] if c.p_success_lo is not None else None,
-        "trials_run": c.trials_run, "stopped_early": c.stopped_early, "n_diverged": c.n_diverged,
-        "n_infeasible": c.n_infeasible, "failure_reason": c.failure_reason,
+        "trials_run": c.trials_run,
+        "stopped_early": c.stopped_early,
+        "n_diverged": c.n_diverged,
+        "n_infeasible": c.n_infeasible,
+        "failure_reason": c.failure_reason,
     }
 
 
@@ -400,28 +535,45 @@ def write_grasp_set(session: Session, job_id: str, rule: Mapping[str, Any], cand
     job = session.get(Job, job_id)
     if job is None:
         raise LookupError(f"no job {job_id}")
-    session.execute(_insert(session, GraspSet).values(
-        job_id=job_id, object_id=job.object_id, hand_id=job.hand_id, rule=dict(rule),
-        n_members=len(candidate_ids), created_at=utcnow()).on_conflict_do_nothing(index_elements=["job_id"]))
+    session.execute(
+        _insert(session, GraspSet)
+        .values(
+            job_id=job_id,
+            object_id=job.object_id,
+            hand_id=job.hand_id,
+            rule=dict(rule),
+            n_members=len(candidate_ids),
+            created_at=utcnow(),
+        )
+        .on_conflict_do_nothing(index_elements=["job_id"])
+    )
     gs = session.scalars(sa.select(GraspSet).where(GraspSet.job_id == job_id)).one()
     if candidate_ids:
-        rows = [{"grasp_set_id": gs.id, "rank": r, "candidate_id": int(cid)}
-                for r, cid in enumerate(candidate_ids, start=1)]
-        session.execute(_insert(session, GraspSetMember).on_conflict_do_nothing(
-            index_elements=["grasp_set_id", "rank"]), rows)
+        rows = [
+            {"grasp_set_id": gs.id, "rank": r, "candidate_id": int(cid)} for r, cid in enumerate(candidate_ids, start=1)
+        ]
+        session.execute(
+            _insert(session, GraspSetMember).on_conflict_do_nothing(index_elements=["grasp_set_id", "rank"]), rows
+        )
     return gs
 
 
 def get_grasp_set(session: Session, grasp_set_id: int) -> GraspSet | None:
     """A grasp set with its ranked members and their candidates loaded."""
-    stmt = (sa.select(GraspSet).where(GraspSet.id == grasp_set_id)
-            .options(selectinload(GraspSet.members).selectinload(GraspSetMember.candidate)))
+    stmt = (
+        sa.select(GraspSet)
+        .where(GraspSet.id == grasp_set_id)
+        .options(selectinload(GraspSet.members).selectinload(GraspSetMember.candidate))
+    )
     return session.scalars(stmt).one_or_none()
 
 
 def grasp_set_for_job(session: Session, job_id: str) -> GraspSet | None:
-    stmt = (sa.select(GraspSet).where(GraspSet.job_id == job_id)
-            .options(selectinload(GraspSet.members).selectinload(GraspSetMember.candidate)))
+    stmt = (
+        sa.select(GraspSet)
+        .where(GraspSet.job_id == job_id)
+        .options(selectinload(GraspSet.members).selectinload(GraspSetMember.candidate))
+    )
     return session.scalars(stmt).one_or_none()
 
 
@@ -432,16 +584,25 @@ def grasp_set_id_for_job(session: Session, job_id: str) -> int | None:
 def mark_job_succeeded(session: Session, job_id: str) -> bool:
     """running/queued → succeeded; True if this call made the transition."""
     res = session.execute(
-        sa.update(Job).where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
+        sa.update(Job)
+        .where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
         .values(status=JobStatus.succeeded, finished_at=utcnow(), updated_at=utcnow(), progress=1.0)
     )
-    return res.rowcount == 1
+    return _rowcount(res) == 1
 
 
 # ----------------------------------------------------------------------------------------------- planner query
-def top_grasps(session: Session, object_id: int, hand: int | str, *, order_by: str = "dcu",
-               min_scores: Mapping[str, float] | None = None, limit: int = 30, job_id: str | None = None,
-               descending: bool = True) -> list[Candidate]:
+def top_grasps(
+    session: Session,
+    object_id: int,
+    hand: int | str,
+    *,
+    order_by: str = "dcu",
+    min_scores: Mapping[str, float] | None = None,
+    limit: int = 30,
+    job_id: str | None = None,
+    descending: bool = True,
+) -> list[Candidate]:
     """The best evaluated grasps of an object for a hand: filter ``column >= value`` for each of ``min_scores``
     (e.g. ``{"dbu": 0.9}``), order by ``order_by`` (a method column such as ``"dcu"``), at most ``limit`` rows.
 
@@ -454,8 +615,12 @@ def top_grasps(session: Session, object_id: int, hand: int | str, *, order_by: s
     if hand_id is None:
         return []
     col = getattr(Candidate, order_by)
-    stmt = sa.select(Candidate).where(Candidate.object_id == object_id, Candidate.hand_id == hand_id,
-                                      Candidate.status == CandidateStatus.done, col.is_not(None))
+    stmt = sa.select(Candidate).where(
+        Candidate.object_id == object_id,
+        Candidate.hand_id == hand_id,
+        Candidate.status == CandidateStatus.done,
+        col.is_not(None),
+    )
     for name, value in (min_scores or {}).items():
         if name not in ORDERABLE:
             raise ValueError(f"filter column must be one of {ORDERABLE}")

@@ -27,7 +27,7 @@ def normalize_url(url: str) -> str:
     """Map ``postgresql://`` / ``postgres://`` to the psycopg 3 driver; other URLs are returned unchanged."""
     for prefix in ("postgresql://", "postgres://"):
         if url.startswith(prefix):
-            return "postgresql+psycopg://" + url[len(prefix):]
+            return "postgresql+psycopg://" + url[len(prefix) :]
     return url
 
 

@@ -43,8 +43,9 @@ MUG_MASS_KG = 0.08  # Kim et al. 2013, Table I (plastic mug)
 
 def make_mug(outer: float = 0.04, height: float = 0.095, wall: float = 0.004, bottom: float = 0.006) -> trimesh.Trimesh:
     """The mug of ``scripts/demo.sh`` and the tests (metres): a revolved cup united with a torus handle on +X."""
-    profile = np.array([[0.0, 0.0], [outer, 0.0], [outer, height], [outer - wall, height],
-                        [outer - wall, bottom], [0.0, bottom]])
+    profile = np.array(
+        [[0.0, 0.0], [outer, 0.0], [outer, height], [outer - wall, height], [outer - wall, bottom], [0.0, bottom]]
+    )
     cup = trimesh.creation.revolve(profile, sections=48)
     handle = trimesh.creation.torus(major_radius=0.028, minor_radius=0.006, major_sections=32, minor_sections=12)
     handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
@@ -76,15 +77,19 @@ def main() -> None:
     mug = make_mug()
     assert mug.is_volume and mug.body_count == 1
     mug.export(HERE / "mug.stl")
-    obj = prepare_object(load_mesh(HERE / "mug.stl", units="m"), mass_kg=MUG_MASS_KG, mu_hand=0.47, mu_table=0.19,
-                         name="mug")
+    obj = prepare_object(
+        load_mesh(HERE / "mug.stl", units="m"), mass_kg=MUG_MASS_KG, mu_hand=0.47, mu_table=0.19, name="mug"
+    )
 
     barrett = get_hand("barrett")
     r = 0.042  # palm 2 mm off the 40 mm wall
-    grasps = [barrett_side_grasp(-r, 0.0, 0.0475, 180.0), barrett_side_grasp(-r, 0.0, 0.07, 180.0),
-              barrett_side_grasp(-r, 0.0, 0.06, 180.0),
-              barrett_side_grasp(r * math.cos(math.radians(240)), r * math.sin(math.radians(240)), 0.05, 240.0),
-              barrett_side_grasp(r * math.cos(math.radians(120)), r * math.sin(math.radians(120)), 0.05, 120.0)]
+    grasps = [
+        barrett_side_grasp(-r, 0.0, 0.0475, 180.0),
+        barrett_side_grasp(-r, 0.0, 0.07, 180.0),
+        barrett_side_grasp(-r, 0.0, 0.06, 180.0),
+        barrett_side_grasp(r * math.cos(math.radians(240)), r * math.sin(math.radians(240)), 0.05, 240.0),
+        barrett_side_grasp(r * math.cos(math.radians(120)), r * math.sin(math.radians(120)), 0.05, 120.0),
+    ]
     for i, g in enumerate(grasps):
         assert feasible(obj, barrett, g), f"Barrett grasp {i} starts in collision"
     # grasp.json holds one object, not a list (what `graspset trial --grasp` reads)
@@ -102,10 +107,13 @@ def main() -> None:
     write_grasps(HERE / "mug_jaw.h5", jaw_grasps, object_file="mug.stl")
 
     rates = [0.9, 0.8, 0.6, 0.7, 0.3]  # illustrative, see the module docstring
-    (HERE / "measured.csv").write_text("grasp_index,success_rate\n"
-                                       + "".join(f"{i},{r}\n" for i, r in enumerate(rates)))
-    print(f"wrote {HERE}: mug.stl ({len(mug.faces)} faces), grasp.json, grasps.json ({len(grasps)}), "
-          f"mug_jaw.h5 ({len(jaw_grasps)}), measured.csv")
+    (HERE / "measured.csv").write_text(
+        "grasp_index,success_rate\n" + "".join(f"{i},{r}\n" for i, r in enumerate(rates))
+    )
+    print(
+        f"wrote {HERE}: mug.stl ({len(mug.faces)} faces), grasp.json, grasps.json ({len(grasps)}), "
+        f"mug_jaw.h5 ({len(jaw_grasps)}), measured.csv"
+    )
 
 
 if __name__ == "__main__":

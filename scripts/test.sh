@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# The README's test command: installs what the tests need, starts throwaway Redis and PostgreSQL servers
-# when their binaries exist (else uses GRASPSET_REDIS_URL / GRASPSET_TEST_PG_URL as given), runs pytest.
+# The README's test command: installs what the tests need, checks style, import boundaries and types (ruff format,
+# ruff check, mypy; configured in pyproject.toml), starts throwaway Redis and PostgreSQL servers when their binaries
+# exist (else uses GRASPSET_REDIS_URL / GRASPSET_TEST_PG_URL as given), runs pytest. A lint or type failure fails the
+# script (after pytest has run, so one run reports both); otherwise the exit code is pytest's.
 # Extra arguments go to pytest, e.g. `scripts/test.sh -m slow` or `scripts/test.sh tests/unit`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,6 +18,12 @@ if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
     || echo "warning: could not install chromium; browser tests will skip"
 fi
+
+# Lint and types first: fast, and a failure here is a failure of the whole command.
+lint_failed=0
+.venv/bin/ruff format --check --force-exclude --quiet . || { echo "ruff format: run 'ruff format .'" >&2; lint_failed=1; }
+.venv/bin/ruff check --force-exclude --quiet . || lint_failed=1
+.venv/bin/mypy || lint_failed=1
 
 RUN=$(mktemp -d /tmp/graspset-test.XXXXXX)
 cleanup() {
@@ -62,6 +70,10 @@ rc=$?
 set -e
 if [ "$rc" = 5 ]; then
   echo "pytest collected no tests: treating that as a failure" >&2
+  exit 1
+fi
+if [ "$rc" = 0 ] && [ "$lint_failed" = 1 ]; then
+  echo "lint or type check failed (see above)" >&2
   exit 1
 fi
 exit "$rc"

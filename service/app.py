@@ -55,8 +55,9 @@ def _start_reaper(settings: Any, executor: Any) -> Any:
     return Reaper(settings).start()
 
 
-def create_app(settings: Any | None = None, *, executor: Any | None = None, database: Any | None = None,
-               dashboard: bool = True) -> FastAPI:
+def create_app(
+    settings: Any | None = None, *, executor: Any | None = None, database: Any | None = None, dashboard: bool = True
+) -> FastAPI:
     """Build the API. ``settings`` defaults to :func:`worker.settings.get_settings`; ``executor``/``database`` may be
     given (tests, the embedded CLI) and are then not closed by the app; ``dashboard=False`` leaves the HTML
     dashboard out (API-only deployments and tests)."""
@@ -99,19 +100,29 @@ def create_app(settings: Any | None = None, *, executor: Any | None = None, data
         redoc_url=None,
     )
     app.state.settings = settings
-    app.state.api_keys = ApiKeys(read=_secret_values(settings.api_keys_read),
-                                 submit=_secret_values(settings.api_keys_submit))
+    app.state.api_keys = ApiKeys(
+        read=_secret_values(settings.api_keys_read), submit=_secret_values(settings.api_keys_submit)
+    )
     install_problem_handlers(app)
-    app.add_middleware(UploadLimitMiddleware, max_bytes=settings.max_upload_bytes, prefixes=("/v1/objects",),
-                       max_other_bytes=getattr(settings, "max_json_bytes", None))
+    app.add_middleware(
+        UploadLimitMiddleware,
+        max_bytes=settings.max_upload_bytes,
+        prefixes=("/v1/objects",),
+        max_other_bytes=getattr(settings, "max_json_bytes", None),
+    )
     trusted = tuple(getattr(settings, "trusted_proxies", ()) or ())
-    app.add_middleware(CrossSiteRequestMiddleware, allowed_origins=getattr(settings, "allowed_origins", ()) or (),
-                       trusted_proxies=trusted)
+    app.add_middleware(
+        CrossSiteRequestMiddleware,
+        allowed_origins=getattr(settings, "allowed_origins", ()) or (),
+        trusted_proxies=trusted,
+    )
     app.add_middleware(SecurityHeadersMiddleware)  # outermost: also on 403/413 answered by the ones inside
     secret = getattr(settings, "session_secret", None)
-    app.state.sessions = SessionTokens(app.state.api_keys,
-                                       secret=secret.get_secret_value() if hasattr(secret, "get_secret_value")
-                                       else secret, ttl_s=getattr(settings, "session_ttl_s", 12 * 3600))
+    app.state.sessions = SessionTokens(
+        app.state.api_keys,
+        secret=secret.get_secret_value() if hasattr(secret, "get_secret_value") else secret,
+        ttl_s=getattr(settings, "session_ttl_s", 12 * 3600),
+    )
     for module in (health, objects, jobs, grasp_sets, hands):
         app.include_router(module.router)
     _install_docs(app)
@@ -136,9 +147,13 @@ def _install_docs(app: FastAPI) -> None:
     @app.get("/docs", include_in_schema=False, response_class=HTMLResponse)
     def swagger_ui() -> HTMLResponse:
         return get_swagger_ui_html(
-            openapi_url=app.openapi_url, title="graspset API", oauth2_redirect_url="/docs/oauth2-redirect",
-            swagger_js_url="/static/swagger-ui/swagger-ui-bundle.js", swagger_css_url="/static/swagger-ui/swagger-ui.css",
-            swagger_favicon_url="/static/swagger-ui/favicon-32x32.png", swagger_ui_parameters={"validatorUrl": None},
+            openapi_url=app.openapi_url,
+            title="graspset API",
+            oauth2_redirect_url="/docs/oauth2-redirect",
+            swagger_js_url="/static/swagger-ui/swagger-ui-bundle.js",
+            swagger_css_url="/static/swagger-ui/swagger-ui.css",
+            swagger_favicon_url="/static/swagger-ui/favicon-32x32.png",
+            swagger_ui_parameters={"validatorUrl": None},
         )
 
     @app.get("/docs/oauth2-redirect", include_in_schema=False, response_class=HTMLResponse)
@@ -147,9 +162,13 @@ def _install_docs(app: FastAPI) -> None:
 
     @app.get("/redoc", include_in_schema=False, response_class=HTMLResponse)
     def redoc() -> HTMLResponse:
-        return get_redoc_html(openapi_url=app.openapi_url, title="graspset API",
-                              redoc_js_url="/static/redoc/redoc.standalone.js",
-                              redoc_favicon_url="/static/swagger-ui/favicon-32x32.png", with_google_fonts=False)
+        return get_redoc_html(
+            openapi_url=app.openapi_url,
+            title="graspset API",
+            redoc_js_url="/static/redoc/redoc.standalone.js",
+            redoc_favicon_url="/static/swagger-ui/favicon-32x32.png",
+            with_google_fonts=False,
+        )
 
 
 def _install_dashboard(app: FastAPI) -> None:

@@ -33,8 +33,11 @@ def _rule(job: Job) -> tuple[str, int, list[tuple[str, str, float]]]:
     text = str(sel.get("rule") or "DcU|DbU>=0.9")
     top_n = int(sel.get("top_n") or 30)
     # The filter grammar of sim.selection ("MEASURE OP NUMBER" after each "|"), read here without importing sim.
-    filters = [(m.group(1).lower(), m.group(2), float(m.group(3)))
-               for part in text.split("|")[1:] if (m := _FILTER_RE.match(part))]
+    filters = [
+        (m.group(1).lower(), m.group(2), float(m.group(3)))
+        for part in text.split("|")[1:]
+        if (m := _FILTER_RE.match(part))
+    ]
     return text, top_n, filters
 
 
@@ -55,11 +58,26 @@ def explain_job(session: Session, job: Job) -> dict[str, Any] | None:
     if n_members >= top_n:
         return None
     rows = session.execute(
-        sa.select(Candidate.index, Candidate.stopped_early, Candidate.status, Candidate.db, Candidate.dc,
-                  Candidate.dbu, Candidate.dcu, Candidate.dbu_se).where(Candidate.job_id == job.id)
+        sa.select(
+            Candidate.index,
+            Candidate.stopped_early,
+            Candidate.status,
+            Candidate.db,
+            Candidate.dc,
+            Candidate.dbu,
+            Candidate.dcu,
+            Candidate.dbu_se,
+        ).where(Candidate.job_id == job.id)
     ).all()
-    stages = {"planned": len(rows), "infeasible": 0, "not_lifted_nominal": 0, "stopped_stage2": 0, "ran_full": 0,
-              "failed": 0, "passed_rule": n_members}
+    stages = {
+        "planned": len(rows),
+        "infeasible": 0,
+        "not_lifted_nominal": 0,
+        "stopped_stage2": 0,
+        "ran_full": 0,
+        "failed": 0,
+        "passed_rule": n_members,
+    }
     best: dict[str, dict[str, Any] | None] = {m: None for m in BEST_MEASURES}
     for r in rows:
         status = getattr(r.status, "value", r.status)
@@ -81,41 +99,64 @@ def explain_job(session: Session, job: Job) -> dict[str, Any] | None:
     n = max(len(rows), 1)
     hints: list[str] = []
     if stages["not_lifted_nominal"] + stages["infeasible"] >= 0.5 * n:
-        hints.append("Most candidates failed before any perturbed trial (the open hand started in collision, or "
-                     "the unperturbed grasp did not lift the object). Check the mesh units and mass first (an object "
-                     "10× too large or heavy cannot be held); then sample more candidates (--candidates / "
-                     "sampling.n_candidates) — on small or thin objects only a few approaches fit the hand.")
+        hints.append(
+            "Most candidates failed before any perturbed trial (the open hand started in collision, or "
+            "the unperturbed grasp did not lift the object). Check the mesh units and mass first (an object "
+            "10× too large or heavy cannot be held); then sample more candidates (--candidates / "
+            "sampling.n_candidates) — on small or thin objects only a few approaches fit the hand."
+        )
     if stages["stopped_stage2"] >= 0.3 * n:
-        hints.append("Many grasps held without pose error but dropped the object under it (stopped after the first "
-                     "10 perturbed trials). If your robot places the object more precisely than 5 mm / 5°, lower "
-                     "--e-p-mm / --e-r-deg; or lower the early-termination threshold (--stage2-threshold).")
+        hints.append(
+            "Many grasps held without pose error but dropped the object under it (stopped after the first "
+            "10 perturbed trials). If your robot places the object more precisely than 5 mm / 5°, lower "
+            "--e-p-mm / --e-r-deg; or lower the early-termination threshold (--stage2-threshold)."
+        )
     for measure, op, threshold in filters:
         b = best.get(measure)
         if b is not None and op in (">=", ">") and b["value"] < threshold:
             name = measure_name(measure)
-            hints.append(f"The rule keeps only candidates with {name} {op} {threshold:g}, and the best {name} seen "
-                         f"was {b['value']:.3f} (candidate {b['candidate_index']}). Relax the rule (e.g. --rule "
-                         f"\"DcU|{name}>={max(0.0, round(b['value'] - 0.05, 1)):g}\") or evaluate more candidates.")
+            hints.append(
+                f"The rule keeps only candidates with {name} {op} {threshold:g}, and the best {name} seen "
+                f"was {b['value']:.3f} (candidate {b['candidate_index']}). Relax the rule (e.g. --rule "
+                f'"DcU|{name}>={max(0.0, round(b["value"] - 0.05, 1)):g}") or evaluate more candidates.'
+            )
     if stages["failed"]:
         hints.append(f"{stages['failed']} candidates failed with an error; their reasons are in the job's failures.")
     if 0 < n_members < top_n and not hints:
-        hints.append(f"Only {n_members} of the {stages['planned']} candidates passed the rule; more candidates give a "
-                     f"fuller set.")
+        hints.append(
+            f"Only {n_members} of the {stages['planned']} candidates passed the rule; more candidates give a "
+            f"fuller set."
+        )
     if not hints:
         hints.append("Sample more candidates, or relax the selection rule.")
 
     lost = stages["not_lifted_nominal"] + stages["infeasible"]
-    summary = (f"{'No grasp' if n_members == 0 else f'Only {n_members} grasps'} passed the rule {text!r} "
-               f"(top {top_n}): of {stages['planned']} candidates, {lost} failed before the perturbed trials "
-               f"({stages['infeasible']} started in collision, {stages['not_lifted_nominal']} did not lift the object "
-               f"unperturbed), {stages['stopped_stage2']} stopped after the first perturbed trials, "
-               f"{stages['ran_full']} ran all of them.")
-    return {"summary": summary, "rule": text, "top_n": top_n, "grasp_set_size": int(n_members), "stages": stages,
-            "best": best, "hints": hints}
+    summary = (
+        f"{'No grasp' if n_members == 0 else f'Only {n_members} grasps'} passed the rule {text!r} "
+        f"(top {top_n}): of {stages['planned']} candidates, {lost} failed before the perturbed trials "
+        f"({stages['infeasible']} started in collision, {stages['not_lifted_nominal']} did not lift the object "
+        f"unperturbed), {stages['stopped_stage2']} stopped after the first perturbed trials, "
+        f"{stages['ran_full']} ran all of them."
+    )
+    return {
+        "summary": summary,
+        "rule": text,
+        "top_n": top_n,
+        "grasp_set_size": int(n_members),
+        "stages": stages,
+        "best": best,
+        "hints": hints,
+    }
 
 
 def format_explanation(expl: dict[str, Any]) -> list[str]:
     """The explanation as plain text lines (CLI)."""
-    best = ", ".join(f"{measure_name(m)} {b['value']:.3f} (cand. {b['candidate_index']})"
-                     for m, b in expl["best"].items() if b is not None) or "none (no candidate was scored)"
+    best = (
+        ", ".join(
+            f"{measure_name(m)} {b['value']:.3f} (cand. {b['candidate_index']})"
+            for m, b in expl["best"].items()
+            if b is not None
+        )
+        or "none (no candidate was scored)"
+    )
     return [expl["summary"], f"best scores seen: {best}", *[f"hint: {h}" for h in expl["hints"]]]

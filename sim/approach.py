@@ -39,8 +39,9 @@ class Sweep:
     reason: str | None = None
 
 
-def sweep_approach(scene, T_plan: np.ndarray, joints: dict[str, float] | None, distance_m: float,
-                   step_m: float) -> Sweep:
+def sweep_approach(
+    scene, T_plan: np.ndarray, joints: dict[str, float] | None, distance_m: float, step_m: float
+) -> Sweep:
     """Sweep the open hand (preshape ``joints``) from ``distance_m`` behind ``T_plan`` to ``T_plan`` in ``step_m``
     steps (the last one shorter) on ``scene`` (a :class:`sim.engine.KinematicScene`); see :class:`Sweep`."""
     scene.set_hand(offset_along_approach(T_plan, -distance_m), joints)

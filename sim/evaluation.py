@@ -21,8 +21,9 @@ the same inputs give bit-identical scores regardless of chunking, retries or wor
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,9 @@ from .uncertainty import E_P_DEFAULT_M, E_R_DEFAULT_RAD, perturbation_matrix, sa
 #: Stages at which an evaluation can stop before ``n_samples`` perturbed trials.
 STOP_NOMINAL = "nominal"  # the nominal trial failed (B < nominal_min_b)
 STOP_STAGE2 = "stage2"  # mean B of the first stage2_samples perturbed trials < stage2_threshold
-STOP_PREFILTER = "prefilter"  # the static pre-filter found no two opposing fingers touching (sim.static_grasp.prefilter)
+STOP_PREFILTER = (
+    "prefilter"  # the static pre-filter found no two opposing fingers touching (sim.static_grasp.prefilter)
+)
 STOP_INFEASIBLE = "infeasible"  # the nominal retreat pose (approach start) collides with the object or table
 
 
@@ -99,7 +102,8 @@ class TrialRecord:
 
 @dataclass
 class GraspScore:
-    """The scores of one grasp. ``dbu``/``dcu`` and their SEs are None when no perturbed trial ran (SE: fewer than 2)."""
+    """The scores of one grasp. ``dbu``/``dcu`` and their SEs are None when no perturbed trial ran (an SE also
+    when fewer than 2 ran)."""
 
     db: float  # nominal trial Measure B
     dc: float  # nominal trial Measure C (final-pose variant)
@@ -140,16 +144,25 @@ class GraspScore:
     def to_json(self) -> dict:
         nominal = self.nominal.to_json() if hasattr(self.nominal, "to_json") else None
         return {
-            "db": self.db, "dc": self.dc,
-            "dbu": self.dbu, "dbu_se": self.dbu_se, "dcu": self.dcu, "dcu_se": self.dcu_se, "dcu_max": self.dcu_max,
+            "db": self.db,
+            "dc": self.dc,
+            "dbu": self.dbu,
+            "dbu_se": self.dbu_se,
+            "dcu": self.dcu,
+            "dcu_se": self.dcu_se,
+            "dcu_max": self.dcu_max,
             "dcu_max_se": self.dcu_max_se,
-            "trials_run": self.trials_run, "stopped_early": self.stopped_early,
-            "n_infeasible": self.n_infeasible, "infeasible_share": self.infeasible_share,
+            "trials_run": self.trials_run,
+            "stopped_early": self.stopped_early,
+            "n_infeasible": self.n_infeasible,
+            "infeasible_share": self.infeasible_share,
             "n_diverged": self.n_diverged,
             "p_success": self.p_success,
             "p_success_ci95": list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
-            "n_held": self.n_held, "n_counted": self.n_counted,
-            "nominal": nominal, "trials": [t.to_json() for t in self.trials],
+            "n_held": self.n_held,
+            "n_counted": self.n_counted,
+            "nominal": nominal,
+            "trials": [t.to_json() for t in self.trials],
         }
 
 
@@ -183,10 +196,18 @@ def _mean_se(values: list[float]) -> tuple[float | None, float | None]:
     return mean, se
 
 
-def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, policy: EvaluationPolicy = EvaluationPolicy(),
-                   rng: np.random.Generator, should_stop: Callable[[], bool] | None = None,
-                   on_trial: Callable[[int, Any], None] | None = None,
-                   trial_fn: Callable[..., Any] | None = None) -> GraspScore:
+def evaluate_grasp(
+    obj: Any,
+    hand: Any,
+    grasp: Any,
+    *,
+    settings: Any = None,
+    policy: EvaluationPolicy = EvaluationPolicy(),
+    rng: np.random.Generator,
+    should_stop: Callable[[], bool] | None = None,
+    on_trial: Callable[[int, Any], None] | None = None,
+    trial_fn: Callable[..., Any] | None = None,
+) -> GraspScore:
     """Score one grasp by a nominal trial plus up to ``policy.n_samples`` perturbed trials.
 
     ``trial_fn(obj, hand, grasp, settings, perturbation=Δ)`` defaults to :func:`sim.trial.run_trial`. ``on_trial(i, r)``
@@ -195,7 +216,9 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
     i-th draw from ``rng`` (nothing else consumes it), so stopping early never changes the trials that did run.
     """
     if trial_fn is None:
-        from .trial import run_trial as trial_fn
+        from .trial import run_trial
+
+        trial_fn = run_trial
     if settings is None:
         from .trial_settings import TrialSettings
 
@@ -217,10 +240,24 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
         dbu, dbu_se = _mean_se(bs)
         dcu, dcu_se = _mean_se(cs)
         dcu_max, dcu_max_se = _mean_se(cms)
-        return GraspScore(db=db, dc=dc, dbu=dbu, dbu_se=dbu_se, dcu=dcu, dcu_se=dcu_se, dcu_max=dcu_max,
-                          dcu_max_se=dcu_max_se, trials_run=1 + counts["run"], stopped_early=stopped, nominal=nominal,
-                          trials=list(records) if policy.keep_trials else [], n_infeasible=counts["infeasible"],
-                          n_diverged=counts["diverged"], n_held=sum(1 for b in bs if b > 0), n_counted=len(bs))
+        return GraspScore(
+            db=db,
+            dc=dc,
+            dbu=dbu,
+            dbu_se=dbu_se,
+            dcu=dcu,
+            dcu_se=dcu_se,
+            dcu_max=dcu_max,
+            dcu_max_se=dcu_max_se,
+            trials_run=1 + counts["run"],
+            stopped_early=stopped,
+            nominal=nominal,
+            trials=list(records) if policy.keep_trials else [],
+            n_infeasible=counts["infeasible"],
+            n_diverged=counts["diverged"],
+            n_held=sum(1 for b in bs if b > 0),
+            n_counted=len(bs),
+        )
 
     if policy.early_termination:
         if nominal.infeasible:
@@ -245,10 +282,24 @@ def evaluate_grasp(obj: Any, hand: Any, grasp: Any, *, settings: Any = None, pol
             cs.append(c)
             cms.append(cm)
         if policy.keep_trials:
-            records.append(TrialRecord(index=i, translation_m=dp, rotvec_rad=dr, measure_b=b, measure_c=c,
-                                       measure_c_max=cm, diverged=result.diverged, infeasible=bool(result.infeasible),
-                                       result=result))
-        if (policy.early_termination and i == policy.stage2_samples and i < policy.n_samples
-                and (not bs or float(np.mean(bs)) < policy.stage2_threshold)):
+            records.append(
+                TrialRecord(
+                    index=i,
+                    translation_m=dp,
+                    rotvec_rad=dr,
+                    measure_b=b,
+                    measure_c=c,
+                    measure_c_max=cm,
+                    diverged=result.diverged,
+                    infeasible=bool(result.infeasible),
+                    result=result,
+                )
+            )
+        if (
+            policy.early_termination
+            and i == policy.stage2_samples
+            and i < policy.n_samples
+            and (not bs or float(np.mean(bs)) < policy.stage2_threshold)
+        ):
             return score(STOP_STAGE2)
     return score(None)

@@ -42,6 +42,9 @@ class Grasp:
         return out
 
     @classmethod
-    def from_json(cls, data: dict) -> "Grasp":
-        return cls(pose=np.asarray(data["pose"], dtype=float), joints=data.get("joints") or {},
-                   targets=data.get("targets") or {})
+    def from_json(cls, data: dict) -> Grasp:
+        return cls(
+            pose=np.asarray(data["pose"], dtype=float),
+            joints=data.get("joints") or {},
+            targets=data.get("targets") or {},
+        )

@@ -126,8 +126,9 @@ def read_acronym(path: str | Path) -> AcronymGrasps:
             grasps.append(Grasp(pose=T, joints=joints))
         except ValueError as exc:
             raise InvalidGrasp(f"{path}: grasps/transforms[{i}]: {exc}") from exc
-    return AcronymGrasps(grasps=grasps, object_scale=scale, object_file=object_file, gripper_type=gripper_type,
-                         success=success)
+    return AcronymGrasps(
+        grasps=grasps, object_scale=scale, object_file=object_file, gripper_type=gripper_type, success=success
+    )
 
 
 def read_grasps(path: str | Path) -> list[Grasp]:
@@ -140,8 +141,15 @@ def read_grasps(path: str | Path) -> list[Grasp]:
     return read_json_grasps(path)
 
 
-def write_grasps(path: str | Path, grasps: list[Grasp], *, format: str | None = None, object_file: str | None = None,
-                 object_scale: float = 1.0, success: np.ndarray | list[int] | None = None) -> None:
+def write_grasps(
+    path: str | Path,
+    grasps: list[Grasp],
+    *,
+    format: str | None = None,
+    object_file: str | None = None,
+    object_scale: float = 1.0,
+    success: np.ndarray | list[int] | None = None,
+) -> None:
     """Write grasps as our JSON file, or (``format="acronym"`` or an .h5/.hdf5 name) as ACRONYM-style HDF5.
 
     The ACRONYM writer stores ``grasps/transforms``, ``object/scale``, ``object/file`` (if given), ``gripper/type``
@@ -157,12 +165,14 @@ def write_grasps(path: str | Path, grasps: list[Grasp], *, format: str | None = 
         raise ValueError(f"unknown grasp file format {fmt!r} (json | acronym)")
     import h5py
 
-    openings = {g.joints.get("opening") for g in grasps} - {None}
+    openings = {o for g in grasps if (o := g.joints.get("opening")) is not None}
     if len(openings) > 1:
         raise InvalidGrasp("ACRONYM files hold one gripper configuration; the grasps have different openings")
     opening = openings.pop() if openings else 0.08
     with h5py.File(path, "w") as fh:
-        fh.create_dataset("grasps/transforms", data=np.array([g.pose for g in grasps], dtype=np.float64).reshape(-1, 4, 4))
+        fh.create_dataset(
+            "grasps/transforms", data=np.array([g.pose for g in grasps], dtype=np.float64).reshape(-1, 4, 4)
+        )
         if success is not None:
             flags = np.asarray(success, dtype=np.int64)
             if flags.shape != (len(grasps),):

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-C_LIMIT_M = 0.05                   # seed III-B, L for position (5 cm)
-C_LIMIT_RAD = math.radians(30.0)   # seed III-B, L for orientation (30°)
+C_LIMIT_M = 0.05  # seed III-B, L for position (5 cm)
+C_LIMIT_RAD = math.radians(30.0)  # seed III-B, L for orientation (30°)
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,8 @@ def deviation_score(delta: float, limit: float) -> float:
     return 0.0 if delta >= limit else 1.0 - delta / limit
 
 
-def measure_c(delta_p_m: float, delta_r_rad: float, limit_m: float = C_LIMIT_M, limit_rad: float = C_LIMIT_RAD) -> float:
+def measure_c(
+    delta_p_m: float, delta_r_rad: float, limit_m: float = C_LIMIT_M, limit_rad: float = C_LIMIT_RAD
+) -> float:
     """Measure C: the position and orientation scores of eq. 2 averaged (seed III-B)."""
     return 0.5 * (deviation_score(delta_p_m, limit_m) + deviation_score(delta_r_rad, limit_rad))

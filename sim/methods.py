@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +56,9 @@ def parse_methods(value: str | frozenset[str] | set[str] | list[str]) -> frozens
         names = {str(p).strip().lower() for p in value}
     unknown = names - ALL_METHODS
     if unknown or not names:
-        raise InvalidSettings(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHOD_ORDER)}, 'all', 'default'")
+        raise InvalidSettings(
+            f"unknown methods {sorted(unknown)}; choose from {', '.join(METHOD_ORDER)}, 'all', 'default'"
+        )
     return frozenset(names)
 
 
@@ -82,13 +85,13 @@ class MethodScores:
     dau_se: float | None = None
     dbu_se: float | None = None
     dcu_se: float | None = None
-    trials_run: int = 0                  # dynamic trials, including the nominal one
-    static_trials: int = 0               # static closings (1 for Sa + the SaU ones)
-    stopped_early: str | None = None     # None | "prefilter" | "nominal" | "stage2" | "infeasible"
-    prefilter: dict | None = None        # the static pre-filter's verdict (sim.static_grasp.PrefilterResult JSON)
-    p_success: float | None = None       # share of counted perturbed dynamic trials that held (B > 0)
-    p_success_ci95: tuple[float, float] | None = None   # its Wilson 95 % interval
-    n_infeasible: int = 0                # perturbed dynamic trials whose retreat pose collided
+    trials_run: int = 0  # dynamic trials, including the nominal one
+    static_trials: int = 0  # static closings (1 for Sa + the SaU ones)
+    stopped_early: str | None = None  # None | "prefilter" | "nominal" | "stage2" | "infeasible"
+    prefilter: dict | None = None  # the static pre-filter's verdict (sim.static_grasp.PrefilterResult JSON)
+    p_success: float | None = None  # share of counted perturbed dynamic trials that held (B > 0)
+    p_success_ci95: tuple[float, float] | None = None  # its Wilson 95 % interval
+    n_infeasible: int = 0  # perturbed dynamic trials whose retreat pose collided
     infeasible_share: float | None = None
     static_start_in_collision: bool | None = None
     trials: list[dict] = field(default_factory=list)
@@ -99,25 +102,45 @@ class MethodScores:
     def to_json(self) -> dict:
         out: dict[str, Any] = {k: getattr(self, k) for k in METHOD_ORDER}
         out.update({k: getattr(self, k) for k in ("sau_se", "dau_se", "dbu_se", "dcu_se")})
-        out.update(p_success=self.p_success,
-                   p_success_ci95=list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
-                   n_infeasible=self.n_infeasible, infeasible_share=self.infeasible_share)
-        out.update(trials_run=self.trials_run, static_trials=self.static_trials, stopped_early=self.stopped_early,
-                   static_start_in_collision=self.static_start_in_collision, prefilter=self.prefilter,
-                   methods=[m for m in METHOD_ORDER if m in self.methods], trials=list(self.trials),
-                   wall_time_s=self.wall_time_s)
+        out.update(
+            p_success=self.p_success,
+            p_success_ci95=list(self.p_success_ci95) if self.p_success_ci95 is not None else None,
+            n_infeasible=self.n_infeasible,
+            infeasible_share=self.infeasible_share,
+        )
+        out.update(
+            trials_run=self.trials_run,
+            static_trials=self.static_trials,
+            stopped_early=self.stopped_early,
+            static_start_in_collision=self.static_start_in_collision,
+            prefilter=self.prefilter,
+            methods=[m for m in METHOD_ORDER if m in self.methods],
+            trials=list(self.trials),
+            wall_time_s=self.wall_time_s,
+        )
         return out
 
 
-def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationPolicy, rng: np.random.Generator,
-                       methods: frozenset[str] = DEFAULT_METHODS, should_stop: Callable[[], bool] | None = None,
-                       scene=None, static: StaticSettings | None = None,
-                       trial_fn: Callable[..., Any] | None = None) -> MethodScores:
+def evaluate_candidate(
+    obj,
+    hand,
+    grasp: Grasp,
+    *,
+    settings,
+    policy: EvaluationPolicy,
+    rng: np.random.Generator,
+    methods: frozenset[str] = DEFAULT_METHODS,
+    should_stop: Callable[[], bool] | None = None,
+    scene=None,
+    static: StaticSettings | None = None,
+    trial_fn: Callable[..., Any] | None = None,
+) -> MethodScores:
     """Compute ``methods`` for one candidate (see the module docstring).
 
     ``settings`` is a :class:`sim.trial_settings.TrialSettings`; ``scene`` a reusable
     :class:`sim.engine.KinematicScene` for ``obj`` + ``hand`` (built when a static method is asked for and none is
-    given); ``static`` the kinematic closing settings (default: no break-away, the dynamic trial's approach distance and step).
+    given); ``static`` the kinematic closing settings (default: no break-away, the dynamic trial's approach distance
+    and step).
     ``should_stop`` is passed to the dynamic evaluation (raises ``EvaluationCanceled``). ``trial_fn`` replaces
     :func:`sim.trial.run_trial` (tests).
     """
@@ -127,8 +150,9 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
     mu = settings.mu_hand if getattr(settings, "mu_hand", None) is not None else obj.mu_hand
     L = characteristic_length(obj.mesh.vertices, obj.com)
     if static is None:
-        static = StaticSettings(approach_distance_m=settings.approach_distance_m,
-                                approach_step_m=settings.approach_step_m)
+        static = StaticSettings(
+            approach_distance_m=settings.approach_distance_m, approach_step_m=settings.approach_step_m
+        )
     n_edges = static.n_edges if static is not None else DEFAULT_CONE_EDGES
 
     if policy.prefilter:
@@ -155,8 +179,17 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
 
     gs: GraspScore | None = None
     if methods & DYNAMIC_METHODS:
-        gs = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=rng, should_stop=should_stop,
-                            on_trial=on_trial, trial_fn=trial_fn)
+        gs = evaluate_grasp(
+            obj,
+            hand,
+            grasp,
+            settings=settings,
+            policy=policy,
+            rng=rng,
+            should_stop=should_stop,
+            on_trial=on_trial,
+            trial_fn=trial_fn,
+        )
         scores.grasp_score = gs
         scores.trials_run = gs.trials_run
         scores.stopped_early = gs.stopped_early
@@ -173,13 +206,25 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
         if "da" in methods:
             scores.da = eps_by_trial.get(0, 0.0)
         if "dau" in methods:
-            perturbed = [eps_by_trial[i] for i in sorted(eps_by_trial)
-                         if i >= 1 and (policy.infeasible_as_failure or not infeasible_by_trial.get(i, False))]
+            perturbed = [
+                eps_by_trial[i]
+                for i in sorted(eps_by_trial)
+                if i >= 1 and (policy.infeasible_as_failure or not infeasible_by_trial.get(i, False))
+            ]
             scores.dau, scores.dau_se = _mean_se(perturbed)
-        scores.trials = [{"index": t.index, "b": t.measure_b, "c": t.measure_c,
-                          "a": eps_by_trial.get(t.index), "diverged": t.diverged, "infeasible": t.infeasible,
-                          "translation_m": [float(x) for x in t.translation_m],
-                          "rotvec_rad": [float(x) for x in t.rotvec_rad]} for t in gs.trials]
+        scores.trials = [
+            {
+                "index": t.index,
+                "b": t.measure_b,
+                "c": t.measure_c,
+                "a": eps_by_trial.get(t.index),
+                "diverged": t.diverged,
+                "infeasible": t.infeasible,
+                "translation_m": [float(x) for x in t.translation_m],
+                "rotvec_rad": [float(x) for x in t.rotvec_rad],
+            }
+            for t in gs.trials
+        ]
 
     if {"sa", "sau"} & methods:
         if scene is None:
@@ -196,8 +241,11 @@ def evaluate_candidate(obj, hand, grasp: Grasp, *, settings, policy: EvaluationP
             while len(deltas) < policy.n_samples:
                 deltas.append(sample_perturbation(rng, policy.e_p_m, policy.e_r_rad, obj.com))
             closed = [close_static(scene, hand, grasp, static, perturbation=d) for d in deltas[: policy.n_samples]]
-            values = [static_epsilon(obj, r, n_edges, L) for r in closed
-                      if policy.infeasible_as_failure or not r.start_in_collision]
+            values = [
+                static_epsilon(obj, r, n_edges, L)
+                for r in closed
+                if policy.infeasible_as_failure or not r.start_in_collision
+            ]
             scores.static_trials += len(closed)
             scores.sau, scores.sau_se = _mean_se(values)
     scores.wall_time_s = time.perf_counter() - t0

@@ -22,6 +22,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import trimesh
@@ -69,8 +70,14 @@ _GAP_SAMPLES = 256
 PIECES_KEY = "graspset_convex_pieces"
 
 #: CoACD parameters used for non-convex objects (threshold = concavity tolerance, CoACD paper default 0.05).
-COACD_PARAMS = {"threshold": 0.05, "max_convex_hull": 32, "preprocess_mode": "auto", "resolution": 2000,
-                "mcts_iterations": 150, "seed": 0}
+COACD_PARAMS = {
+    "threshold": 0.05,
+    "max_convex_hull": 32,
+    "preprocess_mode": "auto",
+    "resolution": 2000,
+    "mcts_iterations": 150,
+    "seed": 0,
+}
 
 _DECOMPOSITION_MEMO: dict[str, tuple[trimesh.Trimesh, ...]] = {}  # per-process, most recent last
 _DECOMPOSITION_MEMO_SIZE = 16
@@ -92,7 +99,9 @@ def _read_source(source: str | Path | bytes, file_type: str | None) -> tuple[byt
             raise InvalidMesh("unreadable", f"cannot read mesh file {path}: {exc.strerror or exc}") from exc
     file_type = file_type.lower().lstrip(".")
     if file_type not in MESH_FILE_TYPES:
-        raise InvalidMesh("unreadable", f"unsupported mesh file type {file_type!r}; expected one of {', '.join(MESH_FILE_TYPES)}")
+        raise InvalidMesh(
+            "unreadable", f"unsupported mesh file type {file_type!r}; expected one of {', '.join(MESH_FILE_TYPES)}"
+        )
     return data, file_type
 
 
@@ -219,9 +228,12 @@ def _one_rigid_body(pieces: list[trimesh.Trimesh], *, allow_multiple_bodies: boo
     ``metadata[PIECES_KEY]`` as the collision geometry (no decomposition needed)."""
     if len(pieces) > 200:
         if not allow_multiple_bodies:
-            raise InvalidMesh("several-bodies", f"the mesh has {len(pieces)} separate pieces (more than 200 are not "
-                                                "checked for contact); pass --allow-multiple-bodies (API: "
-                                                "allow_multiple_bodies=true) to simulate them as one rigid object")
+            raise InvalidMesh(
+                "several-bodies",
+                f"the mesh has {len(pieces)} separate pieces (more than 200 are not "
+                "checked for contact); pass --allow-multiple-bodies (API: "
+                "allow_multiple_bodies=true) to simulate them as one rigid object",
+            )
         groups, gap = [list(range(len(pieces)))], math.inf
     else:
         groups, gap = touching_groups(pieces)
@@ -230,9 +242,10 @@ def _one_rigid_body(pieces: list[trimesh.Trimesh], *, allow_multiple_bodies: boo
             "several-bodies",
             f"the mesh has {len(pieces)} pieces forming {len(groups)} separate bodies (the closest two are "
             f"{gap * 1e3:.3g} mm apart; pieces within {BODY_GAP_TOL_M * 1e3:g} mm of each other count as one body); "
-            "pass --allow-multiple-bodies (API: allow_multiple_bodies=true) to simulate them as one rigid object")
+            "pass --allow-multiple-bodies (API: allow_multiple_bodies=true) to simulate them as one rigid object",
+        )
     union = _union(pieces)
-    out = union if union is not None else trimesh.util.concatenate(pieces)
+    out = union if union is not None else cast(trimesh.Trimesh, trimesh.util.concatenate(pieces))
     out.metadata = {}
     if all(p.is_convex for p in pieces):
         out.metadata[PIECES_KEY] = tuple(pieces)
@@ -264,8 +277,9 @@ def _check_extent(extent: float) -> None:
         )
 
 
-def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bodies: bool = False,
-                  max_faces: int = 500_000) -> trimesh.Trimesh:
+def validate_mesh(
+    vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bodies: bool = False, max_faces: int = 500_000
+) -> trimesh.Trimesh:
     """A validated, processed mesh from raw arrays (metres). Raises :class:`InvalidMesh` naming the defect.
 
     The raw arrays are checked *before* trimesh processing, which would silently drop non-finite vertices and
@@ -321,8 +335,11 @@ def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, allow_multiple_bod
             # closed pieces that share vertices (e.g. a decomposition saved as STL): non-manifold where they meet
             return _one_rigid_body(parts, allow_multiple_bodies=allow_multiple_bodies)
         if not _is_volume(repaired):
-            why = "not watertight" if not repaired.is_watertight else (
-                "inconsistent winding" if not repaired.is_winding_consistent else "zero or negative volume")
+            why = (
+                "not watertight"
+                if not repaired.is_watertight
+                else ("inconsistent winding" if not repaired.is_winding_consistent else "zero or negative volume")
+            )
             raise InvalidMesh("not-a-volume", f"the mesh does not enclose a volume ({why}) and could not be repaired")
         mesh = repaired
 
@@ -361,8 +378,7 @@ def _file_pieces(vertices: np.ndarray, faces: np.ndarray, max_pieces: int = 1000
     n = len(vertices)
     rows = np.repeat(faces[:, 0], 2)
     cols = faces[:, 1:].reshape(-1)
-    n_comp, labels = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)),
-                                          directed=False)
+    n_comp, labels = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)), directed=False)
     face_labels = labels[faces[:, 0]]
     used = np.unique(face_labels)
     if len(used) < 2 or len(used) > max_pieces or np.bincount(face_labels)[used].min() < 4:
@@ -370,16 +386,22 @@ def _file_pieces(vertices: np.ndarray, faces: np.ndarray, max_pieces: int = 1000
     pieces = []
     for k in used:
         f = faces[face_labels == k]
-        piece = trimesh.Trimesh(vertices=vertices, faces=merge_close_vertices(vertices, f), process=True,
-                                validate=True)
+        piece = trimesh.Trimesh(vertices=vertices, faces=merge_close_vertices(vertices, f), process=True, validate=True)
         if not _is_volume(piece):
             return None
         pieces.append(piece)
     return pieces
 
 
-def load_mesh(source: str | Path | bytes, *, file_type: str | None = None, units: str = "m",
-              allow_multiple_bodies: bool = False, max_faces: int = 500_000, scale: float = 1.0) -> trimesh.Trimesh:
+def load_mesh(
+    source: str | Path | bytes,
+    *,
+    file_type: str | None = None,
+    units: str = "m",
+    allow_multiple_bodies: bool = False,
+    max_faces: int = 500_000,
+    scale: float = 1.0,
+) -> trimesh.Trimesh:
     """Load and validate a mesh file (STL, OBJ, PLY, OFF, GLB, GLTF with embedded buffers, DAE).
 
     ``units`` is the unit of the file's coordinates (``m``, ``cm``, ``mm``, ``in``); it is never guessed, and unit
@@ -473,7 +495,9 @@ def _decomposition_key(sha256: str) -> str:
     return f"{sha256}-{hashlib.sha256(params.encode()).hexdigest()[:16]}"
 
 
-def convex_decomposition(mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | None = None) -> tuple[trimesh.Trimesh, ...]:
+def convex_decomposition(
+    mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | None = None
+) -> tuple[trimesh.Trimesh, ...]:
     """Convex pieces (object mesh frame, m) of a non-convex mesh by CoACD, cached by (mesh sha256, method, params).
 
     With ``cache_dir`` the pieces are stored as ``<key>.npz`` and read back by every later process; the write is
@@ -507,7 +531,7 @@ def convex_decomposition(mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | N
             fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
             try:
                 with os.fdopen(fd, "wb") as fh:
-                    np.savez(fh, **arrays)
+                    np.savez(fh, **cast(dict[str, Any], arrays))
                 os.replace(tmp, path)
             except BaseException:
                 if os.path.exists(tmp):
@@ -526,9 +550,16 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> float:
     return value
 
 
-def prepare_object(mesh: trimesh.Trimesh, *, mass_kg: float, mu_hand: float = MU_HAND_DEFAULT,
-                   mu_table: float = MU_TABLE_DEFAULT, rest: str = "as-is", cache_dir: Path | None = None,
-                   name: str = "object") -> ObjectModel:
+def prepare_object(
+    mesh: trimesh.Trimesh,
+    *,
+    mass_kg: float,
+    mu_hand: float = MU_HAND_DEFAULT,
+    mu_table: float = MU_TABLE_DEFAULT,
+    rest: str = "as-is",
+    cache_dir: Path | None = None,
+    name: str = "object",
+) -> ObjectModel:
     """An :class:`ObjectModel` from a validated mesh in metres (as returned by :func:`load_mesh`).
 
     Mass properties assume uniform density scaled to ``mass_kg``. ``rest="as-is"`` keeps the mesh orientation (+Z up)
@@ -551,5 +582,16 @@ def prepare_object(mesh: trimesh.Trimesh, *, mass_kg: float, mu_hand: float = MU
     is_convex = bool(mesh.is_convex)
     given = tuple(mesh.metadata.get(PIECES_KEY) or ())  # convex pieces the mesh was assembled from (validate_mesh)
     pieces = (mesh,) if is_convex else (given or convex_decomposition(mesh, sha, cache_dir))
-    return ObjectModel(name=name, mesh=mesh, sha256=sha, mass_kg=mass_kg, com=com, inertia=inertia, mu_hand=mu_hand,
-                       mu_table=mu_table, T_world_obj=T_world_obj, collision_pieces=pieces, is_convex=is_convex)
+    return ObjectModel(
+        name=name,
+        mesh=mesh,
+        sha256=sha,
+        mass_kg=mass_kg,
+        com=com,
+        inertia=inertia,
+        mu_hand=mu_hand,
+        mu_table=mu_table,
+        T_world_obj=T_world_obj,
+        collision_pieces=pieces,
+        is_convex=is_convex,
+    )

@@ -65,7 +65,7 @@ class SelectionRule:
     text: str = ""
 
     @classmethod
-    def parse(cls, text: str, top_n: int | None = None, order: str = "desc") -> "SelectionRule":
+    def parse(cls, text: str, top_n: int | None = None, order: str = "desc") -> SelectionRule:
         """Parse ``text`` (see the module docstring). ``order`` ("asc"/"desc") is the default key direction."""
         if not isinstance(text, str) or not text.strip():
             raise InvalidSettings("selection rule is empty; expected e.g. 'DcU|DbU>=0.9'")
@@ -81,7 +81,8 @@ class SelectionRule:
             if not m:
                 raise InvalidSettings(
                     f"selection rule {text!r}: cannot read sort key {raw.strip()!r}; expected a measure name "
-                    "such as 'DcU' or 'DcU:asc' before the first '|'")
+                    "such as 'DcU' or 'DcU:asc' before the first '|'"
+                )
             direction = (m.group(2) or order).lower()
             keys.append(SortKey(m.group(1).lower(), direction == "desc"))
         filters = []
@@ -90,15 +91,16 @@ class SelectionRule:
             if not m:
                 raise InvalidSettings(
                     f"selection rule {text!r}: cannot read filter {raw.strip()!r}; expected MEASURE OP NUMBER "
-                    "with OP one of >=, >, <=, < (e.g. 'DbU>=0.9')")
+                    "with OP one of >=, >, <=, < (e.g. 'DbU>=0.9')"
+                )
             filters.append(Filter(m.group(1).lower(), m.group(2), float(m.group(3))))
         return cls(tuple(keys), tuple(filters), top_n, text)
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any]) -> "SelectionRule":
+    def from_json(cls, data: Mapping[str, Any]) -> SelectionRule:
         """From ``{"rule": "...", "top_n": 30, "order": "desc"}`` (``top_n`` and ``order`` optional)."""
         if not isinstance(data, Mapping) or "rule" not in data:
-            raise InvalidSettings("selection must be an object with a 'rule' string, e.g. {\"rule\": \"DcU|DbU>=0.9\"}")
+            raise InvalidSettings('selection must be an object with a \'rule\' string, e.g. {"rule": "DcU|DbU>=0.9"}')
         unknown = set(data) - {"rule", "top_n", "order"}
         if unknown:
             raise InvalidSettings(f"selection has unknown fields {sorted(unknown)}; allowed: rule, top_n, order")
@@ -129,12 +131,15 @@ class SelectionRule:
             for name in self.measures:
                 if not any(name in r for r in table):
                     known = sorted(set().union(*(r.keys() for r in table)))
-                    raise InvalidSettings(f"selection rule {self.text!r} uses {name!r}, which no candidate has; "
-                                          f"known measures: {', '.join(known)}")
+                    raise InvalidSettings(
+                        f"selection rule {self.text!r} uses {name!r}, which no candidate has; "
+                        f"known measures: {', '.join(known)}"
+                    )
         kept = []
         for i, r in enumerate(table):
-            values = {name: _number(r.get(name)) for name in self.measures}
-            if any(v is None for v in values.values()):
+            raw = {name: _number(r.get(name)) for name in self.measures}
+            values = {name: v for name, v in raw.items() if v is not None}
+            if len(values) < len(raw):
                 continue
             if all(f.passes(values[f.measure]) for f in self.filters):
                 kept.append((i, values))

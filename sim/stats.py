@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-Z95 = 1.959963984540054   # the standard normal's 97.5 % quantile (two-sided 95 %)
+Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile (two-sided 95 %)
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:

@@ -15,34 +15,35 @@ from .errors import InvalidSettings
 
 @dataclass(frozen=True)
 class TrialSettings:
-    """Dynamic-trial parameters; the defaults pass ``tests/physics`` and are benchmarked in ``benchmarks/trial_speed.py``."""
+    """Dynamic-trial parameters; the defaults pass ``tests/physics`` and are benchmarked in
+    ``benchmarks/trial_speed.py``."""
 
     # Integration.
-    dt: float = 0.0005                # s; thin walls (the 80 g mug's 4 mm) need ≤ 1 ms (field notes); the BH8-280's
-                                      # mesh links sliding on a box's faces need 0.5 ms to match the reference
-                                      # (tests/physics: at 1 ms 4 of 6 box grasps dropped that the reference held)
-    control_every: int = 20           # integration steps per closing-law update (controller at 1/(dt·N) = 100 Hz)
-    detector: str = "ode"             # "ode" | "fcl" | "bullet" | "dart"; ODE is the one that handles every pair
-    matrix_free: bool = False         # DART's matrix-free contact solver option (fast, creeps at rest)
-    support_tol_m: float | None = 0.001   # object–table contact through the object's convex hull reduced within
-                                          # this tolerance (exact for a plane up to it; None: the collision pieces)
-    piece_tol_m: float | None = 0.001     # each collision piece's hull reduced within this for hand contacts
-                                          # (None: as is); fewer vertices → fewer contacts → cheaper LCP
+    dt: float = 0.0005  # s; thin walls (the 80 g mug's 4 mm) need ≤ 1 ms (field notes); the BH8-280's
+    # mesh links sliding on a box's faces need 0.5 ms to match the reference
+    # (tests/physics: at 1 ms 4 of 6 box grasps dropped that the reference held)
+    control_every: int = 20  # integration steps per closing-law update (controller at 1/(dt·N) = 100 Hz)
+    detector: str = "ode"  # "ode" | "fcl" | "bullet" | "dart"; ODE is the one that handles every pair
+    matrix_free: bool = False  # DART's matrix-free contact solver option (fast, creeps at rest)
+    support_tol_m: float | None = 0.001  # object–table contact through the object's convex hull reduced within
+    # this tolerance (exact for a plane up to it; None: the collision pieces)
+    piece_tol_m: float | None = 0.001  # each collision piece's hull reduced within this for hand contacts
+    # (None: as is); fewer vertices → fewer contacts → cheaper LCP
 
     # Closing law v = v0 (1 − τ/τm) (seed eq. 1).
-    v0: float | None = None           # nominal closing speed of each motor (None: hand's value)
-    tau_m: float | None = None        # torque limit of each motor (None: hand's value)
-    squeeze_fraction: float = 0.02    # command at stall, × v0: a stalled motor keeps pushing with τm (servo limit)
-    hold_torque_factor: float = 2.0   # × τm: torque a joint resists being pushed open with (not back-drivable)
-    backdrive_speed: float = 0.01     # × v0: opening speed at which a joint switches to holding
-    coupling_gain: float = 20.0       # 1/s: coupled joints track their ratio to the motor's first joint
-    breakaway: bool = True            # Barrett TorqueSwitch: proximal stops when blocked, distal keeps closing
-    breakaway_torque: float | None = None   # load on the break-away joint that trips the clutch (None: hand's)
-    target_joints: tuple[tuple[str, float], ...] = ()   # optional (joint name, target) pairs: closing stops there
-    close_timeout_s: float = 2.0      # s of closing before the lift starts anyway
-    stall_speed: float = 0.05         # motor speed (× v0) below which a motor counts as not moving
-    stall_time_s: float = 0.05        # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
-    settle_s: float = 0.05            # s every motor must stay stopped before the lift starts
+    v0: float | None = None  # nominal closing speed of each motor (None: hand's value)
+    tau_m: float | None = None  # torque limit of each motor (None: hand's value)
+    squeeze_fraction: float = 0.02  # command at stall, × v0: a stalled motor keeps pushing with τm (servo limit)
+    hold_torque_factor: float = 2.0  # × τm: torque a joint resists being pushed open with (not back-drivable)
+    backdrive_speed: float = 0.01  # × v0: opening speed at which a joint switches to holding
+    coupling_gain: float = 20.0  # 1/s: coupled joints track their ratio to the motor's first joint
+    breakaway: bool = True  # Barrett TorqueSwitch: proximal stops when blocked, distal keeps closing
+    breakaway_torque: float | None = None  # load on the break-away joint that trips the clutch (None: hand's)
+    target_joints: tuple[tuple[str, float], ...] = ()  # optional (joint name, target) pairs: closing stops there
+    close_timeout_s: float = 2.0  # s of closing before the lift starts anyway
+    stall_speed: float = 0.05  # motor speed (× v0) below which a motor counts as not moving
+    stall_time_s: float = 0.05  # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
+    settle_s: float = 0.05  # s every motor must stay stopped before the lift starts
 
     # Lift (trapezoidal velocity profile along world +Z) and hold.
     lift_height_m: float = 0.10
@@ -53,32 +54,32 @@ class TrialSettings:
     # Contact and friction (None: the object's own values — set at ingest, see sim.objects for the defaults).
     mu_hand: float | None = None
     mu_table: float | None = None
-    friction: str = "cone"            # "cone": Coulomb's cone (DART's pyramid with compensated coefficients, slide
-                                      # onset within 1 % of μ fn in every direction, docs/friction.md); "pyramid":
-                                      # DART's box as is (up to √2·μ fn on its diagonals; the model before issue 8)
+    friction: str = "cone"  # "cone": Coulomb's cone (DART's pyramid with compensated coefficients, slide
+    # onset within 1 % of μ fn in every direction, docs/friction.md); "pyramid":
+    # DART's box as is (up to √2·μ fn on its diagonals; the model before issue 8)
 
     # Approach (issue 8): every trial starts with the open hand retreated along its −Z from the (perturbed) planned
     # pre-grasp and moves along +Z to it as a guarded move, stopping at the pre-grasp or when the net contact force on
     # the hand (what a wrist F/T sensor reads) stays above ``approach_max_force_n`` for ``approach_guard_s``; the
     # object is pushed if it is in the way. Only a retreat pose that already collides makes a trial infeasible.
-    approach_distance_m: float = 0.05       # retreat along −Z of the hand (issue 8: "e.g. 5 cm")
-    approach_speed_m_s: float = 0.05        # guarded-move speed (a slow Cartesian move; our choice, see README)
-    approach_max_force_n: float = 5.0       # N; HERB's guarded move (personalrobotics/prpy, WAM MoveUntilTouch
-                                            # max_force=5.0 N)
-    approach_guard_s: float = 0.02          # s the force must stay above the threshold: rejects the one-step impulse
-                                            # of a rigid first touch (≥ 2 controller periods at the defaults)
-    approach_step_m: float = 0.002          # kinematic sweep step: the free part of the approach is not simulated
-    use_grasp_targets: bool = False         # per-grasp target joint angles (Grasp.targets) bound the closing
+    approach_distance_m: float = 0.05  # retreat along −Z of the hand (issue 8: "e.g. 5 cm")
+    approach_speed_m_s: float = 0.05  # guarded-move speed (a slow Cartesian move; our choice, see README)
+    approach_max_force_n: float = 5.0  # N; HERB's guarded move (personalrobotics/prpy, WAM MoveUntilTouch
+    # max_force=5.0 N)
+    approach_guard_s: float = 0.02  # s the force must stay above the threshold: rejects the one-step impulse
+    # of a rigid first touch (≥ 2 controller periods at the defaults)
+    approach_step_m: float = 0.002  # kinematic sweep step: the free part of the approach is not simulated
+    use_grasp_targets: bool = False  # per-grasp target joint angles (Grasp.targets) bound the closing
 
     # Divergence bounds.
-    max_object_speed_m_s: float = 3.0       # faster than this: flung
-    max_object_distance_m: float = 0.5      # object COM farther than this from where it started: flung
-    max_penetration_m: float = 0.01         # deeper contact than this: the solver lost it
+    max_object_speed_m_s: float = 3.0  # faster than this: flung
+    max_object_distance_m: float = 0.5  # object COM farther than this from where it started: flung
+    max_penetration_m: float = 0.01  # deeper contact than this: the solver lost it
 
     # Measures (seed III-B).
-    c_limit_m: float = 0.05                 # L for position
+    c_limit_m: float = 0.05  # L for position
     c_limit_rad: float = math.radians(30.0)  # L for orientation
-    contact_window_s: float = 0.03          # B counts links touching the object during the final window
+    contact_window_s: float = 0.03  # B counts links touching the object during the final window
 
     def __post_init__(self) -> None:
         # JSON gives lists: normalise the target pairs to a hashable tuple of (name, float).
@@ -94,8 +95,14 @@ class TrialSettings:
             (self.lift_height_m >= 0 and self.lift_speed_m_s > 0 and self.lift_accel_m_s2 > 0, "bad lift profile"),
             (self.mu_hand is None or self.mu_hand >= 0, "mu_hand must be ≥ 0"),
             (self.mu_table is None or self.mu_table >= 0, "mu_table must be ≥ 0"),
-            (self.approach_distance_m >= 0 and self.approach_speed_m_s > 0 and self.approach_step_m > 0
-             and self.approach_max_force_n > 0 and self.approach_guard_s >= 0, "bad approach settings"),
+            (
+                self.approach_distance_m >= 0
+                and self.approach_speed_m_s > 0
+                and self.approach_step_m > 0
+                and self.approach_max_force_n > 0
+                and self.approach_guard_s >= 0,
+                "bad approach settings",
+            ),
             (self.friction in ("cone", "pyramid"), "friction must be cone|pyramid"),
             (self.c_limit_m > 0 and self.c_limit_rad > 0, "C limits must be > 0"),
         ]
@@ -108,7 +115,7 @@ class TrialSettings:
         """Controller period (s)."""
         return self.dt * self.control_every
 
-    def replace(self, **changes) -> "TrialSettings":
+    def replace(self, **changes) -> TrialSettings:
         return replace(self, **changes)
 
     def effective_friction(self, mu_hand_object: float, mu_table_object: float) -> dict:
@@ -130,7 +137,7 @@ class TrialSettings:
         return d
 
     @classmethod
-    def profile(cls, name: str = "default", **changes) -> "TrialSettings":
+    def profile(cls, name: str = "default", **changes) -> TrialSettings:
         """The named settings profile (:data:`PROFILES`) with ``changes`` applied on top.
 
         ``"default"``: the hand as built (Barrett break-away on, since the real BH8-280's cannot be disabled — seed
@@ -144,15 +151,23 @@ class TrialSettings:
         return cls(**{**PROFILES[name], **changes})
 
     @classmethod
-    def reference(cls, **changes) -> "TrialSettings":
+    def reference(cls, **changes) -> TrialSettings:
         """The slow reference setting of the issue: dt 0.5 ms, controller every step (seed V-C used 0.2–0.5 ms)."""
-        return cls(**{"dt": 0.0005, "control_every": 1, "matrix_free": False, "support_tol_m": None,
-                      "piece_tol_m": None, **changes})
+        return cls(
+            **{
+                "dt": 0.0005,
+                "control_every": 1,
+                "matrix_free": False,
+                "support_tol_m": None,
+                "piece_tol_m": None,
+                **changes,
+            }
+        )
 
 
 #: The named trial-settings profiles: field overrides of the :class:`TrialSettings` defaults (see
 #: :meth:`TrialSettings.profile`).
 PROFILES: dict[str, dict] = {
     "default": {},
-    "paper": {"breakaway": False, "use_grasp_targets": True},   # seed Section V-A
+    "paper": {"breakaway": False, "use_grasp_targets": True},  # seed Section V-A
 }

@@ -35,8 +35,9 @@ def _unit_vector(rng: np.random.Generator) -> np.ndarray:
             return v / n
 
 
-def sample_error(rng: np.random.Generator, e_p_m: float = E_P_DEFAULT_M,
-                 e_r_rad: float = E_R_DEFAULT_RAD) -> tuple[np.ndarray, np.ndarray]:
+def sample_error(
+    rng: np.random.Generator, e_p_m: float = E_P_DEFAULT_M, e_r_rad: float = E_R_DEFAULT_RAD
+) -> tuple[np.ndarray, np.ndarray]:
     """One pose error: translation (3,) in m and rotation vector (3,) in rad, object mesh frame.
 
     Draw order (fixed, so a seed always gives the same errors): translation magnitude, translation direction,
@@ -49,9 +50,9 @@ def sample_error(rng: np.random.Generator, e_p_m: float = E_P_DEFAULT_M,
     return dp, dr
 
 
-def perturbation_matrix(translation_m: np.ndarray, rotvec_rad: np.ndarray,
-                        com: np.ndarray | None = None) -> np.ndarray:
-    """Δ = Trans(t) · Trans(c) · Rot(r) · Trans(−c): rotate about ``com`` (mesh frame, m; origin if None), then translate."""
+def perturbation_matrix(translation_m: np.ndarray, rotvec_rad: np.ndarray, com: np.ndarray | None = None) -> np.ndarray:
+    """Δ = Trans(t) · Trans(c) · Rot(r) · Trans(−c): rotate about ``com`` (mesh frame, m; origin if None), then
+    translate."""
     c = np.zeros(3) if com is None else np.asarray(com, dtype=float)
     R = Rotation.from_rotvec(np.asarray(rotvec_rad, dtype=float)).as_matrix()
     delta = np.eye(4)
@@ -60,8 +61,12 @@ def perturbation_matrix(translation_m: np.ndarray, rotvec_rad: np.ndarray,
     return delta
 
 
-def sample_perturbation(rng: np.random.Generator, e_p_m: float = E_P_DEFAULT_M, e_r_rad: float = E_R_DEFAULT_RAD,
-                        com: np.ndarray | None = None) -> np.ndarray:
+def sample_perturbation(
+    rng: np.random.Generator,
+    e_p_m: float = E_P_DEFAULT_M,
+    e_r_rad: float = E_R_DEFAULT_RAD,
+    com: np.ndarray | None = None,
+) -> np.ndarray:
     """A random Δ (4×4, object mesh frame) for ``run_trial(..., perturbation=Δ)``; rotation about ``com``."""
     dp, dr = sample_error(rng, e_p_m, e_r_rad)
     return perturbation_matrix(dp, dr, com)

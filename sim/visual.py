@@ -12,8 +12,9 @@ a process without dartpy.
 from __future__ import annotations
 
 import io
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Iterable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import trimesh
@@ -38,8 +39,12 @@ def _material_visual(mesh: trimesh.Trimesh, rgba: tuple[int, int, int, int]) -> 
     """A copy of ``mesh`` carrying a glTF PBR material with a flat base colour (alpha blended if translucent)."""
     out = mesh.copy()
     mat = trimesh.visual.material.PBRMaterial(
-        baseColorFactor=[c / 255.0 for c in rgba], metallicFactor=0.1, roughnessFactor=0.8,
-        alphaMode="BLEND" if rgba[3] < 255 else "OPAQUE", doubleSided=True)
+        baseColorFactor=[c / 255.0 for c in rgba],
+        metallicFactor=0.1,
+        roughnessFactor=0.8,
+        alphaMode="BLEND" if rgba[3] < 255 else "OPAQUE",
+        doubleSided=True,
+    )
     out.visual = trimesh.visual.TextureVisuals(material=mat)
     out.metadata["rgba"] = tuple(rgba)
     return out
@@ -56,9 +61,14 @@ def table_mesh(object_mesh: trimesh.Trimesh, T_world_obj: np.ndarray, thickness_
     return slab
 
 
-def grasp_scene(object_mesh: trimesh.Trimesh, pregrasp_links: LinkMeshes | None = None,
-                final_links: LinkMeshes | None = None, *, T_world_obj: np.ndarray | None = None,
-                with_table: bool = True) -> trimesh.Scene:
+def grasp_scene(
+    object_mesh: trimesh.Trimesh,
+    pregrasp_links: LinkMeshes | None = None,
+    final_links: LinkMeshes | None = None,
+    *,
+    T_world_obj: np.ndarray | None = None,
+    with_table: bool = True,
+) -> trimesh.Scene:
     """The object, the hand at the pre-grasp (translucent green) and at the final configuration (blue).
 
     Node names: ``object``, ``table``, ``pregrasp__<link>``, ``final__<link>`` — the browser viewer toggles the two
@@ -76,8 +86,10 @@ def grasp_scene(object_mesh: trimesh.Trimesh, pregrasp_links: LinkMeshes | None 
     add(object_mesh, OBJECT_RGBA, "object")
     if with_table:
         add(table_mesh(object_mesh, T), TABLE_RGBA, "table", already_world=True)
-    for prefix, links, rgba in (("pregrasp", pregrasp_links, PREGRASP_HAND_RGBA),
-                                ("final", final_links, FINAL_HAND_RGBA)):
+    for prefix, links, rgba in (
+        ("pregrasp", pregrasp_links, PREGRASP_HAND_RGBA),
+        ("final", final_links, FINAL_HAND_RGBA),
+    ):
         for name, mesh in links or []:
             if mesh is None or len(mesh.faces) == 0:
                 continue
@@ -101,8 +113,9 @@ def _scene_meshes(scene: trimesh.Scene) -> Iterable[tuple[str, trimesh.Trimesh]]
             yield node, m
 
 
-def render_thumbnail(scene: trimesh.Scene, *, size_px: int = 200, elev_deg: float = 25.0,
-                     azim_deg: float = -60.0) -> bytes:
+def render_thumbnail(
+    scene: trimesh.Scene, *, size_px: int = 200, elev_deg: float = 25.0, azim_deg: float = -60.0
+) -> bytes:
     """A PNG (``size_px`` square) of the scene with Lambert shading from a fixed light; headless (Agg).
 
     The view is a perspective of the world frame with +Z up; axes are hidden and scaled equally so the hand
@@ -115,7 +128,7 @@ def render_thumbnail(scene: trimesh.Scene, *, size_px: int = 200, elev_deg: floa
     dpi = 100
     fig = Figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
     FigureCanvasAgg(fig)
-    ax = fig.add_axes((0, 0, 1, 1), projection="3d")
+    ax: Any = fig.add_axes((0, 0, 1, 1), projection="3d")  # an Axes3D (mpl_toolkits has no type information)
     light = np.array([0.4, -0.5, 0.77])
     light /= np.linalg.norm(light)
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
@@ -131,8 +144,9 @@ def render_thumbnail(scene: trimesh.Scene, *, size_px: int = 200, elev_deg: floa
         rgba = np.asarray(mesh.metadata["rgba"], float) / 255.0
         colors = np.clip(rgba[None, :3] * shade[:, None], 0, 1)
         alpha = np.full((len(tris), 1), max(rgba[3], 0.25))
-        ax.add_collection3d(Poly3DCollection(tris, facecolors=np.hstack([colors, alpha]), edgecolors="none",
-                                             linewidths=0))
+        ax.add_collection3d(
+            Poly3DCollection(tris, facecolors=np.hstack([colors, alpha]), edgecolors="none", linewidths=0)
+        )
         lo, hi = np.minimum(lo, mesh.bounds[0]), np.maximum(hi, mesh.bounds[1])
     if not np.all(np.isfinite(lo)):
         lo, hi = -np.ones(3) * 0.05, np.ones(3) * 0.05
@@ -148,8 +162,9 @@ def render_thumbnail(scene: trimesh.Scene, *, size_px: int = 200, elev_deg: floa
     return buf.getvalue()
 
 
-def hand_link_meshes(obj: "ObjectModel", hand, T_obj_hand: np.ndarray, joints: dict[str, float],
-                     scene=None) -> LinkMeshes:
+def hand_link_meshes(
+    obj: ObjectModel, hand, T_obj_hand: np.ndarray, joints: dict[str, float], scene=None
+) -> LinkMeshes:
     """The hand's link meshes at ``T_obj_hand`` (object mesh frame) and ``joints`` (preshape DOFs or the full
     joint vector), from the engine's kinematic scene. Pass ``scene`` to reuse one ``KinematicScene``."""
     if scene is None:
@@ -168,9 +183,16 @@ class GraspArtefacts:
     png: bytes
 
 
-def grasp_artefacts(obj: "ObjectModel", hand, grasp: "Grasp", *, final_T_obj_hand: np.ndarray | None = None,
-                    final_joints: dict[str, float] | None = None, thumbnail_px: int = 200,
-                    kinematic_scene=None) -> GraspArtefacts:
+def grasp_artefacts(
+    obj: ObjectModel,
+    hand,
+    grasp: Grasp,
+    *,
+    final_T_obj_hand: np.ndarray | None = None,
+    final_joints: dict[str, float] | None = None,
+    thumbnail_px: int = 200,
+    kinematic_scene=None,
+) -> GraspArtefacts:
     """GLB + PNG of ``grasp`` on ``obj``: the pre-grasp and, if given, the final simulated configuration.
 
     ``final_T_obj_hand`` is the hand pose relative to the object after lift and hold (the inverse of the nominal
@@ -179,13 +201,13 @@ def grasp_artefacts(obj: "ObjectModel", hand, grasp: "Grasp", *, final_T_obj_han
     pre = hand_link_meshes(obj, hand, grasp.pose, grasp.joints, scene=kinematic_scene)
     final = None
     if final_T_obj_hand is not None:
-        final = hand_link_meshes(obj, hand, final_T_obj_hand, final_joints or grasp.joints,
-                                 scene=kinematic_scene)
+        final = hand_link_meshes(obj, hand, final_T_obj_hand, final_joints or grasp.joints, scene=kinematic_scene)
     scene = grasp_scene(obj.mesh, pre, final, T_world_obj=obj.T_world_obj)
     approach_world = np.asarray(obj.T_world_obj, float)[:3, :3] @ np.asarray(grasp.pose, float)[:3, 2]
     elev, azim = side_view(approach_world)
-    return GraspArtefacts(glb=scene_to_glb(scene),
-                          png=render_thumbnail(scene, size_px=thumbnail_px, elev_deg=elev, azim_deg=azim))
+    return GraspArtefacts(
+        glb=scene_to_glb(scene), png=render_thumbnail(scene, size_px=thumbnail_px, elev_deg=elev, azim_deg=azim)
+    )
 
 
 def side_view(approach_world: np.ndarray, elev_deg: float = 25.0) -> tuple[float, float]:
@@ -194,7 +216,7 @@ def side_view(approach_world: np.ndarray, elev_deg: float = 25.0) -> tuple[float
     object is visible. A vertical approach (top grasp) gets a fixed azimuth of −60°."""
     a = np.asarray(approach_world, float)
     horizontal = np.array([a[0], a[1]])
-    if np.linalg.norm(horizontal) < 0.2 * max(np.linalg.norm(a), 1e-12):
+    if np.linalg.norm(horizontal) < 0.2 * max(float(np.linalg.norm(a)), 1e-12):
         return elev_deg, -60.0
     # Perpendicular in the table plane, turned a little toward the hand's side so the palm is not hidden.
     perp = np.array([-horizontal[1], horizontal[0]]) / np.linalg.norm(horizontal)

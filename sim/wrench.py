@@ -48,7 +48,8 @@ MAX_CONTACTS_PER_LINK = 4
 
 
 def farthest_point_subset(points: np.ndarray, k: int) -> list[int]:
-    """Indices of ``k`` of ``points`` (N×3) chosen greedily far apart, starting from the one farthest from their mean."""
+    """Indices of ``k`` of ``points`` (N×3) chosen greedily far apart, starting from the one farthest from their
+    mean."""
     P = np.asarray(points, dtype=float).reshape(-1, 3)
     if len(P) <= k:
         return list(range(len(P)))
@@ -61,16 +62,19 @@ def farthest_point_subset(points: np.ndarray, k: int) -> list[int]:
     return idx
 
 
-def merge_duplicate_contacts(points: np.ndarray, normals: np.ndarray,
-                             distance_m: float = MERGE_DISTANCE_M,
-                             normal_cos: float = MERGE_NORMAL_COS) -> tuple[np.ndarray, np.ndarray]:
+def merge_duplicate_contacts(
+    points: np.ndarray, normals: np.ndarray, distance_m: float = MERGE_DISTANCE_M, normal_cos: float = MERGE_NORMAL_COS
+) -> tuple[np.ndarray, np.ndarray]:
     """Drop contacts that repeat an earlier one (within ``distance_m`` and with a near-parallel normal)."""
     P = np.asarray(points, dtype=float).reshape(-1, 3)
     N = np.asarray(normals, dtype=float).reshape(-1, 3)
     keep: list[int] = []
     for i in range(len(P)):
-        if not any(np.linalg.norm(P[i] - P[k]) < distance_m and float(N[i] @ N[k]) > normal_cos
-                   * np.linalg.norm(N[i]) * np.linalg.norm(N[k]) for k in keep):
+        if not any(
+            np.linalg.norm(P[i] - P[k]) < distance_m
+            and float(N[i] @ N[k]) > normal_cos * np.linalg.norm(N[i]) * np.linalg.norm(N[k])
+            for k in keep
+        ):
             keep.append(i)
     return P[keep], N[keep]
 
@@ -95,8 +99,14 @@ def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, t2
 
 
-def contact_wrenches(points: np.ndarray, normals: np.ndarray, mu: float, char_length: float,
-                     center: np.ndarray | None = None, n_edges: int = DEFAULT_CONE_EDGES) -> np.ndarray:
+def contact_wrenches(
+    points: np.ndarray,
+    normals: np.ndarray,
+    mu: float,
+    char_length: float,
+    center: np.ndarray | None = None,
+    n_edges: int = DEFAULT_CONE_EDGES,
+) -> np.ndarray:
     """The unit primitive wrenches (M×6: force N, torque/char_length N) of point contacts with friction.
 
     ``points`` (K×3, m) and ``normals`` (K×3, pointing out of the object) are in the object mesh frame; ``center``
@@ -153,9 +163,16 @@ def epsilon_from_wrenches(W: np.ndarray) -> float:
     return eps if eps > EPS_ZERO_TOL else 0.0
 
 
-def ferrari_canny(contacts: Sequence[Contact], mu: float, char_length: float, n_edges: int = DEFAULT_CONE_EDGES,
-                  *, center: np.ndarray | None = None, other: str | None = "object",
-                  max_per_link: int | None = MAX_CONTACTS_PER_LINK) -> float:
+def ferrari_canny(
+    contacts: Sequence[Contact],
+    mu: float,
+    char_length: float,
+    n_edges: int = DEFAULT_CONE_EDGES,
+    *,
+    center: np.ndarray | None = None,
+    other: str | None = "object",
+    max_per_link: int | None = MAX_CONTACTS_PER_LINK,
+) -> float:
     """Measure A (dimensionless): Ferrari–Canny ε of ``contacts`` on the object.
 
     ``mu`` is the hand–object Coulomb coefficient, ``char_length`` (m) the torque scale (see
@@ -173,8 +190,10 @@ def ferrari_canny(contacts: Sequence[Contact], mu: float, char_length: float, n_
         by_link.setdefault(c.link, []).append(c)
     points, normals = [], []
     for link_contacts in by_link.values():
-        p, n = merge_duplicate_contacts(np.array([c.point for c in link_contacts], dtype=float),
-                                        np.array([c.normal for c in link_contacts], dtype=float))
+        p, n = merge_duplicate_contacts(
+            np.array([c.point for c in link_contacts], dtype=float),
+            np.array([c.normal for c in link_contacts], dtype=float),
+        )
         if max_per_link is not None:
             keep = farthest_point_subset(p, max_per_link)
             p, n = p[keep], n[keep]

@@ -48,9 +48,16 @@ def make_mug(outer_radius=0.04, height=0.095, wall=0.004, bottom=0.006) -> trime
     merged by a boolean union (manifold3d).
     """
     r_in = outer_radius - wall
-    profile = np.array([
-        [0.0, 0.0], [outer_radius, 0.0], [outer_radius, height], [r_in, height], [r_in, bottom], [0.0, bottom],
-    ])
+    profile = np.array(
+        [
+            [0.0, 0.0],
+            [outer_radius, 0.0],
+            [outer_radius, height],
+            [r_in, height],
+            [r_in, bottom],
+            [0.0, bottom],
+        ]
+    )
     cup = trimesh.creation.revolve(profile, sections=48)
     handle = trimesh.creation.torus(major_radius=0.028, minor_radius=0.006, major_sections=32, minor_sections=12)
     handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))

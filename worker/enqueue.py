@@ -22,7 +22,6 @@ from .job_settings import JobRequest, JobSettings
 from .limits import JobLimitError, check_job
 from .settings import Settings, get_settings
 
-
 __all__ = ["JobLimitError", "UnknownHand", "UnknownObject", "cancel", "create_job", "make_executor", "submit"]
 
 
@@ -34,8 +33,9 @@ class UnknownHand(LookupError):
     """The job names a hand that is not in the database (see ``GET /v1/hands``)."""
 
 
-def make_executor(settings: Settings | None = None, *, database_url: str | None = None,
-                  n_workers: int | None = None) -> Executor:
+def make_executor(
+    settings: Settings | None = None, *, database_url: str | None = None, n_workers: int | None = None
+) -> Executor:
     """RQ when ``settings.redis_url`` is set, else a local process pool on ``database_url`` (embedded mode)."""
     settings = settings or get_settings()
     if settings.redis_url:
@@ -54,8 +54,14 @@ def software_versions() -> dict[str, str]:
     return out
 
 
-def create_job(database: Database, request: JobRequest | Mapping[str, Any], *, idempotency_key: str | None = None,
-               settings: Settings | None = None, executor_kind: str | None = None) -> tuple[Job, bool]:
+def create_job(
+    database: Database,
+    request: JobRequest | Mapping[str, Any],
+    *,
+    idempotency_key: str | None = None,
+    settings: Settings | None = None,
+    executor_kind: str | None = None,
+) -> tuple[Job, bool]:
     """Validate the request, insert the job row (committed) and return ``(job, created)``.
 
     With an ``idempotency_key`` seen before, the existing job is returned and ``created`` is False.
@@ -78,18 +84,32 @@ def create_job(database: Database, request: JobRequest | Mapping[str, Any], *, i
             raise UnknownHand(f"unknown hand {req.hand!r}")
         body = {"object_id": req.object_id, "hand": req.hand, **body_settings}
         return queries.create_job(
-            s, object_id=req.object_id, hand_id=hand.id, settings=body, seed=job_settings.sampling.seed,
-            idempotency_key=idempotency_key, chunk_size=job_settings.chunk_size or settings.chunk_size,
-            n_candidates=job_settings.sampling.n_candidates, n_samples=job_settings.uncertainty.n_samples,
-            software_versions=software_versions(), executor=executor_kind,
+            s,
+            object_id=req.object_id,
+            hand_id=hand.id,
+            settings=body,
+            seed=job_settings.sampling.seed,
+            idempotency_key=idempotency_key,
+            chunk_size=job_settings.chunk_size or settings.chunk_size,
+            n_candidates=job_settings.sampling.n_candidates,
+            n_samples=job_settings.uncertainty.n_samples,
+            software_versions=software_versions(),
+            executor=executor_kind,
         )
 
 
-def submit(database: Database, executor: Executor, request: JobRequest | Mapping[str, Any], *,
-           idempotency_key: str | None = None, settings: Settings | None = None) -> tuple[Job, bool]:
+def submit(
+    database: Database,
+    executor: Executor,
+    request: JobRequest | Mapping[str, Any],
+    *,
+    idempotency_key: str | None = None,
+    settings: Settings | None = None,
+) -> tuple[Job, bool]:
     """:func:`create_job` then enqueue it if it is new. Returns ``(job, created)``."""
-    job, created = create_job(database, request, idempotency_key=idempotency_key, settings=settings,
-                              executor_kind=executor.kind)
+    job, created = create_job(
+        database, request, idempotency_key=idempotency_key, settings=settings, executor_kind=executor.kind
+    )
     if created:
         executor.submit_job(job.id)
     return job, created
@@ -124,8 +144,14 @@ def cancel(database: Database, executor: Executor | None, job_id: str) -> Job | 
     return job
 
 
-def wait_for_job(database: Database, job_id: str, *, timeout_s: float | None = None, poll_s: float = 0.5,
-                 on_progress: Callable[[Job], None] | None = None) -> Job:
+def wait_for_job(
+    database: Database,
+    job_id: str,
+    *,
+    timeout_s: float | None = None,
+    poll_s: float = 0.5,
+    on_progress: Callable[[Job], None] | None = None,
+) -> Job:
     """Poll the DB until the job is terminal (or ``timeout_s`` passes: ``TimeoutError``); returns the job."""
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
     while True:

@@ -51,7 +51,7 @@ class Executor(abc.ABC):
     def cancel_job(self, job_id: str) -> None:
         """Drop the job's queued work (its DB row must already be flagged canceled)."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - an optional hook: nothing to release by default
         """Release resources (pool processes, connections)."""
 
     def __enter__(self) -> Executor:
@@ -84,17 +84,20 @@ class RQExecutor(Executor):
         if not settings.redis_url and connection is None:
             raise ValueError("RQExecutor needs settings.redis_url")
         self.settings = settings
-        self.connection = connection or Redis.from_url(settings.redis_url, socket_timeout=30,
-                                                       health_check_interval=30)
+        self.connection = connection or Redis.from_url(settings.redis_url, socket_timeout=30, health_check_interval=30)
         self.queue = Queue(settings.queue_name, connection=self.connection, serializer=JSONSerializer)
 
     def _options(self, rq_id: str, retry: bool = True) -> dict[str, Any]:
         from rq import Retry
 
-        return {"job_id": rq_id, "job_timeout": self.settings.job_timeout_s, "result_ttl": self.settings.result_ttl_s,
-                "failure_ttl": self.settings.failure_ttl_s,
-                "retry": Retry(max=self.settings.retry_max) if retry and self.settings.retry_max > 0 else None,
-                "description": rq_id}
+        return {
+            "job_id": rq_id,
+            "job_timeout": self.settings.job_timeout_s,
+            "result_ttl": self.settings.result_ttl_s,
+            "failure_ttl": self.settings.failure_ttl_s,
+            "retry": Retry(max=self.settings.retry_max) if retry and self.settings.retry_max > 0 else None,
+            "description": rq_id,
+        }
 
     def submit_job(self, job_id: str) -> None:
         self.queue.enqueue("worker.rq_tasks.plan", job_id, **self._options(rq_job_id(job_id, "plan")))
@@ -207,9 +210,13 @@ class LocalExecutor(Executor):
         # The fork server may have been started earlier (by another executor or the upload parser) with another
         # environment; pool processes take this executor's GRASPSET_* variables explicitly.
         env = {k: v for k, v in os.environ.items() if k.startswith("GRASPSET_")}
-        return cf.ProcessPoolExecutor(self.n_workers, mp_context=self._ctx,
-                                      max_tasks_per_child=self.settings.local_max_tasks_per_child,
-                                      initializer=_apply_settings_env, initargs=(env,))
+        return cf.ProcessPoolExecutor(
+            self.n_workers,
+            mp_context=self._ctx,
+            max_tasks_per_child=self.settings.local_max_tasks_per_child,
+            initializer=_apply_settings_env,
+            initargs=(env,),
+        )
 
     # -- interface
     def submit_job(self, job_id: str) -> None:
@@ -308,10 +315,14 @@ class LocalExecutor(Executor):
         if is_transient(exc):  # the database was away: not the task's fault, retry later without spending a try
             task.attempts -= 1
             task.transient_failures += 1
-            delay = backoff_delay(task.transient_failures - 1, base_s=self.settings.retry_backoff_base_s,
-                                  cap_s=self.settings.retry_backoff_cap_s)
-            log.warning("local task %s%s: transient %s; retry in %.1f s", task.path, task.args[:2],
-                        type(exc).__name__, delay)
+            delay = backoff_delay(
+                task.transient_failures - 1,
+                base_s=self.settings.retry_backoff_base_s,
+                cap_s=self.settings.retry_backoff_cap_s,
+            )
+            log.warning(
+                "local task %s%s: transient %s; retry in %.1f s", task.path, task.args[:2], type(exc).__name__, delay
+            )
             timer = threading.Timer(delay, self._inbox.put, args=(task,))
             timer.daemon = True
             timer.start()
@@ -333,8 +344,12 @@ class LocalExecutor(Executor):
 
         from .runtime import get_database
 
-        error = {"type": "about:blank", "title": "job step failed", "status": 500,
-                 "detail": f"{task.path}{task.args[:2]}: {type(exc).__name__}: {exc}"}
+        error = {
+            "type": "about:blank",
+            "title": "job step failed",
+            "status": 500,
+            "detail": f"{task.path}{task.args[:2]}: {type(exc).__name__}: {exc}",
+        }
         with get_database(self.database_url).write() as s:
             mark_job_failed(s, task.job_id, error)
 

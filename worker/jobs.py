@@ -80,8 +80,15 @@ def load_object_model(row: Object, settings: Settings):
     if model is None:
         # validated at ingest (with the uploader's allow_multiple_bodies choice): accept what was stored
         mesh = load_mesh(row.mesh_bytes, file_type=row.mesh_format, units="m", allow_multiple_bodies=True)
-        model = prepare_object(mesh, mass_kg=row.mass_kg, mu_hand=row.mu_hand, mu_table=row.mu_table, rest=row.rest,
-                               cache_dir=settings.cache_dir, name=row.name)
+        model = prepare_object(
+            mesh,
+            mass_kg=row.mass_kg,
+            mu_hand=row.mu_hand,
+            mu_table=row.mu_table,
+            rest=row.rest,
+            cache_dir=settings.cache_dir,
+            name=row.name,
+        )
         _object_cache.clear()
         _object_cache[key] = model
     return model
@@ -123,11 +130,18 @@ def _timeout_exceptions() -> tuple[type[BaseException], ...]:
 
 def _write_retrying(db: Database, settings: Settings, what: str, fn) -> Any:
     """``fn(session)`` in one write transaction, retried with backoff while the database is unreachable."""
+
     def attempt():
         with db.write() as s:
             return fn(s)
-    return retry_transient(attempt, what=what, window_s=settings.transient_retry_window_s,
-                           base_s=settings.retry_backoff_base_s, cap_s=settings.retry_backoff_cap_s)
+
+    return retry_transient(
+        attempt,
+        what=what,
+        window_s=settings.transient_retry_window_s,
+        base_s=settings.retry_backoff_base_s,
+        cap_s=settings.retry_backoff_cap_s,
+    )
 
 
 def _worker_versions() -> dict[str, str]:
@@ -150,13 +164,19 @@ def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
         problem = _settings_problem(job.settings, settings)
         if problem is not None:  # bad science settings fail the job at once (no retry can fix them)
             with db.write() as s:
-                queries.mark_job_failed(s, job_id, {"type": "about:blank", "title": "invalid job settings",
-                                                    "status": 422, "detail": problem})
+                queries.mark_job_failed(
+                    s,
+                    job_id,
+                    {"type": "about:blank", "title": "invalid job settings", "status": 422, "detail": problem},
+                )
             return {"chunks": []}
         _sample_and_store(db, settings, job_id)
     with db.session() as s:
-        chunks = [c.index for c in queries.list_chunks(s, job_id)
-                  if ChunkStatus(c.status) not in (ChunkStatus.succeeded, ChunkStatus.canceled)]
+        chunks = [
+            c.index
+            for c in queries.list_chunks(s, job_id)
+            if ChunkStatus(c.status) not in (ChunkStatus.succeeded, ChunkStatus.canceled)
+        ]
         job = queries.get_job(s, job_id)
         n_chunks = job.n_chunks if job is not None else 0
     if n_chunks == 0:  # nothing sampled: finalize at once (an empty grasp set)
@@ -200,16 +220,31 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
     hand = get_hand(hand_name)
     rng = np.random.default_rng(int(seed))
     summary: dict[str, Any] = {}
-    pool = sample_candidate_pool(obj, hand, n, rng, SamplerSettings(**(job_settings.get("sampler") or {})),
-                                 summary=summary)
+    pool = sample_candidate_pool(
+        obj, hand, n, rng, SamplerSettings(**(job_settings.get("sampler") or {})), summary=summary
+    )
     rows = []
     for i, c in enumerate(pool):
         g = c.grasp
         p, q = pose_to_pos_quat(g.pose)
-        rows.append({"index": i, "chunk_index": i // chunk_size, "object_id": object_id, "hand_id": hand_id,
-                     "px": float(p[0]), "py": float(p[1]), "pz": float(p[2]),
-                     "qw": float(q[0]), "qx": float(q[1]), "qy": float(q[2]), "qz": float(q[3]),
-                     "pose": g.pose.tolist(), "joints": dict(g.joints), "provenance": c.provenance()})
+        rows.append(
+            {
+                "index": i,
+                "chunk_index": i // chunk_size,
+                "object_id": object_id,
+                "hand_id": hand_id,
+                "px": float(p[0]),
+                "py": float(p[1]),
+                "pz": float(p[2]),
+                "qw": float(q[0]),
+                "qx": float(q[1]),
+                "qy": float(q[2]),
+                "qz": float(q[3]),
+                "pose": g.pose.tolist(),
+                "joints": dict(g.joints),
+                "provenance": c.provenance(),
+            }
+        )
     n_samples = int(job_settings.get("uncertainty", {}).get("n_samples", 100))
     with db.write() as s:
         queries.insert_candidates(s, job_id, rows)
@@ -220,9 +255,13 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         job.software_versions = {**(job.software_versions or {}), "worker": _worker_versions()}
         # The physics the trials will use, beside the submitted body (GET /v1/jobs/{id} shows it as "friction").
         # and how the candidates were sampled (sampler, near-duplicates merged, distinct approach directions).
-        job.settings = {**job.settings, EFFECTIVE_KEY: {
-            "friction": _trial_settings(job_settings).effective_friction(obj.mu_hand, obj.mu_table),
-            "sampler": summary}}
+        job.settings = {
+            **job.settings,
+            EFFECTIVE_KEY: {
+                "friction": _trial_settings(job_settings).effective_friction(obj.mu_hand, obj.mu_table),
+                "sampler": summary,
+            },
+        }
         hand_row = s.get(Hand, hand_id)
         if not hand_row.joint_names:
             hand_row.joint_names = list(hand.preshape_dofs)
@@ -251,8 +290,9 @@ class _CancelWatch:
         return self.canceled
 
 
-def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
-              worker: str | None = None) -> dict[str, Any]:
+def run_chunk(
+    job_id: str, chunk_index: int, database_url: str | None = None, worker: str | None = None
+) -> dict[str, Any]:
     """Evaluate the pending candidates of one chunk; returns ``{"status", "evaluated", "finalized"}``."""
     from sim.evaluation import EvaluationCanceled, candidate_rng
     from sim.grasp import Grasp
@@ -273,8 +313,11 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
         chunk = queries.claim_chunk(s, job_id, chunk_index, worker)
         if chunk is None:
             return {"status": "already-done", "evaluated": 0, "finalized": False}
-        pending = [c for c in queries.chunk_candidates(s, job_id, chunk.start, chunk.stop)
-                   if CandidateStatus(c.status) == CandidateStatus.pending]
+        pending = [
+            c
+            for c in queries.chunk_candidates(s, job_id, chunk.start, chunk.stop)
+            if CandidateStatus(c.status) == CandidateStatus.pending
+        ]
         pending = [(c.id, c.index, c.pose, c.joints) for c in pending]
         obj_row = queries.get_object(s, job.object_id)
         hand_name = s.get(Hand, job.hand_id).name
@@ -291,9 +334,15 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
             break
         t0 = time.perf_counter()
         try:
-            scores = evaluate_candidate(obj, hand, Grasp(pose=np.asarray(pose), joints=joints),
-                                        settings=trial_settings, policy=policy,
-                                        rng=candidate_rng(seed, index), should_stop=watch)
+            scores = evaluate_candidate(
+                obj,
+                hand,
+                Grasp(pose=np.asarray(pose), joints=joints),
+                settings=trial_settings,
+                policy=policy,
+                rng=candidate_rng(seed, index),
+                should_stop=watch,
+            )
         except EvaluationCanceled:
             break
         except passthrough:  # a timeout or the database: the whole chunk stops (and is retried / fails)
@@ -302,31 +351,60 @@ def run_chunk(job_id: str, chunk_index: int, database_url: str | None = None,
             if is_transient(exc):
                 raise
             log.exception("candidate %s/%d failed", job_id, index)
-            failure = {"status": CandidateStatus.failed, "scores": {}, "trials_run": 0, "stopped_early": None,
-                       "failure_reason": f"{type(exc).__name__}: {exc}",
-                       "result": {"error": traceback.format_exception_only(type(exc), exc)[-1].strip()}}
+            failure = {
+                "status": CandidateStatus.failed,
+                "scores": {},
+                "trials_run": 0,
+                "stopped_early": None,
+                "failure_reason": f"{type(exc).__name__}: {exc}",
+                "result": {"error": traceback.format_exception_only(type(exc), exc)[-1].strip()},
+            }
             wall = time.perf_counter() - t0
-            _write_retrying(db, settings, f"store failed candidate {job_id}/{index}", lambda s, f=failure, w=wall: (
-                queries.write_candidate_result(s, cand_id, job_id, wall_time_s=w, worker=worker, **f),
-                queries.touch_chunk(s, job_id, chunk_index)))
+            _write_retrying(
+                db,
+                settings,
+                f"store failed candidate {job_id}/{index}",
+                lambda s, f=failure, w=wall, cid=cand_id: (
+                    queries.write_candidate_result(s, cid, job_id, wall_time_s=w, worker=worker, **f),
+                    queries.touch_chunk(s, job_id, chunk_index),
+                ),
+            )
             evaluated += 1
             continue
         record = candidate_record(scores, keep_trials=settings.keep_trials)
         wall = time.perf_counter() - t0
-        _write_retrying(db, settings, f"store candidate {job_id}/{index}", lambda s, r=record, w=wall: (
-            queries.write_candidate_result(s, cand_id, job_id, status=CandidateStatus.done, wall_time_s=w,
-                                           worker=worker, **r),
-            queries.touch_chunk(s, job_id, chunk_index)))
+        _write_retrying(
+            db,
+            settings,
+            f"store candidate {job_id}/{index}",
+            lambda s, r=record, w=wall, cid=cand_id: (
+                queries.write_candidate_result(
+                    s, cid, job_id, status=CandidateStatus.done, wall_time_s=w, worker=worker, **r
+                ),
+                queries.touch_chunk(s, job_id, chunk_index),
+            ),
+        )
         evaluated += 1
     if watch.canceled:
-        _write_retrying(db, settings, f"cancel chunk {job_id}/{chunk_index}",
-                        lambda s: queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled))
+        _write_retrying(
+            db,
+            settings,
+            f"cancel chunk {job_id}/{chunk_index}",
+            lambda s: queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled),
+        )
         return {"status": "canceled", "evaluated": evaluated, "finalized": False}
 
     def finish(s):
-        left = s.scalar(sa.select(sa.func.count()).select_from(Candidate).where(
-            Candidate.job_id == job_id, Candidate.index >= chunk.start, Candidate.index < chunk.stop,
-            Candidate.status == CandidateStatus.pending))
+        left = s.scalar(
+            sa.select(sa.func.count())
+            .select_from(Candidate)
+            .where(
+                Candidate.job_id == job_id,
+                Candidate.index >= chunk.start,
+                Candidate.index < chunk.stop,
+                Candidate.status == CandidateStatus.pending,
+            )
+        )
         if left:  # never mark a chunk done with holes (a candidate skipped by an error path)
             raise RuntimeError(f"chunk {chunk_index} still has {left} unevaluated candidates")
         queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.succeeded)
@@ -358,25 +436,51 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
             failure_reason = f"infeasible: {getattr(nominal, 'infeasible_reason', None) or 'retreat pose collides'}"
         elif getattr(nominal, "diverged", None):
             failure_reason = f"nominal trial diverged: {nominal.diverged}"
-        trials.append({"trial_index": 0, "perturbation": None, "b": gs.db, "c": gs.dc,
-                       "c_max": getattr(nominal, "measure_c_max", None), "a": data.get("da"),
-                       "diverged": getattr(nominal, "diverged", None),
-                       "infeasible": bool(getattr(nominal, "infeasible", False))})
+        trials.append(
+            {
+                "trial_index": 0,
+                "perturbation": None,
+                "b": gs.db,
+                "c": gs.dc,
+                "c_max": getattr(nominal, "measure_c_max", None),
+                "a": data.get("da"),
+                "diverged": getattr(nominal, "diverged", None),
+                "infeasible": bool(getattr(nominal, "infeasible", False)),
+            }
+        )
         for t in gs.trials:
             if t.diverged:
                 n_diverged += 1
-            trials.append({"trial_index": int(t.index),
-                           "perturbation": [float(x) for x in t.translation_m] + [float(x) for x in t.rotvec_rad],
-                           "b": t.measure_b, "c": t.measure_c, "c_max": t.measure_c_max,
-                           "a": a_by_index.get(int(t.index)), "diverged": t.diverged, "infeasible": bool(t.infeasible)})
-    extra = {k: data[k] for k in ("static_trials", "static_start_in_collision", "wall_time_s", "dcu_max",
-                                  "infeasible_share") if k in data}
+            trials.append(
+                {
+                    "trial_index": int(t.index),
+                    "perturbation": [float(x) for x in t.translation_m] + [float(x) for x in t.rotvec_rad],
+                    "b": t.measure_b,
+                    "c": t.measure_c,
+                    "c_max": t.measure_c_max,
+                    "a": a_by_index.get(int(t.index)),
+                    "diverged": t.diverged,
+                    "infeasible": bool(t.infeasible),
+                }
+            )
+    extra = {
+        k: data[k]
+        for k in ("static_trials", "static_start_in_collision", "wall_time_s", "dcu_max", "infeasible_share")
+        if k in data
+    }
     if gs is not None and gs.dcu_max is not None:
         extra["dcu_max"] = gs.dcu_max
-    return {"scores": score_cols, "trials_run": int(data.get("trials_run") or 0),
-            "stopped_early": data.get("stopped_early"), "n_diverged": n_diverged, "prefilter": data.get("prefilter"),
-            "n_infeasible": int(data.get("n_infeasible") or 0), "failure_reason": failure_reason,
-            "result": extra, "trials": trials if keep_trials else []}
+    return {
+        "scores": score_cols,
+        "trials_run": int(data.get("trials_run") or 0),
+        "stopped_early": data.get("stopped_early"),
+        "n_diverged": n_diverged,
+        "prefilter": data.get("prefilter"),
+        "n_infeasible": int(data.get("n_infeasible") or 0),
+        "failure_reason": failure_reason,
+        "result": extra,
+        "trials": trials if keep_trials else [],
+    }
 
 
 # ----------------------------------------------------------------------------------------------------- finalize
@@ -411,12 +515,16 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
             rule = SelectionRule.parse(sel.get("rule", "DcU|DbU>=0.9"), top_n=int(sel.get("top_n", 30)))
             chosen = rule.apply(table)
         except SimError as exc:
-            queries.mark_job_failed(s, job_id, {"type": "about:blank", "title": "invalid selection rule",
-                                                "status": 422, "detail": str(exc)})
+            queries.mark_job_failed(
+                s, job_id, {"type": "about:blank", "title": "invalid selection rule", "status": 422, "detail": str(exc)}
+            )
             return None
-        gs = queries.write_grasp_set(s, job_id, {"rule": sel.get("rule", "DcU|DbU>=0.9"),
-                                                 "top_n": int(sel.get("top_n", 30))},
-                                     [rows[i].id for i in chosen])
+        gs = queries.write_grasp_set(
+            s,
+            job_id,
+            {"rule": sel.get("rule", "DcU|DbU>=0.9"), "top_n": int(sel.get("top_n", 30))},
+            [rows[i].id for i in chosen],
+        )
         queries.mark_job_succeeded(s, job_id)
         grasp_set_id = gs.id
     _render_artefacts(job_id, db, settings)
@@ -439,8 +547,9 @@ def fail_job(job_id: str, detail: str, database_url: str | None = None) -> bool:
     """Mark a job failed (terminal error after retries); True if this call did it."""
     db, _ = _db(database_url)
     with db.write() as s:
-        return queries.mark_job_failed(s, job_id, {"type": "about:blank", "title": "job failed", "status": 500,
-                                                   "detail": detail})
+        return queries.mark_job_failed(
+            s, job_id, {"type": "about:blank", "title": "job failed", "status": 500, "detail": detail}
+        )
 
 
 def job_status(job_id: str, database_url: str | None = None) -> JobStatus | None:

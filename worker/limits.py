@@ -19,30 +19,30 @@ from typing import Any
 
 #: (low, high) inclusive bounds of TrialSettings fields (None = no bound on that side). Units as in TrialSettings.
 TRIAL_BOUNDS: dict[str, tuple[float | None, float | None]] = {
-    "dt": (1e-5, 0.01),                    # s
-    "control_every": (1, 1000),            # steps
-    "v0": (1e-4, 100.0),                   # rad/s or m/s
-    "tau_m": (1e-4, 1e4),                  # N·m or N
+    "dt": (1e-5, 0.01),  # s
+    "control_every": (1, 1000),  # steps
+    "v0": (1e-4, 100.0),  # rad/s or m/s
+    "tau_m": (1e-4, 1e4),  # N·m or N
     "squeeze_fraction": (0.0, 1.0),
     "hold_torque_factor": (0.0, 100.0),
     "backdrive_speed": (0.0, 10.0),
-    "coupling_gain": (0.0, 1e4),           # 1/s
+    "coupling_gain": (0.0, 1e4),  # 1/s
     "breakaway_torque": (0.0, 1e4),
-    "close_timeout_s": (1e-3, 30.0),       # s
+    "close_timeout_s": (1e-3, 30.0),  # s
     "stall_speed": (0.0, 10.0),
-    "stall_time_s": (0.0, 5.0),            # s
-    "settle_s": (0.0, 5.0),                # s
-    "lift_height_m": (0.0, 1.0),           # m
-    "lift_speed_m_s": (1e-3, 10.0),        # m/s: slower lifts cost long simulated times
-    "lift_accel_m_s2": (1e-2, 1000.0),     # m/s²
-    "hold_s": (0.0, 10.0),                 # s
+    "stall_time_s": (0.0, 5.0),  # s
+    "settle_s": (0.0, 5.0),  # s
+    "lift_height_m": (0.0, 1.0),  # m
+    "lift_speed_m_s": (1e-3, 10.0),  # m/s: slower lifts cost long simulated times
+    "lift_accel_m_s2": (1e-2, 1000.0),  # m/s²
+    "hold_s": (0.0, 10.0),  # s
     "mu_hand": (0.0, 10.0),
     "mu_table": (0.0, 10.0),
-    "approach_distance_m": (0.0, 0.5),     # m: retreat of the guarded approach
-    "approach_speed_m_s": (1e-3, 1.0),     # m/s: slower approaches cost long simulated times
+    "approach_distance_m": (0.0, 0.5),  # m: retreat of the guarded approach
+    "approach_speed_m_s": (1e-3, 1.0),  # m/s: slower approaches cost long simulated times
     "approach_max_force_n": (1e-2, 1000.0),  # N
-    "approach_guard_s": (0.0, 1.0),        # s
-    "approach_step_m": (1e-4, 0.1),        # m: finer sweep steps mean more collision checks
+    "approach_guard_s": (0.0, 1.0),  # s
+    "approach_step_m": (1e-4, 0.1),  # m: finer sweep steps mean more collision checks
     "max_object_speed_m_s": (1e-3, 100.0),
     "max_object_distance_m": (1e-3, 10.0),
     "max_penetration_m": (1e-5, 1.0),
@@ -55,7 +55,7 @@ TRIAL_BOUNDS: dict[str, tuple[float | None, float | None]] = {
 
 #: Bounds of SamplerSettings fields: scalars (low, high); sequences by their maximum length.
 SAMPLER_BOUNDS: dict[str, tuple[float | None, float | None]] = {
-    "grid_spacing_m": (1e-3, 1.0),         # m: a finer grid multiplies the rays cast
+    "grid_spacing_m": (1e-3, 1.0),  # m: a finer grid multiplies the rays cast
     "box_padding_m": (0.0, 0.5),
     "approach_step_m": (1e-4, 0.5),
     "approach_fine_iterations": (0, 50),
@@ -85,8 +85,12 @@ def _number(value: Any) -> float | None:
     return float(value)
 
 
-def _check_bounds(group: str, values: Mapping[str, Any], bounds: Mapping[str, tuple[float | None, float | None]],
-                  errors: list[dict[str, Any]]) -> None:
+def _check_bounds(
+    group: str,
+    values: Mapping[str, Any],
+    bounds: Mapping[str, tuple[float | None, float | None]],
+    errors: list[dict[str, Any]],
+) -> None:
     for name, (lo, hi) in bounds.items():
         if name not in values or values[name] is None:
             continue
@@ -127,13 +131,23 @@ def check_trial(trial: Mapping[str, Any], settings: Any) -> list[dict[str, Any]]
         return [{"loc": ["trial"], "msg": f"{type(exc).__name__}: {exc}"}]
     sim_s = trial_duration_s(trial)
     if sim_s > settings.max_trial_sim_s:
-        errors.append({"loc": ["trial"], "msg": f"one trial would simulate up to {sim_s:.3g} s; the limit is "
-                                                f"{settings.max_trial_sim_s:g} s (GRASPSET_MAX_TRIAL_SIM_S)"})
+        errors.append(
+            {
+                "loc": ["trial"],
+                "msg": f"one trial would simulate up to {sim_s:.3g} s; the limit is "
+                f"{settings.max_trial_sim_s:g} s (GRASPSET_MAX_TRIAL_SIM_S)",
+            }
+        )
     steps = sim_s / ts.dt
     if steps > settings.max_trial_steps:
-        errors.append({"loc": ["trial", "dt"], "msg": f"one trial would take up to {steps:.3g} steps of {ts.dt:g} s; "
-                                                      f"the limit is {settings.max_trial_steps} "
-                                                      "(GRASPSET_MAX_TRIAL_STEPS)"})
+        errors.append(
+            {
+                "loc": ["trial", "dt"],
+                "msg": f"one trial would take up to {steps:.3g} steps of {ts.dt:g} s; "
+                f"the limit is {settings.max_trial_steps} "
+                "(GRASPSET_MAX_TRIAL_STEPS)",
+            }
+        )
     return errors
 
 
@@ -178,8 +192,12 @@ def check_selection(selection: Mapping[str, Any]) -> list[dict[str, Any]]:
     used = [k.measure for k in parsed.keys] + [f.measure for f in parsed.filters]
     unknown = sorted({m for m in used if m.lower() not in known})
     if unknown:
-        return [{"loc": ["selection", "rule"],
-                 "msg": f"unknown measure(s) {', '.join(unknown)}; expected one of {', '.join(sorted(known))}"}]
+        return [
+            {
+                "loc": ["selection", "rule"],
+                "msg": f"unknown measure(s) {', '.join(unknown)}; expected one of {', '.join(sorted(known))}",
+            }
+        ]
     return []
 
 
@@ -192,9 +210,13 @@ def check_job(job_settings: Mapping[str, Any], settings: Any) -> None:
     samples = int(unc.get("n_samples", 100))
     trials = n * (1 + samples)
     if trials > settings.max_trials_per_job:
-        errors.append({"loc": ["sampling", "n_candidates"],
-                       "msg": f"{n} candidates × (1 + {samples} samples) = {trials} trials; the limit per job is "
-                              f"{settings.max_trials_per_job} (GRASPSET_MAX_TRIALS_PER_JOB)"})
+        errors.append(
+            {
+                "loc": ["sampling", "n_candidates"],
+                "msg": f"{n} candidates × (1 + {samples} samples) = {trials} trials; the limit per job is "
+                f"{settings.max_trials_per_job} (GRASPSET_MAX_TRIALS_PER_JOB)",
+            }
+        )
     errors += check_trial(job_settings.get("trial") or {}, settings)
     errors += check_sampler(job_settings.get("sampler") or {})
     errors += check_selection(job_settings.get("selection") or {})

@@ -69,8 +69,11 @@ def reconcile(executor: RQExecutor, database_url: str, grace_s: float = 30.0) ->
     db = get_database(database_url)
     cutoff = utcnow() - timedelta(seconds=grace_s)
     with db.session() as s:
-        jobs = [j for j in queries.list_jobs(s, status=[JobStatus.queued, JobStatus.running], limit=10_000)
-                if j.executor == "rq" and not j.cancel_requested and j.updated_at <= cutoff]
+        jobs = [
+            j
+            for j in queries.list_jobs(s, status=[JobStatus.queued, JobStatus.running], limit=10_000)
+            if j.executor == "rq" and not j.cancel_requested and j.updated_at <= cutoff
+        ]
         plans = {j.id: (j.n_chunks, [c for c in queries.list_chunks(s, j.id)]) for j in jobs}
     for job_id, (n_chunks, chunks) in plans.items():
         if n_chunks == 0:
@@ -108,12 +111,14 @@ def reconcile(executor: RQExecutor, database_url: str, grace_s: float = 30.0) ->
 
 def _fail(db, job_id: str, detail: str) -> None:
     with db.write() as s:
-        queries.mark_job_failed(s, job_id, {"type": "about:blank", "title": "job failed", "status": 500,
-                                            "detail": detail})
+        queries.mark_job_failed(
+            s, job_id, {"type": "about:blank", "title": "job failed", "status": 500, "detail": detail}
+        )
 
 
-def maintain_once(settings: Settings, executor: RQExecutor | None = None, *, reconcile_too: bool = True,
-                  force: bool = False) -> dict[str, int]:
+def maintain_once(
+    settings: Settings, executor: RQExecutor | None = None, *, reconcile_too: bool = True, force: bool = False
+) -> dict[str, int]:
     """Reap (and reconcile) once, if no other process did within the period (``force`` skips the lock)."""
     executor = executor or RQExecutor(settings)
     out: dict[str, int] = {}
@@ -121,8 +126,9 @@ def maintain_once(settings: Settings, executor: RQExecutor | None = None, *, rec
     name = settings.queue_name
     if force or conn.set(_LOCK_REAP.format(queue=name), "1", nx=True, px=int(settings.reaper_interval_s * 900)):
         out["reaped"] = reap(executor)
-    if reconcile_too and (force or conn.set(_LOCK_RECONCILE.format(queue=name), "1", nx=True,
-                                            px=int(settings.reconcile_interval_s * 900))):
+    if reconcile_too and (
+        force or conn.set(_LOCK_RECONCILE.format(queue=name), "1", nx=True, px=int(settings.reconcile_interval_s * 900))
+    ):
         out.update(reconcile(executor, settings.database_url, grace_s=settings.reconcile_interval_s))
     return out
 
@@ -150,8 +156,6 @@ class Reaper:
                 maintain_once(self.settings, self._executor)
             except Exception:  # keep the thread alive across Redis/DB hiccups
                 log.exception("reaper pass failed")
-
-
 
 
 def _process_main(settings_json: str, parent_pid: int) -> None:
@@ -186,8 +190,12 @@ class ReaperProcess:
         import os
 
         ctx = mp.get_context("spawn")
-        self._proc = ctx.Process(target=_process_main, args=(self.settings.model_dump_json(), os.getpid()),
-                                 name="graspset-reaper", daemon=True)
+        self._proc = ctx.Process(
+            target=_process_main,
+            args=(self.settings.model_dump_json(), os.getpid()),
+            name="graspset-reaper",
+            daemon=True,
+        )
         self._proc.start()
         return self
 

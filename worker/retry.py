@@ -28,9 +28,11 @@ BACKOFF_CAP_S = 10.0
 TRANSIENT_WINDOW_S = 300.0
 
 
-def backoff_delay(attempt: int, *, base_s: float = BACKOFF_BASE_S, cap_s: float = BACKOFF_CAP_S,
-                  rng: random.Random | None = None) -> float:
-    """The full-jitter delay before retry number ``attempt`` (0 = the first retry): uniform in [0, min(cap, base·2^n)]."""
+def backoff_delay(
+    attempt: int, *, base_s: float = BACKOFF_BASE_S, cap_s: float = BACKOFF_CAP_S, rng: random.Random | None = None
+) -> float:
+    """The full-jitter delay before retry number ``attempt`` (0 = the first retry): uniform in
+    [0, min(cap, base·2^n)]."""
     ceiling = min(cap_s, base_s * (2.0 ** max(int(attempt), 0)))
     return (rng or random).uniform(0.0, ceiling)
 
@@ -73,10 +75,17 @@ def _is_rq_timeout(exc: BaseException) -> bool:
     return isinstance(exc, BaseTimeoutException)
 
 
-def retry_transient(fn: Callable[[], T], *, what: str = "operation", window_s: float = TRANSIENT_WINDOW_S,
-                    base_s: float = BACKOFF_BASE_S, cap_s: float = BACKOFF_CAP_S,
-                    sleep: Callable[[float], None] = time.sleep, clock: Callable[[], float] = time.monotonic,
-                    on_retry: Callable[[BaseException, int, float], None] | None = None) -> T:
+def retry_transient(
+    fn: Callable[[], T],
+    *,
+    what: str = "operation",
+    window_s: float = TRANSIENT_WINDOW_S,
+    base_s: float = BACKOFF_BASE_S,
+    cap_s: float = BACKOFF_CAP_S,
+    sleep: Callable[[float], None] = time.sleep,
+    clock: Callable[[], float] = time.monotonic,
+    on_retry: Callable[[BaseException, int, float], None] | None = None,
+) -> T:
     """Call ``fn()``; on a transient error wait (backoff with jitter) and call it again, until ``window_s`` seconds
     have passed since the first failure — then the last transient error propagates. Permanent errors propagate at
     once. ``fn`` must be safe to repeat (our writes are idempotent or one rolled-back transaction)."""
@@ -94,10 +103,15 @@ def retry_transient(fn: Callable[[], T], *, what: str = "operation", window_s: f
             if now - first_failure >= window_s:
                 log.error("%s: still failing after %.0f s (%s); giving up", what, now - first_failure, exc)
                 raise
-            delay = min(backoff_delay(attempt, base_s=base_s, cap_s=cap_s),
-                        max(window_s - (now - first_failure), 0.0))
-            log.warning("%s: transient %s (%s); retry %d in %.2f s", what, type(exc).__name__,
-                        str(exc).splitlines()[0][:200] if str(exc) else "", attempt + 1, delay)
+            delay = min(backoff_delay(attempt, base_s=base_s, cap_s=cap_s), max(window_s - (now - first_failure), 0.0))
+            log.warning(
+                "%s: transient %s (%s); retry %d in %.2f s",
+                what,
+                type(exc).__name__,
+                str(exc).splitlines()[0][:200] if str(exc) else "",
+                attempt + 1,
+                delay,
+            )
             if on_retry is not None:
                 on_retry(exc, attempt, delay)
             sleep(delay)

@@ -67,13 +67,19 @@ def _run(step: str, job_id: str, fn) -> Any:
     current = _current()
     _crash_backoff(current, settings)
     try:
-        return retry_transient(fn, what=f"{step} of job {job_id}", window_s=settings.transient_retry_window_s,
-                               base_s=settings.retry_backoff_base_s, cap_s=settings.retry_backoff_cap_s)
+        return retry_transient(
+            fn,
+            what=f"{step} of job {job_id}",
+            window_s=settings.transient_retry_window_s,
+            base_s=settings.retry_backoff_base_s,
+            cap_s=settings.retry_backoff_cap_s,
+        )
     except Exception as exc:
         if is_transient(exc):
             _refund(current)
-            log.error("%s of job %s: infrastructure still unreachable; re-queued without spending a retry",
-                      step, job_id)
+            log.error(
+                "%s of job %s: infrastructure still unreachable; re-queued without spending a retry", step, job_id
+            )
         elif _final_attempt(current):
             try:
                 jobs.fail_job(job_id, f"{step} failed: {_reason(exc, settings)}")
@@ -91,14 +97,18 @@ def plan(job_id: str) -> dict[str, Any]:
         if out["chunks"]:
             RQExecutor(get_settings(), connection=current.connection).enqueue_chunks(job_id, out["chunks"])
         return out
+
     return _run("planning", job_id, step)
 
 
 def chunk(job_id: str, chunk_index: int) -> dict[str, Any]:
     """Evaluate one chunk (the last one to finish finalizes the job)."""
     current = _current()
-    return _run(f"chunk {chunk_index}", job_id,
-                lambda: jobs.run_chunk(job_id, int(chunk_index), worker=getattr(current, "worker_name", None)))
+    return _run(
+        f"chunk {chunk_index}",
+        job_id,
+        lambda: jobs.run_chunk(job_id, int(chunk_index), worker=getattr(current, "worker_name", None)),
+    )
 
 
 def finalize(job_id: str) -> int | None:

@@ -27,8 +27,8 @@ import time
 import uuid
 
 from redis.exceptions import ConnectionError as RedisConnectionError
-from rq.exceptions import StopRequested
 from redis.exceptions import TimeoutError as RedisTimeoutError
+from rq.exceptions import StopRequested
 
 from .reaper import ReaperProcess
 from .retry import backoff_delay
@@ -37,8 +37,15 @@ from .settings import Settings, get_settings
 log = logging.getLogger(__name__)
 
 
-def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: bool = True,
-        name: str | None = None, max_jobs: int | None = None, once: bool = False) -> int:
+def run(
+    settings: Settings | None = None,
+    *,
+    burst: bool = False,
+    with_reaper: bool = True,
+    name: str | None = None,
+    max_jobs: int | None = None,
+    once: bool = False,
+) -> int:
     """Serve chunks until stopped (or, with ``burst``, until the queue is empty). Returns an exit code.
 
     After ``max_jobs`` (default ``settings.worker_max_jobs``) chunks the RQ worker re-registers in this process, or,
@@ -76,12 +83,20 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
                 reaper.ensure_alive()
             w = None
             try:
-                w = _worker_class()([queue], connection=conn, serializer=JSONSerializer,
-                           name=f"{base}-{uuid.uuid4().hex[:6]}",
-                           job_monitoring_interval=settings.job_monitoring_interval_s)  # talks to Redis
-                _clear_start(conn, base)   # registers at once in work(): the marker is no longer needed
-                w.work(burst=burst, max_jobs=max_jobs or settings.worker_max_jobs, logging_level="WARNING",
-                       with_scheduler=False)
+                w = _worker_class()(
+                    [queue],
+                    connection=conn,
+                    serializer=JSONSerializer,
+                    name=f"{base}-{uuid.uuid4().hex[:6]}",
+                    job_monitoring_interval=settings.job_monitoring_interval_s,
+                )  # talks to Redis
+                _clear_start(conn, base)  # registers at once in work(): the marker is no longer needed
+                w.work(
+                    burst=burst,
+                    max_jobs=max_jobs or settings.worker_max_jobs,
+                    logging_level="WARNING",
+                    with_scheduler=False,
+                )
             except (RedisConnectionError, RedisTimeoutError) as exc:
                 if w is not None and _stop_requested(w):
                     return 0
@@ -89,8 +104,13 @@ def run(settings: Settings | None = None, *, burst: bool = False, with_reaper: b
                     _wait_for_horse(w, settings.job_timeout_s)
                 delay = backoff_delay(outage, base_s=1.0, cap_s=settings.redis_reconnect_cap_s)
                 outage += 1
-                log.warning("worker %s: Redis unreachable (%s); reconnecting in %.1f s (attempt %d)", base,
-                            type(exc).__name__, delay, outage)
+                log.warning(
+                    "worker %s: Redis unreachable (%s); reconnecting in %.1f s (attempt %d)",
+                    base,
+                    type(exc).__name__,
+                    delay,
+                    outage,
+                )
                 try:
                     time.sleep(delay)
                 except StopRequested:  # SIGTERM while waiting for Redis: RQ's handler of the last Worker
@@ -137,9 +157,12 @@ def _announce_start(conn, base: str, settings: Settings) -> None:
         versions["rq"] = rq.__version__
     except (ImportError, AttributeError):
         pass
-    print(f"graspset worker {base}: queue {settings.queue_name!r}, Redis {_safe_url(settings.redis_url)}, database "
-          f"{_safe_url(settings.database_url)}; " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())),
-          file=sys.stderr, flush=True)
+    print(
+        f"graspset worker {base}: queue {settings.queue_name!r}, Redis {_safe_url(settings.redis_url)}, database "
+        f"{_safe_url(settings.database_url)}; " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())),
+        file=sys.stderr,
+        flush=True,
+    )
     try:
         conn.set(STARTING_KEY + base, str(time.time()), ex=STARTING_TTL_S)
     except (RedisConnectionError, RedisTimeoutError):
@@ -163,8 +186,9 @@ def _worker_class():
         def subscribe(self):
             self.pubsub = self.connection.pubsub()
             self.pubsub.subscribe(**{self.pubsub_channel_name: self.handle_payload})
-            self.pubsub_thread = self.pubsub.run_in_thread(sleep_time=1.0, daemon=True,
-                                                           exception_handler=self._pubsub_exception_handler)
+            self.pubsub_thread = self.pubsub.run_in_thread(
+                sleep_time=1.0, daemon=True, exception_handler=self._pubsub_exception_handler
+            )
 
     return GraspsetWorker
 
@@ -195,16 +219,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--burst", action="store_true", help="exit when the queue is empty")
     parser.add_argument("--no-reaper", action="store_true", help="do not run the reaper/reconciler thread")
     parser.add_argument("--name", default=None)
-    parser.add_argument("--max-jobs", type=int, default=None, help="exit 0 after this many chunks (a supervisor "
-                                                                   "restarts the process)")
+    parser.add_argument(
+        "--max-jobs", type=int, default=None, help="exit 0 after this many chunks (a supervisor restarts the process)"
+    )
     args = parser.parse_args(argv)
     import faulthandler
     import signal
 
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: every thread's stack to stderr
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    return run(burst=args.burst, with_reaper=not args.no_reaper, name=args.name, max_jobs=args.max_jobs,
-               once=args.max_jobs is not None)
+    return run(
+        burst=args.burst,
+        with_reaper=not args.no_reaper,
+        name=args.name,
+        max_jobs=args.max_jobs,
+        once=args.max_jobs is not None,
+    )
 
 
 if __name__ == "__main__":

@@ -13,9 +13,9 @@ from typing import Any
 
 @dataclass(frozen=True)
 class ExecutorStatus:
-    kind: str                      # "rq" | "local" | "none"
-    workers_online: int | None     # None when it cannot be known (e.g. Redis unreachable)
-    queue_depth: int | None        # entries waiting (RQ) / tasks submitted or running (local)
+    kind: str  # "rq" | "local" | "none"
+    workers_online: int | None  # None when it cannot be known (e.g. Redis unreachable)
+    queue_depth: int | None  # entries waiting (RQ) / tasks submitted or running (local)
     detail: str | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -43,8 +43,7 @@ def executor_status(settings: Any, executor: Any = None) -> ExecutorStatus:
     kind = getattr(executor, "kind", None)
     if kind == "local":
         pending = executor.pending() if hasattr(executor, "pending") else None
-        return ExecutorStatus("local", int(getattr(executor, "n_workers", 0)) or None, pending,
-                              "embedded process pool")
+        return ExecutorStatus("local", int(getattr(executor, "n_workers", 0)) or None, pending, "embedded process pool")
     queue_name = getattr(settings, "queue_name", "graspset")
     if kind == "rq" and getattr(executor, "connection", None) is not None:
         return rq_status(executor.connection, queue_name)

@@ -37,9 +37,16 @@ def final_configuration(obj, hand, grasp, job_settings: dict[str, Any]) -> tuple
     return invert(np.asarray(result.object_pose_in_hand_final, float)), dict(result.final_joints)
 
 
-def render_grasp_set_artefacts(job_id: str, db: Database, settings: Any, *, max_members: int = 30,
-                               resimulate: bool = True, resim_budget_s: float = 120.0,
-                               thumbnail_px: int = 200) -> int:
+def render_grasp_set_artefacts(
+    job_id: str,
+    db: Database,
+    settings: Any,
+    *,
+    max_members: int = 30,
+    resimulate: bool = True,
+    resim_budget_s: float = 120.0,
+    thumbnail_px: int = 200,
+) -> int:
     """Write GLB + PNG for the grasp set of ``job_id``; returns how many members were rendered (0 if no set)."""
     from sim.engine import KinematicScene
     from sim.grasp import Grasp
@@ -57,7 +64,9 @@ def render_grasp_set_artefacts(job_id: str, db: Database, settings: Any, *, max_
         members = s.execute(
             sa.select(GraspSetMember.rank, Candidate.pose, Candidate.joints)
             .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
-            .where(GraspSetMember.grasp_set_id == gs.id).order_by(GraspSetMember.rank).limit(max_members)
+            .where(GraspSetMember.grasp_set_id == gs.id)
+            .order_by(GraspSetMember.rank)
+            .limit(max_members)
         ).all()
         job_settings = dict(job.settings or {})
     if not members:
@@ -78,9 +87,15 @@ def render_grasp_set_artefacts(job_id: str, db: Database, settings: Any, *, max_
                 resimulate = False  # no dynamic trial in this build: pre-grasp only
             except Exception:  # noqa: BLE001 - a picture without the final pose is still useful
                 log.exception("re-simulating the nominal trial of job %s rank %s failed", job_id, rank)
-        art = grasp_artefacts(obj, hand, grasp, final_T_obj_hand=None if final is None else final[0],
-                              final_joints=None if final is None else final[1], thumbnail_px=thumbnail_px,
-                              kinematic_scene=scene)
+        art = grasp_artefacts(
+            obj,
+            hand,
+            grasp,
+            final_T_obj_hand=None if final is None else final[0],
+            final_joints=None if final is None else final[1],
+            thumbnail_px=thumbnail_px,
+            kinematic_scene=scene,
+        )
         write_artefact(data_dir, job_id, rank, "glb", art.glb)
         write_artefact(data_dir, job_id, rank, "png", art.png)
         n += 1

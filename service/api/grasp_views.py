@@ -12,10 +12,36 @@ from service.api.schemas import GraspPose, GraspPublic, GraspScores
 
 SCORE_FIELDS = tuple(GraspScores.model_fields)
 
-CSV_COLUMNS = ("rank", "candidate_id", "job_id", "candidate_index", "px", "py", "pz", "qw", "qx", "qy", "qz",
-               *SCORE_FIELDS, "p_success", "p_success_lo", "p_success_hi", "n_infeasible", "trials_run",
-               "stopped_early", "joints", "sampler", "face", "approach_x", "approach_y", "approach_z", "roll_rad",
-               "standoff_m", "prefilter_passed", "provenance")
+CSV_COLUMNS = (
+    "rank",
+    "candidate_id",
+    "job_id",
+    "candidate_index",
+    "px",
+    "py",
+    "pz",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    *SCORE_FIELDS,
+    "p_success",
+    "p_success_lo",
+    "p_success_hi",
+    "n_infeasible",
+    "trials_run",
+    "stopped_early",
+    "joints",
+    "sampler",
+    "face",
+    "approach_x",
+    "approach_y",
+    "approach_z",
+    "roll_rad",
+    "standoff_m",
+    "prefilter_passed",
+    "provenance",
+)
 
 
 def p_success_ci95(c: Candidate) -> list[float] | None:
@@ -25,11 +51,19 @@ def p_success_ci95(c: Candidate) -> list[float] | None:
 
 def grasp_public(c: Candidate, rank: int | None = None) -> GraspPublic:
     return GraspPublic(
-        rank=rank, candidate_id=c.id, job_id=c.job_id, candidate_index=c.index,
+        rank=rank,
+        candidate_id=c.id,
+        job_id=c.job_id,
+        candidate_index=c.index,
         pose=GraspPose(position_m=[c.px, c.py, c.pz], quaternion_wxyz=[c.qw, c.qx, c.qy, c.qz], matrix=c.pose),
-        joints=c.joints or {}, scores=GraspScores(**{f: getattr(c, f) for f in SCORE_FIELDS}),
-        p_success=c.p_success, p_success_ci95=p_success_ci95(c), n_infeasible=c.n_infeasible or 0,
-        trials_run=c.trials_run, stopped_early=c.stopped_early, provenance=c.provenance,
+        joints=c.joints or {},
+        scores=GraspScores(**{f: getattr(c, f) for f in SCORE_FIELDS}),
+        p_success=c.p_success,
+        p_success_ci95=p_success_ci95(c),
+        n_infeasible=c.n_infeasible or 0,
+        trials_run=c.trials_run,
+        stopped_early=c.stopped_early,
+        provenance=c.provenance,
     )
 
 
@@ -39,8 +73,15 @@ def _provenance_cells(prov: dict | None) -> list:
         return [""] * 9
     approach = prov.get("approach") or ["", "", ""]
     pf = (prov.get("prefilter") or {}).get("passed")
-    return [prov.get("sampler", ""), prov.get("face", ""), *approach, prov.get("roll_rad", ""),
-            prov.get("standoff_m", ""), "" if pf is None else int(bool(pf)), json.dumps(prov, sort_keys=True)]
+    return [
+        prov.get("sampler", ""),
+        prov.get("face", ""),
+        *approach,
+        prov.get("roll_rad", ""),
+        prov.get("standoff_m", ""),
+        "" if pf is None else int(bool(pf)),
+        json.dumps(prov, sort_keys=True),
+    ]
 
 
 def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
@@ -52,8 +93,23 @@ def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
         p, q = g.pose.position_m, g.pose.quaternion_wxyz
         scores = g.scores.model_dump()
         lo, hi = g.p_success_ci95 if g.p_success_ci95 is not None else ("", "")
-        w.writerow([g.rank, g.candidate_id, g.job_id, g.candidate_index, *p, *q,
-                    *("" if scores[f] is None else scores[f] for f in SCORE_FIELDS),
-                    "" if g.p_success is None else g.p_success, lo, hi, g.n_infeasible, g.trials_run,
-                    g.stopped_early or "", json.dumps(g.joints, sort_keys=True), *_provenance_cells(g.provenance)])
+        w.writerow(
+            [
+                g.rank,
+                g.candidate_id,
+                g.job_id,
+                g.candidate_index,
+                *p,
+                *q,
+                *("" if scores[f] is None else scores[f] for f in SCORE_FIELDS),
+                "" if g.p_success is None else g.p_success,
+                lo,
+                hi,
+                g.n_infeasible,
+                g.trials_run,
+                g.stopped_early or "",
+                json.dumps(g.joints, sort_keys=True),
+                *_provenance_cells(g.provenance),
+            ]
+        )
     return out.getvalue()

@@ -16,6 +16,7 @@ router = APIRouter(prefix="/v1/hands", tags=["hands"])
 @router.get("", response_model=HandsPublic, dependencies=[ReadAccess])
 def list_hands(session: SessionDep) -> HandsPublic:
     rows = session.scalars(sa.select(Hand).order_by(Hand.name)).all()
-    data = [HandPublic(name=h.name, version=h.version, description=h.description, joint_names=h.joint_names)
-            for h in rows]
+    data = [
+        HandPublic(name=h.name, version=h.version, description=h.description, joint_names=h.joint_names) for h in rows
+    ]
     return HandsPublic(data=data, count=len(data))

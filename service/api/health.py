@@ -14,7 +14,6 @@ import sqlalchemy as sa
 from fastapi import APIRouter, Request, Response
 
 from db.models import Chunk, Job, JobStatus, utcnow
-
 from service.api.schemas import Health
 
 router = APIRouter(tags=["health"])
@@ -41,20 +40,33 @@ def healthz(request: Request, response: Response) -> Health:
     if not ok:
         response.status_code = 503
     stuck = stuck_jobs(request.app.state.db, getattr(settings, "stuck_after_s", 900.0)) if db_ok else None
-    return Health(status="ok" if ok and not stuck else "degraded", database=db_ok, redis=redis_ok,
-                  executor="local" if not settings.redis_url else "rq",
-                  stuck_jobs=None if stuck is None else len(stuck), stuck_job_ids=(stuck or [])[:20])
+    return Health(
+        status="ok" if ok and not stuck else "degraded",
+        database=db_ok,
+        redis=redis_ok,
+        executor="local" if not settings.redis_url else "rq",
+        stuck_jobs=None if stuck is None else len(stuck),
+        stuck_job_ids=(stuck or [])[:20],
+    )
 
 
 def stuck_jobs(db, after_s: float) -> list[str] | None:
     """Ids of queued/running jobs with no change to the job or any of its chunks for ``after_s`` seconds."""
     cutoff = utcnow() - timedelta(seconds=after_s)
-    recent_chunk = (sa.select(Chunk.id).where(
-        Chunk.job_id == Job.id,
-        sa.or_(Chunk.heartbeat_at >= cutoff, Chunk.started_at >= cutoff, Chunk.finished_at >= cutoff))
-        .exists())
-    q = (sa.select(Job.id).where(Job.status.in_([JobStatus.queued, JobStatus.running]), Job.updated_at < cutoff,
-                                 ~recent_chunk).order_by(Job.updated_at).limit(1000))
+    recent_chunk = (
+        sa.select(Chunk.id)
+        .where(
+            Chunk.job_id == Job.id,
+            sa.or_(Chunk.heartbeat_at >= cutoff, Chunk.started_at >= cutoff, Chunk.finished_at >= cutoff),
+        )
+        .exists()
+    )
+    q = (
+        sa.select(Job.id)
+        .where(Job.status.in_([JobStatus.queued, JobStatus.running]), Job.updated_at < cutoff, ~recent_chunk)
+        .order_by(Job.updated_at)
+        .limit(1000)
+    )
     try:
         with db.session() as s:
             return list(s.scalars(q))

@@ -1,8 +1,9 @@
 """Object ingest shared by ``POST /v1/objects`` and ``graspset generate``: bytes → validated mesh → ``objects`` row.
 
 The mesh is validated by :func:`sim.objects.load_mesh` (trimesh only, no dartpy) and its mass properties computed
-with the conventions of :func:`sim.objects.prepare_object`; the stored canonical mesh is a binary PLY in metres. An object is identified by
-the hash of its canonical mesh, so the same bytes (or the same mesh in another file format) give the same row.
+with the conventions of :func:`sim.objects.prepare_object`; the stored canonical mesh is a binary PLY in metres.
+An object is identified by the hash of its canonical mesh, so the same bytes (or the same mesh in another file
+format) give the same row.
 Invalid meshes raise :class:`sim.errors.InvalidMesh` and nothing is stored.
 """
 
@@ -37,8 +38,11 @@ def file_type_from_name(filename: str | None, explicit: str | None = None) -> st
 
     kind = (explicit or Path(filename or "").suffix.lstrip(".")).lower()
     if kind not in MESH_FILE_TYPES:
-        raise InvalidMesh("unreadable", f"unknown mesh file type {kind or '(none)'!r}; expected one of "
-                                        f"{', '.join(MESH_FILE_TYPES)} (name the file accordingly or pass the format)")
+        raise InvalidMesh(
+            "unreadable",
+            f"unknown mesh file type {kind or '(none)'!r}; expected one of "
+            f"{', '.join(MESH_FILE_TYPES)} (name the file accordingly or pass the format)",
+        )
     return kind
 
 
@@ -46,8 +50,8 @@ def file_type_from_name(filename: str | None, explicit: str | None = None) -> st
 class MassProperties:
     """What the ``objects`` row records about the rigid body (SI; object mesh frame)."""
 
-    com: np.ndarray          # (3,) m
-    inertia: np.ndarray      # (3,3) about the COM, mesh-frame axes, kg·m²
+    com: np.ndarray  # (3,) m
+    inertia: np.ndarray  # (3,3) about the COM, mesh-frame axes, kg·m²
     T_world_obj: np.ndarray  # 4×4 resting pose on the table ("as-is")
 
 
@@ -70,15 +74,26 @@ def _check_property(name: str, value: float) -> float:
     return float(value)
 
 
-def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass_kg: float, mu_hand: float = 0.5,
-                  mu_table: float = 0.3, name: str | None = None, allow_multiple_bodies: bool = False, parse=None) -> IngestResult:
+def ingest_object(
+    db: Database,
+    data: bytes,
+    *,
+    file_type: str,
+    units: str,
+    mass_kg: float,
+    mu_hand: float = 0.5,
+    mu_table: float = 0.3,
+    name: str | None = None,
+    allow_multiple_bodies: bool = False,
+    parse=None,
+) -> IngestResult:
     """Validate ``data`` and store it as an object, or return the existing object with the same canonical mesh.
 
     ``units`` is the unit of the file's coordinates (m, cm, mm, in); mass in kg; frictions are Coulomb coefficients.
     Touching or overlapping pieces are one rigid body; ``allow_multiple_bodies`` also accepts pieces farther apart.
-    ``parse(data, file_type=, units=, allow_multiple_bodies=)`` loads and validates the mesh: :func:`sim.objects.load_mesh`
-    in this process by default; the API passes :func:`service.api.mesh_parse.parse_bounded` (a child with memory and
-    time limits).
+    ``parse(data, file_type=, units=, allow_multiple_bodies=)`` loads and validates the mesh:
+    :func:`sim.objects.load_mesh` in this process by default; the API passes
+    :func:`service.api.mesh_parse.parse_bounded` (a child with memory and time limits).
     """
     from sim.objects import load_mesh, mesh_sha256
 
@@ -102,12 +117,25 @@ def ingest_object(db: Database, data: bytes, *, file_type: str, units: str, mass
     mesh.export(buf, file_type=CANONICAL_FORMAT)
     with db.write() as s:
         obj, created = queries.get_or_create_object(
-            s, sha256=sha, mesh_bytes=buf.getvalue(), mass_kg=mass_kg, mesh_format=CANONICAL_FORMAT,
-            name=(name or "object")[:200], units_in=units, source_sha256=source_sha,
-            n_vertices=len(mesh.vertices), n_faces=len(mesh.faces), volume_m3=float(mesh.volume),
-            extents_m=[float(v) for v in mesh.extents], mu_hand=mu_hand, mu_table=mu_table,
-            com_m=props.com.tolist(), inertia_kgm2=props.inertia.tolist(), rest="as-is",
-            T_world_obj=props.T_world_obj.tolist(), is_convex=bool(mesh.is_convex),
+            s,
+            sha256=sha,
+            mesh_bytes=buf.getvalue(),
+            mass_kg=mass_kg,
+            mesh_format=CANONICAL_FORMAT,
+            name=(name or "object")[:200],
+            units_in=units,
+            source_sha256=source_sha,
+            n_vertices=len(mesh.vertices),
+            n_faces=len(mesh.faces),
+            volume_m3=float(mesh.volume),
+            extents_m=[float(v) for v in mesh.extents],
+            mu_hand=mu_hand,
+            mu_table=mu_table,
+            com_m=props.com.tolist(),
+            inertia_kgm2=props.inertia.tolist(),
+            rest="as-is",
+            T_world_obj=props.T_world_obj.tolist(),
+            is_convex=bool(mesh.is_convex),
             info={"source_format": file_type},
         )
     return IngestResult(obj, created)

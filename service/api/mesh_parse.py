@@ -91,7 +91,7 @@ def _gltf_json(data: bytes, file_type: str) -> dict[str, Any]:
         length, kind = struct.unpack("<I4s", data[12:20])
         if kind != b"JSON" or 20 + length > len(data):
             _refuse("unreadable", "GLB JSON chunk missing or truncated")
-        raw = data[20:20 + length]
+        raw = data[20 : 20 + length]
     else:
         raw = data
     try:
@@ -152,8 +152,10 @@ def _gltf_faces(data: bytes, file_type: str) -> int:
 def precheck(data: bytes, file_type: str, *, max_faces: int = MAX_FACES) -> None:
     """Refuse containers, XML entity tricks and declared face counts above ``max_faces`` (bytes only)."""
     if data[:4] in (b"PK\x03\x04", b"PK\x05\x06", b"PK\x07\x08"):
-        _refuse("zip-container", "ZIP archives are not accepted (no supported mesh format needs one); upload the "
-                                 "mesh file itself")
+        _refuse(
+            "zip-container",
+            "ZIP archives are not accepted (no supported mesh format needs one); upload the mesh file itself",
+        )
     if data[:2] == b"\x1f\x8b":
         _refuse("compressed", "compressed (gzip) files are not accepted; upload the mesh file itself")
     if file_type == "dae" or data.lstrip()[:5] == b"<?xml":
@@ -165,8 +167,10 @@ def precheck(data: bytes, file_type: str, *, max_faces: int = MAX_FACES) -> None
         _refuse("too-many-faces", f"the file declares {n} faces; the limit is {max_faces}")
     if file_type == "stl" and n is not None and not data[:512].lstrip().lower().startswith(b"solid"):
         if len(data) != 84 + 50 * n and len(data) >= 84:
-            _refuse("unreadable", f"binary STL header says {n} triangles ({84 + 50 * n} bytes) but the file has "
-                                  f"{len(data)} bytes")
+            _refuse(
+                "unreadable",
+                f"binary STL header says {n} triangles ({84 + 50 * n} bytes) but the file has {len(data)} bytes",
+            )
 
 
 # ------------------------------------------------------------------------------------------- bounded child
@@ -181,8 +185,15 @@ def _vm_size_bytes() -> int:
     return 0
 
 
-def _child(conn, data: bytes, file_type: str, units: str, max_faces: int, memory_bytes: int,
-           allow_multiple_bodies: bool = False) -> None:
+def _child(
+    conn,
+    data: bytes,
+    file_type: str,
+    units: str,
+    max_faces: int,
+    memory_bytes: int,
+    allow_multiple_bodies: bool = False,
+) -> None:
     try:
         import resource
 
@@ -193,17 +204,24 @@ def _child(conn, data: bytes, file_type: str, units: str, max_faces: int, memory
     try:
         from sim.objects import load_mesh
 
-        mesh = load_mesh(data, file_type=file_type, units=units, max_faces=max_faces,
-                         allow_multiple_bodies=allow_multiple_bodies)
-        out = ("ok", np.ascontiguousarray(mesh.vertices, dtype=np.float64),
-               np.ascontiguousarray(mesh.faces, dtype=np.int64))
+        mesh = load_mesh(
+            data, file_type=file_type, units=units, max_faces=max_faces, allow_multiple_bodies=allow_multiple_bodies
+        )
+        out = (
+            "ok",
+            np.ascontiguousarray(mesh.vertices, dtype=np.float64),
+            np.ascontiguousarray(mesh.faces, dtype=np.int64),
+        )
     except MemoryError:
         out = ("memory", "", "")
     except InvalidMesh as exc:
         out = ("invalid", exc.defect, exc.message)
     except BaseException as exc:  # noqa: BLE001 - whatever the parser raised, the parent gets a defect
-        out = ("invalid", "unreadable", f"could not parse the {file_type.upper()} file: {type(exc).__name__}: "
-                                        f"{str(exc)[:300]}")
+        out = (
+            "invalid",
+            "unreadable",
+            f"could not parse the {file_type.upper()} file: {type(exc).__name__}: {str(exc)[:300]}",
+        )
     try:
         conn.send(out)
     except MemoryError:
@@ -223,18 +241,28 @@ def _context():
     return _CTX
 
 
-def parse_bounded(data: bytes, *, file_type: str, units: str, max_faces: int = MAX_FACES,
-                  memory_bytes: int = PARSE_MEMORY_BYTES, timeout_s: float = PARSE_TIMEOUT_S,
-                  allow_multiple_bodies: bool = False):
+def parse_bounded(
+    data: bytes,
+    *,
+    file_type: str,
+    units: str,
+    max_faces: int = MAX_FACES,
+    memory_bytes: int = PARSE_MEMORY_BYTES,
+    timeout_s: float = PARSE_TIMEOUT_S,
+    allow_multiple_bodies: bool = False,
+):
     """:func:`sim.objects.load_mesh` in a bounded child process; returns the validated ``trimesh.Trimesh``."""
     import trimesh
 
     precheck(data, file_type, max_faces=max_faces)
     ctx = _context()
     parent_conn, child_conn = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(child_conn, data, file_type, units, max_faces, memory_bytes,
-                                            allow_multiple_bodies),
-                       name="graspset-mesh-parse", daemon=True)
+    proc = ctx.Process(
+        target=_child,
+        args=(child_conn, data, file_type, units, max_faces, memory_bytes, allow_multiple_bodies),
+        name="graspset-mesh-parse",
+        daemon=True,
+    )
     proc.start()
     child_conn.close()
     try:
@@ -242,10 +270,13 @@ def parse_bounded(data: bytes, *, file_type: str, units: str, max_faces: int = M
             raise InvalidMesh("parse-timeout", f"parsing the mesh took longer than {timeout_s:g} s; simplify it")
         try:
             out = parent_conn.recv()
-        except (EOFError, OSError):
+        except (EOFError, OSError) as exc:
             proc.join(5)
-            raise MeshTooComplex("parse-memory-limit", "the mesh parser died (memory or resource limit, exit "
-                                                       f"code {proc.exitcode}); upload a smaller or simpler mesh")
+            raise MeshTooComplex(
+                "parse-memory-limit",
+                "the mesh parser died (memory or resource limit, exit "
+                f"code {proc.exitcode}); upload a smaller or simpler mesh",
+            ) from exc
     finally:
         if proc.is_alive():
             proc.kill()
@@ -253,8 +284,10 @@ def parse_bounded(data: bytes, *, file_type: str, units: str, max_faces: int = M
         parent_conn.close()
     kind = out[0]
     if kind == "memory":
-        raise MeshTooComplex("parse-memory-limit", f"parsing the mesh needs more than {memory_bytes >> 20} MiB; "
-                                                   "upload a smaller or simpler mesh")
+        raise MeshTooComplex(
+            "parse-memory-limit",
+            f"parsing the mesh needs more than {memory_bytes >> 20} MiB; upload a smaller or simpler mesh",
+        )
     if kind == "invalid":
         raise InvalidMesh(out[1], out[2])
     mesh = trimesh.Trimesh(vertices=out[1], faces=out[2], process=False, validate=False)

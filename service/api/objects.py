@@ -29,11 +29,24 @@ ORDERABLE = tuple(queries.ORDERABLE)
 def object_public(obj: Object) -> ObjectPublic:
     base = f"/v1/objects/{obj.id}"
     return ObjectPublic(
-        id=obj.id, name=obj.name, sha256=obj.sha256, source_sha256=obj.source_sha256, units_in=obj.units_in,
-        n_vertices=obj.n_vertices, n_faces=obj.n_faces, volume_m3=obj.volume_m3, extents_m=obj.extents_m,
-        mass_kg=obj.mass_kg, mu_hand=obj.mu_hand, mu_table=obj.mu_table, com_m=obj.com_m,
-        inertia_kgm2=obj.inertia_kgm2, T_world_obj=obj.T_world_obj, is_convex=obj.is_convex,
-        created_at=obj.created_at, links={"self": base, "mesh": f"{base}/mesh", "grasps": f"{base}/grasps"},
+        id=obj.id,
+        name=obj.name,
+        sha256=obj.sha256,
+        source_sha256=obj.source_sha256,
+        units_in=obj.units_in,
+        n_vertices=obj.n_vertices,
+        n_faces=obj.n_faces,
+        volume_m3=obj.volume_m3,
+        extents_m=obj.extents_m,
+        mass_kg=obj.mass_kg,
+        mu_hand=obj.mu_hand,
+        mu_table=obj.mu_table,
+        com_m=obj.com_m,
+        inertia_kgm2=obj.inertia_kgm2,
+        T_world_obj=obj.T_world_obj,
+        is_convex=obj.is_convex,
+        created_at=obj.created_at,
+        links={"self": base, "mesh": f"{base}/mesh", "grasps": f"{base}/grasps"},
     )
 
 
@@ -44,34 +57,74 @@ def _get_object(session, object_id: int) -> Object:
     return obj
 
 
-@router.post("", status_code=201, response_model=ObjectPublic, dependencies=[SubmitAccess],
-             responses={200: {"description": "the same mesh was uploaded before: the existing object",
-                              "model": ObjectPublic}, **problem_responses(401, 403, 413, 422)})
+@router.post(
+    "",
+    status_code=201,
+    response_model=ObjectPublic,
+    dependencies=[SubmitAccess],
+    responses={
+        200: {"description": "the same mesh was uploaded before: the existing object", "model": ObjectPublic},
+        **problem_responses(401, 403, 413, 422),
+    },
+)
 def create_object(
-    request: Request, response: Response, db: DatabaseDep,
+    request: Request,
+    response: Response,
+    db: DatabaseDep,
     file: Annotated[UploadFile, File(description="mesh file: STL, OBJ, PLY, OFF, GLB, GLTF (embedded), DAE")],
     units: Annotated[Literal["m", "cm", "mm", "in"], Form(description="unit of the file's coordinates")],
     mass_kg: Annotated[float, Form(gt=0, le=1000, description="object mass, kg")],
-    mu_hand: Annotated[float, Form(ge=0, le=10, description="hand–object Coulomb friction (default 0.5: Kim et "
-                                                            "al. 2013, Table II, Pop-Tarts; the mug is 0.47)")] = 0.5,
-    mu_table: Annotated[float, Form(ge=0, le=10, description="object–table Coulomb friction (default 0.3: Kim "
-                                                             "et al. 2013, Table II, Pop-Tarts; the mug is 0.19)")] = 0.3,
+    mu_hand: Annotated[
+        float,
+        Form(
+            ge=0,
+            le=10,
+            description="hand–object Coulomb friction (default 0.5: Kim et "
+            "al. 2013, Table II, Pop-Tarts; the mug is 0.47)",
+        ),
+    ] = 0.5,
+    mu_table: Annotated[
+        float,
+        Form(
+            ge=0,
+            le=10,
+            description="object–table Coulomb friction (default 0.3: Kim "
+            "et al. 2013, Table II, Pop-Tarts; the mug is 0.19)",
+        ),
+    ] = 0.3,
     name: Annotated[str | None, Form(max_length=200)] = None,
     format: Annotated[str | None, Form(description="file type when the file name has no suffix")] = None,
-    allow_multiple_bodies: Annotated[bool, Form(description="accept pieces more than 0.5 mm apart as one rigid "
-                                                            "object (touching or overlapping pieces always are)")] = False,
+    allow_multiple_bodies: Annotated[
+        bool,
+        Form(
+            description="accept pieces more than 0.5 mm apart as one rigid "
+            "object (touching or overlapping pieces always are)"
+        ),
+    ] = False,
 ) -> ObjectPublic:
     """Upload a mesh. 201 + ``Location`` for a new object, 200 with the existing object for a known mesh,
     413 past the upload limit, 422 problem+json naming the defect for an invalid mesh (nothing is stored)."""
     file_type = file_type_from_name(file.filename, format)
     data = file.file.read()
     settings = request.app.state.settings
-    parse = functools.partial(parse_bounded, max_faces=getattr(settings, "max_faces", 500_000),
-                              memory_bytes=getattr(settings, "upload_parse_memory_bytes", 1 << 30),
-                              timeout_s=getattr(settings, "upload_parse_timeout_s", 30.0))
-    result = ingest_object(db, data, file_type=file_type, units=units, mass_kg=mass_kg, mu_hand=mu_hand,
-                           mu_table=mu_table, name=name or Path(file.filename or "object").stem, parse=parse,
-                           allow_multiple_bodies=allow_multiple_bodies)
+    parse = functools.partial(
+        parse_bounded,
+        max_faces=getattr(settings, "max_faces", 500_000),
+        memory_bytes=getattr(settings, "upload_parse_memory_bytes", 1 << 30),
+        timeout_s=getattr(settings, "upload_parse_timeout_s", 30.0),
+    )
+    result = ingest_object(
+        db,
+        data,
+        file_type=file_type,
+        units=units,
+        mass_kg=mass_kg,
+        mu_hand=mu_hand,
+        mu_table=mu_table,
+        name=name or Path(file.filename or "object").stem,
+        parse=parse,
+        allow_multiple_bodies=allow_multiple_bodies,
+    )
     response.headers["Location"] = f"/v1/objects/{result.object.id}"
     if not result.created:
         response.status_code = 200
@@ -79,23 +132,28 @@ def create_object(
 
 
 @router.get("", response_model=ObjectsPublic, dependencies=[ReadAccess])
-def list_objects(session: SessionDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-                 offset: OffsetQuery = 0) -> ObjectsPublic:
+def list_objects(
+    session: SessionDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100, offset: OffsetQuery = 0
+) -> ObjectsPublic:
     rows = session.scalars(sa.select(Object).order_by(Object.id.desc()).limit(limit).offset(offset)).all()
     total = session.scalar(sa.select(sa.func.count()).select_from(Object)) or 0
     return ObjectsPublic(data=[object_public(o) for o in rows], count=total)
 
 
-@router.get("/{object_id}", response_model=ObjectPublic, dependencies=[ReadAccess],
-            responses=problem_responses(404))
+@router.get("/{object_id}", response_model=ObjectPublic, dependencies=[ReadAccess], responses=problem_responses(404))
 def get_object(object_id: IdPath, session: SessionDep) -> ObjectPublic:
     return object_public(_get_object(session, object_id))
 
 
-@router.get("/{object_id}/mesh", dependencies=[ReadAccess], response_class=Response,
-            responses={200: {"content": {"application/octet-stream": {}}}, **problem_responses(404)})
-def get_object_mesh(object_id: IdPath, session: SessionDep,
-                    format: Annotated[Literal["ply", "stl", "obj", "glb"], Query()] = "ply") -> Response:
+@router.get(
+    "/{object_id}/mesh",
+    dependencies=[ReadAccess],
+    response_class=Response,
+    responses={200: {"content": {"application/octet-stream": {}}}, **problem_responses(404)},
+)
+def get_object_mesh(
+    object_id: IdPath, session: SessionDep, format: Annotated[Literal["ply", "stl", "obj", "glb"], Query()] = "ply"
+) -> Response:
     """The canonical mesh (metres, object mesh frame); ``format`` converts it on the way out."""
     obj = _get_object(session, object_id)
     data = obj.mesh_bytes
@@ -105,20 +163,26 @@ def get_object_mesh(object_id: IdPath, session: SessionDep,
         mesh = trimesh.load_mesh(io.BytesIO(data), file_type=obj.mesh_format, process=False)
         exported = mesh.export(file_type=format)
         data = exported.encode() if isinstance(exported, str) else exported
-    return Response(data, media_type="model/gltf-binary" if format == "glb" else "application/octet-stream",
-                    headers={"Content-Disposition": f'attachment; filename="object-{obj.id}.{format}"'})
+    return Response(
+        data,
+        media_type="model/gltf-binary" if format == "glb" else "application/octet-stream",
+        headers={"Content-Disposition": f'attachment; filename="object-{obj.id}.{format}"'},
+    )
 
 
-@router.get("/{object_id}/grasps", response_model=GraspsPublic, dependencies=[ReadAccess],
-            responses=problem_responses(404, 422))
+@router.get(
+    "/{object_id}/grasps", response_model=GraspsPublic, dependencies=[ReadAccess], responses=problem_responses(404, 422)
+)
 def planner_query(
-    object_id: IdPath, session: SessionDep,
+    object_id: IdPath,
+    session: SessionDep,
     hand: Annotated[str, Query(description="hand name, e.g. barrett")],
     min_dbu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DbU ≥ this")] = None,
     min_dcu: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with DcU ≥ this")] = None,
     min_success: Annotated[float | None, Query(ge=0, le=1, description="keep grasps with p_success ≥ this")] = None,
-    min_success_lo: Annotated[float | None, Query(
-        ge=0, le=1, description="keep grasps whose p_success 95 % interval starts at or above this")] = None,
+    min_success_lo: Annotated[
+        float | None, Query(ge=0, le=1, description="keep grasps whose p_success 95 % interval starts at or above this")
+    ] = None,
     order_by: Annotated[Literal[ORDERABLE], Query(description="score to order by, best first")] = "dcu",  # type: ignore[valid-type]
     limit: Annotated[int, Query(ge=1, le=10_000)] = 30,
 ) -> GraspsPublic:
@@ -127,7 +191,10 @@ def planner_query(
     hand_row = session.scalars(sa.select(Hand).where(Hand.name == hand)).first()
     if hand_row is None:
         raise ProblemError(422, "unknown-hand", f"no hand named {hand!r}; see GET /v1/hands")
-    mins = {k: v for k, v in (("dbu", min_dbu), ("dcu", min_dcu), ("p_success", min_success),
-                              ("p_success_lo", min_success_lo)) if v is not None}
+    mins = {
+        k: v
+        for k, v in (("dbu", min_dbu), ("dcu", min_dcu), ("p_success", min_success), ("p_success_lo", min_success_lo))
+        if v is not None
+    }
     rows = queries.top_grasps(session, object_id, hand_row.id, order_by=order_by, min_scores=mins, limit=limit)
     return GraspsPublic(data=[grasp_public(c) for c in rows], count=len(rows))

@@ -11,8 +11,8 @@ from http import HTTPStatus
 from typing import Any
 
 from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
 from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -41,8 +41,16 @@ class ProblemError(Exception):
     ``slug`` names the problem type (``invalid-mesh``, ``not-found``, …); ``extra`` holds extension members.
     """
 
-    def __init__(self, status: int, slug: str, detail: str, *, title: str | None = None,
-                 headers: dict[str, str] | None = None, **extra: Any) -> None:
+    def __init__(
+        self,
+        status: int,
+        slug: str,
+        detail: str,
+        *,
+        title: str | None = None,
+        headers: dict[str, str] | None = None,
+        **extra: Any,
+    ) -> None:
         super().__init__(detail)
         self.status = status
         self.slug = slug
@@ -52,8 +60,16 @@ class ProblemError(Exception):
         self.extra = extra
 
 
-def problem_response(request: Request, status: int, *, title: str | None = None, detail: str | None = None,
-                     type_: str = "about:blank", headers: dict[str, str] | None = None, **extra: Any) -> JSONResponse:
+def problem_response(
+    request: Request,
+    status: int,
+    *,
+    title: str | None = None,
+    detail: str | None = None,
+    type_: str = "about:blank",
+    headers: dict[str, str] | None = None,
+    **extra: Any,
+) -> JSONResponse:
     """Build the ``application/problem+json`` response; ``instance`` is the request path."""
     body: dict[str, Any] = {
         "type": type_,
@@ -80,8 +96,15 @@ def _phrase(status: int) -> str:
 
 async def _problem_error_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, ProblemError)
-    return problem_response(request, exc.status, title=exc.title, detail=exc.detail,
-                            type_=TYPE_PREFIX + exc.slug, headers=exc.headers, **exc.extra)
+    return problem_response(
+        request,
+        exc.status,
+        title=exc.title,
+        detail=exc.detail,
+        type_=TYPE_PREFIX + exc.slug,
+        headers=exc.headers,
+        **exc.extra,
+    )
 
 
 async def _http_error_handler(request: Request, exc: Exception) -> JSONResponse:
@@ -93,39 +116,54 @@ async def _http_error_handler(request: Request, exc: Exception) -> JSONResponse:
     # HTTP errors raised below the routing layer (e.g. the upload limit) may carry a problem slug and extensions.
     slug = getattr(exc, "slug", None)
     extra.update(getattr(exc, "extra", None) or {})
-    return problem_response(request, exc.status_code, detail=detail, headers=getattr(exc, "headers", None),
-                            type_=TYPE_PREFIX + (slug or status_slug(exc.status_code)), **extra)
+    return problem_response(
+        request,
+        exc.status_code,
+        detail=detail,
+        headers=getattr(exc, "headers", None),
+        type_=TYPE_PREFIX + (slug or status_slug(exc.status_code)),
+        **extra,
+    )
 
 
 async def _validation_error_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
-    errors = [
-        {"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")}
-        for e in exc.errors()
-    ]
+    errors = [{"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")} for e in exc.errors()]
     summary = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in errors[:5])
-    return problem_response(request, 422, title="Request validation failed", detail=summary,
-                            type_=TYPE_PREFIX + "validation", errors=errors)
+    return problem_response(
+        request, 422, title="Request validation failed", detail=summary, type_=TYPE_PREFIX + "validation", errors=errors
+    )
 
 
 async def _invalid_mesh_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, InvalidMesh)
     status = int(getattr(exc, "http_status", 422))  # 413 when parsing it would need more memory than allowed
-    return problem_response(request, status, title="Invalid mesh" if status == 422 else "Mesh too complex",
-                            detail=exc.message, type_=TYPE_PREFIX + "invalid-mesh", defect=exc.defect)
+    return problem_response(
+        request,
+        status,
+        title="Invalid mesh" if status == 422 else "Mesh too complex",
+        detail=exc.message,
+        type_=TYPE_PREFIX + "invalid-mesh",
+        defect=exc.defect,
+    )
 
 
 async def _unexpected_error_handler(request: Request, exc: Exception) -> JSONResponse:
     """The last resort (Starlette's ServerErrorMiddleware calls it, then logs the exception): a 500 problem that
     names no internals."""
-    return problem_response(request, 500, detail="an unexpected error occurred; it has been logged",
-                            type_=TYPE_PREFIX + "internal-error")
+    return problem_response(
+        request, 500, detail="an unexpected error occurred; it has been logged", type_=TYPE_PREFIX + "internal-error"
+    )
 
 
 async def _unhandled_error_handler(request: Request, exc: Exception) -> JSONResponse:
     """A bug (any other exception): a 500 problem without internals; the traceback goes to the server log."""
-    return problem_response(request, 500, detail="an internal error occurred; the server log has the details",
-                            type_=TYPE_PREFIX + "internal-error")
+    return problem_response(
+        request,
+        500,
+        detail="an internal error occurred; the server log has the details",
+        type_=TYPE_PREFIX + "internal-error",
+    )
 
 
 def install_problem_handlers(app: FastAPI) -> None:

@@ -24,7 +24,7 @@ class JobCreate(JobRequest):
     hand: str = Field(min_length=1, max_length=200, description="hand name (GET /v1/hands)")
 
     @model_validator(mode="after")
-    def _check_rule(self) -> "JobCreate":
+    def _check_rule(self) -> JobCreate:
         try:
             from sim.selection import SelectionRule  # pure Python; the grammar lives with the science
         except ImportError:
@@ -79,8 +79,11 @@ class JobCounts(BaseModel):
     stopped_stage2: int = Field(description="early termination: first perturbed trials below the threshold")
     ran_full: int = Field(description="candidates that got all perturbed trials")
     candidates_failed: int
-    trials_infeasible: int = Field(0, description="perturbed trials whose retreat pose collided (never simulated; "
-                                                  "left out of DbU/DcU unless uncertainty.infeasible_as_failure)")
+    trials_infeasible: int = Field(
+        0,
+        description="perturbed trials whose retreat pose collided (never simulated; "
+        "left out of DbU/DcU unless uncertainty.infeasible_as_failure)",
+    )
 
 
 class SelectedGrasp(BaseModel):
@@ -119,22 +122,30 @@ class JobPublic(BaseModel):
     eta_s: float | None = Field(description="estimated seconds to completion from the candidate rate")
     error: dict[str, Any] | None
     friction: dict[str, Any] | None = Field(
-        None, description="the friction the job's trials use, recorded when the job is planned (null before): "
-                          "mu_hand (hand–object) and mu_table (object–table) Coulomb coefficients, where each comes "
-                          "from ('object' = the object's stored values, 'trial settings' = the job's trial "
-                          "overrides) and the friction model ('cone' | 'pyramid')")
+        None,
+        description="the friction the job's trials use, recorded when the job is planned (null before): "
+        "mu_hand (hand–object) and mu_table (object–table) Coulomb coefficients, where each comes "
+        "from ('object' = the object's stored values, 'trial settings' = the job's trial "
+        "overrides) and the friction model ('cone' | 'pyramid')",
+    )
     sampler: dict[str, Any] | None = Field(
-        None, description="how the candidates were sampled, recorded when the job is planned (null before): method "
-                          "('openrave' | 'antipodal'), requested, returned, merged_duplicates (near-duplicates merged "
-                          "before simulation), approach_directions (distinct within 30°)")
-    failures: list[CandidateFailure] = Field(default_factory=list,
-                                             description="candidates that failed or diverged (first 20; GET one job)")
-    selected: list[SelectedGrasp] = Field(default_factory=list,
-                                          description="the grasp set's first 10 members (GET one job, once succeeded)")
+        None,
+        description="how the candidates were sampled, recorded when the job is planned (null before): method "
+        "('openrave' | 'antipodal'), requested, returned, merged_duplicates (near-duplicates merged "
+        "before simulation), approach_directions (distinct within 30°)",
+    )
+    failures: list[CandidateFailure] = Field(
+        default_factory=list, description="candidates that failed or diverged (first 20; GET one job)"
+    )
+    selected: list[SelectedGrasp] = Field(
+        default_factory=list, description="the grasp set's first 10 members (GET one job, once succeeded)"
+    )
     grasp_set_id: int | None
     explanation: dict[str, Any] | None = Field(
-        None, description="GET one job: why a succeeded job's grasp set has fewer grasps than top_n (null otherwise) — "
-                          "summary, stages (candidates per step), best (highest Db/Dc/DbU/DcU seen), hints")
+        None,
+        description="GET one job: why a succeeded job's grasp set has fewer grasps than top_n (null otherwise) — "
+        "summary, stages (candidates per step), best (highest Db/Dc/DbU/DcU seen), hints",
+    )
     executor: str | None
     created_at: datetime
     started_at: datetime | None
@@ -176,17 +187,21 @@ class GraspPublic(BaseModel):
     pose: GraspPose
     joints: dict[str, Any]
     scores: GraspScores
-    p_success: float | None = Field(None, description="share of the counted perturbed trials that held the object "
-                                                      "(B > 0); None when none was counted")
+    p_success: float | None = Field(
+        None,
+        description="share of the counted perturbed trials that held the object (B > 0); None when none was counted",
+    )
     p_success_ci95: list[float] | None = Field(None, description="Wilson 95 % interval [low, high] of p_success")
     n_infeasible: int = Field(0, description="perturbed trials whose retreat pose collided (left out by default)")
     trials_run: int
     stopped_early: str | None
     provenance: dict[str, Any] | None = Field(
-        None, description="how the candidate was made: sampler ('openrave' | 'antipodal'), face, point (m, object "
-                          "frame), approach (unit, object frame), roll_rad, standoff_m, standoff_mode, preshape, "
-                          "contact2 / width_m (antipodal), and prefilter {passed, fingers, links, reason} once "
-                          "evaluated")
+        None,
+        description="how the candidate was made: sampler ('openrave' | 'antipodal'), face, point (m, object "
+        "frame), approach (unit, object frame), roll_rad, standoff_m, standoff_mode, preshape, "
+        "contact2 / width_m (antipodal), and prefilter {passed, fingers, links, reason} once "
+        "evaluated",
+    )
 
 
 class GraspsPublic(BaseModel):
@@ -223,6 +238,8 @@ class Health(BaseModel):
     database: bool
     redis: bool | None = Field(description="None when no Redis is configured (embedded executor)")
     executor: str
-    stuck_jobs: int | None = Field(None, description="queued/running jobs with no progress for stuck_after_s "
-                                                     "(None when the database is unreachable)")
+    stuck_jobs: int | None = Field(
+        None,
+        description="queued/running jobs with no progress for stuck_after_s (None when the database is unreachable)",
+    )
     stuck_job_ids: list[str] = Field(default_factory=list, description="up to 20 of them, oldest first")

@@ -43,8 +43,9 @@ def _check(request: Request, key: str | None, need: str) -> None:
     if not keys.enabled:
         return
     if not key:
-        raise ProblemError(401, "missing-api-key", "this API needs an X-API-Key header",
-                           headers={"WWW-Authenticate": "APIKey"})
+        raise ProblemError(
+            401, "missing-api-key", "this API needs an X-API-Key header", headers={"WWW-Authenticate": "APIKey"}
+        )
     scope = keys.scope_of(key)
     if scope is None:
         raise ProblemError(401, "invalid-api-key", "the X-API-Key is not known", headers={"WWW-Authenticate": "APIKey"})

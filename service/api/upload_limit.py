@@ -29,8 +29,13 @@ class UploadLimitMiddleware:
     """Refuse bodies larger than ``max_bytes`` on POST/PUT requests whose path starts with one of ``prefixes``, and
     larger than ``max_other_bytes`` (if given) on every other POST/PUT/PATCH."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int, prefixes: tuple[str, ...] = ("/v1/objects",),
-                 max_other_bytes: int | None = None) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        max_bytes: int,
+        prefixes: tuple[str, ...] = ("/v1/objects",),
+        max_other_bytes: int | None = None,
+    ) -> None:
         self.app = app
         self.max_bytes = int(max_bytes)
         self.prefixes = prefixes
@@ -74,15 +79,25 @@ def _content_length(scope: Scope) -> int | None:
 
 
 async def _send_413(scope: Scope, send: Send, limit: int) -> None:
-    body = json.dumps({
-        "type": TYPE_PREFIX + "upload-too-large",
-        "title": "Content Too Large",
-        "status": 413,
-        "detail": f"request body larger than the limit of {limit} bytes",
-        "instance": scope.get("path"),
-        "limit_bytes": limit,
-    }).encode()
-    await send({"type": "http.response.start", "status": 413,
-                "headers": [(b"content-type", PROBLEM_MEDIA_TYPE.encode()), (b"content-length", str(len(body)).encode()),
-                            (b"connection", b"close")]})
+    body = json.dumps(
+        {
+            "type": TYPE_PREFIX + "upload-too-large",
+            "title": "Content Too Large",
+            "status": 413,
+            "detail": f"request body larger than the limit of {limit} bytes",
+            "instance": scope.get("path"),
+            "limit_bytes": limit,
+        }
+    ).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 413,
+            "headers": [
+                (b"content-type", PROBLEM_MEDIA_TYPE.encode()),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": body})

@@ -54,8 +54,15 @@ class SecurityHeadersMiddleware:
                 present = {k.lower() for k, _ in headers}
                 headers += [(k, v) for k, v in SECURITY_HEADERS if k not in present]
                 if b"content-security-policy" in present:
-                    headers = [(k, v + b"; " + FRAME_ANCESTORS if k.lower() == b"content-security-policy"
-                                and b"frame-ancestors" not in v else v) for k, v in headers]
+                    headers = [
+                        (
+                            k,
+                            v + b"; " + FRAME_ANCESTORS
+                            if k.lower() == b"content-security-policy" and b"frame-ancestors" not in v
+                            else v,
+                        )
+                        for k, v in headers
+                    ]
                 else:
                     headers.append((b"content-security-policy", FRAME_ANCESTORS))
                 message = {**message, "headers": headers}
@@ -87,7 +94,9 @@ def request_is_https(scope_or_request, trusted_proxies: Iterable[str]) -> bool:
 
 
 class CrossSiteRequestMiddleware:
-    def __init__(self, app: ASGIApp, *, allowed_origins: Iterable[str] = (), trusted_proxies: Iterable[str] = ()) -> None:
+    def __init__(
+        self, app: ASGIApp, *, allowed_origins: Iterable[str] = (), trusted_proxies: Iterable[str] = ()
+    ) -> None:
         self.app = app
         self.allowed = {o.rstrip("/").lower() for o in allowed_origins}
         self.trusted = tuple(trusted_proxies)
@@ -122,11 +131,25 @@ class CrossSiteRequestMiddleware:
         if scope["type"] == "http" and scope.get("method") in UNSAFE_METHODS:
             why = self._refusal(scope)
             if why is not None:
-                body = json.dumps({"type": TYPE_PREFIX + "cross-origin-request", "title": "Forbidden",
-                                   "status": 403, "detail": why, "instance": scope.get("path")}).encode()
-                await send({"type": "http.response.start", "status": 403,
-                            "headers": [(b"content-type", PROBLEM_MEDIA_TYPE.encode()),
-                                        (b"content-length", str(len(body)).encode())]})
+                body = json.dumps(
+                    {
+                        "type": TYPE_PREFIX + "cross-origin-request",
+                        "title": "Forbidden",
+                        "status": 403,
+                        "detail": why,
+                        "instance": scope.get("path"),
+                    }
+                ).encode()
+                await send(
+                    {
+                        "type": "http.response.start",
+                        "status": 403,
+                        "headers": [
+                            (b"content-type", PROBLEM_MEDIA_TYPE.encode()),
+                            (b"content-length", str(len(body)).encode()),
+                        ],
+                    }
+                )
                 await send({"type": "http.response.body", "body": body})
                 return
         await self.app(scope, receive, send)
@@ -156,9 +179,17 @@ class SessionTokens:
         scope = self.keys.scope_of(key)
         if scope is None:
             return None
-        payload = _b64(json.dumps({"s": scope, "k": key_fingerprint(key),
-                                   "e": int((now or time.time()) + self.ttl_s),
-                                   "n": secrets.token_hex(8)}, separators=(",", ":")).encode())
+        payload = _b64(
+            json.dumps(
+                {
+                    "s": scope,
+                    "k": key_fingerprint(key),
+                    "e": int((now or time.time()) + self.ttl_s),
+                    "n": secrets.token_hex(8),
+                },
+                separators=(",", ":"),
+            ).encode()
+        )
         return payload + "." + _b64(hmac.new(self._secret, payload.encode(), hashlib.sha256).digest())
 
     def scope_of(self, token: str | None, now: float | None = None) -> str | None:

@@ -15,7 +15,9 @@ COMMAND_MODULES = ("service.cli.physics", "service.cli.science", "service.cli.jo
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="graspset", description="Grasp-set generation by dynamic simulation under pose uncertainty.")
+    parser = argparse.ArgumentParser(
+        prog="graspset", description="Grasp-set generation by dynamic simulation under pose uncertainty."
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMAND_MODULES:

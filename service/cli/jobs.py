@@ -37,11 +37,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 # ------------------------------------------------------------------------------------------------ shared helpers
 def _add_store_args(p: argparse.ArgumentParser, redis: bool = True) -> None:
-    p.add_argument("--db", metavar="URL", help="SQLAlchemy database URL (default: GRASPSET_DATABASE_URL or "
-                                               "sqlite:///<GRASPSET_DATA_DIR>/graspset.db)")
+    p.add_argument(
+        "--db",
+        metavar="URL",
+        help="SQLAlchemy database URL (default: GRASPSET_DATABASE_URL or sqlite:///<GRASPSET_DATA_DIR>/graspset.db)",
+    )
     if redis:
-        p.add_argument("--redis", metavar="URL", help="Redis URL for the RQ executor (default: GRASPSET_REDIS_URL; "
-                                                      "unset = embedded local processes)")
+        p.add_argument(
+            "--redis",
+            metavar="URL",
+            help="Redis URL for the RQ executor (default: GRASPSET_REDIS_URL; unset = embedded local processes)",
+        )
 
 
 def _settings(args: argparse.Namespace, **extra: Any):
@@ -62,51 +68,87 @@ def _err(message: str) -> None:
 
 # ------------------------------------------------------------------------------------------------------ generate
 def _register_generate(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("generate", help="generate a grasp set for one mesh (embedded: SQLite + local processes)",
-                       description="Ingest MESH, run a whole grasp-set job and print the ranked grasp set.")
+    p = sub.add_parser(
+        "generate",
+        help="generate a grasp set for one mesh (embedded: SQLite + local processes)",
+        description="Ingest MESH, run a whole grasp-set job and print the ranked grasp set.",
+    )
     p.add_argument("mesh", metavar="MESH", type=Path, help="mesh file (STL, OBJ, PLY, OFF, GLB, DAE)")
     p.add_argument("--mass", type=float, required=True, metavar="KG", help="object mass, kg")
     p.add_argument("--hand", required=True, help="hand name (barrett, parallel_jaw)")
     p.add_argument("--units", default="m", choices=("m", "cm", "mm", "in"), help="unit of the mesh file (default m)")
-    p.add_argument("--mu-hand", type=float, default=0.5,
-                   help="hand–object friction (default 0.5: Kim et al. 2013, Table II Pop-Tarts; mug 0.47)")
-    p.add_argument("--mu-table", type=float, default=0.3,
-                   help="object–table friction (default 0.3: Kim et al. 2013, Table II Pop-Tarts; mug 0.19)")
+    p.add_argument(
+        "--mu-hand",
+        type=float,
+        default=0.5,
+        help="hand–object friction (default 0.5: Kim et al. 2013, Table II Pop-Tarts; mug 0.47)",
+    )
+    p.add_argument(
+        "--mu-table",
+        type=float,
+        default=0.3,
+        help="object–table friction (default 0.3: Kim et al. 2013, Table II Pop-Tarts; mug 0.19)",
+    )
     p.add_argument("--name", help="object name (default: the file name)")
-    p.add_argument("--allow-multiple-bodies", action="store_true",
-                   help="accept pieces more than 0.5 mm apart as one rigid object (touching or overlapping pieces, "
-                        "e.g. a convex decomposition, are one body without it)")
+    p.add_argument(
+        "--allow-multiple-bodies",
+        action="store_true",
+        help="accept pieces more than 0.5 mm apart as one rigid object (touching or overlapping pieces, "
+        "e.g. a convex decomposition, are one body without it)",
+    )
     p.add_argument("--candidates", type=int, default=1000, metavar="N", help="candidates (Kim et al. 2013, VI: 1000)")
-    p.add_argument("--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (Kim et al. 2013: 100)")
+    p.add_argument(
+        "--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (Kim et al. 2013: 100)"
+    )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="job seed (default 0)")
     p.add_argument("--e-p-mm", type=float, default=5.0, help="expected position error, mm (Kim et al. 2013, III-C: 5)")
-    p.add_argument("--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (Kim et al. 2013, III-C: 5)")
+    p.add_argument(
+        "--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (Kim et al. 2013, III-C: 5)"
+    )
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
-    p.add_argument("--profile", choices=("default", "paper"), default="default",
-                   help="trial settings profile: default (the hand as built) or paper (Kim et al. 2013, Section V-A: break-away "
-                        "off, per-grasp target joint angles)")
-    p.add_argument("--infeasible-as-failure", action="store_true",
-                   help="count perturbed trials whose retreat pose collides as failures (default: left out)")
+    p.add_argument(
+        "--profile",
+        choices=("default", "paper"),
+        default="default",
+        help="trial settings profile: default (the hand as built) or paper (Kim et al. 2013, Section V-A: break-away "
+        "off, per-grasp target joint angles)",
+    )
+    p.add_argument(
+        "--infeasible-as-failure",
+        action="store_true",
+        help="count perturbed trials whose retreat pose collides as failures (default: left out)",
+    )
     p.add_argument("--rule", default="DcU|DbU>=0.9", help='selection rule (default "DcU|DbU>=0.9")')
     p.add_argument("--top-n", type=int, default=30, help="grasp-set size (default 30)")
     p.add_argument("--chunk-size", type=int, metavar="N", help="candidates per work item (default: settings)")
     p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: CPU count)")
     _add_store_args(p)
-    p.add_argument("--json", action="store_true",
-                   help='print {"job_id", "grasp_set", "counts", "wall_time_s"} as JSON instead of a table')
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"job_id", "grasp_set", "counts", "wall_time_s"} as JSON instead of a table',
+    )
     p.add_argument("--timeout", type=float, metavar="S", help="give up (and cancel the job) after S seconds")
-    p.add_argument("--yes", "-y", action="store_true",
-                   help=f"start without asking even if the estimate exceeds {CONFIRM_ABOVE_S / 60:g} min")
-    p.add_argument("--progress-every", type=float, default=PROGRESS_EVERY_S, metavar="S",
-                   help=f"when stderr is not a terminal, print a progress line every S seconds "
-                        f"(default {PROGRESS_EVERY_S:g}; 0 = none)")
+    p.add_argument(
+        "--yes",
+        "-y",
+        action="store_true",
+        help=f"start without asking even if the estimate exceeds {CONFIRM_ABOVE_S / 60:g} min",
+    )
+    p.add_argument(
+        "--progress-every",
+        type=float,
+        default=PROGRESS_EVERY_S,
+        metavar="S",
+        help=f"when stderr is not a terminal, print a progress line every S seconds "
+        f"(default {PROGRESS_EVERY_S:g}; 0 = none)",
+    )
     p.set_defaults(handler=cmd_generate)
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from sim.errors import InvalidMesh
-
     from service.api.ingest import file_type_from_name, ingest_object
+    from sim.errors import InvalidMesh
     from worker import enqueue
     from worker.runtime import get_database
 
@@ -117,18 +159,31 @@ def cmd_generate(args: argparse.Namespace) -> int:
     settings = _settings(args, local_workers=args.workers)
     db = get_database(settings.database_url, migrate=settings.auto_migrate)
     try:
-        obj = ingest_object(db, args.mesh.read_bytes(), file_type=file_type_from_name(args.mesh.name),
-                            units=args.units, mass_kg=args.mass, mu_hand=args.mu_hand, mu_table=args.mu_table,
-                            name=args.name or args.mesh.stem,
-                            allow_multiple_bodies=args.allow_multiple_bodies).object
+        obj = ingest_object(
+            db,
+            args.mesh.read_bytes(),
+            file_type=file_type_from_name(args.mesh.name),
+            units=args.units,
+            mass_kg=args.mass,
+            mu_hand=args.mu_hand,
+            mu_table=args.mu_table,
+            name=args.name or args.mesh.stem,
+            allow_multiple_bodies=args.allow_multiple_bodies,
+        ).object
     except InvalidMesh as exc:
         _err(f"invalid mesh {args.mesh} ({exc.defect}): {exc.message}")
         return EXIT_INVALID_INPUT
     request = {
-        "object_id": obj.id, "hand": args.hand, "profile": args.profile,
+        "object_id": obj.id,
+        "hand": args.hand,
+        "profile": args.profile,
         "sampling": {"n_candidates": args.candidates, "seed": args.seed},
-        "uncertainty": {"e_p_mm": args.e_p_mm, "e_r_deg": args.e_r_deg, "n_samples": args.samples,
-                        "infeasible_as_failure": args.infeasible_as_failure},
+        "uncertainty": {
+            "e_p_mm": args.e_p_mm,
+            "e_r_deg": args.e_r_deg,
+            "n_samples": args.samples,
+            "infeasible_as_failure": args.infeasible_as_failure,
+        },
         "early_termination": {"enabled": not args.no_early_termination},
         "selection": {"rule": args.rule, "top_n": args.top_n},
     }
@@ -142,13 +197,20 @@ def cmd_generate(args: argparse.Namespace) -> int:
         _err(f"invalid job settings: {exc}")
         return EXIT_INVALID_INPUT
 
-    estimate = estimate_cost(obj, args.hand, settings, n_candidates=args.candidates, n_samples=args.samples,
-                             workers=_worker_count(settings, args.workers))
+    estimate = estimate_cost(
+        obj,
+        args.hand,
+        settings,
+        n_candidates=args.candidates,
+        n_samples=args.samples,
+        workers=_worker_count(settings, args.workers),
+    )
     print(estimate.describe(), file=sys.stderr)
     if estimate.worst_s is not None and estimate.worst_s > CONFIRM_ABOVE_S and not args.yes:
         if not (sys.stdin.isatty() and sys.stderr.isatty()):
-            print("graspset: (not interactive: starting without asking; pass --yes to silence this note)",
-                  file=sys.stderr)
+            print(
+                "graspset: (not interactive: starting without asking; pass --yes to silence this note)", file=sys.stderr
+            )
         elif not _confirm(f"This job may take up to {_duration(estimate.worst_s)}. Start it? [y/N] "):
             _err("not started (pass --yes to start without asking, or lower --candidates / --samples)")
             return 1
@@ -160,8 +222,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
         except (enqueue.UnknownHand, enqueue.UnknownObject, enqueue.JobLimitError) as exc:
             _err(str(exc))
             return EXIT_INVALID_INPUT
-        job = _wait_with_progress(db, enqueue, executor, job.id, quiet=args.json, timeout_s=args.timeout,
-                                  every_s=args.progress_every)
+        job = _wait_with_progress(
+            db, enqueue, executor, job.id, quiet=args.json, timeout_s=args.timeout, every_s=args.progress_every
+        )
     finally:
         executor.close()
     return _report(db, job, args, wall_time_s=time.monotonic() - t0, settings=settings)
@@ -221,19 +284,24 @@ class CostEstimate:
         return None if self.s_per_trial is None else self.worst_trials * self.s_per_trial / self.workers
 
     def describe(self) -> str:
-        head = (f"estimate: {self.n_candidates} candidates × (1 + {self.n_samples}) trials = {self.worst_trials} "
-                f"trials at most")
+        head = (
+            f"estimate: {self.n_candidates} candidates × (1 + {self.n_samples}) trials = {self.worst_trials} "
+            f"trials at most"
+        )
         if self.worst_s is None:
             return head + " (could not time a trial here to estimate the duration)"
-        return (f"{head}; {self.s_per_trial:.2f} s per trial (measured on {self.measured_trials} trial"
-                f"{'s' if self.measured_trials != 1 else ''} here) / {self.workers} worker"
-                f"{'s' if self.workers != 1 else ''} → up to {_duration(self.worst_s)} plus the workers' start-up. "
-                f"Early termination usually stops most candidates after the nominal trial or the first 10 "
-                f"perturbed ones, so the job is often several times faster.")
+        return (
+            f"{head}; {self.s_per_trial:.2f} s per trial (measured on {self.measured_trials} trial"
+            f"{'s' if self.measured_trials != 1 else ''} here) / {self.workers} worker"
+            f"{'s' if self.workers != 1 else ''} → up to {_duration(self.worst_s)} plus the workers' start-up. "
+            f"Early termination usually stops most candidates after the nominal trial or the first 10 "
+            f"perturbed ones, so the job is often several times faster."
+        )
 
 
-def estimate_cost(obj_row, hand_name: str, settings, *, n_candidates: int, n_samples: int,
-                  workers: int) -> CostEstimate:
+def estimate_cost(
+    obj_row, hand_name: str, settings, *, n_candidates: int, n_samples: int, workers: int
+) -> CostEstimate:
     """Time up to ``CALIBRATION_TRIALS`` nominal trials of sampled candidates on this object and hand.
 
     Loads the object as a worker does (its convex decomposition goes into ``settings.cache_dir``, so the workers
@@ -270,8 +338,10 @@ def _progress_line(job) -> str:
 
     rate, eta = job_rate(job)
     status = str(getattr(job.status, "value", job.status))
-    text = (f"graspset: job {job.id[:8]} {status}: {job.candidates_done}/{job.candidates_planned or '?'} candidates, "
-            f"{job.trials_done} trials")
+    text = (
+        f"graspset: job {job.id[:8]} {status}: {job.candidates_done}/{job.candidates_planned or '?'} candidates, "
+        f"{job.trials_done} trials"
+    )
     if rate:
         text += f", {rate:.1f} trials/s"
     if eta:
@@ -279,18 +349,25 @@ def _progress_line(job) -> str:
     return text
 
 
-def _wait_with_progress(db, enqueue, executor, job_id: str, *, quiet: bool, timeout_s: float | None,
-                        every_s: float = PROGRESS_EVERY_S):
+def _wait_with_progress(
+    db, enqueue, executor, job_id: str, *, quiet: bool, timeout_s: float | None, every_s: float = PROGRESS_EVERY_S
+):
     """Poll the job to a terminal state with a rich progress bar on stderr (a terminal), or a plain progress line
     every ``every_s`` seconds (not a terminal: logs, pipes, CI); Ctrl-C cancels the job."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     console = Console(stderr=True)
-    progress = Progress(TextColumn("[bold]job {task.fields[job]}[/] {task.fields[status]}"), BarColumn(),
-                        MofNCompleteColumn(), TextColumn("candidates · {task.fields[trials]} trials · "
-                                                         "{task.fields[rate]}"), TimeElapsedColumn(),
-                        console=console, disable=quiet or not console.is_terminal, transient=False)
+    progress = Progress(
+        TextColumn("[bold]job {task.fields[job]}[/] {task.fields[status]}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("candidates · {task.fields[trials]} trials · {task.fields[rate]}"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=quiet or not console.is_terminal,
+        transient=False,
+    )
     from db.queries import job_rate
 
     plain = not console.is_terminal and every_s > 0
@@ -307,14 +384,21 @@ def _wait_with_progress(db, enqueue, executor, job_id: str, *, quiet: bool, time
                     print(_progress_line(job), file=sys.stderr, flush=True)
             rate, eta = job_rate(job)
             text = f"{rate:.1f} trials/s" + (f", ETA {eta:.0f} s" if eta else "") if rate else ""
-            progress.update(task, total=job.candidates_planned or None, completed=job.candidates_done,
-                            status=str(getattr(job.status, "value", job.status)), trials=job.trials_done, rate=text)
+            progress.update(
+                task,
+                total=job.candidates_planned or None,
+                completed=job.candidates_done,
+                status=str(getattr(job.status, "value", job.status)),
+                trials=job.trials_done,
+                rate=text,
+            )
 
         try:
             return enqueue.wait_for_job(db, job_id, timeout_s=timeout_s, poll_s=0.5, on_progress=on_progress)
         except (KeyboardInterrupt, TimeoutError) as exc:
-            console.print(f"[yellow]{'interrupted' if isinstance(exc, KeyboardInterrupt) else exc}: "
-                          f"canceling job {job_id}[/]")
+            console.print(
+                f"[yellow]{'interrupted' if isinstance(exc, KeyboardInterrupt) else exc}: canceling job {job_id}[/]"
+            )
             enqueue.cancel(db, executor, job_id)
             with db.session() as s:
                 from db.queries import get_job
@@ -333,21 +417,41 @@ def _report(db, job, args, *, wall_time_s: float, settings) -> int:
         grasp_set = load_grasp_set(s, gs_id) if gs_id is not None else None
     status = JobStatus(job.status)
     # The same keys as the API's job "counts", plus the trial totals.
-    counts = {**JobCounts(candidates_planned=job.candidates_planned, candidates_done=job.candidates_done,
-                          stopped_prefilter=job.stopped_prefilter or 0, stopped_nominal=job.stopped_nominal, stopped_stage2=job.stopped_stage2, ran_full=job.ran_full,
-                          candidates_failed=job.candidates_failed,
-                          trials_infeasible=job.trials_infeasible or 0).model_dump(),
-              "trials_done": job.trials_done, "trials_planned": job.trials_planned}
+    counts = {
+        **JobCounts(
+            candidates_planned=job.candidates_planned,
+            candidates_done=job.candidates_done,
+            stopped_prefilter=job.stopped_prefilter or 0,
+            stopped_nominal=job.stopped_nominal,
+            stopped_stage2=job.stopped_stage2,
+            ran_full=job.ran_full,
+            candidates_failed=job.candidates_failed,
+            trials_infeasible=job.trials_infeasible or 0,
+        ).model_dump(),
+        "trials_done": job.trials_done,
+        "trials_planned": job.trials_planned,
+    }
     grasps = [g.model_dump(mode="json") for g in grasp_set.grasps] if grasp_set else []
     from service.explain import explain_job
 
     with db.session() as s:
         explanation = explain_job(s, job)
     if args.json:
-        print(json.dumps({"job_id": job.id, "status": status.value, "grasp_set_id": gs_id, "grasp_set": grasps,
-                          "counts": counts, "wall_time_s": round(wall_time_s, 3),
-                          "database_url": _safe_url(settings.database_url), "error": job.error,
-                          "explanation": explanation}))
+        print(
+            json.dumps(
+                {
+                    "job_id": job.id,
+                    "status": status.value,
+                    "grasp_set_id": gs_id,
+                    "grasp_set": grasps,
+                    "counts": counts,
+                    "wall_time_s": round(wall_time_s, 3),
+                    "database_url": _safe_url(settings.database_url),
+                    "error": job.error,
+                    "explanation": explanation,
+                }
+            )
+        )
     else:
         _print_table(job, grasp_set, counts, wall_time_s, settings, explanation)
     return 0 if status == JobStatus.succeeded else 1
@@ -372,33 +476,54 @@ def _fmt_p(p: float | None, ci: list[float] | None) -> str:
     return "—" if p is None or ci is None else f"{p:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
-def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings,
-                 explanation: dict | None = None) -> None:
+def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings, explanation: dict | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
     console = Console(width=None if sys.stdout.isatty() else 140)  # no wrapping of the table in pipes and logs
     status = getattr(job.status, "value", job.status)
     if grasp_set is not None and grasp_set.grasps:
-        table = Table(title=f"grasp set {grasp_set.id} — rule {grasp_set.rule.get('rule', grasp_set.rule)}, "
-                            f"{grasp_set.n_members} grasps (hand {grasp_set.hand})")
-        for col in ("rank", "cand.", "DbU ± 95% CI", "DcU ± 95% CI", "p held [95% CI]", "Db", "Dc", "position (mm)",
-                    "quaternion (w,x,y,z)"):
+        table = Table(
+            title=f"grasp set {grasp_set.id} — rule {grasp_set.rule.get('rule', grasp_set.rule)}, "
+            f"{grasp_set.n_members} grasps (hand {grasp_set.hand})"
+        )
+        for col in (
+            "rank",
+            "cand.",
+            "DbU ± 95% CI",
+            "DcU ± 95% CI",
+            "p held [95% CI]",
+            "Db",
+            "Dc",
+            "position (mm)",
+            "quaternion (w,x,y,z)",
+        ):
             table.add_column(col, justify="right" if col not in ("position (mm)", "quaternion (w,x,y,z)") else "left")
         for g in grasp_set.grasps:
             sc = g.scores
             pos = ", ".join(f"{1000 * v:.1f}" for v in g.pose.position_m)
             quat = ", ".join(f"{v:.3f}" for v in g.pose.quaternion_wxyz)
-            table.add_row(str(g.rank), str(g.candidate_index), _fmt(sc.dbu) + _ci95(sc.dbu_se),
-                          _fmt(sc.dcu) + _ci95(sc.dcu_se), _fmt_p(g.p_success, g.p_success_ci95), _fmt(sc.db),
-                          _fmt(sc.dc), pos, quat)
+            table.add_row(
+                str(g.rank),
+                str(g.candidate_index),
+                _fmt(sc.dbu) + _ci95(sc.dbu_se),
+                _fmt(sc.dcu) + _ci95(sc.dcu_se),
+                _fmt_p(g.p_success, g.p_success_ci95),
+                _fmt(sc.db),
+                _fmt(sc.dc),
+                pos,
+                quat,
+            )
         console.print(table)
-    console.print(f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
-                  f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "
-                  f"(worst case {counts['trials_planned']}); {counts['stopped_prefilter']} dropped by the "
-                  f"pre-filter; early termination: {counts['stopped_nominal']} at the "
-                  f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples; "
-                  f"{counts['trials_infeasible']} perturbed trials infeasible (retreat pose collides)", soft_wrap=True)
+    console.print(
+        f"job {job.id}: {status} in {wall_time_s:.1f} s — {counts['candidates_done']}/"
+        f"{counts['candidates_planned']} candidates, {counts['trials_done']} trials "
+        f"(worst case {counts['trials_planned']}); {counts['stopped_prefilter']} dropped by the "
+        f"pre-filter; early termination: {counts['stopped_nominal']} at the "
+        f"nominal trial, {counts['stopped_stage2']} at stage 2; {counts['ran_full']} ran all samples; "
+        f"{counts['trials_infeasible']} perturbed trials infeasible (retreat pose collides)",
+        soft_wrap=True,
+    )
     if job.error:
         console.print(f"[red]error:[/] {job.error.get('detail', job.error)}", soft_wrap=True)
     if explanation:
@@ -409,13 +534,16 @@ def _print_table(job, grasp_set, counts: dict, wall_time_s: float, settings,
         for line in format_explanation(explanation):
             console.print(escape(line), soft_wrap=True)
     if grasp_set is not None:
-        console.print("DbU / DcU: mean Measure B / C over the perturbed trials (Kim et al. 2013). B: 1 = held by ≥ 3 "
-                      "links, 0.5 = 2 links, 0 = dropped. C: 1 = did not move in the hand, 0 = moved ≥ 5 cm or 30°; a "
-                      "drop scores C ≈ 0.5 (the object stays behind but does not turn), so read C with B.",
-                      soft_wrap=True)
+        console.print(
+            "DbU / DcU: mean Measure B / C over the perturbed trials (Kim et al. 2013). B: 1 = held by ≥ 3 "
+            "links, 0.5 = 2 links, 0 = dropped. C: 1 = did not move in the hand, 0 = moved ≥ 5 cm or 30°; a "
+            "drop scores C ≈ 0.5 (the object stays behind but does not turn), so read C with B.",
+            soft_wrap=True,
+        )
     where = _safe_url(settings.database_url)
-    console.print(f"stored in {where} (job {job.id}" + (f", grasp set {grasp_set.id})" if grasp_set else ")"),
-                  soft_wrap=True)
+    console.print(
+        f"stored in {where} (job {job.id}" + (f", grasp set {grasp_set.id})" if grasp_set else ")"), soft_wrap=True
+    )
 
 
 # ------------------------------------------------------------------------------------------------------- serve
@@ -438,8 +566,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     settings = _settings(args, local_workers=args.workers)
     app = create_app(settings, dashboard=not args.no_dashboard)
     mode = f"RQ on {_safe_url(settings.redis_url)}" if settings.redis_url else "embedded local processes"
-    print(f"graspset API on http://{args.host or settings.host}:{args.port or settings.port} "
-          f"(db {_safe_url(settings.database_url)}, executor: {mode})", file=sys.stderr)
+    print(
+        f"graspset API on http://{args.host or settings.host}:{args.port or settings.port} "
+        f"(db {_safe_url(settings.database_url)}, executor: {mode})",
+        file=sys.stderr,
+    )
     uvicorn.run(app, host=args.host or settings.host, port=args.port or settings.port, log_level=args.log_level)
     return 0
 
@@ -447,12 +578,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------------ worker
 def _register_worker(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("worker", help="run an RQ worker (needs a Redis URL); re-registers every K jobs")
-    p.add_argument("--max-jobs", type=int, metavar="K", help="re-register the worker after K chunks "
-                                                             "(default: GRASPSET_WORKER_MAX_JOBS)")
+    p.add_argument(
+        "--max-jobs",
+        type=int,
+        metavar="K",
+        help="re-register the worker after K chunks (default: GRASPSET_WORKER_MAX_JOBS)",
+    )
     p.add_argument("--burst", action="store_true", help="exit when the queue is empty")
     p.add_argument("--name", help="worker name prefix (default: graspset-<hostname>-<pid>)")
-    p.add_argument("--check", action="store_true",
-                   help="health check: exit 0 if a worker of this host is registered in Redis, else 1")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="health check: exit 0 if a worker of this host is registered in Redis, else 1",
+    )
     _add_store_args(p)
     p.set_defaults(handler=cmd_worker)
 
@@ -462,8 +600,10 @@ def cmd_worker(args: argparse.Namespace) -> int:
     work-horse process and the worker re-registers every ``--max-jobs`` chunks (:func:`worker.rq_worker.run`)."""
     settings = _settings(args, worker_max_jobs=args.max_jobs)
     if not settings.redis_url:
-        _err("graspset worker needs a Redis URL (--redis or GRASPSET_REDIS_URL); "
-             "without one, `graspset serve` / `generate` run the work in local processes")
+        _err(
+            "graspset worker needs a Redis URL (--redis or GRASPSET_REDIS_URL); "
+            "without one, `graspset serve` / `generate` run the work in local processes"
+        )
         return EXIT_INVALID_INPUT
     if args.check:
         return _worker_check(settings, args.name)
@@ -515,8 +655,12 @@ def _worker_check(settings, name: str | None) -> int:
 # -------------------------------------------------------------------------------------------------------- jobs
 def _register_jobs(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("jobs", help="list jobs (newest first)")
-    p.add_argument("--status", action="append", choices=("queued", "running", "succeeded", "failed", "canceled"),
-                   help="only jobs in this status (repeatable)")
+    p.add_argument(
+        "--status",
+        action="append",
+        choices=("queued", "running", "succeeded", "failed", "canceled"),
+        help="only jobs in this status (repeatable)",
+    )
     p.add_argument("--limit", type=int, default=20)
     p.add_argument("--json", action="store_true")
     p.add_argument("--wide", action="store_true", help="full job ids and trials/s (wider than 80 columns)")
@@ -533,8 +677,11 @@ def cmd_jobs(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     db = get_database(settings.database_url, migrate=settings.auto_migrate)
-    q = (sa.select(Job, Hand.name, GraspSet.id).join(Hand, Hand.id == Job.hand_id)
-         .outerjoin(GraspSet, GraspSet.job_id == Job.id))
+    q = (
+        sa.select(Job, Hand.name, GraspSet.id)
+        .join(Hand, Hand.id == Job.hand_id)
+        .outerjoin(GraspSet, GraspSet.job_id == Job.id)
+    )
     if args.status:
         q = q.where(Job.status.in_(args.status))
     with db.session() as s:
@@ -553,21 +700,37 @@ def print_jobs_table(rows: list, where: str, *, wide: bool = False, console=None
     from rich.table import Table
 
     console = console or Console()
-    table = Table(title=f"jobs in {where}", box=None, pad_edge=False, title_justify="left", header_style="bold",
-                  caption=None if wide or not rows else "job ids shortened to 8 characters: --wide or --json for "
-                                                        "the full ids", caption_justify="left")
-    cols = ["job", "status", "obj", "hand", "candidates", "trials"] + (["trials/s"] if wide else []) + ["set",
-                                                                                                      "created"]
+    table = Table(
+        title=f"jobs in {where}",
+        box=None,
+        pad_edge=False,
+        title_justify="left",
+        header_style="bold",
+        caption=None if wide or not rows else "job ids shortened to 8 characters: --wide or --json for the full ids",
+        caption_justify="left",
+    )
+    cols = (
+        ["job", "status", "obj", "hand", "candidates", "trials"] + (["trials/s"] if wide else []) + ["set", "created"]
+    )
     for col in cols:
-        table.add_column(col, no_wrap=True, justify="right" if col in ("obj", "candidates", "trials", "trials/s",
-                                                                       "set") else "left")
+        table.add_column(
+            col, no_wrap=True, justify="right" if col in ("obj", "candidates", "trials", "trials/s", "set") else "left"
+        )
     for r in rows:
-        cells = [r.id if wide else r.id[:8], r.status, str(r.object_id), r.hand,
-                 f"{r.counts.candidates_done}/{r.counts.candidates_planned}", str(r.trials_done)]
+        cells = [
+            r.id if wide else r.id[:8],
+            r.status,
+            str(r.object_id),
+            r.hand,
+            f"{r.counts.candidates_done}/{r.counts.candidates_planned}",
+            str(r.trials_done),
+        ]
         if wide:
             cells.append("" if r.trials_per_s is None else f"{r.trials_per_s:.1f}")
-        cells += ["" if r.grasp_set_id is None else str(r.grasp_set_id),
-                  r.created_at.strftime("%Y-%m-%d %H:%M:%S" if wide else "%m-%d %H:%M")]
+        cells += [
+            "" if r.grasp_set_id is None else str(r.grasp_set_id),
+            r.created_at.strftime("%Y-%m-%d %H:%M:%S" if wide else "%m-%d %H:%M"),
+        ]
         table.add_row(*cells)
     console.print(table, soft_wrap=wide)
 

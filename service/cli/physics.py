@@ -47,34 +47,72 @@ def _add_object_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mass", type=_positive_float, required=True, metavar="KG", help="object mass in kg")
     p.add_argument("--hand", choices=HANDS, required=True, help="robot hand")
     p.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m", help="unit of the mesh file (default m)")
-    p.add_argument("--mu-hand", type=_nonneg_float, default=0.5, metavar="MU",
-                   help="hand–object friction (default 0.5: Kim et al. 2013, Table II Pop-Tarts; mug 0.47)")
-    p.add_argument("--mu-table", type=_nonneg_float, default=0.3, metavar="MU",
-                   help="object–table friction (default 0.3: Kim et al. 2013, Table II Pop-Tarts; mug 0.19)")
-    p.add_argument("--rest", choices=("as-is", "stable"), default="as-is",
-                   help="resting pose: the mesh as given (+Z up) or its most probable stable pose")
-    p.add_argument("--allow-multiple-bodies", action="store_true",
-                   help="accept pieces more than 0.5 mm apart as one rigid object (touching or overlapping pieces, "
-                        "e.g. a convex decomposition, are one body without it)")
-    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE_DIR,
-                   help=f"where convex decompositions are cached (default {DEFAULT_CACHE_DIR})")
-    p.add_argument("--e-p-mm", type=_nonneg_float, default=5.0,
-                   help="expected position error in mm (half-normal, default 5, Kim et al. 2013, III-C)")
-    p.add_argument("--e-r-deg", type=_nonneg_float, default=5.0,
-                   help="expected rotation error in degrees (half-normal, default 5, Kim et al. 2013, III-C)")
+    p.add_argument(
+        "--mu-hand",
+        type=_nonneg_float,
+        default=0.5,
+        metavar="MU",
+        help="hand–object friction (default 0.5: Kim et al. 2013, Table II Pop-Tarts; mug 0.47)",
+    )
+    p.add_argument(
+        "--mu-table",
+        type=_nonneg_float,
+        default=0.3,
+        metavar="MU",
+        help="object–table friction (default 0.3: Kim et al. 2013, Table II Pop-Tarts; mug 0.19)",
+    )
+    p.add_argument(
+        "--rest",
+        choices=("as-is", "stable"),
+        default="as-is",
+        help="resting pose: the mesh as given (+Z up) or its most probable stable pose",
+    )
+    p.add_argument(
+        "--allow-multiple-bodies",
+        action="store_true",
+        help="accept pieces more than 0.5 mm apart as one rigid object (touching or overlapping pieces, "
+        "e.g. a convex decomposition, are one body without it)",
+    )
+    p.add_argument(
+        "--cache-dir",
+        type=Path,
+        default=DEFAULT_CACHE_DIR,
+        help=f"where convex decompositions are cached (default {DEFAULT_CACHE_DIR})",
+    )
+    p.add_argument(
+        "--e-p-mm",
+        type=_nonneg_float,
+        default=5.0,
+        help="expected position error in mm (half-normal, default 5, Kim et al. 2013, III-C)",
+    )
+    p.add_argument(
+        "--e-r-deg",
+        type=_nonneg_float,
+        default=5.0,
+        help="expected rotation error in degrees (half-normal, default 5, Kim et al. 2013, III-C)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
-PROFILES = ("default", "paper")   # sim.trial_settings.PROFILES (kept here so --help does not import sim)
+PROFILES = ("default", "paper")  # sim.trial_settings.PROFILES (kept here so --help does not import sim)
 
 
 def _add_trial_arguments(p: argparse.ArgumentParser) -> None:
     """The dynamic-trial options shared by ``trial``, ``score``, ``methods`` and ``analyze``."""
-    p.add_argument("--profile", choices=PROFILES, default="default",
-                   help="trial settings profile: default (the hand as built: break-away on, close to stall) or "
-                        "paper (seed Section V-A: break-away off, each grasp's \"targets\" bound the closing)")
-    p.add_argument("--approach-mm", type=_nonneg_float, default=None, metavar="MM",
-                   help="retreat along the hand's -Z the guarded approach starts from (default 50)")
+    p.add_argument(
+        "--profile",
+        choices=PROFILES,
+        default="default",
+        help="trial settings profile: default (the hand as built: break-away on, close to stall) or "
+        'paper (seed Section V-A: break-away off, each grasp\'s "targets" bound the closing)',
+    )
+    p.add_argument(
+        "--approach-mm",
+        type=_nonneg_float,
+        default=None,
+        metavar="MM",
+        help="retreat along the hand's -Z the guarded approach starts from (default 50)",
+    )
 
 
 def _trial_settings(args: argparse.Namespace, **changes):
@@ -87,37 +125,71 @@ def _trial_settings(args: argparse.Namespace, **changes):
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    trial = subparsers.add_parser("trial", help="run one dynamic grasping trial and print its result",
-                                  description="Run one dynamic grasping trial (Kim et al. 2013, Section III-A) of a grasp.")
+    trial = subparsers.add_parser(
+        "trial",
+        help="run one dynamic grasping trial and print its result",
+        description="Run one dynamic grasping trial (Kim et al. 2013, Section III-A) of a grasp.",
+    )
     _add_object_arguments(trial)
     _add_trial_arguments(trial)
-    trial.add_argument("--grasp", type=Path, required=True, metavar="GRASP.json",
-                       help='one grasp: {"pose": 4×4 hand in the object mesh frame, "joints": {...}}')
-    trial.add_argument("--perturb-seed", type=_nonneg_int, default=None, metavar="S",
-                       help="perturb the relative pose by one random pose error drawn with this seed")
+    trial.add_argument(
+        "--grasp",
+        type=Path,
+        required=True,
+        metavar="GRASP.json",
+        help='one grasp: {"pose": 4×4 hand in the object mesh frame, "joints": {...}}',
+    )
+    trial.add_argument(
+        "--perturb-seed",
+        type=_nonneg_int,
+        default=None,
+        metavar="S",
+        help="perturb the relative pose by one random pose error drawn with this seed",
+    )
     trial.set_defaults(handler=run_trial_command)
 
-    score = subparsers.add_parser("score", help="score every grasp of a file under pose uncertainty",
-                                  description="Score grasps by Monte Carlo dynamic trials with early termination "
-                                              "(Kim et al. 2013, Sections III-C and VI): DbU, DcU and their standard errors.")
+    score = subparsers.add_parser(
+        "score",
+        help="score every grasp of a file under pose uncertainty",
+        description="Score grasps by Monte Carlo dynamic trials with early termination "
+        "(Kim et al. 2013, Sections III-C and VI): DbU, DcU and their standard errors.",
+    )
     _add_object_arguments(score)
     _add_trial_arguments(score)
-    score.add_argument("--grasps", type=Path, required=True, metavar="FILE",
-                       help="our JSON grasp file or an ACRONYM-style HDF5 file")
-    score.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials per grasp (default 100)")
-    score.add_argument("--prefilter", action="store_true",
-                       help="skip grasps whose kinematic closing does not touch with two opposing fingers (jobs do "
-                            "this by default; off here so every grasp of the file is scored)")
+    score.add_argument(
+        "--grasps", type=Path, required=True, metavar="FILE", help="our JSON grasp file or an ACRONYM-style HDF5 file"
+    )
+    score.add_argument(
+        "--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials per grasp (default 100)"
+    )
+    score.add_argument(
+        "--prefilter",
+        action="store_true",
+        help="skip grasps whose kinematic closing does not touch with two opposing fingers (jobs do "
+        "this by default; off here so every grasp of the file is scored)",
+    )
     score.add_argument("--seed", type=int, default=0, metavar="S", help="seed; grasp i uses default_rng([S, i])")
     score.add_argument("--limit", type=_nonneg_int, default=None, metavar="K", help="score only the first K grasps")
-    score.add_argument("--mesh-scale", type=_positive_float, default=None, metavar="FACTOR",
-                       help="multiply the mesh by this after --units (default: an ACRONYM file's object/scale, else 1)")
+    score.add_argument(
+        "--mesh-scale",
+        type=_positive_float,
+        default=None,
+        metavar="FACTOR",
+        help="multiply the mesh by this after --units (default: an ACRONYM file's object/scale, else 1)",
+    )
     score.add_argument("--no-early-termination", action="store_true", help="always run all N perturbed trials")
-    score.add_argument("--stage2-threshold", type=float, default=0.9,
-                       help="stop a grasp whose first 10 perturbed trials average B below this (default 0.9)")
-    score.add_argument("--infeasible-as-failure", action="store_true",
-                       help="count perturbed trials whose retreat pose collides as failures, B = C = 0 (default: "
-                            "leave them out of the means and report their count and share)")
+    score.add_argument(
+        "--stage2-threshold",
+        type=float,
+        default=0.9,
+        help="stop a grasp whose first 10 perturbed trials average B below this (default 0.9)",
+    )
+    score.add_argument(
+        "--infeasible-as-failure",
+        action="store_true",
+        help="count perturbed trials whose retreat pose collides as failures, B = C = 0 (default: "
+        "leave them out of the means and report their count and share)",
+    )
     score.set_defaults(handler=run_score_command)
 
 
@@ -138,8 +210,15 @@ def _load_object(args: argparse.Namespace, scale: float = 1.0):
     from sim.objects import load_mesh, prepare_object
 
     mesh = load_mesh(args.mesh, units=args.units, scale=scale, allow_multiple_bodies=args.allow_multiple_bodies)
-    return prepare_object(mesh, mass_kg=args.mass, mu_hand=args.mu_hand, mu_table=args.mu_table, rest=args.rest,
-                          cache_dir=args.cache_dir.expanduser(), name=args.mesh.stem)
+    return prepare_object(
+        mesh,
+        mass_kg=args.mass,
+        mu_hand=args.mu_hand,
+        mu_table=args.mu_table,
+        rest=args.rest,
+        cache_dir=args.cache_dir.expanduser(),
+        name=args.mesh.stem,
+    )
 
 
 def _jsonable(value: Any) -> Any:
@@ -202,18 +281,25 @@ def run_trial_command(args: argparse.Namespace) -> int:
         return _fail("trial", exc)
 
     from sim.trial import run_trial
-    from sim.uncertainty import sample_error, perturbation_matrix
+    from sim.uncertainty import perturbation_matrix, sample_error
 
     perturbation, error = None, None
     if args.perturb_seed is not None:
-        dp, dr = sample_error(np.random.default_rng(args.perturb_seed), args.e_p_mm / 1000.0, math.radians(args.e_r_deg))
+        dp, dr = sample_error(
+            np.random.default_rng(args.perturb_seed), args.e_p_mm / 1000.0, math.radians(args.e_r_deg)
+        )
         perturbation = perturbation_matrix(dp, dr, obj.com)
         error = {"seed": args.perturb_seed, "translation_m": dp.tolist(), "rotvec_rad": dr.tolist()}
     result = run_trial(obj, hand, grasps[0], settings, perturbation=perturbation)
     out = dict(result.to_json())
     out["perturbation"] = error
-    out["object"] = {"name": obj.name, "sha256": obj.sha256, "mass_kg": obj.mass_kg, "is_convex": obj.is_convex,
-                     "collision_pieces": len(obj.collision_pieces)}
+    out["object"] = {
+        "name": obj.name,
+        "sha256": obj.sha256,
+        "mass_kg": obj.mass_kg,
+        "is_convex": obj.is_convex,
+        "collision_pieces": len(obj.collision_pieces),
+    }
     if args.json:
         _print_json(out)
     else:
@@ -228,21 +314,50 @@ def _print_trial_table(out: dict) -> None:
     table = Table(title="graspset trial", show_header=False)
     table.add_column("field", style="bold")
     table.add_column("value")
-    for key in ("measure_b", "measure_c", "measure_c_max", "lifted", "infeasible", "infeasible_reason", "diverged",
-                "approach_start_m", "approach_shortfall_m", "approach_stop", "sim_time_s", "wall_time_s"):
+    for key in (
+        "measure_b",
+        "measure_c",
+        "measure_c_max",
+        "lifted",
+        "infeasible",
+        "infeasible_reason",
+        "diverged",
+        "approach_start_m",
+        "approach_shortfall_m",
+        "approach_stop",
+        "sim_time_s",
+        "wall_time_s",
+    ):
         if key in out:
             table.add_row(key, _fmt(_jsonable(out[key])))
     table.add_row("contact_links", ", ".join(out.get("contact_links") or []) or "—")
     if out.get("perturbation"):
         p = out["perturbation"]
-        table.add_row("perturbation", f"seed {p['seed']}: |Δp| = {np.linalg.norm(p['translation_m']) * 1e3:.2f} mm, "
-                                      f"|ΔR| = {math.degrees(np.linalg.norm(p['rotvec_rad'])):.2f}°")
+        table.add_row(
+            "perturbation",
+            f"seed {p['seed']}: |Δp| = {np.linalg.norm(p['translation_m']) * 1e3:.2f} mm, "
+            f"|ΔR| = {math.degrees(np.linalg.norm(p['rotvec_rad'])):.2f}°",
+        )
     Console().print(table)
 
 
 # ------------------------------------------------------------------------------------------------------------ score
-SCORE_KEYS = ("dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "db", "dc", "dcu_max", "n_infeasible",
-              "infeasible_share", "n_diverged", "p_success", "p_success_ci95")
+SCORE_KEYS = (
+    "dbu",
+    "dcu",
+    "dbu_se",
+    "dcu_se",
+    "trials_run",
+    "stopped_early",
+    "db",
+    "dc",
+    "dcu_max",
+    "n_infeasible",
+    "infeasible_share",
+    "n_diverged",
+    "p_success",
+    "p_success_ci95",
+)
 
 
 def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = None):
@@ -259,8 +374,9 @@ def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = Non
     scale = 1.0
     if is_hdf5(args.grasps):
         if acronym_hand is not None and args.hand != acronym_hand:
-            raise InvalidGrasp(f"{args.grasps} is an ACRONYM file: its poses are Franka gripper base frames, "
-                               f"use --hand {acronym_hand}")
+            raise InvalidGrasp(
+                f"{args.grasps} is an ACRONYM file: its poses are Franka gripper base frames, use --hand {acronym_hand}"
+            )
         data = read_acronym(args.grasps)
         grasps, scale = data.grasps, data.object_scale
     else:
@@ -284,10 +400,16 @@ def run_score_command(args: argparse.Namespace) -> int:
 
     try:
         grasps, scale, hand = _read_grasp_file(args, acronym_hand="parallel_jaw")
-        policy = EvaluationPolicy(n_samples=args.samples, e_p_m=args.e_p_mm / 1000.0, e_r_rad=math.radians(args.e_r_deg),
-                                  early_termination=not args.no_early_termination,
-                                  stage2_threshold=args.stage2_threshold, keep_trials=False,
-                                  infeasible_as_failure=args.infeasible_as_failure, prefilter=args.prefilter)
+        policy = EvaluationPolicy(
+            n_samples=args.samples,
+            e_p_m=args.e_p_mm / 1000.0,
+            e_r_rad=math.radians(args.e_r_deg),
+            early_termination=not args.no_early_termination,
+            stage2_threshold=args.stage2_threshold,
+            keep_trials=False,
+            infeasible_as_failure=args.infeasible_as_failure,
+            prefilter=args.prefilter,
+        )
         settings = _trial_settings(args)
         obj = _load_object(args, scale=scale)
     except (SimError, ValueError) as exc:
@@ -304,9 +426,12 @@ def run_score_command(args: argparse.Namespace) -> int:
             row["p_success_ci95"] = list(row["p_success_ci95"])
         rows.append(row)
         if not args.json:
-            print(f"grasp {i + 1}/{len(grasps)}: DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
-                  f"p {_fmt_p(row['p_success'], row['p_success_ci95'])} "
-                  f"({row['trials_run']} trials)", file=sys.stderr)
+            print(
+                f"grasp {i + 1}/{len(grasps)}: DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
+                f"p {_fmt_p(row['p_success'], row['p_success_ci95'])} "
+                f"({row['trials_run']} trials)",
+                file=sys.stderr,
+            )
     if args.json:
         _print_json(rows)
     else:
@@ -315,17 +440,27 @@ def run_score_command(args: argparse.Namespace) -> int:
 
 
 def _print_score_table(rows: list[dict]) -> None:
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
-    from rich import box
-
     table = Table(title="graspset score", box=box.SIMPLE_HEAD, pad_edge=False)
     for col in ("#", "Db", "Dc", "DbU", "±SE", "DcU", "±SE", "p held [95% CI]", "trials", "infeas", "stopped"):
-        table.add_column(col, justify="right" if col != "stopped" else "left", min_width=10 if col == "stopped" else None)
+        table.add_column(
+            col, justify="right" if col != "stopped" else "left", min_width=10 if col == "stopped" else None
+        )
     for r in rows:
-        table.add_row(str(r["index"]), _fmt(r["db"], 2), _fmt(r["dc"], 3), _fmt(r["dbu"]), _fmt(r["dbu_se"]),
-                      _fmt(r["dcu"]), _fmt(r["dcu_se"]), _fmt_p(r.get("p_success"), r.get("p_success_ci95")),
-                      str(r["trials_run"]), str(r.get("n_infeasible", "")),
-                      r["stopped_early"] or "")
-    Console(width=None if sys.stdout.isatty() else 140).print(table)   # no truncation in pipes and logs
+        table.add_row(
+            str(r["index"]),
+            _fmt(r["db"], 2),
+            _fmt(r["dc"], 3),
+            _fmt(r["dbu"]),
+            _fmt(r["dbu_se"]),
+            _fmt(r["dcu"]),
+            _fmt(r["dcu_se"]),
+            _fmt_p(r.get("p_success"), r.get("p_success_ci95")),
+            str(r["trials_run"]),
+            str(r.get("n_infeasible", "")),
+            r["stopped_early"] or "",
+        )
+    Console(width=None if sys.stdout.isatty() else 140).print(table)  # no truncation in pipes and logs

@@ -2,8 +2,9 @@
 
 A browser cannot attach an ``X-API-Key`` header to page loads, so the dashboard also accepts a session cookie set by
 its login form (HttpOnly, SameSite=Strict, Secure over TLS or behind a trusted TLS proxy). The cookie holds a signed
-session token (:class:`service.api.web_security.SessionTokens`: scope, key fingerprint, expiry), never the key. Read keys open the pages; cancelling needs a submit key and goes
-through ``POST /dashboard/jobs/{id}/cancel`` with a custom header (not sendable cross-site without CORS) against CSRF.
+session token (:class:`service.api.web_security.SessionTokens`: scope, key fingerprint, expiry), never the key.
+Read keys open the pages; cancelling needs a submit key and goes through ``POST /dashboard/jobs/{id}/cancel`` with a
+custom header (not sendable cross-site without CORS) against CSRF.
 With no keys configured everything is open and the cancel button calls ``DELETE /v1/jobs/{id}`` directly.
 """
 

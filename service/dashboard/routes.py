@@ -43,7 +43,6 @@ SSE_PING_S = 10.0  # an unchanged stream still sends a "ping" event this often
 ARTEFACT_WAIT_S = 300.0
 
 
-
 class DashboardAuthRequired(Exception):
     """Raised by the guard when the API has keys and the caller sent none that is known."""
 
@@ -62,8 +61,12 @@ def _guard(request: Request) -> None:
 def auth_required_handler(request: Request, exc: DashboardAuthRequired) -> Response:
     if exc.html:
         return RedirectResponse(auth.login_url(request), status_code=303)
-    return Response("an API key is needed (X-API-Key header or the dashboard login)\n", status_code=401,
-                    media_type="text/plain", headers={"WWW-Authenticate": "APIKey"})
+    return Response(
+        "an API key is needed (X-API-Key header or the dashboard login)\n",
+        status_code=401,
+        media_type="text/plain",
+        headers={"WWW-Authenticate": "APIKey"},
+    )
 
 
 def _cancel_mode(request: Request) -> str:
@@ -111,8 +114,12 @@ def _not_found(request: Request, message: str) -> HTMLResponse:
 def _jobs_payload(request: Request, job_id: str | None, html: bool) -> dict[str, Any]:
     with _db(request).session() as s:
         if job_id:
-            row = s.execute(sa.select(Job, Object.name, Hand.name).join(Object, Object.id == Job.object_id, isouter=True)
-                            .join(Hand, Hand.id == Job.hand_id, isouter=True).where(Job.id == job_id)).first()
+            row = s.execute(
+                sa.select(Job, Object.name, Hand.name)
+                .join(Object, Object.id == Job.object_id, isouter=True)
+                .join(Hand, Hand.id == Job.hand_id, isouter=True)
+                .where(Job.id == job_id)
+            ).first()
             jobs = [views.job_summary(*row)] if row else []
         else:
             jobs = views.list_jobs(s)
@@ -125,7 +132,8 @@ def _jobs_payload(request: Request, job_id: str | None, html: bool) -> dict[str,
                 j = jobs[0]
                 payload["progress_html"] = str(macros.progress(j)) + (
                     f'<p class="small">trials {j["trials_done"]} / {j["trials_planned"]} · {j["trials_per_s_text"]} '
-                    f'trials/s · ETA {j["eta_text"]}</p>')
+                    f"trials/s · ETA {j['eta_text']}</p>"
+                )
         else:
             payload["rows_html"] = str(macros.job_rows(jobs, _cancel_mode(request)))
             payload["executor_html"] = str(macros.executor_box(ex))
@@ -147,12 +155,14 @@ def jobs_json(request: Request, job: str | None = None, html: bool = False) -> J
 
 
 @router.get("/dashboard/events", response_class=EventSourceResponse)
-async def job_events(request: Request, job: str | None = None, max_events: int | None = None) -> AsyncIterator[ServerSentEvent]:
+async def job_events(
+    request: Request, job: str | None = None, max_events: int | None = None
+) -> AsyncIterator[ServerSentEvent]:
     """Server-Sent Events: a snapshot whenever the jobs change (checked every second), server-rendered rows included;
     a ``ping`` event after ``SSE_PING_S`` without change.
 
-    ``max_events`` ends the stream after that many events of either kind (tests); otherwise it ends after ``SSE_MAX_AGE_S`` and the
-    browser's EventSource reconnects by itself.
+    ``max_events`` ends the stream after that many events of either kind (tests); otherwise it ends after
+    ``SSE_MAX_AGE_S`` and the browser's EventSource reconnects by itself.
     """
     started = time.monotonic()
     sent, last = 0, None
@@ -194,8 +204,12 @@ def _flatten(d: Any, prefix: str = "") -> list[tuple[str, str]]:
 @router.get("/dashboard/jobs/{job_id}", response_class=HTMLResponse)
 def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
     with _db(request).session() as s:
-        row = s.execute(sa.select(Job, Object.name, Hand.name).join(Object, Object.id == Job.object_id, isouter=True)
-                        .join(Hand, Hand.id == Job.hand_id, isouter=True).where(Job.id == job_id)).first()
+        row = s.execute(
+            sa.select(Job, Object.name, Hand.name)
+            .join(Object, Object.id == Job.object_id, isouter=True)
+            .join(Hand, Hand.id == Job.hand_id, isouter=True)
+            .where(Job.id == job_id)
+        ).first()
         if row is None:
             return _not_found(request, f"There is no job {job_id}.")
         job, oname, hname = row
@@ -207,25 +221,42 @@ def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
         mean_wall = s.scalar(sa.select(sa.func.avg(Candidate.wall_time_s)).where(Candidate.job_id == job_id))
         # A JSON null is not SQL NULL on every dialect, so empty errors are dropped here rather than in SQL.
         explanation = explain_job(s, job)
-        chunk_errors = [{"index": c.index, "attempts": c.attempts, "error": _error_text(c.error)}
-                        for c in s.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index))
-                        if c.error][:50]
+        chunk_errors = [
+            {"index": c.index, "attempts": c.attempts, "error": _error_text(c.error)}
+            for c in s.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index))
+            if c.error
+        ][:50]
     data_dir = _data_dir(request)
     glb_ranks = available_ranks(data_dir, job_id, "glb") if data_dir and members else set()
     png_ranks = available_ranks(data_dir, job_id, "png") if data_dir and members else set()
     error = job.error if isinstance(job.error, dict) else ({"title": str(job.error)} if job.error else None)
     extra = {k: v for k, v in (error or {}).items() if k not in ("title", "detail", "type", "status")}
     ctx = {
-        "job": summary, "settings_rows": _flatten(job.settings or {}), "seed": job.seed, "n_chunks": job.n_chunks,
-        "chunk_size": job.chunk_size, "executor_name": job.executor,
+        "job": summary,
+        "settings_rows": _flatten(job.settings or {}),
+        "seed": job.seed,
+        "n_chunks": job.n_chunks,
+        "chunk_size": job.chunk_size,
+        "executor_name": job.executor,
         "mean_candidate_s": "–" if mean_wall is None else f"{mean_wall:.2f} s",
-        "funnel_svg": funnel_svg(stages, note=note), "scatter_svg": scatter_svg(points), "n_points": len(points),
-        "grasp_set": grasp_set, "members": members, "glb_ranks": glb_ranks, "png_ranks": png_ranks,
+        "funnel_svg": funnel_svg(stages, note=note),
+        "scatter_svg": scatter_svg(points),
+        "n_points": len(points),
+        "grasp_set": grasp_set,
+        "members": members,
+        "glb_ranks": glb_ranks,
+        "png_ranks": png_ranks,
         "first_glb_rank": min(glb_ranks) if glb_ranks else None,
-        "artefacts_pending": bool(members) and not glb_ranks and summary["status"] == "succeeded"
-        and job.finished_at is not None and views.seconds_since(job.finished_at) < ARTEFACT_WAIT_S,
-        "failure_counts": failure_counts, "failures": failures, "chunk_errors": chunk_errors,
-        "job_error": error, "job_error_extra": json.dumps(extra, indent=2) if extra else None,
+        "artefacts_pending": bool(members)
+        and not glb_ranks
+        and summary["status"] == "succeeded"
+        and job.finished_at is not None
+        and views.seconds_since(job.finished_at) < ARTEFACT_WAIT_S,
+        "failure_counts": failure_counts,
+        "failures": failures,
+        "chunk_errors": chunk_errors,
+        "job_error": error,
+        "job_error_extra": json.dumps(extra, indent=2) if extra else None,
         "explanation": explanation,
     }
     return _render(request, "job.html", ctx)
@@ -256,15 +287,48 @@ def grasp_page(request: Request, job_id: JobIdPath, rank: RankPath) -> HTMLRespo
 @router.get("/dashboard/jobs/{job_id}/candidates.csv")
 def candidates_csv(request: Request, job_id: JobIdPath) -> Response:
     """Every candidate of the job with all eight methods' scores (one row per candidate index)."""
-    cols = ["index", "status", "stopped_early", "trials_run", "px", "py", "pz", "qw", "qx", "qy", "qz",
-            "sa", "sau", "sau_se", "da", "dau", "dau_se", "db", "dbu", "dbu_se", "dc", "dcu", "dcu_se",
-            "p_success", "p_success_lo", "p_success_hi", "n_infeasible", "n_diverged", "failure_reason", "wall_time_s"]
+    cols = [
+        "index",
+        "status",
+        "stopped_early",
+        "trials_run",
+        "px",
+        "py",
+        "pz",
+        "qw",
+        "qx",
+        "qy",
+        "qz",
+        "sa",
+        "sau",
+        "sau_se",
+        "da",
+        "dau",
+        "dau_se",
+        "db",
+        "dbu",
+        "dbu_se",
+        "dc",
+        "dcu",
+        "dcu_se",
+        "p_success",
+        "p_success_lo",
+        "p_success_hi",
+        "n_infeasible",
+        "n_diverged",
+        "failure_reason",
+        "wall_time_s",
+    ]
     with _db(request).session() as s:
         if s.get(Job, job_id) is None:
             return _not_found(request, f"There is no job {job_id}.")
-        rank_of = dict(s.execute(sa.select(GraspSetMember.candidate_id, GraspSetMember.rank)
-                                 .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
-                                 .where(Candidate.job_id == job_id)).all())
+        rank_of = dict(
+            s.execute(
+                sa.select(GraspSetMember.candidate_id, GraspSetMember.rank)
+                .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
+                .where(Candidate.job_id == job_id)
+            ).all()
+        )
         buf = io.StringIO()
         w = csv.writer(buf)
         w.writerow(cols + ["rank"])
@@ -272,8 +336,11 @@ def candidates_csv(request: Request, job_id: JobIdPath) -> Response:
             vals = [getattr(c, k) for k in cols]
             vals[1] = getattr(vals[1], "value", vals[1])
             w.writerow(["" if v is None else v for v in vals] + [rank_of.get(c.id, "")])
-    return Response(buf.getvalue(), media_type="text/csv",
-                    headers={"Content-Disposition": f'attachment; filename="candidates-{job_id}.csv"'})
+    return Response(
+        buf.getvalue(),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="candidates-{job_id}.csv"'},
+    )
 
 
 @router.get("/dashboard/artefacts/{job_id}/{rank}.{kind}")
@@ -309,7 +376,9 @@ def object_page(request: Request, object_id: IdPath) -> HTMLResponse:
     info = obj.info or {}
     pieces = info.get("n_collision_pieces", info.get("collision_pieces", info.get("n_pieces")))
     props = [
-        ("name", obj.name), ("sha256", obj.sha256[:16] + "…"), ("uploaded units", obj.units_in),
+        ("name", obj.name),
+        ("sha256", obj.sha256[:16] + "…"),
+        ("uploaded units", obj.units_in),
         ("vertices / faces", f"{obj.n_vertices} / {obj.n_faces}"),
         ("mass", f"{obj.mass_kg:.4g} kg"),
         ("volume", "–" if obj.volume_m3 is None else f"{obj.volume_m3 * 1e6:.4g} cm³ ({obj.volume_m3:.4g} m³)"),
@@ -322,8 +391,11 @@ def object_page(request: Request, object_id: IdPath) -> HTMLResponse:
         ("convex", "–" if obj.is_convex is None else ("yes" if obj.is_convex else "no")),
         ("decomposition pieces", "–" if pieces is None else (pieces if not isinstance(pieces, list) else len(pieces))),
     ]
-    props += [(f"info: {k}", v) for k, v in info.items()
-              if k not in ("n_collision_pieces", "collision_pieces", "n_pieces") and not isinstance(v, (dict, list))]
+    props += [
+        (f"info: {k}", v)
+        for k, v in info.items()
+        if k not in ("n_collision_pieces", "collision_pieces", "n_pieces") and not isinstance(v, (dict, list))
+    ]
     view = {"id": obj.id, "name": obj.name}
     return _render(request, "object.html", {"obj": view, "props": props, "grasp_sets": grasp_sets, "jobs": jobs})
 
@@ -343,8 +415,11 @@ def _mesh_glb(sha256: str, mesh_format: str, mesh_bytes: bytes, T_world_obj: tup
     mesh = trimesh.load_mesh(io.BytesIO(mesh_bytes), file_type=mesh_format)
     if T_world_obj is not None:
         mesh.apply_transform(np.asarray(T_world_obj, float).reshape(4, 4))
-    mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
-        baseColorFactor=[200 / 255, 170 / 255, 120 / 255, 1.0], metallicFactor=0.1, roughnessFactor=0.8))
+    mesh.visual = trimesh.visual.TextureVisuals(
+        material=trimesh.visual.material.PBRMaterial(
+            baseColorFactor=[200 / 255, 170 / 255, 120 / 255, 1.0], metallicFactor=0.1, roughnessFactor=0.8
+        )
+    )
     scene = trimesh.Scene()
     scene.add_geometry(mesh, node_name="object", geom_name="object")
     data = scene.export(file_type="glb")
@@ -408,8 +483,15 @@ async def login(request: Request) -> Response:
     if secure is None:
         secure = request_is_https(request, getattr(settings, "trusted_proxies", ()) or ())
     resp = RedirectResponse(target, status_code=303)
-    resp.set_cookie(auth.COOKIE, token, httponly=True, samesite="strict", secure=bool(secure), path="/",
-                    max_age=int(request.app.state.sessions.ttl_s))
+    resp.set_cookie(
+        auth.COOKIE,
+        token,
+        httponly=True,
+        samesite="strict",
+        secure=bool(secure),
+        path="/",
+        max_age=int(request.app.state.sessions.ttl_s),
+    )
     return resp
 
 

@@ -38,8 +38,9 @@ def _clamp01(v: float) -> float:
     return 0.0 if v < 0.0 else 1.0 if v > 1.0 else v
 
 
-def scatter_svg(points: list[ScatterPoint], *, width: int = 420, height: int = 380, x_label: str = "DbU",
-                y_label: str = "DcU") -> str:
+def scatter_svg(
+    points: list[ScatterPoint], *, width: int = 420, height: int = 380, x_label: str = "DbU", y_label: str = "DcU"
+) -> str:
     """DbU (x) against DcU (y) for every candidate, selected members drawn last as red dots with their rank.
 
     Candidates without perturbed trials (dropped at the nominal trial) are drawn at their value if they have one,
@@ -53,9 +54,11 @@ def scatter_svg(points: list[ScatterPoint], *, width: int = 420, height: int = 3
         y = _clamp01(p.dcu if p.dcu is not None else 0.0)
         return ml + x * pw, mt + (1.0 - y) * ph
 
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" class="chart scatter" width="{width}" height="{height}" '
-           f'viewBox="0 0 {width} {height}" role="img" aria-label="{escape(x_label)} versus {escape(y_label)} '
-           f'of {len(points)} candidates">']
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" class="chart scatter" width="{width}" height="{height}" '
+        f'viewBox="0 0 {width} {height}" role="img" aria-label="{escape(x_label)} versus {escape(y_label)} '
+        f'of {len(points)} candidates">'
+    ]
     out.append(f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="#fff" stroke="#999"/>')
     for i in range(6):
         t = i / 5
@@ -65,32 +68,50 @@ def scatter_svg(points: list[ScatterPoint], *, width: int = 420, height: int = 3
         out.append(f'<text x="{gx:.1f}" y="{mt + ph + 14}" font-size="10" text-anchor="middle">{t:.1f}</text>')
         out.append(f'<text x="{ml - 6}" y="{gy + 3:.1f}" font-size="10" text-anchor="end">{t:.1f}</text>')
     out.append(f'<text x="{ml + pw / 2}" y="{height - 8}" font-size="12" text-anchor="middle">{escape(x_label)}</text>')
-    out.append(f'<text x="12" y="{mt + ph / 2}" font-size="12" text-anchor="middle" '
-               f'transform="rotate(-90 12 {mt + ph / 2})">{escape(y_label)}</text>')
-    colors = {None: COLOR_FULL, "nominal": COLOR_DROPPED_NOMINAL, "stage2": COLOR_DROPPED_STAGE2,
-              "infeasible": COLOR_INFEASIBLE}
+    out.append(
+        f'<text x="12" y="{mt + ph / 2}" font-size="12" text-anchor="middle" '
+        f'transform="rotate(-90 12 {mt + ph / 2})">{escape(y_label)}</text>'
+    )
+    colors = {
+        None: COLOR_FULL,
+        "nominal": COLOR_DROPPED_NOMINAL,
+        "stage2": COLOR_DROPPED_STAGE2,
+        "infeasible": COLOR_INFEASIBLE,
+    }
     for p in sorted((p for p in points if p.rank is None), key=lambda p: p.index):
         x, y = xy(p)
         c = colors.get(p.stopped_early, COLOR_FULL)
-        out.append(f'<circle class="pt" data-index="{p.index}" cx="{x:.1f}" cy="{y:.1f}" r="2.6" fill="{c}" '
-                   f'fill-opacity="0.7"><title>#{p.index} {_fmt(p.dbu)} / {_fmt(p.dcu)}'
-                   f'{" (" + escape(p.stopped_early) + ")" if p.stopped_early else ""}</title></circle>')
+        out.append(
+            f'<circle class="pt" data-index="{p.index}" cx="{x:.1f}" cy="{y:.1f}" r="2.6" fill="{c}" '
+            f'fill-opacity="0.7"><title>#{p.index} {_fmt(p.dbu)} / {_fmt(p.dcu)}'
+            f"{' (' + escape(p.stopped_early) + ')' if p.stopped_early else ''}</title></circle>"
+        )
     # Fig. 13 compares the chosen set with the top-N of the static methods: Sa blue rings, SaU green squares.
     for p in points:
         x, y = xy(p)
         if p.sau_top:
-            out.append(f'<rect class="mark sau-top" data-index="{p.index}" x="{x - 5:.1f}" y="{y - 5:.1f}" width="10" '
-                       f'height="10" fill="none" stroke="{COLOR_SAU_TOP}" stroke-width="1.3"/>')
+            out.append(
+                f'<rect class="mark sau-top" data-index="{p.index}" x="{x - 5:.1f}" y="{y - 5:.1f}" width="10" '
+                f'height="10" fill="none" stroke="{COLOR_SAU_TOP}" stroke-width="1.3"/>'
+            )
         if p.sa_top:
-            out.append(f'<circle class="mark sa-top" data-index="{p.index}" cx="{x:.1f}" cy="{y:.1f}" r="6.5" '
-                       f'fill="none" stroke="{COLOR_SA_TOP}" stroke-width="1.3"/>')
+            out.append(
+                f'<circle class="mark sa-top" data-index="{p.index}" cx="{x:.1f}" cy="{y:.1f}" r="6.5" '
+                f'fill="none" stroke="{COLOR_SA_TOP}" stroke-width="1.3"/>'
+            )
     for p in sorted((p for p in points if p.rank is not None), key=lambda p: -(p.rank or 0)):
         x, y = xy(p)
-        out.append(f'<circle class="pt selected" data-index="{p.index}" data-rank="{p.rank}" cx="{x:.1f}" '
-                   f'cy="{y:.1f}" r="4.2" fill="{COLOR_SELECTED}" stroke="#600" stroke-width="0.8">'
-                   f'<title>rank {p.rank}: #{p.index} {_fmt(p.dbu)} / {_fmt(p.dcu)}</title></circle>')
-    legend = [("full N trials", COLOR_FULL, "dot"), ("dropped: nominal", COLOR_DROPPED_NOMINAL, "dot"),
-              ("dropped: first 10", COLOR_DROPPED_STAGE2, "dot"), ("selected", COLOR_SELECTED, "dot")]
+        out.append(
+            f'<circle class="pt selected" data-index="{p.index}" data-rank="{p.rank}" cx="{x:.1f}" '
+            f'cy="{y:.1f}" r="4.2" fill="{COLOR_SELECTED}" stroke="#600" stroke-width="0.8">'
+            f"<title>rank {p.rank}: #{p.index} {_fmt(p.dbu)} / {_fmt(p.dcu)}</title></circle>"
+        )
+    legend = [
+        ("full N trials", COLOR_FULL, "dot"),
+        ("dropped: nominal", COLOR_DROPPED_NOMINAL, "dot"),
+        ("dropped: first 10", COLOR_DROPPED_STAGE2, "dot"),
+        ("selected", COLOR_SELECTED, "dot"),
+    ]
     if any(p.sa_top for p in points):
         legend.append(("top-N by Sa", COLOR_SA_TOP, "ring"))
     if any(p.sau_top for p in points):
@@ -122,8 +143,10 @@ def funnel_svg(stages: list[FunnelStage], *, width: int = 420, bar_height: int =
     gap, ml, top = 8, 8, 8
     height = top + len(stages) * (bar_height + gap) + (18 if note else 0) + 4
     first = max((s.candidates for s in stages), default=0) or 1
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" class="chart funnel" width="{width}" height="{height}" '
-           f'viewBox="0 0 {width} {height}" role="img" aria-label="early-termination funnel">']
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" class="chart funnel" width="{width}" height="{height}" '
+        f'viewBox="0 0 {width} {height}" role="img" aria-label="early-termination funnel">'
+    ]
     palette = ["#c6dbef", "#8fb8de", "#4c72b0", "#1f3d7a"]
     for i, s in enumerate(stages):
         w = max(2.0, (width - 2 * ml) * s.candidates / first)
@@ -134,10 +157,12 @@ def funnel_svg(stages: list[FunnelStage], *, width: int = 420, bar_height: int =
         label = f"{s.label}: {s.candidates}"
         if s.trials is not None:
             label += f" ({s.trials} trials)"
-        out.append(f'<g class="stage" data-candidates="{s.candidates}"><rect x="{x:.1f}" y="{y}" width="{w:.1f}" '
-                   f'height="{bar_height}" fill="{fill}" rx="3"/>'
-                   f'<text x="{width / 2}" y="{y + bar_height / 2 + 4}" font-size="11" text-anchor="middle" '
-                   f'fill="{text_fill if w > 200 else "#000"}">{escape(label)}</text></g>')
+        out.append(
+            f'<g class="stage" data-candidates="{s.candidates}"><rect x="{x:.1f}" y="{y}" width="{w:.1f}" '
+            f'height="{bar_height}" fill="{fill}" rx="3"/>'
+            f'<text x="{width / 2}" y="{y + bar_height / 2 + 4}" font-size="11" text-anchor="middle" '
+            f'fill="{text_fill if w > 200 else "#000"}">{escape(label)}</text></g>'
+        )
     if note:
         out.append(f'<text x="{ml}" y="{height - 6}" font-size="11">{escape(note)}</text>')
     out.append("</svg>")
@@ -154,8 +179,9 @@ def progress_segments(trials_by_stage: dict[str, int], trials_planned: int) -> l
     segs = []
     for stage, label in (("nominal", "nominal"), ("stage2", "first 10"), ("full", "full N")):
         n = max(int(trials_by_stage.get(stage, 0)), 0)
-        segs.append({"stage": stage, "label": label, "trials": n, "fraction": min(n / total, 1.0),
-                     "color": STAGE_COLORS[stage]})
+        segs.append(
+            {"stage": stage, "label": label, "trials": n, "fraction": min(n / total, 1.0), "color": STAGE_COLORS[stage]}
+        )
     over = sum(s["fraction"] for s in segs) - 1.0
     if over > 0:
         segs[-1]["fraction"] = max(segs[-1]["fraction"] - over, 0.0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 
 import sqlalchemy as sa
@@ -30,18 +30,18 @@ def _status(v: Any) -> str:
 
 
 def _iso(t: datetime | None) -> str | None:
-    return None if t is None else t.astimezone(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+    return None if t is None else t.astimezone(UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
 
 
 def _seconds(a: datetime | None, b: datetime | None) -> float | None:
     if a is None:
         return None
-    return max(((b or datetime.now(timezone.utc)) - a).total_seconds(), 0.0)
+    return max(((b or datetime.now(UTC)) - a).total_seconds(), 0.0)
 
 
 def seconds_since(t: datetime) -> float:
     """Seconds from ``t`` (aware UTC) to now."""
-    return (datetime.now(timezone.utc) - t).total_seconds()
+    return (datetime.now(UTC) - t).total_seconds()
 
 
 def fmt_duration(s: float | None) -> str:
@@ -72,8 +72,12 @@ def job_summary(job: Job, object_name: str | None, hand_name: str | None) -> dic
         eta = elapsed / done * (planned - done)
     denom = max(planned, 1)
     segments = [
-        {"stage": "prefilter", "label": "pre-filter: no opposing contacts", "count": prefiltered,
-         "pct": 100.0 * prefiltered / denom},
+        {
+            "stage": "prefilter",
+            "label": "pre-filter: no opposing contacts",
+            "count": prefiltered,
+            "pct": 100.0 * prefiltered / denom,
+        },
         {"stage": "nominal", "label": "stopped at nominal", "count": nominal, "pct": 100.0 * nominal / denom},
         {"stage": "stage2", "label": "stopped after first 10", "count": stage2, "pct": 100.0 * stage2 / denom},
         {"stage": "full", "label": "ran full N", "count": full, "pct": 100.0 * full / denom},
@@ -122,7 +126,8 @@ def list_jobs(session: Session, limit: int = 200) -> list[dict[str, Any]]:
         sa.select(Job, Object.name, Hand.name)
         .join(Object, Object.id == Job.object_id, isouter=True)
         .join(Hand, Hand.id == Job.hand_id, isouter=True)
-        .order_by(Job.created_at.desc(), Job.id).limit(limit)
+        .order_by(Job.created_at.desc(), Job.id)
+        .limit(limit)
     ).all()
     return [job_summary(job, oname, hname) for job, oname, hname in rows]
 
@@ -137,20 +142,33 @@ def grasp_set_rows(session: Session, job_id: str) -> tuple[GraspSet | None, list
     if gs is None:
         return None, []
     rows = session.execute(
-        sa.select(GraspSetMember.rank, Candidate).join(Candidate, Candidate.id == GraspSetMember.candidate_id)
-        .where(GraspSetMember.grasp_set_id == gs.id).order_by(GraspSetMember.rank)
+        sa.select(GraspSetMember.rank, Candidate)
+        .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
+        .where(GraspSetMember.grasp_set_id == gs.id)
+        .order_by(GraspSetMember.rank)
     ).all()
     out = []
     for rank, c in rows:
-        out.append({
-            "rank": rank, "index": c.index, "dbu": c.dbu, "dbu_ci": _ci(c.dbu_se), "dcu": c.dcu, "dcu_ci": _ci(c.dcu_se),
-            "p_success": c.p_success,
-            "p_success_ci95": None if c.p_success_lo is None else [c.p_success_lo, c.p_success_hi],
-            "dau": c.dau, "sa": c.sa, "db": c.db, "dc": c.dc, "trials_run": c.trials_run,
-            "position_mm": [round(1000 * v, 1) for v in (c.px, c.py, c.pz)],
-            "quat_wxyz": [round(v, 4) for v in (c.qw, c.qx, c.qy, c.qz)],
-            "joints": c.joints,
-        })
+        out.append(
+            {
+                "rank": rank,
+                "index": c.index,
+                "dbu": c.dbu,
+                "dbu_ci": _ci(c.dbu_se),
+                "dcu": c.dcu,
+                "dcu_ci": _ci(c.dcu_se),
+                "p_success": c.p_success,
+                "p_success_ci95": None if c.p_success_lo is None else [c.p_success_lo, c.p_success_hi],
+                "dau": c.dau,
+                "sa": c.sa,
+                "db": c.db,
+                "dc": c.dc,
+                "trials_run": c.trials_run,
+                "position_mm": [round(1000 * v, 1) for v in (c.px, c.py, c.pz)],
+                "quat_wxyz": [round(v, 4) for v in (c.qw, c.qx, c.qy, c.qz)],
+                "joints": c.joints,
+            }
+        )
     return gs, out
 
 
@@ -164,9 +182,19 @@ def scatter_points(session: Session, job_id: str, selected: dict[int, int]) -> l
     """Every evaluated candidate's (DbU, DcU); ``selected`` maps candidate index → rank. The top-N by Sa and by
     SaU (N = the selected set's size) are flagged, as Fig. 13 of the seed marks them."""
     rows = session.execute(
-        sa.select(Candidate.index, Candidate.dbu, Candidate.dcu, Candidate.db, Candidate.dc, Candidate.stopped_early,
-                  Candidate.status, Candidate.sa, Candidate.sau)
-        .where(Candidate.job_id == job_id).order_by(Candidate.index)
+        sa.select(
+            Candidate.index,
+            Candidate.dbu,
+            Candidate.dcu,
+            Candidate.db,
+            Candidate.dc,
+            Candidate.stopped_early,
+            Candidate.status,
+            Candidate.sa,
+            Candidate.sau,
+        )
+        .where(Candidate.job_id == job_id)
+        .order_by(Candidate.index)
     ).all()
     rows = [r for r in rows if getattr(r[6], "value", r[6]) != "pending"]
     n = len(selected)
@@ -177,8 +205,17 @@ def scatter_points(session: Session, job_id: str, selected: dict[int, int]) -> l
         # A candidate dropped at the nominal trial has no perturbed mean; it is drawn at its nominal scores.
         x = dbu if dbu is not None else db_
         y = dcu if dcu is not None else dc_
-        pts.append(ScatterPoint(index=idx, dbu=x, dcu=y, stopped_early=stopped, rank=selected.get(idx),
-                                sa_top=idx in sa_top, sau_top=idx in sau_top))
+        pts.append(
+            ScatterPoint(
+                index=idx,
+                dbu=x,
+                dcu=y,
+                stopped_early=stopped,
+                rank=selected.get(idx),
+                sa_top=idx in sa_top,
+                sau_top=idx in sau_top,
+            )
+        )
     return pts
 
 
@@ -195,9 +232,11 @@ def funnel(job: Job) -> tuple[list[FunnelStage], str | None]:
     if n:
         k = min(k, n)
     if et.get("enabled", True) is False:
-        stages = [FunnelStage("planned", int(job.candidates_planned or 0)),
-                  FunnelStage("evaluated", done, int(job.trials_done or 0)),
-                  FunnelStage("ran full N" + (f" = {n}" if n else ""), full)]
+        stages = [
+            FunnelStage("planned", int(job.candidates_planned or 0)),
+            FunnelStage("evaluated", done, int(job.trials_done or 0)),
+            FunnelStage("ran full N" + (f" = {n}" if n else ""), full),
+        ]
         return stages, f"early termination off: {int(job.trials_done or 0)} trials run"
     stages = [
         FunnelStage("planned", int(job.candidates_planned or 0)),
@@ -209,8 +248,10 @@ def funnel(job: Job) -> tuple[list[FunnelStage], str | None]:
     if job.trials_planned:
         saved = int(job.trials_planned) - int(job.trials_done or 0)
         if _status(job.status) == "succeeded":
-            note = (f"{int(job.trials_done or 0)} of {int(job.trials_planned)} worst-case trials run: early termination "
-                    f"saved {saved} ({100.0 * saved / int(job.trials_planned):.0f} %)")
+            note = (
+                f"{int(job.trials_done or 0)} of {int(job.trials_planned)} worst-case trials run: early termination "
+                f"saved {saved} ({100.0 * saved / int(job.trials_planned):.0f} %)"
+            )
         else:
             note = f"{int(job.trials_done or 0)} of {int(job.trials_planned)} worst-case trials run so far"
     return stages, note
@@ -219,11 +260,17 @@ def funnel(job: Job) -> tuple[list[FunnelStage], str | None]:
 def candidate_failures(session: Session, job_id: str, limit: int = 50) -> tuple[list[tuple[str, int]], list[dict]]:
     """Failure reasons grouped with counts, and the first ``limit`` failed/infeasible candidates."""
     rows = session.execute(
-        sa.select(Candidate.index, Candidate.status, Candidate.stopped_early, Candidate.failure_reason,
-                  Candidate.n_diverged)
+        sa.select(
+            Candidate.index, Candidate.status, Candidate.stopped_early, Candidate.failure_reason, Candidate.n_diverged
+        )
         .where(Candidate.job_id == job_id)
-        .where(sa.or_(Candidate.failure_reason.is_not(None), Candidate.status == "failed",
-                      Candidate.stopped_early == "infeasible"))
+        .where(
+            sa.or_(
+                Candidate.failure_reason.is_not(None),
+                Candidate.status == "failed",
+                Candidate.stopped_early == "infeasible",
+            )
+        )
         .order_by(Candidate.index)
     ).all()
     counts: Counter[str] = Counter()
@@ -232,33 +279,51 @@ def candidate_failures(session: Session, job_id: str, limit: int = 50) -> tuple[
         reason = reason or ("infeasible" if stopped == "infeasible" else getattr(status, "value", str(status)))
         counts[reason.split(":")[0][:120]] += 1
         if len(listed) < limit:
-            listed.append({"index": idx, "status": getattr(status, "value", status), "reason": reason,
-                           "n_diverged": n_div})
+            listed.append(
+                {"index": idx, "status": getattr(status, "value", status), "reason": reason, "n_diverged": n_div}
+            )
     return counts.most_common(), listed
 
 
 def object_grasp_sets(session: Session, object_id: int) -> list[dict[str, Any]]:
     """Every grasp set of an object across jobs, newest first, with its best member's DbU/DcU."""
     rows = session.execute(
-        sa.select(GraspSet, Hand.name, Job.status).join(Hand, Hand.id == GraspSet.hand_id, isouter=True)
+        sa.select(GraspSet, Hand.name, Job.status)
+        .join(Hand, Hand.id == GraspSet.hand_id, isouter=True)
         .join(Job, Job.id == GraspSet.job_id, isouter=True)
-        .where(GraspSet.object_id == object_id).order_by(GraspSet.created_at.desc())
+        .where(GraspSet.object_id == object_id)
+        .order_by(GraspSet.created_at.desc())
     ).all()
     out = []
     for gs, hand_name, status in rows:
         best = session.execute(
-            sa.select(Candidate.dbu, Candidate.dcu).join(GraspSetMember, GraspSetMember.candidate_id == Candidate.id)
-            .where(GraspSetMember.grasp_set_id == gs.id).order_by(GraspSetMember.rank).limit(1)
+            sa.select(Candidate.dbu, Candidate.dcu)
+            .join(GraspSetMember, GraspSetMember.candidate_id == Candidate.id)
+            .where(GraspSetMember.grasp_set_id == gs.id)
+            .order_by(GraspSetMember.rank)
+            .limit(1)
         ).first()
-        out.append({"id": gs.id, "job_id": gs.job_id, "hand": hand_name, "rule": gs.rule, "n_members": gs.n_members,
-                    "created_at": _iso(gs.created_at), "job_status": _status(status) if status else None,
-                    "best_dbu": best[0] if best else None, "best_dcu": best[1] if best else None})
+        out.append(
+            {
+                "id": gs.id,
+                "job_id": gs.job_id,
+                "hand": hand_name,
+                "rule": gs.rule,
+                "n_members": gs.n_members,
+                "created_at": _iso(gs.created_at),
+                "job_status": _status(status) if status else None,
+                "best_dbu": best[0] if best else None,
+                "best_dcu": best[1] if best else None,
+            }
+        )
     return out
 
 
 def object_jobs(session: Session, object_id: int) -> list[dict[str, Any]]:
     rows = session.execute(
-        sa.select(Job, Hand.name).join(Hand, Hand.id == Job.hand_id, isouter=True)
-        .where(Job.object_id == object_id).order_by(Job.created_at.desc())
+        sa.select(Job, Hand.name)
+        .join(Hand, Hand.id == Job.hand_id, isouter=True)
+        .where(Job.object_id == object_id)
+        .order_by(Job.created_at.desc())
     ).all()
     return [job_summary(j, None, h) for j, h in rows]

@@ -33,14 +33,29 @@ def running_statistics(samples: np.ndarray, every: int) -> dict:
     if len(at) == 0 or at[-1] != S.shape[1]:
         at = np.append(at, S.shape[1])
     sel = running[:, at - 1]
-    return {"iterations": at.tolist(), "mean": sel.mean(axis=0).tolist(),
-            "std": sel.std(axis=0, ddof=1 if S.shape[0] > 1 else 0).tolist()}
+    return {
+        "iterations": at.tolist(),
+        "mean": sel.mean(axis=0).tolist(),
+        "std": sel.std(axis=0, ddof=1 if S.shape[0] > 1 else 0).tolist(),
+    }
 
 
-def run_convergence(obj, hand, grasps: Sequence, out_dir: str | Path, *, settings, processes: int = 20,
-                    iterations: int = 1000, every: int = 10, e_p_m: float = 0.005, e_r_rad: float = np.radians(5),
-                    seed: int = 0, grasp_indices: Sequence[int] | None = None,
-                    trial_fn: Callable[..., Any] | None = None) -> dict:
+def run_convergence(
+    obj,
+    hand,
+    grasps: Sequence,
+    out_dir: str | Path,
+    *,
+    settings,
+    processes: int = 20,
+    iterations: int = 1000,
+    every: int = 10,
+    e_p_m: float = 0.005,
+    e_r_rad: float = np.radians(5),
+    seed: int = 0,
+    grasp_indices: Sequence[int] | None = None,
+    trial_fn: Callable[..., Any] | None = None,
+) -> dict:
     """Run the study, write ``convergence.json`` and ``convergence.png`` to ``out_dir``, return the summary.
 
     ``grasp_indices`` are the grasps' numbers in their file (default 0…len-1), used in the seeds and labels.
@@ -49,10 +64,19 @@ def run_convergence(obj, hand, grasps: Sequence, out_dir: str | Path, *, setting
     if processes < 1 or iterations < 1:
         raise InvalidSettings("processes and iterations must be ≥ 1")
     if trial_fn is None:
-        from ..trial import run_trial as trial_fn
+        from ..trial import run_trial
+
+        trial_fn = run_trial
     indices = list(range(len(grasps))) if grasp_indices is None else list(grasp_indices)
-    summary: dict = {"processes": processes, "iterations": iterations, "every": every, "e_p_m": e_p_m,
-                     "e_r_rad": float(e_r_rad), "seed": seed, "grasps": []}
+    summary: dict = {
+        "processes": processes,
+        "iterations": iterations,
+        "every": every,
+        "e_p_m": e_p_m,
+        "e_r_rad": float(e_r_rad),
+        "seed": seed,
+        "grasps": [],
+    }
     for gi, grasp in zip(indices, grasps):
         B = np.zeros((processes, iterations))
         C = np.zeros((processes, iterations))
@@ -63,8 +87,15 @@ def run_convergence(obj, hand, grasps: Sequence, out_dir: str | Path, *, setting
                 ok = r.diverged is None and not r.infeasible
                 B[k, i] = float(r.measure_b) if ok else 0.0
                 C[k, i] = float(r.measure_c) if ok else 0.0
-        summary["grasps"].append({"grasp_index": gi, "b": running_statistics(B, every), "c": running_statistics(C, every),
-                                  "final_dbu": float(B.mean()), "final_dcu": float(C.mean())})
+        summary["grasps"].append(
+            {
+                "grasp_index": gi,
+                "b": running_statistics(B, every),
+                "c": running_statistics(C, every),
+                "final_dbu": float(B.mean()),
+                "final_dcu": float(C.mean()),
+            }
+        )
     out = Path(out_dir)
     write_json(summary, out / "convergence.json")
     plot_convergence(summary, out / "convergence.png")

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.stats import pearsonr, rankdata
 
 from ..errors import InvalidSettings
@@ -46,13 +47,13 @@ def read_success_csv(path: str | Path) -> dict[int, float]:
 
 def pearson_or_none(x: Sequence[float], y: Sequence[float]) -> float | None:
     """Pearson r of two equal-length samples; None with fewer than 3 pairs or zero spread on either side."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+    xs, ys = np.asarray(x, float), np.asarray(y, float)
+    if len(xs) < 3 or np.ptp(xs) == 0 or np.ptp(ys) == 0:
         return None
-    return float(pearsonr(x, y).statistic)
+    return float(pearsonr(xs, ys).statistic)
 
 
-def roc_auc(scores: Sequence[float], labels: Sequence[bool]) -> float | None:
+def roc_auc(scores: npt.ArrayLike, labels: npt.ArrayLike) -> float | None:
     """Area under the ROC curve (ties count ½), by the Mann–Whitney rank formula; None without both classes."""
     s = np.asarray(scores, float)
     y = np.asarray(labels, bool)
@@ -63,14 +64,19 @@ def roc_auc(scores: Sequence[float], labels: Sequence[bool]) -> float | None:
     return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def brier(probabilities: Sequence[float], outcomes: Sequence[float]) -> float:
+def brier(probabilities: npt.ArrayLike, outcomes: npt.ArrayLike) -> float:
     """Mean squared difference between predicted success probabilities and observed rates (0 = perfect)."""
     p, o = np.asarray(probabilities, float), np.asarray(outcomes, float)
     return float(np.mean((p - o) ** 2))
 
 
-def correlate(rows: Sequence[Mapping[str, Any]], measured: Mapping[int, float], *,
-              success_threshold: float = 0.5, index_key: str = "grasp_index") -> dict:
+def correlate(
+    rows: Sequence[Mapping[str, Any]],
+    measured: Mapping[int, float],
+    *,
+    success_threshold: float = 0.5,
+    index_key: str = "grasp_index",
+) -> dict:
     """Correlation summary of the methods in ``rows`` against ``measured`` rates.
 
     ``rows[k]`` belongs to grasp ``rows[k][index_key]`` if present, else to grasp ``k``. Only grasps present in both
@@ -82,8 +88,11 @@ def correlate(rows: Sequence[Mapping[str, Any]], measured: Mapping[int, float], 
         raise InvalidSettings("no grasp index appears in both the scores and the measured success rates")
     methods: dict[str, dict] = {}
     for key in METHOD_KEYS:
-        pairs = [(float(by_index[i][key]), measured[i]) for i in common
-                 if by_index[i].get(key) is not None and np.isfinite(float(by_index[i][key]))]
+        pairs = [
+            (float(by_index[i][key]), measured[i])
+            for i in common
+            if by_index[i].get(key) is not None and np.isfinite(float(by_index[i][key]))
+        ]
         if not pairs:
             continue
         x, y = zip(*pairs)
@@ -105,8 +114,11 @@ def plot_correlation(summary: dict, path: str | Path) -> Path:
     fig, ax = new_figure(6.4, 3.6)
     keys = [k for k in METHOD_KEYS if k in summary["methods"]]
     values = [summary["methods"][k]["pearson_r"] for k in keys]
-    ax.bar(range(len(keys)), [0 if v is None else v for v in values],
-           color=["#bbbbbb" if v is None else "#3b6ea5" for v in values])
+    ax.bar(
+        range(len(keys)),
+        [0 if v is None else v for v in values],
+        color=["#bbbbbb" if v is None else "#3b6ea5" for v in values],
+    )
     ax.set_xticks(range(len(keys)), [METHOD_LABELS[k] for k in keys])
     ax.set_ylim(-1, 1)
     ax.axhline(0, color="k", lw=0.6)
@@ -115,8 +127,12 @@ def plot_correlation(summary: dict, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def run_correlate(rows: Sequence[Mapping[str, Any]], measured: Mapping[int, float], out_dir: str | Path,
-                  success_threshold: float = 0.5) -> dict:
+def run_correlate(
+    rows: Sequence[Mapping[str, Any]],
+    measured: Mapping[int, float],
+    out_dir: str | Path,
+    success_threshold: float = 0.5,
+) -> dict:
     """Write ``correlation.json`` and ``correlation.png`` to ``out_dir``; return the summary."""
     out = Path(out_dir)
     summary = correlate(rows, measured, success_threshold=success_threshold)

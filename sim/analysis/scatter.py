@@ -30,7 +30,9 @@ def _value(row: Mapping[str, Any], key: str) -> float:
     return float("nan") if v is None else float(v)
 
 
-def select_sets(rows: Sequence[Mapping[str, Any]], selections: Mapping[str, Mapping] = DEFAULT_SELECTIONS) -> dict[str, list[int]]:
+def select_sets(
+    rows: Sequence[Mapping[str, Any]], selections: Mapping[str, Mapping] = DEFAULT_SELECTIONS
+) -> dict[str, list[int]]:
     """Apply each named selection rule; rules whose measures no row has are skipped (e.g. SaU not computed)."""
     out = {}
     for name, spec in selections.items():
@@ -57,7 +59,7 @@ def compare_sets(rows: Sequence[Mapping[str, Any]], sets: Mapping[str, Sequence[
         }
     names = list(sets)
     for a_i, a in enumerate(names):
-        for b in names[a_i + 1:]:
+        for b in names[a_i + 1 :]:
             summary["overlap"][f"{a}/{b}"] = len(set(sets[a]) & set(sets[b]))
     return summary
 
@@ -68,7 +70,14 @@ def funnel(rows: Sequence[Mapping[str, Any]]) -> dict:
     ``stopped_early`` is None (ran every trial), ``"nominal"`` (the unperturbed trial failed), ``"stage2"`` (the first
     perturbed trials averaged below the threshold) or ``"infeasible"`` (the pre-grasp starts in collision).
     """
-    counts = {"candidates": len(rows), "nominal": 0, "stage2": 0, "infeasible": 0, "ran_all": 0, "other": 0}
+    counts: dict[str, Any] = {
+        "candidates": len(rows),
+        "nominal": 0,
+        "stage2": 0,
+        "infeasible": 0,
+        "ran_all": 0,
+        "other": 0,
+    }
     for r in rows:
         reason = r.get("stopped_early")
         key = "ran_all" if reason is None else reason if reason in ("nominal", "stage2", "infeasible") else "other"
@@ -91,8 +100,16 @@ def plot_scatter(rows: Sequence[Mapping[str, Any]], sets: Mapping[str, Sequence[
     for name, idx in sets.items():
         idx = [i for i in idx if ok[i]]
         marker, edge, face = _MARKERS.get(name, ("^", "#9467bd", "none"))
-        ax.scatter(x[idx], y[idx], s=46, marker=marker, facecolors=face, edgecolors=edge, linewidths=1.3,
-                   label=f"top {len(idx)} by {name}")
+        ax.scatter(
+            x[idx],
+            y[idx],
+            s=46,
+            marker=marker,
+            facecolors=face,
+            edgecolors=edge,
+            linewidths=1.3,
+            label=f"top {len(idx)} by {name}",
+        )
     ax.set_xlabel("DbU (simulated success, Measure B + uncertainty)")
     ax.set_ylabel("DcU (pose deviation score, Measure C + uncertainty)")
     ax.set_xlim(-0.03, 1.03)
@@ -104,8 +121,13 @@ def plot_scatter(rows: Sequence[Mapping[str, Any]], sets: Mapping[str, Sequence[
 def plot_funnel(counts: Mapping[str, Any], path: str | Path, stage2_samples: int = 10) -> Path:
     """Bars: candidates, dropped after the nominal trial, dropped after the first ``stage2_samples``, ran all."""
     fig, ax = new_figure(6.0, 3.6)
-    labels = ["candidates", "stopped after 1\n(nominal failed)", f"stopped after {stage2_samples}\n(mean < threshold)",
-              "ran all N", "infeasible"]
+    labels = [
+        "candidates",
+        "stopped after 1\n(nominal failed)",
+        f"stopped after {stage2_samples}\n(mean < threshold)",
+        "ran all N",
+        "infeasible",
+    ]
     values = [counts["candidates"], counts["nominal"], counts["stage2"], counts["ran_all"], counts["infeasible"]]
     bars = ax.bar(range(len(values)), values, color=["#777777", "#2ca02c", "#e377c2", "#1f77b4", "#bbbbbb"])
     for b, v in zip(bars, values):
@@ -117,13 +139,20 @@ def plot_funnel(counts: Mapping[str, Any], path: str | Path, stage2_samples: int
     return save_figure(fig, path)
 
 
-def run_scatter(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
-                selections: Mapping[str, Mapping] = DEFAULT_SELECTIONS, stage2_samples: int = 10) -> dict:
+def run_scatter(
+    rows: Sequence[Mapping[str, Any]],
+    out_dir: str | Path,
+    selections: Mapping[str, Mapping] = DEFAULT_SELECTIONS,
+    stage2_samples: int = 10,
+) -> dict:
     """Write ``scatter.json``, ``scatter.png`` and ``funnel.png`` to ``out_dir``; return the summary."""
     out = Path(out_dir)
     sets = select_sets(rows, selections)
-    summary = {"selections": {k: dict(v) for k, v in selections.items() if k in sets},
-               **compare_sets(rows, sets), "funnel": funnel(rows)}
+    summary = {
+        "selections": {k: dict(v) for k, v in selections.items() if k in sets},
+        **compare_sets(rows, sets),
+        "funnel": funnel(rows),
+    }
     write_json(summary, out / "scatter.json")
     plot_scatter(rows, sets, out / "scatter.png")
     plot_funnel(summary["funnel"], out / "funnel.png", stage2_samples=stage2_samples)

@@ -14,6 +14,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +24,9 @@ from .correlation import pearson_or_none
 from .plotting import new_figure, save_figure, write_json
 
 #: Seed Fig. 8: {5, 10, 15 mm} × {5, 10, 15°}, e_p outer.
-UNCERTAINTY_SETTINGS: tuple[tuple[float, float], ...] = tuple((p, r) for p in (5.0, 10.0, 15.0) for r in (5.0, 10.0, 15.0))
+UNCERTAINTY_SETTINGS: tuple[tuple[float, float], ...] = tuple(
+    (p, r) for p in (5.0, 10.0, 15.0) for r in (5.0, 10.0, 15.0)
+)
 SENSITIVITY_METHODS = frozenset({"dau", "dbu", "dcu"})
 
 
@@ -32,15 +35,26 @@ def closing_variants(base) -> dict:
     variants = {"base": base}
     toggled = dataclasses.replace(base, breakaway=not base.breakaway)
     variants["breakaway_on" if toggled.breakaway else "breakaway_off"] = toggled
-    if base.target_joints or getattr(base, "use_grasp_targets", False):   # closing to the joint limits instead
+    if base.target_joints or getattr(base, "use_grasp_targets", False):  # closing to the joint limits instead
         variants["joint_limits"] = dataclasses.replace(base, target_joints=(), use_grasp_targets=False)
     return variants
 
 
-def run_sensitivity(obj, hand, grasps: Sequence, out_dir: str | Path, *, settings, samples: int = 100, seed: int = 0,
-                    measured: Mapping[int, float] | None = None, grasp_indices: Sequence[int] | None = None,
-                    uncertainty: Sequence[tuple[float, float]] = UNCERTAINTY_SETTINGS,
-                    variants: Mapping[str, object] | None = None, trial_fn=None) -> dict:
+def run_sensitivity(
+    obj,
+    hand,
+    grasps: Sequence,
+    out_dir: str | Path,
+    *,
+    settings,
+    samples: int = 100,
+    seed: int = 0,
+    measured: Mapping[int, float] | None = None,
+    grasp_indices: Sequence[int] | None = None,
+    uncertainty: Sequence[tuple[float, float]] = UNCERTAINTY_SETTINGS,
+    variants: Mapping[str, object] | None = None,
+    trial_fn=None,
+) -> dict:
     """Score every grasp in every cell; write ``sensitivity.json`` and ``sensitivity.png``; return the summary.
 
     Grasp g in every cell uses ``default_rng([seed, g])``, so cells differ only by their settings (common random
@@ -48,24 +62,51 @@ def run_sensitivity(obj, hand, grasps: Sequence, out_dir: str | Path, *, setting
     """
     indices = list(range(len(grasps))) if grasp_indices is None else list(grasp_indices)
     variants = dict(closing_variants(settings) if variants is None else variants)
-    summary: dict = {"samples": samples, "seed": seed, "uncertainty_settings": [list(u) for u in uncertainty],
-                     "variants": list(variants), "cells": []}
+    summary: dict = {
+        "samples": samples,
+        "seed": seed,
+        "uncertainty_settings": [list(u) for u in uncertainty],
+        "variants": list(variants),
+        "cells": [],
+    }
     for vname, vsettings in variants.items():
         for number, (ep_mm, er_deg) in enumerate(uncertainty, start=1):
-            policy = EvaluationPolicy(n_samples=samples, e_p_m=ep_mm / 1000.0, e_r_rad=math.radians(er_deg), prefilter=False,
-                                      early_termination=False, keep_trials=False)
-            rows = []
+            policy = EvaluationPolicy(
+                n_samples=samples,
+                e_p_m=ep_mm / 1000.0,
+                e_r_rad=math.radians(er_deg),
+                prefilter=False,
+                early_termination=False,
+                keep_trials=False,
+            )
+            rows: list[dict[str, Any]] = []
             for gi, grasp in zip(indices, grasps):
-                s = evaluate_candidate(obj, hand, grasp, settings=vsettings, policy=policy,
-                                       rng=np.random.default_rng([int(seed), int(gi)]), methods=SENSITIVITY_METHODS,
-                                       trial_fn=trial_fn)
+                s = evaluate_candidate(
+                    obj,
+                    hand,
+                    grasp,
+                    settings=vsettings,
+                    policy=policy,
+                    rng=np.random.default_rng([int(seed), int(gi)]),
+                    methods=SENSITIVITY_METHODS,
+                    trial_fn=trial_fn,
+                )
                 rows.append({"grasp_index": gi, "dau": s.dau, "dbu": s.dbu, "dcu": s.dcu})
-            cell = {"variant": vname, "setting": number, "e_p_mm": ep_mm, "e_r_deg": er_deg, "scores": rows}
+            cell: dict[str, Any] = {
+                "variant": vname,
+                "setting": number,
+                "e_p_mm": ep_mm,
+                "e_r_deg": er_deg,
+                "scores": rows,
+            }
             if measured:
                 cell["pearson_r"] = {}
                 for m in sorted(SENSITIVITY_METHODS):
-                    pairs = [(r[m], measured[r["grasp_index"]]) for r in rows
-                             if r[m] is not None and r["grasp_index"] in measured]
+                    pairs = [
+                        (r[m], measured[r["grasp_index"]])
+                        for r in rows
+                        if r[m] is not None and r["grasp_index"] in measured
+                    ]
                     cell["pearson_r"][m] = pearson_or_none(*zip(*pairs)) if len(pairs) >= 3 else None
             summary["cells"].append(cell)
     out = Path(out_dir)
@@ -103,7 +144,8 @@ def plot_sensitivity(summary: dict, path: str | Path) -> Path:
         ax.set_ylim(-1 if with_r else 0, 1)
         ax.axhline(0, color="k", lw=0.5)
     axes[-1].set_xticks([mi * (n_set + 2) + (n_set - 1) / 2 for mi in range(3)], ["DaU", "DbU", "DcU"])
-    axes[0].set_title("bars within a cluster: uncertainty settings 1–9 (e_p ∈ 5/10/15 mm outer, e_R ∈ 5/10/15° inner)",
-                      fontsize=8)
+    axes[0].set_title(
+        "bars within a cluster: uncertainty settings 1–9 (e_p ∈ 5/10/15 mm outer, e_R ∈ 5/10/15° inner)", fontsize=8
+    )
     axes[0].legend(fontsize=8, loc="upper right")
     return save_figure(fig, path)

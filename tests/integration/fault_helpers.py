@@ -61,9 +61,17 @@ class PrivatePostgres:
         return f"postgresql+psycopg://postgres@127.0.0.1:{self.port}/postgres"
 
     def start(self) -> None:
-        self._run("pg_ctl", "-D", str(self.data), "-l", str(self.root / "pg.log"), "-w", "-o",
-                  f"-p {self.port} -k {self.sock} -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=100",
-                  "start")
+        self._run(
+            "pg_ctl",
+            "-D",
+            str(self.data),
+            "-l",
+            str(self.root / "pg.log"),
+            "-w",
+            "-o",
+            f"-p {self.port} -k {self.sock} -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=100",
+            "start",
+        )
 
     def stop(self, mode: str = "fast") -> None:
         self._run("pg_ctl", "-D", str(self.data), "-m", mode, "-w", "stop")
@@ -92,9 +100,26 @@ class PrivateRedis:
 
     def start(self) -> None:
         self.proc = subprocess.Popen(
-            ["redis-server", "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
-             "--appendonly", "yes" if self.aof else "no", "--appendfsync", "always", "--dir", str(self.root),
-             "--maxmemory-policy", "noeviction"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            [
+                "redis-server",
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--save",
+                "",
+                "--appendonly",
+                "yes" if self.aof else "no",
+                "--appendfsync",
+                "always",
+                "--dir",
+                str(self.root),
+                "--maxmemory-policy",
+                "noeviction",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         import redis
 
         deadline = time.monotonic() + 20
@@ -134,18 +159,28 @@ def row_report(db, job_ids: list[str]) -> dict[str, int]:
             out["failed"] += status == JobStatus.failed
             idx = s.scalars(sa.select(Candidate.index).where(Candidate.job_id == job_id)).all()
             dup = len(idx) - len(set(idx))
-            dup += len(s.execute(sa.select(Trial.candidate_id, Trial.trial_index).join(
-                Candidate, Trial.candidate_id == Candidate.id).where(Candidate.job_id == job_id).group_by(
-                Trial.candidate_id, Trial.trial_index).having(sa.func.count() > 1)).all())
+            dup += len(
+                s.execute(
+                    sa.select(Trial.candidate_id, Trial.trial_index)
+                    .join(Candidate, Trial.candidate_id == Candidate.id)
+                    .where(Candidate.job_id == job_id)
+                    .group_by(Trial.candidate_id, Trial.trial_index)
+                    .having(sa.func.count() > 1)
+                ).all()
+            )
             n_sets = s.scalar(sa.select(sa.func.count()).select_from(GraspSet).where(GraspSet.job_id == job_id))
             dup += max(n_sets - 1, 0)
-            pending = s.scalar(sa.select(sa.func.count()).select_from(Candidate).where(
-                Candidate.job_id == job_id, Candidate.status == "pending"))
+            pending = s.scalar(
+                sa.select(sa.func.count())
+                .select_from(Candidate)
+                .where(Candidate.job_id == job_id, Candidate.status == "pending")
+            )
             missing = max(job.candidates_planned - len(set(idx)), 0)
             # Lost = silently lost: a job still open (hung) or "succeeded" with holes. A job failed with its
             # reason is counted under "failed".
-            lost = (not status.is_terminal) or (status == JobStatus.succeeded
-                                                and (pending > 0 or missing > 0 or n_sets == 0))
+            lost = (not status.is_terminal) or (
+                status == JobStatus.succeeded and (pending > 0 or missing > 0 or n_sets == 0)
+            )
             out["lost"] += bool(lost)
             out["duplicated"] += dup
     return out

@@ -52,14 +52,27 @@ def _gltf_instancing_bomb(glb: bool) -> bytes:
         nodes.append({"children": [lvl + 1] * 10} if lvl < levels - 1 else {"mesh": 0})
     nodes[-1] = {"mesh": 0}
     doc = {
-        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": nodes,
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": nodes,
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
         "buffers": [{"byteLength": len(blob)}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": len(pos)},
-                        {"buffer": 0, "byteOffset": len(pos), "byteLength": len(idx)}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": len(box.vertices), "type": "VEC3",
-                       "min": [-0.1] * 3, "max": [0.1] * 3},
-                      {"bufferView": 1, "componentType": 5125, "count": box.faces.size, "type": "SCALAR"}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": len(pos)},
+            {"buffer": 0, "byteOffset": len(pos), "byteLength": len(idx)},
+        ],
+        "accessors": [
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": len(box.vertices),
+                "type": "VEC3",
+                "min": [-0.1] * 3,
+                "max": [0.1] * 3,
+            },
+            {"bufferView": 1, "componentType": 5125, "count": box.faces.size, "type": "SCALAR"},
+        ],
     }
     if not glb:
         import base64
@@ -94,8 +107,10 @@ def _gltf_external_uri() -> bytes:
 
 
 _DAE_HEAD = b'<?xml version="1.0"?>\n'
-_DAE_BODY = (b'<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">'
-             b'<asset><unit meter="1"/></asset>%s</COLLADA>')
+_DAE_BODY = (
+    b'<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">'
+    b'<asset><unit meter="1"/></asset>%s</COLLADA>'
+)
 
 
 def _xxe() -> bytes:
@@ -103,16 +118,17 @@ def _xxe() -> bytes:
 
 
 def _billion_laughs() -> bytes:
-    ents = b'<!ENTITY l0 "lol">' + b"".join(
-        b'<!ENTITY l%d "%s">' % (i, b"&l%d;" % (i - 1) * 10) for i in range(1, 10))
+    ents = b'<!ENTITY l0 "lol">' + b"".join(b'<!ENTITY l%d "%s">' % (i, b"&l%d;" % (i - 1) * 10) for i in range(1, 10))
     return _DAE_HEAD + b"<!DOCTYPE c [" + ents + b"]>" + _DAE_BODY % b"<asset>&l9;</asset>"
 
 
 def _dae_huge_count() -> bytes:
-    geo = (b'<library_geometries><geometry id="g"><mesh><source id="s"><float_array id="a" count="9">'
-           b'0 0 0 1 0 0 0 1 0</float_array></source><vertices id="v"><input semantic="POSITION" source="#s"/>'
-           b'</vertices><triangles count="900000000"><input semantic="VERTEX" source="#v" offset="0"/><p>0 1 2</p>'
-           b"</triangles></mesh></geometry></library_geometries>")
+    geo = (
+        b'<library_geometries><geometry id="g"><mesh><source id="s"><float_array id="a" count="9">'
+        b'0 0 0 1 0 0 0 1 0</float_array></source><vertices id="v"><input semantic="POSITION" source="#s"/>'
+        b'</vertices><triangles count="900000000"><input semantic="VERTEX" source="#v" offset="0"/><p>0 1 2</p>'
+        b"</triangles></mesh></geometry></library_geometries>"
+    )
     return _DAE_HEAD + _DAE_BODY % geo
 
 
@@ -126,7 +142,7 @@ def corpus() -> list[tuple[str, str, bytes, dict]]:
     rng = np.random.default_rng(7)
     two = trimesh.util.concatenate([_box(), _box().apply_translation([0.5, 0, 0])])
     tri = trimesh.Trimesh(vertices=[[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0]], faces=[[0, 1, 2]], process=False)
-    nan_stl = box_stl[:84 + 12] + struct.pack("<f", float("nan")) + box_stl[84 + 16:]
+    nan_stl = box_stl[: 84 + 12] + struct.pack("<f", float("nan")) + box_stl[84 + 16 :]
     inf_obj = b"v 0 0 0\nv 1 0 0\nv inf 1 0\nf 1 2 3\n"
     degenerate = b"".join(b"v 0.01 0.01 0.01\n" for _ in range(4)) + b"f 1 2 3\nf 1 3 4\nf 1 2 4\nf 2 3 4\n"
     huge_obj = b"v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\n" + b"f 1 2 3\n" * 600_000
@@ -147,17 +163,26 @@ def corpus() -> list[tuple[str, str, bytes, dict]]:
         ("OBJ with 600k faces", "big.obj", huge_obj, FORM),
         ("OBJ negative indices, no vertices", "n.obj", b"f -1 -2 -3\n", FORM),
         ("HTML named .obj", "x.obj", b"<html><script>alert(1)</script></html>", FORM),
-        ("PLY declares 10^9 faces", "h.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
-                                             b"property float y\nproperty float z\nelement face 1000000000\n"
-                                             b"property list uchar int vertex_indices\nend_header\n0 0 0\n", FORM),
+        (
+            "PLY declares 10^9 faces",
+            "h.ply",
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+            b"property float y\nproperty float z\nelement face 1000000000\n"
+            b"property list uchar int vertex_indices\nend_header\n0 0 0\n",
+            FORM,
+        ),
         ("PLY garbage", "g.ply", b"ply\nformat binary_little_endian 1.0\n" + rng.bytes(4000), FORM),
         ("random bytes .ply", "r.ply", rng.bytes(10_000), FORM),
         ("OFF declares 10^9 faces", "h.off", b"OFF\n3 1000000000 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", FORM),
         ("OFF truncated", "t.off", b"OFF\n8 12 0\n0 0 0\n", FORM),
         ("random bytes .off", "r.off", rng.bytes(10_000), FORM),
         ("GLB bad magic", "b.glb", b"NOPE" + rng.bytes(1000), FORM),
-        ("GLB JSON chunk past the end", "c.glb", b"glTF" + struct.pack("<II", 2, 100) + struct.pack("<I4s", 10**6, b"JSON")
-         + b"{}", FORM),
+        (
+            "GLB JSON chunk past the end",
+            "c.glb",
+            b"glTF" + struct.pack("<II", 2, 100) + struct.pack("<I4s", 10**6, b"JSON") + b"{}",
+            FORM,
+        ),
         ("random bytes .glb", "r.glb", rng.bytes(10_000), FORM),
         ("glTF instancing bomb (10^5 x 12 triangles)", "bomb.gltf", _gltf_instancing_bomb(False), FORM),
         ("GLB instancing bomb", "bomb.glb", _gltf_instancing_bomb(True), FORM),

@@ -30,19 +30,40 @@ def store_object(db: Database, mesh: trimesh.Trimesh, *, mass_kg: float, name: s
 
     with db.write() as s:
         obj, _ = queries.get_or_create_object(
-            s, sha256=mesh_sha256(mesh), mesh_bytes=mesh.export(file_type="ply"), mesh_format="ply",
-            mass_kg=mass_kg, name=name, units_in="m", n_vertices=len(mesh.vertices), n_faces=len(mesh.faces))
+            s,
+            sha256=mesh_sha256(mesh),
+            mesh_bytes=mesh.export(file_type="ply"),
+            mesh_format="ply",
+            mass_kg=mass_kg,
+            name=name,
+            units_in="m",
+            n_vertices=len(mesh.vertices),
+            n_faces=len(mesh.faces),
+        )
         return obj.id
 
 
-def job_body(object_id: int, *, n: int, samples: int, seed: int = 1, chunk_size: int = 2, hand: str = "barrett",
-             early: bool = True, trial: dict | None = None) -> dict:
-    return {"object_id": object_id, "hand": hand, "sampling": {"n_candidates": n, "seed": seed},
-            "uncertainty": {"n_samples": samples},
-            "early_termination": {"enabled": early, "stage2_samples": min(2, max(samples, 1)),
-                                  "stage2_threshold": 0.5},
-            "selection": {"rule": "DcU|DbU>=0.5", "top_n": 5}, "chunk_size": chunk_size,
-            "trial": dict(CHEAP_TRIAL if trial is None else trial)}
+def job_body(
+    object_id: int,
+    *,
+    n: int,
+    samples: int,
+    seed: int = 1,
+    chunk_size: int = 2,
+    hand: str = "barrett",
+    early: bool = True,
+    trial: dict | None = None,
+) -> dict:
+    return {
+        "object_id": object_id,
+        "hand": hand,
+        "sampling": {"n_candidates": n, "seed": seed},
+        "uncertainty": {"n_samples": samples},
+        "early_termination": {"enabled": early, "stage2_samples": min(2, max(samples, 1)), "stage2_threshold": 0.5},
+        "selection": {"rule": "DcU|DbU>=0.5", "top_n": 5},
+        "chunk_size": chunk_size,
+        "trial": dict(CHEAP_TRIAL if trial is None else trial),
+    }
 
 
 def assert_exact_rows(db: Database, job_id: str) -> dict:
@@ -55,12 +76,17 @@ def assert_exact_rows(db: Database, job_id: str) -> dict:
         assert sorted(idx) == list(range(n)), "missing or duplicate candidate rows"
         statuses = s.scalars(sa.select(Candidate.status).where(Candidate.job_id == job_id)).all()
         assert all(CandidateStatus(x) != CandidateStatus.pending for x in statuses), "unevaluated candidates"
-        trials_run = s.scalar(sa.select(sa.func.coalesce(sa.func.sum(Candidate.trials_run), 0))
-                              .where(Candidate.job_id == job_id))
+        trials_run = s.scalar(
+            sa.select(sa.func.coalesce(sa.func.sum(Candidate.trials_run), 0)).where(Candidate.job_id == job_id)
+        )
         n_trials = queries.count_trials(s, job_id)
-        dup_trials = s.execute(sa.select(Trial.candidate_id, Trial.trial_index, sa.func.count())
-                               .join(Candidate, Trial.candidate_id == Candidate.id).where(Candidate.job_id == job_id)
-                               .group_by(Trial.candidate_id, Trial.trial_index).having(sa.func.count() > 1)).all()
+        dup_trials = s.execute(
+            sa.select(Trial.candidate_id, Trial.trial_index, sa.func.count())
+            .join(Candidate, Trial.candidate_id == Candidate.id)
+            .where(Candidate.job_id == job_id)
+            .group_by(Trial.candidate_id, Trial.trial_index)
+            .having(sa.func.count() > 1)
+        ).all()
         assert dup_trials == []
         sets = s.scalars(sa.select(GraspSet.id).where(GraspSet.job_id == job_id)).all()
         assert len(sets) == 1, "exactly one grasp set per job"
@@ -73,11 +99,19 @@ def assert_exact_rows(db: Database, job_id: str) -> dict:
 
 # ------------------------------------------------------------------------------------------ RQ worker processes
 def worker_env(redis_url: str, database_url: str, queue: str, cache_dir: str, **extra: str) -> dict:
-    env = {**os.environ, "GRASPSET_REDIS_URL": redis_url, "GRASPSET_DATABASE_URL": database_url,
-           "GRASPSET_QUEUE_NAME": queue, "GRASPSET_CACHE_DIR": cache_dir,
-           "GRASPSET_JOB_MONITORING_INTERVAL_S": "5", "GRASPSET_REAPER_INTERVAL_S": "2",
-           "GRASPSET_RECONCILE_INTERVAL_S": "5", "GRASPSET_CANCEL_CHECK_INTERVAL_S": "0.2",
-           "GRASPSET_RETRY_MAX": "3", "PYTHONPATH": str(ROOT)}
+    env = {
+        **os.environ,
+        "GRASPSET_REDIS_URL": redis_url,
+        "GRASPSET_DATABASE_URL": database_url,
+        "GRASPSET_QUEUE_NAME": queue,
+        "GRASPSET_CACHE_DIR": cache_dir,
+        "GRASPSET_JOB_MONITORING_INTERVAL_S": "5",
+        "GRASPSET_REAPER_INTERVAL_S": "2",
+        "GRASPSET_RECONCILE_INTERVAL_S": "5",
+        "GRASPSET_CANCEL_CHECK_INTERVAL_S": "0.2",
+        "GRASPSET_RETRY_MAX": "3",
+        "PYTHONPATH": str(ROOT),
+    }
     env.update(extra)
     return env
 
@@ -85,8 +119,14 @@ def worker_env(redis_url: str, database_url: str, queue: str, cache_dir: str, **
 def start_worker(env: dict, name: str, log_dir: Path) -> subprocess.Popen:
     """A real RQ worker process (``python -m worker.rq_worker``), in its own session so it can be killed whole."""
     log = open(log_dir / f"{name}.log", "wb")
-    return subprocess.Popen([sys.executable, "-m", "worker.rq_worker", "--name", name], env=env, cwd=ROOT,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "worker.rq_worker", "--name", name],
+        env=env,
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
 
 
 def child_pids(pid: int) -> list[int]:
@@ -159,8 +199,9 @@ def delete_queue_keys(redis_url: str, queue: str, job_ids: list[str]) -> None:
 
 
 @contextlib.contextmanager
-def serving(tmp_path: Path, db_url: str, env_extra: dict[str, str], *, startup_s: float = 90,
-            healthy: tuple[int, ...] = (200,)):
+def serving(
+    tmp_path: Path, db_url: str, env_extra: dict[str, str], *, startup_s: float = 90, healthy: tuple[int, ...] = (200,)
+):
     """A real ``graspset serve`` subprocess (no dashboard) on a free loopback port, its log in ``tmp_path/serve.log``;
     yields ``(base_url, proc)`` once ``/healthz`` answers one of ``healthy`` and stops it afterwards."""
     import httpx
@@ -171,9 +212,27 @@ def serving(tmp_path: Path, db_url: str, env_extra: dict[str, str], *, startup_s
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
     env.update(GRASPSET_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT), **env_extra)
     log = open(tmp_path / "serve.log", "wb")
-    proc = subprocess.Popen([sys.executable, "-m", "service", "serve", "--host", "127.0.0.1", "--port", str(port),
-                             "--no-dashboard", "--db", db_url, "--log-level", "warning"],
-                            cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "service",
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--no-dashboard",
+            "--db",
+            db_url,
+            "--log-level",
+            "warning",
+        ],
+        cwd=tmp_path,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     base = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + startup_s

@@ -36,8 +36,9 @@ def stack(postgres_url, redis_url, tmp_path):
     from redis import Redis
 
     queue_name = f"graspset-e2e-{uuid.uuid4().hex[:8]}"
-    settings = Settings(database_url=postgres_url, redis_url=redis_url, queue_name=queue_name,
-                        cache_dir=tmp_path / "cache")
+    settings = Settings(
+        database_url=postgres_url, redis_url=redis_url, queue_name=queue_name, cache_dir=tmp_path / "cache"
+    )
     procs: list[subprocess.Popen] = []
 
     def start_worker(i: int) -> subprocess.Popen:
@@ -45,9 +46,24 @@ def stack(postgres_url, redis_url, tmp_path):
         env.update(GRASPSET_QUEUE_NAME=queue_name, GRASPSET_CACHE_DIR=str(tmp_path / "cache"))
         log = open(tmp_path / f"worker-{i}.log", "wb")
         # The stores on the command line: the flags must reach the work-horses too.
-        p = subprocess.Popen([sys.executable, "-m", "service", "worker", "--name", f"e2e-{queue_name}-{i}",
-                              "--db", postgres_url, "--redis", redis_url],
-                             cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
+        p = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "service",
+                "worker",
+                "--name",
+                f"e2e-{queue_name}-{i}",
+                "--db",
+                postgres_url,
+                "--redis",
+                redis_url,
+            ],
+            cwd=tmp_path,
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
         procs.append(p)
         return p
 
@@ -71,19 +87,28 @@ def _upload_mug(client, mug_mesh) -> int:
     mug.apply_translation([0.0, 1e-3 * (uuid.uuid4().int % 1000), 0.0])  # unique within the test session
     buf = io.BytesIO()
     mug.export(buf, file_type="stl")
-    r = client.post("/v1/objects", files={"file": ("mug.stl", buf.getvalue())},
-                    data={"units": "m", "mass_kg": "0.08", "name": "mug"})
+    r = client.post(
+        "/v1/objects",
+        files={"file": ("mug.stl", buf.getvalue())},
+        data={"units": "m", "mass_kg": "0.08", "name": "mug"},
+    )
     assert r.status_code == 201, r.text
     return r.json()["id"]
 
 
-def _run_job(client, app, start_worker, tmp_path, mug_mesh, *, n_candidates, n_samples, n_workers, chunk_size,
-             timeout_s):
+def _run_job(
+    client, app, start_worker, tmp_path, mug_mesh, *, n_candidates, n_samples, n_workers, chunk_size, timeout_s
+):
     oid = _upload_mug(client, mug_mesh)
     for i in range(n_workers):
         start_worker(i)
-    body = {"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": n_candidates, "seed": 11},
-            "uncertainty": {"n_samples": n_samples}, "chunk_size": chunk_size}
+    body = {
+        "object_id": oid,
+        "hand": "barrett",
+        "sampling": {"n_candidates": n_candidates, "seed": 11},
+        "uncertainty": {"n_samples": n_samples},
+        "chunk_size": chunk_size,
+    }
     r = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": f"e2e-{uuid.uuid4().hex}"})
     assert r.status_code == 202, r.text
     location = r.headers["location"]
@@ -104,11 +129,20 @@ def _run_job(client, app, start_worker, tmp_path, mug_mesh, *, n_candidates, n_s
 def _check_results(client, app, oid, job, n_candidates, n_samples):
     counts = job["counts"]
     assert counts["candidates_planned"] == counts["candidates_done"] == n_candidates
-    assert (counts["stopped_prefilter"] + counts["stopped_nominal"] + counts["stopped_stage2"] + counts["ran_full"]
-            + counts["candidates_failed"]) == n_candidates
+    assert (
+        counts["stopped_prefilter"]
+        + counts["stopped_nominal"]
+        + counts["stopped_stage2"]
+        + counts["ran_full"]
+        + counts["candidates_failed"]
+    ) == n_candidates
     # a candidate the pre-filter drops runs no trial
-    assert (n_candidates - counts["stopped_prefilter"] <= job["trials_done"] <= job["trials_planned"]
-            == n_candidates * (1 + n_samples))
+    assert (
+        n_candidates - counts["stopped_prefilter"]
+        <= job["trials_done"]
+        <= job["trials_planned"]
+        == n_candidates * (1 + n_samples)
+    )
     assert job["trials_per_s"] > 0 and job["eta_s"] == 0.0
 
     gs = client.get(f"/v1/grasp-sets/{job['grasp_set_id']}").json()
@@ -129,24 +163,46 @@ def _check_results(client, app, oid, job, n_candidates, n_samples):
     with app.state.db.session() as s:
         idx = s.scalars(sa.select(Candidate.index).where(Candidate.job_id == job["id"])).all()
         assert sorted(idx) == list(range(n_candidates))
-        n_trials = s.scalar(sa.select(sa.func.count()).select_from(Trial).join(Candidate)
-                            .where(Candidate.job_id == job["id"]))
+        n_trials = s.scalar(
+            sa.select(sa.func.count()).select_from(Trial).join(Candidate).where(Candidate.job_id == job["id"])
+        )
         assert n_trials <= job["trials_done"]
-        n_members = s.scalar(sa.select(sa.func.count()).select_from(GraspSetMember)
-                             .where(GraspSetMember.grasp_set_id == gs["id"]))
+        n_members = s.scalar(
+            sa.select(sa.func.count()).select_from(GraspSetMember).where(GraspSetMember.grasp_set_id == gs["id"])
+        )
         assert n_members == gs["n_members"]
 
 
 def test_rest_end_to_end_pg_redis_small(stack, mug_mesh):
     client, app, start_worker, tmp_path = stack
-    oid, job = _run_job(client, app, start_worker, tmp_path, mug_mesh, n_candidates=2, n_samples=2, n_workers=1,
-                        chunk_size=1, timeout_s=420)
+    oid, job = _run_job(
+        client,
+        app,
+        start_worker,
+        tmp_path,
+        mug_mesh,
+        n_candidates=2,
+        n_samples=2,
+        n_workers=1,
+        chunk_size=1,
+        timeout_s=420,
+    )
     _check_results(client, app, oid, job, 2, 2)
 
 
 @pytest.mark.slow
 def test_rest_end_to_end_pg_redis_30x20(stack, mug_mesh):
     client, app, start_worker, tmp_path = stack
-    oid, job = _run_job(client, app, start_worker, tmp_path, mug_mesh, n_candidates=30, n_samples=20, n_workers=2,
-                        chunk_size=5, timeout_s=3600)
+    oid, job = _run_job(
+        client,
+        app,
+        start_worker,
+        tmp_path,
+        mug_mesh,
+        n_candidates=30,
+        n_samples=20,
+        n_workers=2,
+        chunk_size=5,
+        timeout_s=3600,
+    )
     _check_results(client, app, oid, job, 30, 20)

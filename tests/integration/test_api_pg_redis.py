@@ -26,8 +26,9 @@ def pg_redis_app(postgres_url, redis_url, tmp_path):
     from rq.serializers import JSONSerializer
 
     queue_name = f"graspset-test-{uuid.uuid4().hex[:8]}"  # our own queue: never touch anyone else's keys
-    settings = Settings(database_url=postgres_url, redis_url=redis_url, queue_name=queue_name,
-                        cache_dir=tmp_path / "cache")
+    settings = Settings(
+        database_url=postgres_url, redis_url=redis_url, queue_name=queue_name, cache_dir=tmp_path / "cache"
+    )
     app = create_app(settings, dashboard=False)
     conn = Redis.from_url(redis_url)
     queue = Queue(queue_name, connection=conn, serializer=JSONSerializer)
@@ -52,22 +53,32 @@ def test_submission_idempotency_and_cancel_on_pg_redis(pg_redis_app, mug_mesh):
     client, app, queue = pg_redis_app
     health = client.get("/healthz").json()
     assert {k: health[k] for k in ("status", "database", "redis", "executor")} == {
-        "status": "ok", "database": True, "redis": True, "executor": "rq"}
+        "status": "ok",
+        "database": True,
+        "redis": True,
+        "executor": "rq",
+    }
 
     mug = mug_mesh.copy()
     mug.apply_translation([0.0, 0.0, 1e-3 * (uuid.uuid4().int % 1000)])  # a mesh no other test of the session uses
-    r = client.post("/v1/objects", files={"file": ("mug.stl", _stl(mug))},
-                    data={"units": "m", "mass_kg": "0.08", "name": "mug"})
+    r = client.post(
+        "/v1/objects", files={"file": ("mug.stl", _stl(mug))}, data={"units": "m", "mass_kg": "0.08", "name": "mug"}
+    )
     assert r.status_code == 201, r.text
     oid = r.json()["id"]
-    again = client.post("/v1/objects", files={"file": ("mug.stl", _stl(mug))},
-                        data={"units": "m", "mass_kg": "0.08", "name": "mug"})
+    again = client.post(
+        "/v1/objects", files={"file": ("mug.stl", _stl(mug))}, data={"units": "m", "mass_kg": "0.08", "name": "mug"}
+    )
     assert again.status_code == 200 and again.json()["id"] == oid
     assert r.json()["is_convex"] is False
 
     key = f"same-key-{uuid.uuid4().hex[:6]}"
-    body = {"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": 30, "seed": 7},
-            "uncertainty": {"n_samples": 20}}
+    body = {
+        "object_id": oid,
+        "hand": "barrett",
+        "sampling": {"n_candidates": 30, "seed": 7},
+        "uncertainty": {"n_samples": 20},
+    }
 
     def post(_):
         # Own client per thread, without running the lifespan again: it shares the app's open DB and executor.
@@ -94,9 +105,14 @@ def test_submission_idempotency_and_cancel_on_pg_redis(pg_redis_app, mug_mesh):
     assert client.get(f"/v1/jobs/{job_id}").json()["status"] == "canceled"
 
 
-@pytest.mark.parametrize("data, name", [(b"", "e.stl"), (b"\x00garbage" * 40, "g.stl"),
-                                        (b"v nan 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n",
-                                         "n.obj")])
+@pytest.mark.parametrize(
+    "data, name",
+    [
+        (b"", "e.stl"),
+        (b"\x00garbage" * 40, "g.stl"),
+        (b"v nan 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n", "n.obj"),
+    ],
+)
 def test_bad_meshes_store_nothing_on_pg(pg_redis_app, data, name):
     client, app, _ = pg_redis_app
 

@@ -22,8 +22,14 @@ pytestmark = pytest.mark.browser
 
 # Small enough for 2 shared cores: 6 candidates × (1 nominal + 2 perturbed) dynamic trials on a convex box (no
 # decomposition). Early termination is off and the rule has no filter, so the set has 3 members whatever the scores.
-JOB = {"hand": "barrett", "sampling": {"n_candidates": 6, "seed": 3}, "uncertainty": {"n_samples": 2},
-       "early_termination": {"enabled": False}, "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1}
+JOB = {
+    "hand": "barrett",
+    "sampling": {"n_candidates": 6, "seed": 3},
+    "uncertainty": {"n_samples": 2},
+    "early_termination": {"enabled": False},
+    "selection": {"rule": "DcU", "top_n": 3},
+    "chunk_size": 1,
+}
 
 
 def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
@@ -36,15 +42,23 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
     from service.app import create_app
     from worker.settings import Settings
 
-    settings = Settings(database_url=f"sqlite:///{tmp_path}/serve.db", redis_url=None, data_dir=tmp_path / "data",
-                        cache_dir=tmp_path / "cache", local_workers=2)
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path}/serve.db",
+        redis_url=None,
+        data_dir=tmp_path / "data",
+        cache_dir=tmp_path / "cache",
+        local_workers=2,
+    )
     app = create_app(settings)
     browser = Browser()
     try:
         with ServerThread(app) as server, httpx.Client(base_url=server.url, timeout=60) as api:
             stl = make_box().export(file_type="stl")
-            r = api.post("/v1/objects", files={"file": ("box.stl", stl, "model/stl")},
-                         data={"units": "m", "mass_kg": "0.2", "name": "box"})
+            r = api.post(
+                "/v1/objects",
+                files={"file": ("box.stl", stl, "model/stl")},
+                data={"units": "m", "mass_kg": "0.2", "name": "box"},
+            )
             assert r.status_code in (200, 201), r.text
             object_id = r.json()["id"]
             r = api.post("/v1/jobs", json={"object_id": object_id, **JOB})
@@ -60,11 +74,13 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
             page.evaluate("() => { window.__noReload = 1; }")
             page.wait_for_function(
                 f"() => parseInt(document.querySelector('{row}').getAttribute('data-candidates-done')) > {first}",
-                timeout=300_000)
+                timeout=300_000,
+            )
             assert page.evaluate("() => window.__noReload") == 1
             browser.screenshot(artifacts_dir, "e2e-jobs-running.png")
-            page.wait_for_function(f"() => document.querySelector('{row}').dataset.status === 'succeeded'",
-                                   timeout=600_000)
+            page.wait_for_function(
+                f"() => document.querySelector('{row}').dataset.status === 'succeeded'", timeout=600_000
+            )
             assert page.evaluate("() => window.__noReload") == 1
             assert page.get_attribute(row, "data-candidates-done") == "6"
             browser.screenshot(artifacts_dir, "e2e-jobs.png")
@@ -75,10 +91,18 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
             n_members = api.get(f"/v1/grasp-sets/{gs_id}").json()["n_members"]
             assert n_members == 3
             # The worker renders the pictures right after it marks the job succeeded.
-            wait_for(lambda: api.get(f"/dashboard/artefacts/{job_id}/1.glb").status_code == 200, 180,
-                     poll_s=0.5, what="the rank-1 GLB")
-            wait_for(lambda: api.get(f"/dashboard/artefacts/{job_id}/{n_members}.png").status_code == 200, 180,
-                     poll_s=0.5, what="the last thumbnail")
+            wait_for(
+                lambda: api.get(f"/dashboard/artefacts/{job_id}/1.glb").status_code == 200,
+                180,
+                poll_s=0.5,
+                what="the rank-1 GLB",
+            )
+            wait_for(
+                lambda: api.get(f"/dashboard/artefacts/{job_id}/{n_members}.png").status_code == 200,
+                180,
+                poll_s=0.5,
+                what="the last thumbnail",
+            )
 
             page.click(f"{row} a.job-link")
             page.wait_for_url(f"**/dashboard/jobs/{job_id}")
@@ -100,7 +124,8 @@ def test_real_job_end_to_end(tmp_path, artifacts_dir, monkeypatch):
             page.click(f'button.cancel[data-job-id="{big}"]')
             page.wait_for_function(
                 f"() => document.querySelector('tr[data-job-id=\"{big}\"]').dataset.status === 'canceled'",
-                timeout=120_000)
+                timeout=120_000,
+            )
             assert api.get(f"/v1/jobs/{big}").json()["status"] == "canceled"
             print(f"second job canceled at {time.monotonic() - t0:.1f} s")
             page.goto("about:blank")  # close the event stream before the server stops

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import re
 import uuid
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from types import SimpleNamespace
 
 import numpy as np
@@ -16,13 +16,22 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from db.migrate import upgrade
-from db.models import (Candidate, CandidateStatus, Chunk, ChunkStatus, GraspSet, GraspSetMember, Hand, Job,
-                       JobStatus, Object)
+from db.models import (
+    Candidate,
+    CandidateStatus,
+    Chunk,
+    ChunkStatus,
+    GraspSet,
+    GraspSetMember,
+    Hand,
+    Job,
+    JobStatus,
+    Object,
+)
 from db.session import Database
 from service.dashboard import install
-from worker.artefacts import write_artefact
-
 from tests.conftest import make_box
+from worker.artefacts import write_artefact
 
 
 def _app(db: Database, data_dir) -> FastAPI:
@@ -41,8 +50,10 @@ def database(request, tmp_path):
     else:
         import sqlalchemy as sa
 
-        admin = sa.create_engine(sa.engine.make_url(request.getfixturevalue("postgres_url")).set(database="postgres"),
-                                 isolation_level="AUTOCOMMIT")
+        admin = sa.create_engine(
+            sa.engine.make_url(request.getfixturevalue("postgres_url")).set(database="postgres"),
+            isolation_level="AUTOCOMMIT",
+        )
         name = f"graspset_dash_{uuid.uuid4().hex[:10]}"
         with admin.connect() as conn:
             conn.execute(sa.text(f'CREATE DATABASE "{name}"'))
@@ -52,6 +63,7 @@ def database(request, tmp_path):
             with admin.connect() as conn:
                 conn.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
             admin.dispose()
+
     upgrade(url)
     db = Database(url)
     yield db
@@ -64,11 +76,22 @@ def _object(s, name="box") -> Object:
     mesh = make_box()
     T = np.eye(4)
     T[2, 3] = 0.07
-    obj = Object(sha256=f"{name:0<64}"[:64], name=name, mesh_format="ply", mesh_bytes=mesh.export(file_type="ply"),
-                 n_vertices=len(mesh.vertices), n_faces=len(mesh.faces), volume_m3=float(mesh.volume),
-                 extents_m=mesh.extents.tolist(), mass_kg=0.2, com_m=[0.0, 0.0, 0.0],
-                 inertia_kgm2=np.eye(3).tolist(), T_world_obj=T.tolist(), is_convex=True,
-                 info={"n_collision_pieces": 1})
+    obj = Object(
+        sha256=f"{name:0<64}"[:64],
+        name=name,
+        mesh_format="ply",
+        mesh_bytes=mesh.export(file_type="ply"),
+        n_vertices=len(mesh.vertices),
+        n_faces=len(mesh.faces),
+        volume_m3=float(mesh.volume),
+        extents_m=mesh.extents.tolist(),
+        mass_kg=0.2,
+        com_m=[0.0, 0.0, 0.0],
+        inertia_kgm2=np.eye(3).tolist(),
+        T_world_obj=T.tolist(),
+        is_convex=True,
+        info={"n_collision_pieces": 1},
+    )
     s.add(obj)
     s.flush()
     return obj
@@ -84,20 +107,43 @@ def _hand(s) -> Hand:
 
 
 def _job(s, obj, hand, status, **kw) -> Job:
-    now = datetime.now(timezone.utc)
-    job = Job(object_id=obj.id, hand_id=hand.id, status=status, seed=7,
-              settings={"uncertainty": {"n_samples": 20, "e_p_mm": 5.0}, "early_termination": {"stage2_samples": 10},
-                        "selection": {"rule": "DcU|DbU>=0.9", "top_n": 3}},
-              created_at=now - timedelta(seconds=60), **kw)
+    now = datetime.now(UTC)
+    job = Job(
+        object_id=obj.id,
+        hand_id=hand.id,
+        status=status,
+        seed=7,
+        settings={
+            "uncertainty": {"n_samples": 20, "e_p_mm": 5.0},
+            "early_termination": {"stage2_samples": 10},
+            "selection": {"rule": "DcU|DbU>=0.9", "top_n": 3},
+        },
+        created_at=now - timedelta(seconds=60),
+        **kw,
+    )
     s.add(job)
     s.flush()
     return job
 
 
 def _candidate(s, job, i, **kw) -> Candidate:
-    c = Candidate(job_id=job.id, index=i, chunk_index=0, object_id=job.object_id, hand_id=job.hand_id,
-                  px=0.0, py=0.0, pz=0.1 + 0.001 * i, qw=1.0, qx=0.0, qy=0.0, qz=0.0, pose=np.eye(4).tolist(),
-                  joints={"spread": 0.0}, **kw)
+    c = Candidate(
+        job_id=job.id,
+        index=i,
+        chunk_index=0,
+        object_id=job.object_id,
+        hand_id=job.hand_id,
+        px=0.0,
+        py=0.0,
+        pz=0.1 + 0.001 * i,
+        qw=1.0,
+        qx=0.0,
+        qy=0.0,
+        qz=0.0,
+        pose=np.eye(4).tolist(),
+        joints={"spread": 0.0},
+        **kw,
+    )
     s.add(c)
     s.flush()
     return c
@@ -116,25 +162,58 @@ def test_empty_dashboard(database, tmp_path):
         assert client.get("/dashboard/objects/999").status_code == 404
         # The vendored three.js is served locally and the pages reference no other host.
         r = client.get("/dashboard/static/vendor/three/build/three.module.js")
-        assert r.status_code == 200 and "REVISION" in client.get("/dashboard/static/vendor/three/build/three.core.js").text
+        assert (
+            r.status_code == 200 and "REVISION" in client.get("/dashboard/static/vendor/three/build/three.core.js").text
+        )
         assert not re.search(r"(src|href)=\"https?://", client.get("/").text)
 
 
 def test_jobs_in_every_state(database, tmp_path):
-    now = datetime.now(timezone.utc)
+    now = datetime.now(UTC)
     with database.write() as s:
         obj, hand = _object(s), _hand(s)
         queued = _job(s, obj, hand, JobStatus.queued, candidates_planned=40, trials_planned=840)
-        running = _job(s, obj, hand, JobStatus.running, candidates_planned=40, candidates_done=10, stopped_nominal=4,
-                       stopped_stage2=3, ran_full=2, candidates_failed=1, trials_planned=840, trials_done=95,
-                       started_at=now - timedelta(seconds=50), n_chunks=4, chunk_size=10)
-        failed = _job(s, obj, hand, JobStatus.failed, candidates_planned=40, started_at=now - timedelta(seconds=30),
-                      finished_at=now - timedelta(seconds=20),
-                      error={"title": "plan failed", "detail": "sampler found no collision-free candidate"})
-        s.add(Chunk(job_id=failed.id, index=0, start=0, stop=10, status=ChunkStatus.failed, attempts=3,
-                    error={"title": "SimulationDiverged", "detail": "object flung"}))
-        canceled = _job(s, obj, hand, JobStatus.canceled, candidates_planned=40, candidates_done=5,
-                        cancel_requested=True)
+        running = _job(
+            s,
+            obj,
+            hand,
+            JobStatus.running,
+            candidates_planned=40,
+            candidates_done=10,
+            stopped_nominal=4,
+            stopped_stage2=3,
+            ran_full=2,
+            candidates_failed=1,
+            trials_planned=840,
+            trials_done=95,
+            started_at=now - timedelta(seconds=50),
+            n_chunks=4,
+            chunk_size=10,
+        )
+        failed = _job(
+            s,
+            obj,
+            hand,
+            JobStatus.failed,
+            candidates_planned=40,
+            started_at=now - timedelta(seconds=30),
+            finished_at=now - timedelta(seconds=20),
+            error={"title": "plan failed", "detail": "sampler found no collision-free candidate"},
+        )
+        s.add(
+            Chunk(
+                job_id=failed.id,
+                index=0,
+                start=0,
+                stop=10,
+                status=ChunkStatus.failed,
+                attempts=3,
+                error={"title": "SimulationDiverged", "detail": "object flung"},
+            )
+        )
+        canceled = _job(
+            s, obj, hand, JobStatus.canceled, candidates_planned=40, candidates_done=5, cancel_requested=True
+        )
         ids = {k: j.id for k, j in dict(queued=queued, running=running, failed=failed, canceled=canceled).items()}
 
     with TestClient(_app(database, tmp_path)) as client:
@@ -145,7 +224,7 @@ def test_jobs_in_every_state(database, tmp_path):
         # Running job: stage split of the bar (of 40 planned) and its rate/ETA.
         jobs = {j["id"]: j for j in client.get("/dashboard/api/jobs").json()["jobs"]}
         r = jobs[ids["running"]]
-        assert [s["count"] for s in r["segments"]] == [0, 4, 3, 2, 1]   # pre-filter, nominal, stage 2, full, failed
+        assert [s["count"] for s in r["segments"]] == [0, 4, 3, 2, 1]  # pre-filter, nominal, stage 2, full, failed
         assert r["segments"][1]["pct"] == pytest.approx(10.0)
         assert r["trials_per_s"] == pytest.approx(95 / 50, rel=0.1)
         assert r["eta_s"] == pytest.approx(50 / 10 * 30, rel=0.1)
@@ -170,27 +249,59 @@ def test_jobs_in_every_state(database, tmp_path):
 
 def test_finished_job_page(database, tmp_path):
     rng = np.random.default_rng(3)
-    now = datetime.now(timezone.utc)
+    now = datetime.now(UTC)
     with database.write() as s:
         obj, hand = _object(s, "mugx"), _hand(s)
-        job = _job(s, obj, hand, JobStatus.succeeded, candidates_planned=12, candidates_done=12, stopped_nominal=5,
-                   stopped_stage2=3, ran_full=3, candidates_failed=1, trials_planned=12 * 21, trials_done=12 + 7 * 10 + 30,
-                   started_at=now - timedelta(seconds=40), finished_at=now - timedelta(seconds=10))
+        job = _job(
+            s,
+            obj,
+            hand,
+            JobStatus.succeeded,
+            candidates_planned=12,
+            candidates_done=12,
+            stopped_nominal=5,
+            stopped_stage2=3,
+            ran_full=3,
+            candidates_failed=1,
+            trials_planned=12 * 21,
+            trials_done=12 + 7 * 10 + 30,
+            started_at=now - timedelta(seconds=40),
+            finished_at=now - timedelta(seconds=10),
+        )
         cands = []
         for i in range(12):
             if i < 5:
                 kw = dict(stopped_early="nominal", db=0.0, dc=0.0, trials_run=1)
             elif i < 8:
-                kw = dict(stopped_early="stage2", dbu=0.5, dbu_se=0.1, dcu=0.4, dcu_se=0.1, trials_run=11,
-                          sa=0.1 + 0.01 * i, sau=0.05)
+                kw = dict(
+                    stopped_early="stage2",
+                    dbu=0.5,
+                    dbu_se=0.1,
+                    dcu=0.4,
+                    dcu_se=0.1,
+                    trials_run=11,
+                    sa=0.1 + 0.01 * i,
+                    sau=0.05,
+                )
             elif i < 11:
-                kw = dict(dbu=0.95 + 0.01 * (i - 8), dbu_se=0.02, dcu=float(rng.uniform(0.6, 0.9)), dcu_se=0.03,
-                          dau=0.01, sa=0.02, trials_run=21, p_success=1.0, p_success_lo=0.8389, p_success_hi=1.0)
+                kw = dict(
+                    dbu=0.95 + 0.01 * (i - 8),
+                    dbu_se=0.02,
+                    dcu=float(rng.uniform(0.6, 0.9)),
+                    dcu_se=0.03,
+                    dau=0.01,
+                    sa=0.02,
+                    trials_run=21,
+                    p_success=1.0,
+                    p_success_lo=0.8389,
+                    p_success_hi=1.0,
+                )
             else:
                 kw = dict(stopped_early="infeasible", failure_reason="infeasible: hand intersects table", trials_run=1)
             cands.append(_candidate(s, job, i, status=CandidateStatus.done, wall_time_s=1.5, **kw))
-        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU|DbU>=0.9", "top_n": 3},
-                      n_members=3)
+        gs = GraspSet(
+            job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU|DbU>=0.9", "top_n": 3}, n_members=3
+        )
         s.add(gs)
         s.flush()
         order = sorted(cands[8:11], key=lambda c: -c.dcu)
@@ -207,8 +318,10 @@ def test_finished_job_page(database, tmp_path):
         assert f"{best_dbu:.3f} ± 0.039" in html
         # Beside DbU/DcU: p held with its Wilson 95 % interval (20 of 20: [0.839, 1]), never "1.000 ± 0.000".
         assert html.count("1.00 [0.84, 1.00]") == 3
-        assert f'href="/v1/grasp-sets/{gs_id}?format=json"' in html and f'href="/v1/grasp-sets/{gs_id}?format=csv"' in html
-        table = html[html.index('id="grasp-table"'):]
+        assert (
+            f'href="/v1/grasp-sets/{gs_id}?format=json"' in html and f'href="/v1/grasp-sets/{gs_id}?format=csv"' in html
+        )
+        table = html[html.index('id="grasp-table"') :]
         assert [int(x) for x in re.findall(r'<tr data-rank="(\d+)"', table)] == [1, 2, 3]
         # Scatter: one dot per evaluated candidate, the 3 selected marked with ranks; funnel counts from the job row.
         assert len(re.findall(r'<circle class="pt[ "]', html)) == 12
@@ -234,7 +347,11 @@ def test_finished_job_page(database, tmp_path):
         assert f'data-glb="/dashboard/artefacts/{job_id}/1.glb"' in html and "viewer.js" in html
         assert f'src="/dashboard/artefacts/{job_id}/1.png"' in html
         r = client.get(f"/dashboard/artefacts/{job_id}/1.glb")
-        assert r.status_code == 200 and r.content == b"glTF-test-bytes" and r.headers["content-type"] == "model/gltf-binary"
+        assert (
+            r.status_code == 200
+            and r.content == b"glTF-test-bytes"
+            and r.headers["content-type"] == "model/gltf-binary"
+        )
         g = client.get(f"/dashboard/jobs/{job_id}/grasps/1")
         assert g.status_code == 200 and f"candidate {best_index}" in g.text and 'id="viewer"' in g.text
         assert client.get(f"/dashboard/jobs/{job_id}/grasps/9").status_code == 404
@@ -254,8 +371,16 @@ def test_finished_job_page(database, tmp_path):
 def test_event_stream_sends_snapshots(database, tmp_path):
     with database.write() as s:
         obj, hand = _object(s), _hand(s)
-        job = _job(s, obj, hand, JobStatus.running, candidates_planned=10, candidates_done=2, trials_done=5,
-                   started_at=datetime.now(timezone.utc))
+        job = _job(
+            s,
+            obj,
+            hand,
+            JobStatus.running,
+            candidates_planned=10,
+            candidates_done=2,
+            trials_done=5,
+            started_at=datetime.now(UTC),
+        )
         job_id = job.id
     with TestClient(_app(database, tmp_path)) as client:
         with client.stream("GET", "/dashboard/events?max_events=1") as r:
@@ -270,7 +395,7 @@ def test_event_stream_sends_snapshots(database, tmp_path):
 
         with database.write() as s:
             j = s.get(Job, job_id)
-            j.status, j.finished_at = JobStatus.succeeded, datetime.now(timezone.utc)
+            j.status, j.finished_at = JobStatus.succeeded, datetime.now(UTC)
 
         routes.SSE_PING_S, saved = 0.5, routes.SSE_PING_S
         try:
@@ -288,9 +413,11 @@ def test_dashboard_never_imports_the_simulator():
     import subprocess
     import sys
 
-    code = ("import sys, service.dashboard.routes, worker.status, worker.artefacts; "
-            "bad = [m for m in sys.modules if m in ('dartpy', 'sim.engine', 'sim.visual', 'sim.trial')]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, service.dashboard.routes, worker.status, worker.artefacts; "
+        "bad = [m for m in sys.modules if m in ('dartpy', 'sim.engine', 'sim.visual', 'sim.trial')]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
 
@@ -301,15 +428,19 @@ def test_mounted_in_the_real_app(tmp_path):
     from service.app import create_app
     from worker.settings import Settings
 
-    settings = Settings(database_url=f"sqlite:///{tmp_path}/app.db", data_dir=tmp_path / "data",
-                        cache_dir=tmp_path / "cache", redis_url=None, local_workers=1)
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path}/app.db",
+        data_dir=tmp_path / "data",
+        cache_dir=tmp_path / "cache",
+        redis_url=None,
+        local_workers=1,
+    )
     upgrade(settings.database_url)
     db = Database(settings.database_url)
     with db.write() as s:
         obj, hand = _object(s), _hand(s)
         job = _job(s, obj, hand, JobStatus.succeeded, candidates_planned=1, candidates_done=1, ran_full=1)
-        c = _candidate(s, job, 0, status=CandidateStatus.done, dbu=1.0, dbu_se=0.0, dcu=0.8, dcu_se=0.01,
-                       trials_run=21)
+        c = _candidate(s, job, 0, status=CandidateStatus.done, dbu=1.0, dbu_se=0.0, dcu=0.8, dcu_se=0.01, trials_run=21)
         gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU", "top_n": 1}, n_members=1)
         s.add(gs)
         s.flush()
@@ -341,8 +472,17 @@ def test_funnel_without_early_termination_and_empty_chunk_errors(tmp_path):
     db = Database(db_url)
     with db.write() as s:
         obj, hand = _object(s), _hand(s)
-        job = _job(s, obj, hand, JobStatus.succeeded, candidates_planned=8, candidates_done=8, ran_full=8,
-                   trials_planned=24, trials_done=24)
+        job = _job(
+            s,
+            obj,
+            hand,
+            JobStatus.succeeded,
+            candidates_planned=8,
+            candidates_done=8,
+            ran_full=8,
+            trials_planned=24,
+            trials_done=24,
+        )
         job.settings = {"uncertainty": {"n_samples": 2}, "early_termination": {"enabled": False}}
         s.add(Chunk(job_id=job.id, index=0, start=0, stop=8, status=ChunkStatus.succeeded, attempts=1, error=None))
         job_id = job.id
@@ -393,9 +533,15 @@ def test_api_keys_guard_the_dashboard(tmp_path):
     from service.app import create_app
     from worker.settings import Settings
 
-    settings = Settings(database_url=f"sqlite:///{tmp_path}/keys.db", data_dir=tmp_path / "data",
-                        cache_dir=tmp_path / "cache", redis_url=None, local_workers=1,
-                        api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"])
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path}/keys.db",
+        data_dir=tmp_path / "data",
+        cache_dir=tmp_path / "cache",
+        redis_url=None,
+        local_workers=1,
+        api_keys_read=["read-key-1"],
+        api_keys_submit=["submit-key-1"],
+    )
     upgrade(settings.database_url)
     db = Database(settings.database_url)
     with db.write() as s:
@@ -413,8 +559,9 @@ def test_api_keys_guard_the_dashboard(tmp_path):
             bad = client.post("/dashboard/login", data={"key": "nope", "next": "/dashboard"}, follow_redirects=False)
             assert bad.status_code == 401 and "not known" in bad.text
 
-            r = client.post("/dashboard/login", data={"key": "read-key-1", "next": "//evil.example/"},
-                            follow_redirects=False)
+            r = client.post(
+                "/dashboard/login", data={"key": "read-key-1", "next": "//evil.example/"}, follow_redirects=False
+            )
             assert r.status_code == 303 and r.headers["location"] == "/dashboard"
             page = client.get("/dashboard", headers=html)
             assert page.status_code == 200 and f'data-job-id="{job_id}"' in page.text

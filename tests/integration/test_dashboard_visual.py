@@ -77,8 +77,10 @@ def test_grasp_artefacts_match_kinematic_scene():
 
 
 def test_scatter_and_funnel_svg():
-    pts = [ScatterPoint(i, i / 10, 1 - i / 10, stopped_early=("nominal" if i < 3 else None),
-                        rank=(1 if i == 9 else None)) for i in range(10)]
+    pts = [
+        ScatterPoint(i, i / 10, 1 - i / 10, stopped_early=("nominal" if i < 3 else None), rank=(1 if i == 9 else None))
+        for i in range(10)
+    ]
     svg = scatter_svg(pts)
     assert svg.startswith("<svg") and svg.endswith("</svg>")
     assert len(re.findall(r'<circle class="pt', svg)) == 10
@@ -127,9 +129,23 @@ def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
         s.add(gs)
         s.flush()
         for i, g in enumerate(grasps):
-            c = Candidate(job_id=job.id, index=i, chunk_index=0, object_id=obj.id, hand_id=h.id,
-                          status=CandidateStatus.done, px=0, py=0, pz=0, qw=1, qx=0, qy=0, qz=0,
-                          pose=g.pose.tolist(), joints=g.joints)
+            c = Candidate(
+                job_id=job.id,
+                index=i,
+                chunk_index=0,
+                object_id=obj.id,
+                hand_id=h.id,
+                status=CandidateStatus.done,
+                px=0,
+                py=0,
+                pz=0,
+                qw=1,
+                qx=0,
+                qy=0,
+                qz=0,
+                pose=g.pose.tolist(),
+                joints=g.joints,
+            )
             s.add(c)
             s.flush()
             s.add(GraspSetMember(grasp_set_id=gs.id, rank=i + 1, candidate_id=c.id))

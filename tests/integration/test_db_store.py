@@ -25,8 +25,6 @@ from db.models import (
 from db.session import Database
 
 
-
-
 @pytest.fixture(params=["sqlite", "postgres"])
 def database(request, tmp_path):
     if request.param == "sqlite":
@@ -40,8 +38,9 @@ def database(request, tmp_path):
 
 
 def _object(s, sha="ab" * 32):
-    obj, _ = queries.get_or_create_object(s, sha256=sha, mesh_bytes=b"ply-bytes", mass_kg=0.08, name="mug",
-                                          com_m=[0.0, 0.0, 0.04])
+    obj, _ = queries.get_or_create_object(
+        s, sha256=sha, mesh_bytes=b"ply-bytes", mass_kg=0.08, name="mug", com_m=[0.0, 0.0, 0.04]
+    )
     return obj
 
 
@@ -49,16 +48,39 @@ def _job(db, n=6, n_samples=4, key=None):
     with db.write() as s:
         obj = _object(s)
         hand = queries.get_hand(s, "barrett")
-        job, created = queries.create_job(s, object_id=obj.id, hand_id=hand.id, settings={"hand": "barrett"}, seed=7,
-                                          idempotency_key=key, chunk_size=4, n_candidates=n, n_samples=n_samples)
+        job, created = queries.create_job(
+            s,
+            object_id=obj.id,
+            hand_id=hand.id,
+            settings={"hand": "barrett"},
+            seed=7,
+            idempotency_key=key,
+            chunk_size=4,
+            n_candidates=n,
+            n_samples=n_samples,
+        )
     return job, created, obj.id, hand.id
 
 
 def _rows(obj_id, hand_id, n, chunk_size=4):
-    return [{"index": i, "chunk_index": i // chunk_size, "object_id": obj_id, "hand_id": hand_id,
-             "px": 0.01 * i, "py": 0.0, "pz": 0.1, "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0,
-             "pose": [[1, 0, 0, 0.01 * i], [0, 1, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1]], "joints": {"spread": 0.0}}
-            for i in range(n)]
+    return [
+        {
+            "index": i,
+            "chunk_index": i // chunk_size,
+            "object_id": obj_id,
+            "hand_id": hand_id,
+            "px": 0.01 * i,
+            "py": 0.0,
+            "pz": 0.1,
+            "qw": 1.0,
+            "qx": 0.0,
+            "qy": 0.0,
+            "qz": 0.0,
+            "pose": [[1, 0, 0, 0.01 * i], [0, 1, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1]],
+            "joints": {"spread": 0.0},
+        }
+        for i in range(n)
+    ]
 
 
 def test_migrations_match_models_and_are_idempotent(database):
@@ -102,26 +124,45 @@ def test_retried_writes_neither_duplicate_nor_lose_rows(database):
         cands = queries.list_candidates(s, job.id)
         assert [c.index for c in cands] == list(range(6))
         assert len(queries.list_chunks(s, job.id)) == 2
-    trials = [{"trial_index": 0, "perturbation": None, "b": 1.0, "c": 0.8},
-              {"trial_index": 1, "perturbation": [0.001, 0, 0, 0, 0, 0.01], "b": 0.5, "c": 0.6}]
+    trials = [
+        {"trial_index": 0, "perturbation": None, "b": 1.0, "c": 0.8},
+        {"trial_index": 1, "perturbation": [0.001, 0, 0, 0, 0, 0.01], "b": 0.5, "c": 0.6},
+    ]
     outcomes = []
-    for attempt in range(2):  # a chunk retried: every candidate written twice
+    for _attempt in range(2):  # a chunk retried: every candidate written twice
         for c in cands:
             stopped = "nominal" if c.index == 0 else ("stage2" if c.index == 1 else None)
             with database.write() as s:
-                outcomes.append(queries.write_candidate_result(
-                    s, c.id, job.id, status=CandidateStatus.done, trials_run=2, stopped_early=stopped,
-                    scores={"db": 1.0, "dbu": 0.5 + 0.05 * c.index, "dbu_se": 0.1, "dcu": 0.9 - 0.1 * c.index},
-                    trials=trials))
+                outcomes.append(
+                    queries.write_candidate_result(
+                        s,
+                        c.id,
+                        job.id,
+                        status=CandidateStatus.done,
+                        trials_run=2,
+                        stopped_early=stopped,
+                        scores={"db": 1.0, "dbu": 0.5 + 0.05 * c.index, "dbu_se": 0.1, "dcu": 0.9 - 0.1 * c.index},
+                        trials=trials,
+                    )
+                )
     assert outcomes == [True] * 6 + [False] * 6
     with database.session() as s:
         job = queries.get_job(s, job.id)
         assert queries.count_trials(s, job.id) == 12
         assert s.scalar(sa.select(sa.func.count()).select_from(Trial)) == 12
     counts = queries.job_counts(job)
-    assert counts == {"candidates_planned": 6, "candidates_done": 6, "stopped_prefilter": 0, "stopped_nominal": 1,
-                      "stopped_stage2": 1,
-                      "ran_full": 4, "failed": 0, "trials_done": 12, "trials_planned": 30, "trials_infeasible": 0}
+    assert counts == {
+        "candidates_planned": 6,
+        "candidates_done": 6,
+        "stopped_prefilter": 0,
+        "stopped_nominal": 1,
+        "stopped_stage2": 1,
+        "ran_full": 4,
+        "failed": 0,
+        "trials_done": 12,
+        "trials_planned": 30,
+        "trials_infeasible": 0,
+    }
     assert math.isclose(job.progress, 1.0)
 
 
@@ -132,8 +173,8 @@ def test_chunk_claims_and_status(database):
         assert queries.claim_chunk(s, job.id, 0, "w1").attempts == 1
         assert queries.claim_chunk(s, job.id, 0, "w2").attempts == 2  # a retry after a lost worker
         queries.finish_chunk(s, job.id, 0, ChunkStatus.succeeded)
-        assert queries.claim_chunk(s, job.id, 0, "w3") is None      # finished chunks are never re-run
-        queries.finish_chunk(s, job.id, 0, ChunkStatus.failed)        # cannot demote a succeeded chunk
+        assert queries.claim_chunk(s, job.id, 0, "w3") is None  # finished chunks are never re-run
+        queries.finish_chunk(s, job.id, 0, ChunkStatus.failed)  # cannot demote a succeeded chunk
     with database.session() as s:
         assert queries.chunk_status_counts(s, job.id) == {"succeeded": 1, "queued": 1}
 
@@ -146,10 +187,18 @@ def test_grasp_set_written_once_and_planner_query(database):
         cands = queries.list_candidates(s, job.id)
     for c in cands:
         with database.write() as s:
-            queries.write_candidate_result(s, c.id, job.id, status=CandidateStatus.done, trials_run=5,
-                                           stopped_early=None,
-                                           scores={"dbu": [1.0, 0.95, 0.5, 0.92, 0.99, 0.2, 0.9, 0.91][c.index],
-                                                   "dcu": [0.5, 0.7, 0.99, 0.6, 0.3, 0.98, 0.8, None][c.index]})
+            queries.write_candidate_result(
+                s,
+                c.id,
+                job.id,
+                status=CandidateStatus.done,
+                trials_run=5,
+                stopped_early=None,
+                scores={
+                    "dbu": [1.0, 0.95, 0.5, 0.92, 0.99, 0.2, 0.9, 0.91][c.index],
+                    "dcu": [0.5, 0.7, 0.99, 0.6, 0.3, 0.98, 0.8, None][c.index],
+                },
+            )
     ranked = [cands[i].id for i in (6, 1, 3, 0, 4)]
     for _ in range(2):
         with database.write() as s:
@@ -173,9 +222,12 @@ def test_grasp_set_written_once_and_planner_query(database):
 def test_planner_query_uses_the_index(database):
     _job(database)
     with database.session() as s:
-        stmt = (sa.select(Candidate.id).where(Candidate.object_id == 1, Candidate.hand_id == 1,
-                                              Candidate.dbu >= 0.9, Candidate.dcu.is_not(None))
-                .order_by(Candidate.dcu.desc()).limit(30))
+        stmt = (
+            sa.select(Candidate.id)
+            .where(Candidate.object_id == 1, Candidate.hand_id == 1, Candidate.dbu >= 0.9, Candidate.dcu.is_not(None))
+            .order_by(Candidate.dcu.desc())
+            .limit(30)
+        )
         sql = str(stmt.compile(s.get_bind(), compile_kwargs={"literal_binds": True}))
         if database.dialect == "sqlite":
             plan = " ".join(str(r) for r in s.execute(sa.text("EXPLAIN QUERY PLAN " + sql)))
@@ -270,9 +322,16 @@ def test_migration_0003_adds_provenance_and_prefilter_counts_keeping_rows(databa
         old = queries.list_candidates(s, job.id)
         assert [c.provenance for c in old] == [None, None]
         assert queries.get_job(s, job.id).stopped_prefilter == 0
-        assert queries.write_candidate_result(s, old[0].id, job.id, status=CandidateStatus.done, scores={},
-                                              trials_run=0, stopped_early="prefilter",
-                                              prefilter={"passed": False, "reason": "closes on air"})
+        assert queries.write_candidate_result(
+            s,
+            old[0].id,
+            job.id,
+            status=CandidateStatus.done,
+            scores={},
+            trials_run=0,
+            stopped_early="prefilter",
+            prefilter={"passed": False, "reason": "closes on air"},
+        )
     with database.session() as s:
         c = queries.get_candidate(s, old[0].id)
         assert c.provenance == {"prefilter": {"passed": False, "reason": "closes on air"}}

@@ -31,8 +31,9 @@ def embedded(tmp_path):
 
 def _scores(db, job_id):
     with db.session() as s:
-        return [(c.index, c.db, c.dbu, c.dcu, c.trials_run, c.stopped_early)
-                for c in queries.list_candidates(s, job_id)]
+        return [
+            (c.index, c.db, c.dbu, c.dcu, c.trials_run, c.stopped_early) for c in queries.list_candidates(s, job_id)
+        ]
 
 
 def test_embedded_job_succeeds_with_exact_rows(embedded, box_mesh):
@@ -91,8 +92,11 @@ def test_cancel_stops_a_running_embedded_job(embedded, box_mesh):
     wait_for(lambda: ex.pending() == 0, 60, what="the pool to drain")
     with db.session() as s:
         job = queries.get_job(s, job.id)
-        pending = s.scalar(sa.select(sa.func.count()).select_from(Candidate)
-                           .where(Candidate.job_id == job.id, Candidate.status == "pending"))
+        pending = s.scalar(
+            sa.select(sa.func.count())
+            .select_from(Candidate)
+            .where(Candidate.job_id == job.id, Candidate.status == "pending")
+        )
         chunks = queries.chunk_status_counts(s, job.id)
     assert JobStatus(job.status) == JobStatus.canceled
     assert pending > 0, "cancel came too late to test anything"
@@ -132,8 +136,9 @@ def test_invalid_trial_settings_fail_the_job_at_plan_time(embedded, box_mesh):
     body = job_body(oid, n=2, samples=1, trial={"dt": 5.0})
     with db.write() as s:  # ... and, if a row got in anyway (older API, direct SQL), at plan time
         hand = queries.get_hand(s, "barrett")
-        job, _ = queries.create_job(s, object_id=oid, hand_id=hand.id, settings=body, seed=1, n_candidates=2,
-                                    n_samples=1)
+        job, _ = queries.create_job(
+            s, object_id=oid, hand_id=hand.id, settings=body, seed=1, n_candidates=2, n_samples=1
+        )
     assert plan_job(job.id, url) == {"chunks": []}
     with db.session() as s:
         job = queries.get_job(s, job.id)

@@ -4,7 +4,7 @@ job page, with the measure legend saying what C means for a drop. Rows are writt
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 from fastapi.testclient import TestClient
 
@@ -17,12 +17,24 @@ from tests.integration.test_dashboard import _app, _candidate, _hand, _job, _obj
 
 def _empty_job(db: Database) -> str:
     """12 candidates: 6 not lifted unperturbed, 1 infeasible, 4 stopped at stage 2, 1 ran all; best DbU 0.8 < 0.9."""
-    now = datetime.now(timezone.utc)
+    now = datetime.now(UTC)
     with db.write() as s:
         obj, hand = _object(s, "mugy"), _hand(s)
-        job = _job(s, obj, hand, JobStatus.succeeded, candidates_planned=12, candidates_done=12, stopped_nominal=6,
-                   stopped_stage2=4, ran_full=1, trials_planned=12 * 21, trials_done=60,
-                   started_at=now - timedelta(seconds=40), finished_at=now - timedelta(seconds=10))
+        job = _job(
+            s,
+            obj,
+            hand,
+            JobStatus.succeeded,
+            candidates_planned=12,
+            candidates_done=12,
+            stopped_nominal=6,
+            stopped_stage2=4,
+            ran_full=1,
+            trials_planned=12 * 21,
+            trials_done=60,
+            started_at=now - timedelta(seconds=40),
+            finished_at=now - timedelta(seconds=10),
+        )
         for i in range(12):
             if i < 6:
                 kw = dict(stopped_early="nominal", db=0.0, dc=0.5, trials_run=1)
@@ -33,8 +45,11 @@ def _empty_job(db: Database) -> str:
             else:
                 kw = dict(db=1.0, dc=0.8, dbu=0.8, dbu_se=0.05, dcu=0.6, trials_run=21)
             _candidate(s, job, i, status=CandidateStatus.done, **kw)
-        s.add(GraspSet(job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU|DbU>=0.9", "top_n": 3},
-                       n_members=0))
+        s.add(
+            GraspSet(
+                job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU|DbU>=0.9", "top_n": 3}, n_members=0
+            )
+        )
         return job.id
 
 
@@ -49,8 +64,15 @@ def test_empty_grasp_set_is_explained(tmp_path) -> None:
 
             expl = explain_job(s, s.get(Job, job_id))
         assert expl is not None and expl["grasp_set_size"] == 0 and expl["top_n"] == 3
-        assert expl["stages"] == {"planned": 12, "infeasible": 1, "not_lifted_nominal": 6, "stopped_stage2": 4,
-                                  "ran_full": 1, "failed": 0, "passed_rule": 0}
+        assert expl["stages"] == {
+            "planned": 12,
+            "infeasible": 1,
+            "not_lifted_nominal": 6,
+            "stopped_stage2": 4,
+            "ran_full": 1,
+            "failed": 0,
+            "passed_rule": 0,
+        }
         assert expl["best"]["dbu"] == {"value": 0.8, "candidate_index": 11}
         assert expl["summary"].startswith("No grasp passed the rule 'DcU|DbU>=0.9'")
         hints = " ".join(expl["hints"])
@@ -72,8 +94,11 @@ def test_full_grasp_set_needs_no_explanation(tmp_path) -> None:
         with db.write() as s:
             obj, hand = _object(s, "mugz"), _hand(s)
             job = _job(s, obj, hand, JobStatus.succeeded)
-            s.add(GraspSet(job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU", "top_n": 3},
-                           n_members=3))
+            s.add(
+                GraspSet(
+                    job_id=job.id, object_id=obj.id, hand_id=hand.id, rule={"rule": "DcU", "top_n": 3}, n_members=3
+                )
+            )
             running = _job(s, obj, hand, JobStatus.running)
             s.flush()
             assert explain_job(s, job) is None and explain_job(s, running) is None

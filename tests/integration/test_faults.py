@@ -25,8 +25,8 @@ from worker.settings import Settings
 
 from .fault_helpers import PrivatePostgres, PrivateRedis, row_report
 from .service_data_helpers import (
-    horse_pids,
     delete_queue_keys,
+    horse_pids,
     job_body,
     start_worker,
     stop_workers,
@@ -37,8 +37,9 @@ from .service_data_helpers import (
 
 pytestmark = [pytest.mark.slow, pytest.mark.redis, pytest.mark.postgres]
 CACHE = os.path.expanduser("~/.cache/graspset")
-ARTIFACT_ROOT = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
-                             "test-artifacts")
+ARTIFACT_ROOT = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "test-artifacts"
+)
 
 
 def _record(name: str, report: dict, **extra) -> None:
@@ -81,8 +82,9 @@ def _setup(tmp_path, box_mesh, database_url, redis_url, **env_extra):
 
 
 def _submit(ctx, n=4, samples=8, chunk_size=4, **kw):
-    job, _ = enqueue.submit(ctx["db"], ctx["ex"], job_body(ctx["oid"], n=n, samples=samples, chunk_size=chunk_size,
-                                                            early=False, **kw))
+    job, _ = enqueue.submit(
+        ctx["db"], ctx["ex"], job_body(ctx["oid"], n=n, samples=samples, chunk_size=chunk_size, early=False, **kw)
+    )
     return job.id
 
 
@@ -110,8 +112,12 @@ def test_postgres_stopped_10s_mid_chunk(tmp_path, box_mesh, private_pg, redis_ur
         job = enqueue.wait_for_job(ctx["db"], job_id, timeout_s=300)
         recovered = time.monotonic() - t_up
         report = row_report(ctx["db"], [job_id])
-        _record("PostgreSQL stopped 10 s mid-chunk", report, outage_s=round(t_up - t_down, 1),
-                finished_after_restart_s=round(recovered, 1))
+        _record(
+            "PostgreSQL stopped 10 s mid-chunk",
+            report,
+            outage_s=round(t_up - t_down, 1),
+            finished_after_restart_s=round(recovered, 1),
+        )
         assert JobStatus(job.status) == JobStatus.succeeded, job.error
         assert report["lost"] == 0 and report["duplicated"] == 0
         with ctx["db"].session() as s:
@@ -127,19 +133,36 @@ def test_postgres_stopped_10s_mid_chunk(tmp_path, box_mesh, private_pg, redis_ur
 def test_hung_chunk_past_its_timeout_fails_the_job_with_that_reason(tmp_path, box_mesh, pg_url, redis_url):
     """RQ's JobTimeoutException is not swallowed per candidate: each attempt of a chunk whose one candidate outlives
     job_timeout_s dies; after the last retry the job is failed saying so — never succeeded with the hole."""
-    ctx = _setup(tmp_path, box_mesh, pg_url, redis_url, GRASPSET_JOB_TIMEOUT_S="10", GRASPSET_RETRY_MAX="1",
-                 GRASPSET_CRASH_RETRY_BASE_S="0.1")
+    ctx = _setup(
+        tmp_path,
+        box_mesh,
+        pg_url,
+        redis_url,
+        GRASPSET_JOB_TIMEOUT_S="10",
+        GRASPSET_RETRY_MAX="1",
+        GRASPSET_CRASH_RETRY_BASE_S="0.1",
+    )
     ctx["ex"].settings = ctx["settings"].model_copy(update={"job_timeout_s": 10, "retry_max": 1})
     w = start_worker(ctx["env"], f"w-to-{uuid.uuid4().hex[:4]}", tmp_path)
     try:
         t0 = time.monotonic()
-        job_id = _submit(ctx, n=2, samples=200, chunk_size=2,
-                         trial={"dt": 0.002, "close_timeout_s": 1.0, "lift_height_m": 0.05, "hold_s": 10.0})
+        job_id = _submit(
+            ctx,
+            n=2,
+            samples=200,
+            chunk_size=2,
+            trial={"dt": 0.002, "close_timeout_s": 1.0, "lift_height_m": 0.05, "hold_s": 10.0},
+        )
         job = enqueue.wait_for_job(ctx["db"], job_id, timeout_s=240)
         elapsed = time.monotonic() - t0
         report = row_report(ctx["db"], [job_id])
-        _record("chunk hung past job_timeout_s (10 s, retry_max 1)", report, outcome=JobStatus(job.status).value,
-                reason=(job.error or {}).get("detail", "")[:120], finished_s=round(elapsed, 1))
+        _record(
+            "chunk hung past job_timeout_s (10 s, retry_max 1)",
+            report,
+            outcome=JobStatus(job.status).value,
+            reason=(job.error or {}).get("detail", "")[:120],
+            finished_s=round(elapsed, 1),
+        )
         assert JobStatus(job.status) == JobStatus.failed
         assert "timed out" in job.error["detail"]
         assert report["duplicated"] == 0
@@ -160,8 +183,14 @@ def _start_worker(env, name, log_dir, *extra):
     from .service_data_helpers import ROOT
 
     log = open(log_dir / f"{name}.log", "wb")
-    return subprocess.Popen([sys.executable, "-m", "worker.rq_worker", "--name", name, *extra], env=env, cwd=ROOT,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "worker.rq_worker", "--name", name, *extra],
+        env=env,
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
 
 
 @pytest.fixture()
@@ -172,6 +201,7 @@ def private_redis_factory(tmp_path):
         r = PrivateRedis(tmp_path / f"redis-{len(made)}", aof=aof)
         made.append(r)
         return r
+
     yield make
     for r in made:
         r.close()
@@ -188,10 +218,10 @@ def test_redis_restarted_mid_job(tmp_path, box_mesh, pg_url, private_redis_facto
 
     redis = private_redis_factory(aof)
     ctx = _setup(tmp_path, box_mesh, pg_url, redis.url)
-    api_settings = ctx["settings"].model_copy(update={"reaper_interval_s": 2.0, "reconcile_interval_s": 5.0,
-                                                      "job_monitoring_interval_s": 5})
-    workers = [_start_worker(ctx["env"], f"w-r{i}-{uuid.uuid4().hex[:4]}", tmp_path, "--no-reaper")
-               for i in range(2)]
+    api_settings = ctx["settings"].model_copy(
+        update={"reaper_interval_s": 2.0, "reconcile_interval_s": 5.0, "job_monitoring_interval_s": 5}
+    )
+    workers = [_start_worker(ctx["env"], f"w-r{i}-{uuid.uuid4().hex[:4]}", tmp_path, "--no-reaper") for i in range(2)]
     app = create_app(api_settings, database=ctx["db"], dashboard=False)
     try:
         with TestClient(app) as client:
@@ -211,9 +241,13 @@ def test_redis_restarted_mid_job(tmp_path, box_mesh, pg_url, private_redis_facto
                 enqueue.wait_for_job(ctx["db"], j, timeout_s=300)
             recovered = time.monotonic() - t_up
             report = row_report(ctx["db"], ids)
-            _record(f"Redis killed 5 s mid-job (AOF {'on' if aof else 'off'}), API reaper only", report,
-                    outage_s=round(t_up - t_down, 1), finished_after_restart_s=round(recovered, 1),
-                    workers_survived=sum(w.poll() is None for w in workers))
+            _record(
+                f"Redis killed 5 s mid-job (AOF {'on' if aof else 'off'}), API reaper only",
+                report,
+                outage_s=round(t_up - t_down, 1),
+                finished_after_restart_s=round(recovered, 1),
+                workers_survived=sum(w.poll() is None for w in workers),
+            )
             assert report["succeeded"] == len(ids), [(_status(ctx["db"], j)) for j in ids]
             assert report["lost"] == 0 and report["duplicated"] == 0
             assert all(w.poll() is None for w in workers), "a worker died with the Redis outage"
@@ -226,6 +260,7 @@ def _mid_chunk(ctx, job_id, worker):
     def ready():
         hs = horse_pids(worker.pid)
         return hs[0] if hs and _done(ctx["db"], job_id) >= 1 else None
+
     return wait_for(ready, 240, poll_s=0.1, what="a chunk in progress")
 
 
@@ -256,8 +291,13 @@ def test_sigterm_mid_chunk(tmp_path, box_mesh, pg_url, redis_url, mode):
         recovered = time.monotonic() - t_sig
         report = row_report(ctx["db"], [job_id])
         attempts = _attempts(ctx["db"], job_id)
-        _record(f"SIGTERM mid-chunk ({mode})", report, worker_exited_s=round(exited_s, 1),
-                job_done_after_signal_s=round(recovered, 1), chunk_attempts=max(attempts.values()))
+        _record(
+            f"SIGTERM mid-chunk ({mode})",
+            report,
+            worker_exited_s=round(exited_s, 1),
+            job_done_after_signal_s=round(recovered, 1),
+            chunk_attempts=max(attempts.values()),
+        )
         assert JobStatus(job.status) == JobStatus.succeeded, job.error
         assert report["lost"] == 0 and report["duplicated"] == 0
         if mode == "warm":
@@ -289,8 +329,12 @@ def test_orphan_horse(tmp_path, box_mesh, pg_url, redis_url):
         time.sleep(2)
         report = row_report(ctx["db"], [job_id])
         orphan_alive = os.path.exists(f"/proc/{horse}")
-        _record("orphan horse (parent SIGKILLed)", report, job_done_after_kill_s=round(recovered, 1),
-                orphan_still_running=orphan_alive)
+        _record(
+            "orphan horse (parent SIGKILLed)",
+            report,
+            job_done_after_kill_s=round(recovered, 1),
+            orphan_still_running=orphan_alive,
+        )
         assert JobStatus(job.status) == JobStatus.succeeded, job.error
         assert report["lost"] == 0 and report["duplicated"] == 0
     finally:
@@ -306,8 +350,12 @@ def test_crash_between_insert_and_enqueue(tmp_path, box_mesh, pg_url, redis_url)
     w = start_worker(ctx["env"], f"w-c-{uuid.uuid4().hex[:4]}", tmp_path)
     try:
         t0 = time.monotonic()
-        job, created = enqueue.create_job(ctx["db"], job_body(ctx["oid"], n=2, samples=4, chunk_size=2, early=False),
-                                          settings=ctx["settings"], executor_kind="rq")
+        job, created = enqueue.create_job(
+            ctx["db"],
+            job_body(ctx["oid"], n=2, samples=4, chunk_size=2, early=False),
+            settings=ctx["settings"],
+            executor_kind="rq",
+        )
         assert created
         job = enqueue.wait_for_job(ctx["db"], job.id, timeout_s=240)
         recovered = time.monotonic() - t0

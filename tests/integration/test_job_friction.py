@@ -15,7 +15,7 @@ from worker.settings import Settings
 
 from .service_data_helpers import job_body
 
-MUG_MU_HAND, MUG_MU_TABLE = 0.47, 0.19   # seed Table II, mug, static (finger tip, table)
+MUG_MU_HAND, MUG_MU_TABLE = 0.47, 0.19  # seed Table II, mug, static (finger tip, table)
 
 
 class _NoExecutor:
@@ -46,19 +46,47 @@ def _store_mug_friction_box(db, mesh) -> int:
 
     with db.write() as s:
         obj, _ = queries.get_or_create_object(
-            s, sha256=mesh_sha256(mesh), mesh_bytes=mesh.export(file_type="ply"), mesh_format="ply", mass_kg=0.1,
-            name="box", units_in="m", n_vertices=len(mesh.vertices), n_faces=len(mesh.faces),
-            mu_hand=MUG_MU_HAND, mu_table=MUG_MU_TABLE)
+            s,
+            sha256=mesh_sha256(mesh),
+            mesh_bytes=mesh.export(file_type="ply"),
+            mesh_format="ply",
+            mass_kg=0.1,
+            name="box",
+            units_in="m",
+            n_vertices=len(mesh.vertices),
+            n_faces=len(mesh.faces),
+            mu_hand=MUG_MU_HAND,
+            mu_table=MUG_MU_TABLE,
+        )
         return obj.id
 
 
-@pytest.mark.parametrize("trial, expected", [
-    ({}, {"mu_hand": MUG_MU_HAND, "mu_table": MUG_MU_TABLE, "mu_hand_source": "object",
-          "mu_table_source": "object", "model": "cone"}),
-    ({"mu_hand": 0.8, "friction": "pyramid"},
-     {"mu_hand": 0.8, "mu_table": MUG_MU_TABLE, "mu_hand_source": "trial settings", "mu_table_source": "object",
-      "model": "pyramid"}),
-], ids=["object-values", "trial-override"])
+@pytest.mark.parametrize(
+    "trial, expected",
+    [
+        (
+            {},
+            {
+                "mu_hand": MUG_MU_HAND,
+                "mu_table": MUG_MU_TABLE,
+                "mu_hand_source": "object",
+                "mu_table_source": "object",
+                "model": "cone",
+            },
+        ),
+        (
+            {"mu_hand": 0.8, "friction": "pyramid"},
+            {
+                "mu_hand": 0.8,
+                "mu_table": MUG_MU_TABLE,
+                "mu_hand_source": "trial settings",
+                "mu_table_source": "object",
+                "model": "pyramid",
+            },
+        ),
+    ],
+    ids=["object-values", "trial-override"],
+)
 def test_planned_job_reports_the_friction_it_uses(api, box_mesh, trial, expected):
     client, db, url = api
     oid = _store_mug_friction_box(db, box_mesh)
@@ -66,7 +94,7 @@ def test_planned_job_reports_the_friction_it_uses(api, box_mesh, trial, expected
     r = client.post("/v1/jobs", json=body, headers={"Idempotency-Key": "friction-1"})
     assert r.status_code == 202, r.text
     job_id = r.json()["id"]
-    assert r.json()["friction"] is None   # recorded when the job is planned
+    assert r.json()["friction"] is None  # recorded when the job is planned
     plan_job(job_id, url)
     got = client.get(f"/v1/jobs/{job_id}").json()
     assert got["friction"] == expected

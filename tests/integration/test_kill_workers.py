@@ -24,8 +24,8 @@ from worker.settings import Settings
 
 from .service_data_helpers import (
     assert_exact_rows,
-    horse_pids,
     delete_queue_keys,
+    horse_pids,
     job_body,
     start_worker,
     stop_workers,
@@ -37,13 +37,19 @@ from .service_data_helpers import (
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
 
-
 @pytest.fixture()
 def rq_setup(redis_url, pg_url, tmp_path, box_mesh):
     upgrade(pg_url)
     queue = f"gs-test-{uuid.uuid4().hex[:8]}"
-    settings = Settings(database_url=pg_url, redis_url=redis_url, queue_name=queue, retry_max=3,
-                        job_monitoring_interval_s=5, reaper_interval_s=2, reconcile_interval_s=5)
+    settings = Settings(
+        database_url=pg_url,
+        redis_url=redis_url,
+        queue_name=queue,
+        retry_max=3,
+        job_monitoring_interval_s=5,
+        reaper_interval_s=2,
+        reconcile_interval_s=5,
+    )
     db = get_database(pg_url)
     ex = RQExecutor(settings)
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
@@ -82,11 +88,13 @@ def _submit(ctx, **kw):
 
 def _mid_chunk(ctx, job_id, workers):
     """Wait until a candidate has been written and the given workers each have a horse; returns the horse pids."""
+
     def ready():
         j = _job(ctx["db"], job_id)
         assert not JobStatus(j.status).is_terminal, f"job ended early: {j.status} {j.error}"
         horses = [_running_horse(p) for p in workers]
         return horses if j.candidates_done >= 1 and all(horses) else None
+
     return wait_for(ready, 240, poll_s=0.1, what="a chunk in progress")
 
 
@@ -146,9 +154,14 @@ def _assert_same_as_in_process(db, job_id):
         stored = {k: getattr(cand, k) for k in ("db", "dbu", "dc", "dcu", "da", "sa", "trials_run")}
         index = cand.index
     url = db.engine.url.render_as_string(hide_password=False)
-    out = subprocess.run([sys.executable, "-c", _FRESH_EVALUATION, job_id, url, str(index)], check=True,
-                         capture_output=True, text=True, cwd=os.path.dirname(os.path.dirname(os.path.dirname(
-                             os.path.abspath(__file__)))), timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", _FRESH_EVALUATION, job_id, url, str(index)],
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+        timeout=300,
+    )
     fresh = json.loads(out.stdout.strip().splitlines()[-1])
     for k, v in stored.items():
         assert fresh[k] == v, (k, fresh, stored)
@@ -162,7 +175,7 @@ def test_sigkill_the_whole_worker_mid_chunk(rq_setup):
     job = _submit(ctx, n=4, samples=8, chunk_size=2, early=False)
     horse1, _ = _mid_chunk(ctx, job.id, [w1, w2])
     t_kill = time.monotonic()
-    os.kill(w1.pid, signal.SIGKILL)   # the node dies: parent and horse (its own process group) together
+    os.kill(w1.pid, signal.SIGKILL)  # the node dies: parent and horse (its own process group) together
     os.kill(horse1, signal.SIGKILL)
     w1.wait(timeout=10)
     job = enqueue.wait_for_job(ctx["db"], job.id, timeout_s=240)
@@ -186,8 +199,11 @@ def test_cancel_a_running_job_frees_the_workers(rq_setup):
     assert JobStatus(out.status) == JobStatus.canceled
     t0 = time.monotonic()
     registry = StartedJobRegistry(queue=ctx["ex"].queue)
-    wait_for(lambda: registry.get_job_count(cleanup=False) == 0 and ctx["ex"].queue.count == 0, 60,
-             what="the worker to go idle")
+    wait_for(
+        lambda: registry.get_job_count(cleanup=False) == 0 and ctx["ex"].queue.count == 0,
+        60,
+        what="the worker to go idle",
+    )
     freed_s = time.monotonic() - t0
     with ctx["db"].session() as s:
         chunks = queries.chunk_status_counts(s, job.id)

@@ -28,9 +28,16 @@ def _vm(pid: int, key: str) -> int:
 
 @pytest.fixture()
 def server(tmp_path):
-    with serving(tmp_path, f"sqlite:///{tmp_path}/c.db", {
-            "GRASPSET_LOCAL_WORKERS": "1", "GRASPSET_MAX_UPLOAD_BYTES": str(MAX_UPLOAD),
-            "GRASPSET_UPLOAD_PARSE_MEMORY_BYTES": str(512 << 20), "GRASPSET_UPLOAD_PARSE_TIMEOUT_S": "20"}) as served:
+    with serving(
+        tmp_path,
+        f"sqlite:///{tmp_path}/c.db",
+        {
+            "GRASPSET_LOCAL_WORKERS": "1",
+            "GRASPSET_MAX_UPLOAD_BYTES": str(MAX_UPLOAD),
+            "GRASPSET_UPLOAD_PARSE_MEMORY_BYTES": str(512 << 20),
+            "GRASPSET_UPLOAD_PARSE_TIMEOUT_S": "20",
+        },
+    ) as served:
         yield served
 
 
@@ -56,18 +63,31 @@ def test_malformed_corpus_is_refused_cleanly(server, box_mesh):
         ms = (time.monotonic() - t) * 1000
         ok = 400 <= r.status_code < 500 and r.headers.get("content-type", "").startswith("application/problem+json")
         body = r.json() if ok else {}
-        rows.append({"upload": name, "bytes": len(data), "status": r.status_code,
-                     "defect": body.get("defect") or body.get("type", "").rsplit(":", 1)[-1], "ms": round(ms)})
+        rows.append(
+            {
+                "upload": name,
+                "bytes": len(data),
+                "status": r.status_code,
+                "defect": body.get("defect") or body.get("type", "").rsplit(":", 1)[-1],
+                "ms": round(ms),
+            }
+        )
         if not ok:
             bad.append((name, r.status_code, r.text[:300]))
     elapsed = time.monotonic() - t0
     health = client.get("/healthz")
     n_after = client.get("/v1/objects").json()["count"]
     hwm1, rss1 = _vm(proc.pid, "VmHWM"), _vm(proc.pid, "VmRSS")
-    summary = {"uploads": len(items), "refused_4xx_problem": len(items) - len(bad), "stored": n_after - n_before,
-               "api_peak_rss_growth_mb": round((hwm1 - hwm0) / 2**20, 1),
-               "api_rss_growth_mb": round((rss1 - rss0) / 2**20, 1), "elapsed_s": round(elapsed, 1),
-               "healthy_after": health.status_code == 200, "rows": rows}
+    summary = {
+        "uploads": len(items),
+        "refused_4xx_problem": len(items) - len(bad),
+        "stored": n_after - n_before,
+        "api_peak_rss_growth_mb": round((hwm1 - hwm0) / 2**20, 1),
+        "api_rss_growth_mb": round((rss1 - rss0) / 2**20, 1),
+        "elapsed_s": round(elapsed, 1),
+        "healthy_after": health.status_code == 200,
+        "rows": rows,
+    }
     out = ROOT / "test-artifacts"
     out.mkdir(exist_ok=True)
     (out / "malformed_corpus.json").write_text(json.dumps(summary, indent=1))

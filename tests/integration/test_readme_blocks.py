@@ -51,16 +51,33 @@ def checkout(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, 
     home = root / "home"
     home.mkdir()
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPSET_")}
-    env.update({"HOME": str(home), "XDG_CACHE_HOME": str(home / ".cache"), "PYTHONPATH": str(ROOT),
-                "GRASPSET_DATA_DIR": str(root / "graspset-data"), "COLUMNS": "100"})
+    env.update(
+        {
+            "HOME": str(home),
+            "XDG_CACHE_HOME": str(home / ".cache"),
+            "PYTHONPATH": str(ROOT),
+            "GRASPSET_DATA_DIR": str(root / "graspset-data"),
+            "COLUMNS": "100",
+        }
+    )
     return root, env
 
 
-@pytest.mark.parametrize("line,body", runnable_blocks(README.read_text()),
-                         ids=lambda v: f"line{v}" if isinstance(v, int) else "")
+@pytest.mark.parametrize(
+    "line,body", runnable_blocks(README.read_text()), ids=lambda v: f"line{v}" if isinstance(v, int) else ""
+)
 def test_readme_block_runs(checkout: tuple[Path, dict[str, str]], line: int, body: str) -> None:
     root, env = checkout
-    proc = subprocess.run(["bash", "-euo", "pipefail", "-c", body], cwd=root, env=env, capture_output=True, text=True,
-                          timeout=900, stdin=subprocess.DEVNULL)
-    assert proc.returncode == 0, (f"README block at line {line} failed ({proc.returncode}):\n{body}\n"
-                                  f"--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}")
+    proc = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", body],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        stdin=subprocess.DEVNULL,
+    )
+    assert proc.returncode == 0, (
+        f"README block at line {line} failed ({proc.returncode}):\n{body}\n"
+        f"--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}"
+    )

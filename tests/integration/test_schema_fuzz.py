@@ -36,8 +36,11 @@ def _make_app():
     from worker.settings import Settings
 
     d = Path(tempfile.mkdtemp(prefix="graspset-fuzz."))
-    return create_app(Settings(database_url=f"sqlite:///{d}/f.db", redis_url=None, cache_dir=d / "cache",
-                               max_upload_bytes=200_000), executor=_Recorder(), dashboard=False)
+    return create_app(
+        Settings(database_url=f"sqlite:///{d}/f.db", redis_url=None, cache_dir=d / "cache", max_upload_bytes=200_000),
+        executor=_Recorder(),
+        dashboard=False,
+    )
 
 
 APP = _make_app()
@@ -53,8 +56,7 @@ def _running_app():
     with TestClient(APP) as client:
         buf = io.BytesIO()
         trimesh.creation.box(extents=(0.05, 0.09, 0.14)).export(buf, file_type="stl")
-        r = client.post("/v1/objects", files={"file": ("b.stl", buf.getvalue())},
-                        data={"units": "m", "mass_kg": "0.1"})
+        r = client.post("/v1/objects", files={"file": ("b.stl", buf.getvalue())}, data={"units": "m", "mass_kg": "0.1"})
         assert r.status_code == 201
         yield
 
@@ -67,5 +69,9 @@ def test_no_server_errors(case):
     if response.status_code >= 400:
         ctype = response.headers.get("content-type") or [""]
         ctype = ctype[0] if isinstance(ctype, list) else ctype
-        assert ctype.startswith("application/problem+json"), (case.method, case.formatted_path,
-                                                               response.status_code, ctype)
+        assert ctype.startswith("application/problem+json"), (
+            case.method,
+            case.formatted_path,
+            response.status_code,
+            ctype,
+        )

@@ -18,8 +18,9 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.fixture()
 def served(tmp_path):
     # 503 is a healthy answer here too: a fresh embedded store may report degraded while its pool warms up
-    with serving(tmp_path, f"sqlite:///{tmp_path}/serve.db", {"GRASPSET_LOCAL_WORKERS": "2"}, startup_s=60,
-                 healthy=(200, 503)) as (base, _proc):
+    with serving(
+        tmp_path, f"sqlite:///{tmp_path}/serve.db", {"GRASPSET_LOCAL_WORKERS": "2"}, startup_s=60, healthy=(200, 503)
+    ) as (base, _proc):
         yield base, tmp_path
 
 
@@ -28,7 +29,11 @@ def test_serve_embedded_runs_a_job_without_redis(served, mug_mesh):
     c = httpx.Client(base_url=base, timeout=30)
     health = c.get("/healthz").json()
     assert {k: health[k] for k in ("status", "database", "redis", "executor")} == {
-        "status": "ok", "database": True, "redis": None, "executor": "local"}
+        "status": "ok",
+        "database": True,
+        "redis": None,
+        "executor": "local",
+    }
     assert "swagger-ui-bundle.js" in c.get("/docs").text
 
     buf = io.BytesIO()
@@ -38,8 +43,13 @@ def test_serve_embedded_runs_a_job_without_redis(served, mug_mesh):
     oid = r.json()["id"]
 
     # A bigger job, canceled while it runs: status canceled at once, and the pool is free for the next job.
-    big = {"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": 40, "seed": 9},
-           "uncertainty": {"n_samples": 50}, "chunk_size": 2}
+    big = {
+        "object_id": oid,
+        "hand": "barrett",
+        "sampling": {"n_candidates": 40, "seed": 9},
+        "uncertainty": {"n_samples": 50},
+        "chunk_size": 2,
+    }
     big_loc = c.post("/v1/jobs", json=big).headers["location"]
     deadline = time.monotonic() + 180
     while c.get(big_loc).json()["status"] == "queued" and time.monotonic() < deadline:
@@ -48,9 +58,15 @@ def test_serve_embedded_runs_a_job_without_redis(served, mug_mesh):
     r = c.delete(big_loc)
     assert r.status_code == 200 and r.json()["status"] == "canceled"
 
-    body = {"object_id": oid, "hand": "barrett", "sampling": {"n_candidates": 1, "seed": 2},
-            "uncertainty": {"n_samples": 1}, "early_termination": {"stage2_samples": 1},
-            "selection": {"rule": "DcU", "top_n": 3}, "chunk_size": 1}
+    body = {
+        "object_id": oid,
+        "hand": "barrett",
+        "sampling": {"n_candidates": 1, "seed": 2},
+        "uncertainty": {"n_samples": 1},
+        "early_termination": {"stage2_samples": 1},
+        "selection": {"rule": "DcU", "top_n": 3},
+        "chunk_size": 1,
+    }
     r = c.post("/v1/jobs", json=body)
     assert r.status_code == 202, r.text
     location = r.headers["location"]

@@ -43,8 +43,15 @@ def test_soak_random_horse_kills(redis_url, pg_url, box_mesh, tmp_path):
     db = get_database(pg_url)
     ex = RQExecutor(settings)
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
-    env = worker_env(redis_url, pg_url, queue, os.path.expanduser("~/.cache/graspset"), GRASPSET_RETRY_MAX="10",
-                     GRASPSET_CRASH_RETRY_BASE_S="0.2", GRASPSET_CRASH_RETRY_CAP_S="2")
+    env = worker_env(
+        redis_url,
+        pg_url,
+        queue,
+        os.path.expanduser("~/.cache/graspset"),
+        GRASPSET_RETRY_MAX="10",
+        GRASPSET_CRASH_RETRY_BASE_S="0.2",
+        GRASPSET_CRASH_RETRY_CAP_S="2",
+    )
     workers = [start_worker(env, f"w-soak{i}-{uuid.uuid4().hex[:4]}", tmp_path) for i in range(2)]
     rng = random.Random(20261216)
     ids: list[str] = []
@@ -72,23 +79,34 @@ def test_soak_random_horse_kills(redis_url, pg_url, box_mesh, tmp_path):
                     pass
                 next_kill = now + rng.uniform(1, 4)
             with db.session() as s:
-                from db.models import Job
                 import sqlalchemy as sa
 
-                open_jobs = s.scalar(sa.select(sa.func.count()).select_from(Job).where(
-                    Job.id.in_(ids), Job.status.in_([JobStatus.queued, JobStatus.running])))
+                from db.models import Job
+
+                open_jobs = s.scalar(
+                    sa.select(sa.func.count())
+                    .select_from(Job)
+                    .where(Job.id.in_(ids), Job.status.in_([JobStatus.queued, JobStatus.running]))
+                )
             if open_jobs == 0:
                 break
             time.sleep(0.2)
         elapsed = time.monotonic() - t0
         report = row_report(db, ids)
         hung = report["lost"]  # still open at the deadline (or succeeded with holes)
-        line = {"fault": f"soak: {N_JOBS} jobs, 2 workers, random horse SIGKILLs", **report, "horse_kills": kills,
-                "hung": hung, "oldest_horse_s": round(oldest_horse, 1), "elapsed_s": round(elapsed, 1),
-                "workers_survived": sum(w.poll() is None for w in workers)}
+        line = {
+            "fault": f"soak: {N_JOBS} jobs, 2 workers, random horse SIGKILLs",
+            **report,
+            "horse_kills": kills,
+            "hung": hung,
+            "oldest_horse_s": round(oldest_horse, 1),
+            "elapsed_s": round(elapsed, 1),
+            "workers_survived": sum(w.poll() is None for w in workers),
+        }
         print("FAULT", json.dumps(line))
-        root = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
-                            "test-artifacts")
+        root = os.path.join(
+            os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "test-artifacts"
+        )
         os.makedirs(root, exist_ok=True)
         with open(os.path.join(root, "fault_table.jsonl"), "a") as f:
             f.write(json.dumps(line) + "\n")

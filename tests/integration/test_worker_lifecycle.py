@@ -18,8 +18,13 @@ pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
 
 def _check(env: dict, name: str) -> int:
-    return subprocess.run([sys.executable, "-m", "service", "worker", "--check", "--name", name], env=env, cwd=ROOT,
-                          capture_output=True, timeout=60).returncode
+    return subprocess.run(
+        [sys.executable, "-m", "service", "worker", "--check", "--name", name],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        timeout=60,
+    ).returncode
 
 
 def test_worker_announces_itself_is_healthy_at_once_and_stops_quickly(redis_url, pg_url, tmp_path):
@@ -35,10 +40,13 @@ def test_worker_announces_itself_is_healthy_at_once_and_stops_quickly(redis_url,
         wait_for(lambda: _check(env, name) == 0, timeout_s=20, what="--check healthy")
         healthy_after = time.monotonic() - t0
         conn = Redis.from_url(redis_url)
-        wait_for(lambda: any(w.name.startswith(name) for w in Worker.all(connection=conn)), timeout_s=120,
-                 what="the worker registered")
+        wait_for(
+            lambda: any(w.name.startswith(name) for w in Worker.all(connection=conn)),
+            timeout_s=120,
+            what="the worker registered",
+        )
         assert _check(env, name) == 0
-        time.sleep(1.0)   # idle in its dequeue loop
+        time.sleep(1.0)  # idle in its dequeue loop
         t_term = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=30)
@@ -54,4 +62,4 @@ def test_worker_announces_itself_is_healthy_at_once_and_stops_quickly(redis_url,
     assert "graspset " in line and "rq " in line
     print(f"--check healthy {healthy_after:.1f} s after start; idle worker stopped {stopped_in:.1f} s after SIGTERM")
     assert stopped_in < 5.0
-    assert _check(env, name) == 1    # gone, marker removed
+    assert _check(env, name) == 1  # gone, marker removed

@@ -34,7 +34,6 @@ from .service_data_helpers import (
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
 
-
 def _age(db, job_id, seconds=120):
     with db.write() as s:
         s.execute(sa.update(Job).where(Job.id == job_id).values(updated_at=utcnow() - timedelta(seconds=seconds)))
@@ -68,13 +67,23 @@ def test_reconciler_enqueues_lost_work_and_fails_dead_entries(redis_url, pg_url,
         assert out["requeued"] == 1 + 2 and out["failed"] == 1
         assert ex.queue.count == 3
         env = worker_env(redis_url, pg_url, queue, str(tmp_path / "cache"))
-        subprocess.run([sys.executable, "-m", "worker.rq_worker", "--burst", "--no-reaper"], env=env, cwd=ROOT,
-                       timeout=300, check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "worker.rq_worker", "--burst", "--no-reaper"],
+            env=env,
+            cwd=ROOT,
+            timeout=300,
+            check=True,
+            capture_output=True,
+        )
         with db.session() as s:
             status = {j: JobStatus(queries.get_job(s, j).status) for j in ids}
             dead_error = queries.get_job(s, dead.id).error
-        assert status == {never.id: JobStatus.succeeded, lost.id: JobStatus.succeeded, dead.id: JobStatus.failed,
-                          fresh.id: JobStatus.queued}
+        assert status == {
+            never.id: JobStatus.succeeded,
+            lost.id: JobStatus.succeeded,
+            dead.id: JobStatus.failed,
+            fresh.id: JobStatus.queued,
+        }
         assert "planning failed" in dead_error["detail"]
         for j in (never.id, lost.id):
             assert_exact_rows(db, j)

@@ -29,7 +29,6 @@ from .service_data_helpers import (
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
 
-
 def test_worker_exits_after_max_jobs_and_the_next_one_finishes(redis_url, pg_url, box_mesh, tmp_path):
     upgrade(pg_url)
     queue = f"gs-recycle-{uuid.uuid4().hex[:8]}"
@@ -40,15 +39,27 @@ def test_worker_exits_after_max_jobs_and_the_next_one_finishes(redis_url, pg_url
     env = worker_env(redis_url, pg_url, queue, str(tmp_path / "cache"))
     job, _ = enqueue.submit(db, ex, job_body(oid, n=2, samples=1, chunk_size=1))
     try:
-        first = subprocess.run([sys.executable, "-m", "worker.rq_worker", "--max-jobs", "1", "--no-reaper"],
-                               env=env, cwd=ROOT, timeout=300, capture_output=True, check=False)
+        first = subprocess.run(
+            [sys.executable, "-m", "worker.rq_worker", "--max-jobs", "1", "--no-reaper"],
+            env=env,
+            cwd=ROOT,
+            timeout=300,
+            capture_output=True,
+            check=False,
+        )
         assert first.returncode == 0, first.stderr.decode()[-2000:]
         with db.session() as s:
             j = queries.get_job(s, job.id)
             assert JobStatus(j.status) == JobStatus.running and j.n_chunks == 2 and j.candidates_done == 0
         assert ex.queue.count == 2  # the plan ran; both chunks wait for the next process
-        rest = subprocess.run([sys.executable, "-m", "worker.rq_worker", "--burst", "--no-reaper"],
-                              env=env, cwd=ROOT, timeout=300, capture_output=True, check=False)
+        rest = subprocess.run(
+            [sys.executable, "-m", "worker.rq_worker", "--burst", "--no-reaper"],
+            env=env,
+            cwd=ROOT,
+            timeout=300,
+            capture_output=True,
+            check=False,
+        )
         assert rest.returncode == 0, rest.stderr.decode()[-2000:]
         with db.session() as s:
             assert JobStatus(queries.get_job(s, job.id).status) == JobStatus.succeeded

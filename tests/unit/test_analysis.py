@@ -30,7 +30,7 @@ def _is_png(path) -> bool:
 def test_pearson_auc_brier_known_values():
     assert pearson_or_none([1, 2, 3, 4], [2, 4, 6, 8]) == pytest.approx(1.0)
     assert pearson_or_none([1, 2, 3, 4], [8, 6, 4, 2]) == pytest.approx(-1.0)
-    assert pearson_or_none([1, 1, 1, 1], [0, 1, 0, 1]) is None           # like the seed's Mug (Db)
+    assert pearson_or_none([1, 1, 1, 1], [0, 1, 0, 1]) is None  # like the seed's Mug (Db)
     assert roc_auc([0.1, 0.2, 0.8, 0.9], [False, False, True, True]) == 1.0
     assert roc_auc([0.9, 0.8, 0.2, 0.1], [False, False, True, True]) == 0.0
     assert roc_auc([0.5, 0.5, 0.5, 0.5], [False, True, False, True]) == 0.5
@@ -44,8 +44,10 @@ def test_correlate_from_csv(tmp_path):
     csv = tmp_path / "measured.csv"
     csv.write_text("grasp_index,success_rate\n0,1.0\n1,0.0\n2,0.5\n3,0.9\n")
     measured = read_success_csv(csv)
-    rows = [{"grasp_index": i, "sa": sa, "dbu": dbu, "db": 1.0, "dcu": None}
-            for i, sa, dbu in ((0, 0.1, 0.95), (1, 0.3, 0.1), (2, 0.2, 0.6), (3, 0.05, 0.8))]
+    rows = [
+        {"grasp_index": i, "sa": sa, "dbu": dbu, "db": 1.0, "dcu": None}
+        for i, sa, dbu in ((0, 0.1, 0.95), (1, 0.3, 0.1), (2, 0.2, 0.6), (3, 0.05, 0.8))
+    ]
     summary = run_correlate(rows, measured, tmp_path / "out")
     assert summary["n_grasps"] == 4
     assert summary["methods"]["db"]["pearson_r"] is None
@@ -53,7 +55,7 @@ def test_correlate_from_csv(tmp_path):
     r_dbu = np.corrcoef([0.95, 0.1, 0.6, 0.8], [1.0, 0.0, 0.5, 0.9])[0, 1]
     assert summary["methods"]["dbu"]["pearson_r"] == pytest.approx(r_dbu)
     p = summary["dbu_as_probability"]
-    assert p["roc_auc"] == 1.0                                            # successes (≥ 0.5): 0, 2, 3
+    assert p["roc_auc"] == 1.0  # successes (≥ 0.5): 0, 2, 3
     assert p["brier"] == pytest.approx(np.mean(np.square([0.05, 0.1, 0.1, 0.1])))
     assert json.loads((tmp_path / "out" / "correlation.json").read_text()) == summary
     assert _is_png(tmp_path / "out" / "correlation.png")
@@ -78,8 +80,11 @@ ROWS = [  # sa, sau, dbu, dcu, stopped_early, trials_run
     dict(sa=0.05, sau=0.20, dbu=1.00, dcu=0.90, stopped_early=None, trials_run=11),
     dict(sa=0.00, sau=0.00, dbu=None, dcu=None, stopped_early="infeasible", trials_run=1),
 ]
-SELECT2 = {"Sa": {"rule": "Sa", "top_n": 2}, "SaU": {"rule": "SaU", "top_n": 2},
-           "DcU+DbU": {"rule": "DcU|DbU>=0.9", "top_n": 2}}
+SELECT2 = {
+    "Sa": {"rule": "Sa", "top_n": 2},
+    "SaU": {"rule": "SaU", "top_n": 2},
+    "DcU+DbU": {"rule": "DcU|DbU>=0.9", "top_n": 2},
+}
 
 
 def test_selection_comparison_and_funnel():
@@ -118,21 +123,26 @@ def test_running_statistics_known_values():
 
 @pytest.fixture(scope="module")
 def box_jaw():
-    return prepare_object(make_box(), mass_kg=0.3), get_hand("parallel_jaw"), \
-        Grasp(make_pose([0, 0, 0.16], np.diag([1.0, -1.0, -1.0])), {})
+    return (
+        prepare_object(make_box(), mass_kg=0.3),
+        get_hand("parallel_jaw"),
+        Grasp(make_pose([0, 0, 0.16], np.diag([1.0, -1.0, -1.0])), {}),
+    )
 
 
 def test_small_real_convergence_run(tmp_path, box_jaw):
     obj, hand, grasp = box_jaw
-    s = run_convergence(obj, hand, [grasp], tmp_path, settings=TrialSettings(), processes=2, iterations=2, every=1,
-                        seed=4)
+    s = run_convergence(
+        obj, hand, [grasp], tmp_path, settings=TrialSettings(), processes=2, iterations=2, every=1, seed=4
+    )
     g = s["grasps"][0]
     assert g["b"]["iterations"] == [1, 2] and len(g["c"]["std"]) == 2
     assert all(0.0 <= v <= 1.0 for v in g["b"]["mean"] + g["c"]["mean"])
     assert _is_png(tmp_path / "convergence.png")
-    again = run_convergence(obj, hand, [grasp], tmp_path / "again", settings=TrialSettings(), processes=2,
-                            iterations=2, every=1, seed=4)
-    assert again["grasps"] == s["grasps"]                                   # seeded: identical
+    again = run_convergence(
+        obj, hand, [grasp], tmp_path / "again", settings=TrialSettings(), processes=2, iterations=2, every=1, seed=4
+    )
+    assert again["grasps"] == s["grasps"]  # seeded: identical
 
 
 def test_small_real_sensitivity_run(tmp_path, box_jaw):
@@ -140,10 +150,18 @@ def test_small_real_sensitivity_run(tmp_path, box_jaw):
     assert UNCERTAINTY_SETTINGS[0] == (5.0, 5.0) and UNCERTAINTY_SETTINGS[8] == (15.0, 15.0)
     base = TrialSettings(breakaway=False, target_joints=(("left_finger_joint", 0.01),))
     assert set(closing_variants(base)) == {"base", "breakaway_on", "joint_limits"}
-    s = run_sensitivity(obj, hand, [grasp], tmp_path, settings=TrialSettings(), samples=1,
-                        uncertainty=[(5.0, 5.0), (15.0, 15.0)], measured={0: 1.0})
+    s = run_sensitivity(
+        obj,
+        hand,
+        [grasp],
+        tmp_path,
+        settings=TrialSettings(),
+        samples=1,
+        uncertainty=[(5.0, 5.0), (15.0, 15.0)],
+        measured={0: 1.0},
+    )
     assert s["variants"] == ["base", "breakaway_off"]
     assert len(s["cells"]) == 4
-    assert all(c["pearson_r"]["dbu"] is None for c in s["cells"])         # one grasp: no correlation
+    assert all(c["pearson_r"]["dbu"] is None for c in s["cells"])  # one grasp: no correlation
     assert all(c["scores"][0]["dbu"] is not None for c in s["cells"])
     assert _is_png(tmp_path / "sensitivity.png")

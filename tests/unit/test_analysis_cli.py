@@ -19,8 +19,25 @@ def test_candidates_methods_and_analyses(tmp_path, capsys):
     assert summary["written"] == len(grasps) == 4
     assert set(grasps[0]) == {"pose", "joints"} and len(grasps[0]["pose"]) == 4
 
-    assert main(["methods", str(mesh), *obj, "--grasps", str(cands), "--samples", "1", "--methods", "all",
-                 "--json", "--out", str(tmp_path / "m.json")]) == 0
+    assert (
+        main(
+            [
+                "methods",
+                str(mesh),
+                *obj,
+                "--grasps",
+                str(cands),
+                "--samples",
+                "1",
+                "--methods",
+                "all",
+                "--json",
+                "--out",
+                str(tmp_path / "m.json"),
+            ]
+        )
+        == 0
+    )
     rows = json.loads(capsys.readouterr().out)
     assert len(rows) == 4
     for r in rows:
@@ -35,8 +52,21 @@ def test_candidates_methods_and_analyses(tmp_path, capsys):
 
     csv = tmp_path / "measured.csv"
     csv.write_text("grasp_index,success_rate\n" + "".join(f"{i},{i / 4}\n" for i in range(4)))
-    assert main(["analyze", "correlate", "--scores", str(tmp_path / "m.json"), "--measured", str(csv),
-                 "--out", str(tmp_path / "corr")]) == 0
+    assert (
+        main(
+            [
+                "analyze",
+                "correlate",
+                "--scores",
+                str(tmp_path / "m.json"),
+                "--measured",
+                str(csv),
+                "--out",
+                str(tmp_path / "corr"),
+            ]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "corr" / "correlation.json").read_text())["n_grasps"] == 4
 
 
@@ -45,6 +75,21 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert "cannot read scores" in capsys.readouterr().err
     mesh = tmp_path / "box.stl"
     make_box().export(mesh)
-    assert main(["candidates", str(mesh), "--mass", "0.3", "--hand", "barrett", "--out", str(tmp_path / "c.json"),
-                 "--standoffs-mm", "0,10"]) == 2
+    assert (
+        main(
+            [
+                "candidates",
+                str(mesh),
+                "--mass",
+                "0.3",
+                "--hand",
+                "barrett",
+                "--out",
+                str(tmp_path / "c.json"),
+                "--standoffs-mm",
+                "0,10",
+            ]
+        )
+        == 2
+    )
     assert "standoffs" in capsys.readouterr().err

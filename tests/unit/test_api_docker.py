@@ -49,8 +49,11 @@ def test_compose_file_declares_the_deployment():
 def test_docker_build_context_and_layers():
     """.dockerignore keeps .venv/.git/data out; dependencies are installed before the sources are copied."""
     ignore = (ROOT / ".dockerignore").read_text().split()
-    assert ignore[ignore.index("*")] == "*" and "!sim/" in ignore and ".venv" not in " ".join(
-        line for line in ignore if line.startswith("!"))
+    assert (
+        ignore[ignore.index("*")] == "*"
+        and "!sim/" in ignore
+        and ".venv" not in " ".join(line for line in ignore if line.startswith("!"))
+    )
     dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
     deps = dockerfile.index("pip install -r /tmp/requirements.txt")
     assert deps < dockerfile.index("COPY sim ./sim") < dockerfile.index("pip install --no-deps .")

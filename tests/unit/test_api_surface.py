@@ -53,8 +53,12 @@ def _stl(mesh: trimesh.Trimesh) -> bytes:
 
 @pytest.fixture()
 def env(tmp_path):
-    settings = Settings(database_url=f"sqlite:///{tmp_path}/api.db", redis_url=None, max_upload_bytes=400_000,
-                        cache_dir=tmp_path / "cache")
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path}/api.db",
+        redis_url=None,
+        max_upload_bytes=400_000,
+        cache_dir=tmp_path / "cache",
+    )
     executor = RecordingExecutor()
     app = create_app(settings, executor=executor, dashboard=False)
     with TestClient(app) as client:
@@ -116,12 +120,15 @@ def test_mesh_download_round_trips(env, box_mesh):
         assert mesh.volume == pytest.approx(box_mesh.volume, rel=1e-6)  # the upload was a float32 STL
 
 
-@pytest.mark.parametrize("case, defect", [
-    ("empty", "empty"),
-    ("garbage", None),
-    ("nan", "non-finite"),
-    ("open", "not-a-volume"),
-])
+@pytest.mark.parametrize(
+    "case, defect",
+    [
+        ("empty", "empty"),
+        ("garbage", None),
+        ("nan", "non-finite"),
+        ("open", "not-a-volume"),
+    ],
+)
 def test_invalid_meshes_are_422_problems_and_store_nothing(env, case, defect):
     client, _, app = env
     if case == "empty":
@@ -166,10 +173,12 @@ def test_upload_limit_declared_and_streamed(env):
 
     # No Content-Length (chunked): the count while streaming trips the limit.
     boundary = "graspsetboundary"
-    head = (f"--{boundary}\r\nContent-Disposition: form-data; name=\"units\"\r\n\r\nm\r\n"
-            f"--{boundary}\r\nContent-Disposition: form-data; name=\"mass_kg\"\r\n\r\n0.08\r\n"
-            f"--{boundary}\r\nContent-Disposition: form-data; name=\"file\"; filename=\"a.stl\"\r\n"
-            f"Content-Type: application/octet-stream\r\n\r\n").encode()
+    head = (
+        f'--{boundary}\r\nContent-Disposition: form-data; name="units"\r\n\r\nm\r\n'
+        f'--{boundary}\r\nContent-Disposition: form-data; name="mass_kg"\r\n\r\n0.08\r\n'
+        f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="a.stl"\r\n'
+        f"Content-Type: application/octet-stream\r\n\r\n"
+    ).encode()
 
     def chunks():
         yield head
@@ -177,8 +186,9 @@ def test_upload_limit_declared_and_streamed(env):
             yield b"\x00" * 20_000
         yield f"\r\n--{boundary}--\r\n".encode()
 
-    r = client.post("/v1/objects", content=chunks(),
-                    headers={"Content-Type": f"multipart/form-data; boundary={boundary}"})
+    r = client.post(
+        "/v1/objects", content=chunks(), headers={"Content-Type": f"multipart/form-data; boundary={boundary}"}
+    )
     _assert_problem(r, 413, "upload-too-large")
     assert _n_objects(app) == 0
 
@@ -221,8 +231,9 @@ def test_idempotency_key_20_posts_one_job(env, box_mesh):
     with app.state.db.session() as s:
         assert s.scalar(sa.select(sa.func.count()).select_from(Job)) == 1
     other = dict(body, sampling={"n_candidates": 31, "seed": 3})
-    conflict = _assert_problem(client.post("/v1/jobs", json=other, headers={"Idempotency-Key": "abc-123"}), 409,
-                               "idempotency-key-reused")
+    conflict = _assert_problem(
+        client.post("/v1/jobs", json=other, headers={"Idempotency-Key": "abc-123"}), 409, "idempotency-key-reused"
+    )
     assert conflict["job_id"] in ids
     # Without a key every POST is a new job.
     a = client.post("/v1/jobs", json=body).json()["id"]
@@ -230,14 +241,17 @@ def test_idempotency_key_20_posts_one_job(env, box_mesh):
     assert a != b
 
 
-@pytest.mark.parametrize("patch, slug", [
-    ({"hand": "tentacle"}, "unknown-hand"),
-    ({"object_id": 999}, "unknown-object"),
-    ({"selection": {"rule": "DcU|DbU>>0.9"}}, "validation"),
-    ({"uncertainty": {"e_p_mm": -1}}, "validation"),
-    ({"sampling": {"n_candidates": 0}}, "validation"),
-    ({"colour": "red"}, "validation"),
-])
+@pytest.mark.parametrize(
+    "patch, slug",
+    [
+        ({"hand": "tentacle"}, "unknown-hand"),
+        ({"object_id": 999}, "unknown-object"),
+        ({"selection": {"rule": "DcU|DbU>>0.9"}}, "validation"),
+        ({"uncertainty": {"e_p_mm": -1}}, "validation"),
+        ({"sampling": {"n_candidates": 0}}, "validation"),
+        ({"colour": "red"}, "validation"),
+    ],
+)
 def test_job_validation_problems(env, box_mesh, patch, slug):
     client, executor, app = env
     oid = _object_id(client, box_mesh)
@@ -273,32 +287,69 @@ def _finished_job(app, object_id: int, n: int = 5) -> tuple[str, int]:
     db = app.state.db
     with db.write() as s:
         hand = queries.get_hand(s, "barrett")
-        job, _ = queries.create_job(s, object_id=object_id, hand_id=hand.id, settings={"selection": {}}, seed=1,
-                                    n_candidates=n, n_samples=4)
+        job, _ = queries.create_job(
+            s, object_id=object_id, hand_id=hand.id, settings={"selection": {}}, seed=1, n_candidates=n, n_samples=4
+        )
         rows = []
         for i in range(n):
             T = np.eye(4)
             T[:3, 3] = [0.0, 0.0, 0.1 + 0.01 * i]
-            rows.append({"index": i, "chunk_index": 0, "object_id": object_id, "hand_id": hand.id, "px": 0.0,
-                         "py": 0.0, "pz": 0.1 + 0.01 * i, "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0,
-                         "pose": T.tolist(), "joints": {"spread": 0.0}})
+            rows.append(
+                {
+                    "index": i,
+                    "chunk_index": 0,
+                    "object_id": object_id,
+                    "hand_id": hand.id,
+                    "px": 0.0,
+                    "py": 0.0,
+                    "pz": 0.1 + 0.01 * i,
+                    "qw": 1.0,
+                    "qx": 0.0,
+                    "qy": 0.0,
+                    "qz": 0.0,
+                    "pose": T.tolist(),
+                    "joints": {"spread": 0.0},
+                }
+            )
         queries.insert_candidates(s, job.id, rows)
         job_id = job.id
     with db.write() as s:
         cands = queries.list_candidates(s, job_id)
         for c in cands:
-            lo, hi = wilson_interval(6 + c.index, 10)      # candidate i held 6 + i of 10 counted perturbed trials
-            queries.write_candidate_result(s, c.id, job_id, status=CandidateStatus.done,
-                                           scores={"db": 1.0, "dc": 0.9, "dbu": 0.5 + 0.1 * c.index,
-                                                   "dbu_se": 0.05, "dcu": 0.9 - 0.1 * c.index, "dcu_se": 0.02,
-                                                   "p_success": (6 + c.index) / 10, "p_success_lo": lo,
-                                                   "p_success_hi": hi},
-                                           trials_run=5, stopped_early=None, n_infeasible=c.index)
+            lo, hi = wilson_interval(6 + c.index, 10)  # candidate i held 6 + i of 10 counted perturbed trials
+            queries.write_candidate_result(
+                s,
+                c.id,
+                job_id,
+                status=CandidateStatus.done,
+                scores={
+                    "db": 1.0,
+                    "dc": 0.9,
+                    "dbu": 0.5 + 0.1 * c.index,
+                    "dbu_se": 0.05,
+                    "dcu": 0.9 - 0.1 * c.index,
+                    "dcu_se": 0.02,
+                    "p_success": (6 + c.index) / 10,
+                    "p_success_lo": lo,
+                    "p_success_hi": hi,
+                },
+                trials_run=5,
+                stopped_early=None,
+                n_infeasible=c.index,
+            )
         extra = rows[0] | {"index": n, "pz": 0.3}
         queries.insert_candidates(s, job_id, [extra])
         bad = [c for c in queries.list_candidates(s, job_id) if c.index == n][0]
-        queries.write_candidate_result(s, bad.id, job_id, status=CandidateStatus.failed, scores={}, trials_run=1,
-                                       stopped_early="infeasible", failure_reason="hand intersects the table")
+        queries.write_candidate_result(
+            s,
+            bad.id,
+            job_id,
+            status=CandidateStatus.failed,
+            scores={},
+            trials_run=1,
+            stopped_early="infeasible",
+            failure_reason="hand intersects the table",
+        )
         ranked = sorted(cands, key=lambda c: c.index)[:3]
         gs = queries.write_grasp_set(s, job_id, {"rule": "DcU|DbU>=0.6", "top_n": 3}, [c.id for c in ranked])
         queries.mark_job_succeeded(s, job_id)
@@ -311,10 +362,11 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     job_id, gs_id = _finished_job(app, oid)
     job = client.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "succeeded" and job["grasp_set_id"] == gs_id
-    assert job["failures"] == [{"candidate_index": 5, "status": "failed", "stopped_early": "infeasible",
-                                "reason": "hand intersects the table"}]
+    assert job["failures"] == [
+        {"candidate_index": 5, "status": "failed", "stopped_early": "infeasible", "reason": "hand intersects the table"}
+    ]
     assert job["counts"]["candidates_failed"] == 1
-    assert job["counts"]["trials_infeasible"] == 0 + 1 + 2 + 3 + 4     # candidate i had i infeasible perturbed trials
+    assert job["counts"]["trials_infeasible"] == 0 + 1 + 2 + 3 + 4  # candidate i had i infeasible perturbed trials
     gs = client.get(f"/v1/grasp-sets/{gs_id}").json()
     assert [g["rank"] for g in gs["grasps"]] == [1, 2, 3]
     assert gs["grasps"][0]["scores"]["dcu"] == pytest.approx(0.9)
@@ -327,24 +379,27 @@ def test_grasp_set_json_csv_and_planner_query(env, box_mesh):
     # Success probability with its Wilson 95 % interval (issue 8): JSON, CSV, the job status.
     g0 = gs["grasps"][0]
     assert g0["p_success"] == pytest.approx(0.6) and g0["n_infeasible"] == 0
-    assert g0["p_success_ci95"] == pytest.approx([0.3127, 0.8318], abs=1e-4)     # Wilson 6/10
+    assert g0["p_success_ci95"] == pytest.approx([0.3127, 0.8318], abs=1e-4)  # Wilson 6/10
     assert float(rows[0]["p_success_lo"]) == pytest.approx(0.3127, abs=1e-4) and rows[0]["p_success"] == "0.6"
     assert [m["p_success"] for m in job["selected"]] == pytest.approx([0.6, 0.7, 0.8])
     assert job["selected"][0]["p_success_ci95"] == pytest.approx(g0["p_success_ci95"])
     _assert_problem(client.get("/v1/grasp-sets/999"), 404, "not-found")
 
     # Planner query: DbU ≥ 0.7 leaves candidates 2, 3, 4; ordered by DcU (descending) → 2, 3.
-    q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_dbu": 0.7, "order_by": "dcu",
-                                                        "limit": 2}).json()
+    q = client.get(
+        f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_dbu": 0.7, "order_by": "dcu", "limit": 2}
+    ).json()
     assert [g["candidate_index"] for g in q["data"]] == [2, 3]
     q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "order_by": "dbu", "limit": 10}).json()
     assert [g["candidate_index"] for g in q["data"]] == [4, 3, 2, 1, 0]
     # 10 of 10 held (candidate 4): p = 1 with the interval [0.722, 1], not "1 ± 0"; min_success filters on p.
-    q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_success": 0.85, "order_by": "p_success"}).json()
+    q = client.get(
+        f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_success": 0.85, "order_by": "p_success"}
+    ).json()
     assert [g["candidate_index"] for g in q["data"]] == [4, 3]
     assert q["data"][0]["p_success"] == 1.0 and q["data"][0]["p_success_ci95"] == pytest.approx([0.7225, 1.0], abs=1e-4)
     q = client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "min_success_lo": 0.59}).json()
-    assert sorted(g["candidate_index"] for g in q["data"]) == [3, 4]                 # Wilson lows 0.596, 0.722
+    assert sorted(g["candidate_index"] for g in q["data"]) == [3, 4]  # Wilson lows 0.596, 0.722
     _assert_problem(client.get(f"/v1/objects/{oid}/grasps", params={"hand": "nope"}), 422, "unknown-hand")
     _assert_problem(client.get(f"/v1/objects/{oid}/grasps", params={"hand": "barrett", "order_by": "x"}), 422)
     _assert_problem(client.get("/v1/objects/999/grasps", params={"hand": "barrett"}), 404)
@@ -365,8 +420,14 @@ def test_hands_and_health(env):
     hands = client.get("/v1/hands").json()
     assert {h["name"] for h in hands["data"]} >= {"barrett", "parallel_jaw"}
     h = client.get("/healthz")
-    assert h.status_code == 200 and h.json() == {"status": "ok", "database": True, "redis": None,
-                                                 "executor": "local", "stuck_jobs": 0, "stuck_job_ids": []}
+    assert h.status_code == 200 and h.json() == {
+        "status": "ok",
+        "database": True,
+        "redis": None,
+        "executor": "local",
+        "stuck_jobs": 0,
+        "stuck_job_ids": [],
+    }
 
 
 def test_health_reports_unreachable_redis(tmp_path):
@@ -379,22 +440,36 @@ def test_health_reports_unreachable_redis(tmp_path):
 
 def test_docs_are_served_offline(env):
     client, _, _ = env
-    for path, asset in (("/docs", "/static/swagger-ui/swagger-ui-bundle.js"),
-                        ("/redoc", "/static/redoc/redoc.standalone.js")):
+    for path, asset in (
+        ("/docs", "/static/swagger-ui/swagger-ui-bundle.js"),
+        ("/redoc", "/static/redoc/redoc.standalone.js"),
+    ):
         html = client.get(path).text
         assert asset in html
         assert "cdn." not in html and "fonts.googleapis" not in html
         assert client.get(asset).status_code == 200
     assert client.get("/static/swagger-ui/swagger-ui.css").status_code == 200
     spec = client.get("/openapi.json").json()
-    assert {"/v1/objects", "/v1/jobs", "/v1/jobs/{job_id}", "/v1/grasp-sets/{grasp_set_id}",
-            "/v1/objects/{object_id}/grasps", "/v1/hands", "/healthz"} <= set(spec["paths"])
+    assert {
+        "/v1/objects",
+        "/v1/jobs",
+        "/v1/jobs/{job_id}",
+        "/v1/grasp-sets/{grasp_set_id}",
+        "/v1/objects/{object_id}/grasps",
+        "/v1/hands",
+        "/healthz",
+    } <= set(spec["paths"])
     assert "application/problem+json" in spec["paths"]["/v1/objects"]["post"]["responses"]["422"]["content"]
 
 
 def test_api_keys_read_vs_submit(tmp_path, box_mesh):
-    settings = Settings(database_url=f"sqlite:///{tmp_path}/k.db", redis_url=None, api_keys_read=["r-key"],
-                        api_keys_submit=["s-key"], cache_dir=tmp_path / "cache")
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path}/k.db",
+        redis_url=None,
+        api_keys_read=["r-key"],
+        api_keys_submit=["s-key"],
+        cache_dir=tmp_path / "cache",
+    )
     app = create_app(settings, executor=RecordingExecutor(), dashboard=False)
     with TestClient(app) as client:
         assert client.get("/healthz").status_code == 200
@@ -404,8 +479,9 @@ def test_api_keys_read_vs_submit(tmp_path, box_mesh):
         assert client.get("/v1/hands", headers={"X-API-Key": "r-key"}).status_code == 200
         files = {"file": ("b.stl", _stl(box_mesh))}
         form = {"units": "m", "mass_kg": "0.1"}
-        _assert_problem(client.post("/v1/objects", files=files, data=form, headers={"X-API-Key": "r-key"}), 403,
-                        "read-only-api-key")
+        _assert_problem(
+            client.post("/v1/objects", files=files, data=form, headers={"X-API-Key": "r-key"}), 403, "read-only-api-key"
+        )
         r = client.post("/v1/objects", files=files, data=form, headers={"X-API-Key": "s-key"})
         assert r.status_code == 201
         assert client.get("/v1/hands", headers={"X-API-Key": "s-key"}).status_code == 200

@@ -22,7 +22,8 @@ def test_api_runs_with_dartpy_unimportable(tmp_path):
             assert c.get("/healthz").json()["executor"] == "local"
             buf = io.BytesIO()
             trimesh.creation.box(extents=(0.05, 0.06, 0.07)).export(buf, file_type="stl")
-            r = c.post("/v1/objects", files={{"file": ("b.stl", buf.getvalue())}}, data={{"units": "m", "mass_kg": "0.1"}})
+            r = c.post("/v1/objects", files={{"file": ("b.stl", buf.getvalue())}},
+                       data={{"units": "m", "mass_kg": "0.1"}})
             assert r.status_code == 201, r.text
             r = c.post("/v1/jobs", json={{"object_id": r.json()["id"], "hand": "barrett",
                                           "sampling": {{"n_candidates": 1}}, "uncertainty": {{"n_samples": 1}}}})

@@ -24,9 +24,15 @@ def clean_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
 
 def test_generate_serve_jobs_share_the_default_database(clean_env: Path) -> None:
     parser = build_parser()
-    urls = {cmd: _settings(parser.parse_args(argv)).database_url for cmd, argv in {
-        "generate": ["generate", "m.stl", "--mass", "0.1", "--hand", "barrett"],
-        "serve": ["serve"], "jobs": ["jobs"], "db": ["db", "upgrade"]}.items()}
+    urls = {
+        cmd: _settings(parser.parse_args(argv)).database_url
+        for cmd, argv in {
+            "generate": ["generate", "m.stl", "--mass", "0.1", "--hand", "barrett"],
+            "serve": ["serve"],
+            "jobs": ["jobs"],
+            "db": ["db", "upgrade"],
+        }.items()
+    }
     expected = f"sqlite:///{(clean_env / 'graspset-data' / 'graspset.db').resolve()}"
     assert set(urls.values()) == {expected}, urls
 

@@ -52,8 +52,9 @@ class Obj:
 
 
 def _evaluate(script, policy=EvaluationPolicy(), seed=(1, 0), **kwargs):
-    return evaluate_grasp(Obj(), "hand", "grasp", settings="settings", policy=policy, rng=candidate_rng(*seed),
-                          trial_fn=script, **kwargs)
+    return evaluate_grasp(
+        Obj(), "hand", "grasp", settings="settings", policy=policy, rng=candidate_rng(*seed), trial_fn=script, **kwargs
+    )
 
 
 def test_full_run_means_and_standard_errors():
@@ -88,7 +89,9 @@ def test_infeasible_nominal_and_diverged_trials():
     assert stopped.stopped_early == "infeasible" and stopped.trials_run == 1
     assert (stopped.db, stopped.dc, stopped.dbu, stopped.infeasible_share) == (0.0, 0.0, None, None)
     # Without early termination the perturbed trials still run (they may be approachable); Db stays 0.
-    kept = _evaluate(Script(Scripted(1.0, 1.0, infeasible=True)), EvaluationPolicy(n_samples=3, early_termination=False))
+    kept = _evaluate(
+        Script(Scripted(1.0, 1.0, infeasible=True)), EvaluationPolicy(n_samples=3, early_termination=False)
+    )
     assert kept.stopped_early is None and kept.trials_run == 4 and kept.db == 0.0 and kept.dbu == 1.0
     # A diverged trial is a failed trial (B = C = 0) whatever measures it carried.
     perturbed = [Scripted(1.0, 1.0, diverged="nan state")] + [Scripted(1.0, 1.0)] * 4
@@ -122,7 +125,10 @@ def test_thresholds_are_configurable_and_termination_can_be_off():
     assert score.stopped_early is None and score.trials_run == 13 and score.dbu == 0.0
     # A nominal B of 0.5 fails only if the bar is raised.
     assert _evaluate(Script(Scripted(0.5, 0.5)), EvaluationPolicy(n_samples=3)).stopped_early is None
-    assert _evaluate(Script(Scripted(0.5, 0.5)), EvaluationPolicy(n_samples=3, nominal_min_b=1.0)).stopped_early == "nominal"
+    assert (
+        _evaluate(Script(Scripted(0.5, 0.5)), EvaluationPolicy(n_samples=3, nominal_min_b=1.0)).stopped_early
+        == "nominal"
+    )
     # With N ≤ stage2_samples there is nothing to save: no stage-2 stop.
     score = _evaluate(Script(Scripted(1, 1), [Scripted(0, 0)] * 10), EvaluationPolicy(n_samples=10))
     assert score.stopped_early is None and score.trials_run == 11
@@ -179,8 +185,18 @@ def test_keep_trials_false_keeps_only_the_aggregates():
     assert score.trials == [] and score.trials_run == 6 and score.dbu == 1.0 and score.dbu_se == 0.0
 
 
-@pytest.mark.parametrize("kwargs", [{"n_samples": -1}, {"n_samples": 2.5}, {"stage2_samples": 0}, {"e_p_m": -0.1},
-                                    {"e_r_rad": float("inf")}, {"stage2_threshold": 1.5}, {"nominal_min_b": -0.1}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"n_samples": -1},
+        {"n_samples": 2.5},
+        {"stage2_samples": 0},
+        {"e_p_m": -0.1},
+        {"e_r_rad": float("inf")},
+        {"stage2_threshold": 1.5},
+        {"nominal_min_b": -0.1},
+    ],
+)
 def test_policy_validation(kwargs):
     with pytest.raises(InvalidSettings):
         EvaluationPolicy(**kwargs)
@@ -192,8 +208,10 @@ def test_candidate_rng_is_default_rng_of_seed_and_index():
 
 def test_infeasible_perturbed_trials_are_left_out_by_default_or_count_as_failures():
     perturbed = [Scripted(1.0, 0.9, infeasible=True)] * 3 + [Scripted(1.0, 0.9)] * 7 + [Scripted(1.0, 0.7)] * 5
-    assert EvaluationPolicy().infeasible_as_failure is False   # issue 8: left out unless asked
-    failure = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15, infeasible_as_failure=True))
+    assert EvaluationPolicy().infeasible_as_failure is False  # issue 8: left out unless asked
+    failure = _evaluate(
+        Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15, infeasible_as_failure=True)
+    )
     assert failure.stopped_early == "stage2" and failure.trials_run == 11  # 7/10 < 0.9
     assert failure.n_infeasible == 3 and failure.dbu == pytest.approx(0.7)
     left_out = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=15))
@@ -201,8 +219,10 @@ def test_infeasible_perturbed_trials_are_left_out_by_default_or_count_as_failure
     assert left_out.infeasible_share == pytest.approx(3 / 15) and left_out.to_json()["infeasible_share"] == 0.2
     assert left_out.dbu == 1.0 and left_out.dcu == pytest.approx((7 * 0.9 + 5 * 0.7) / 12)
     # With every one of the first ten left out there is no evidence of success: stage 2 stops.
-    none = _evaluate(Script(Scripted(1, 1), [Scripted(1, 1, infeasible=True)] * 10),
-                     EvaluationPolicy(n_samples=15, infeasible_as_failure=False))
+    none = _evaluate(
+        Script(Scripted(1, 1), [Scripted(1, 1, infeasible=True)] * 10),
+        EvaluationPolicy(n_samples=15, infeasible_as_failure=False),
+    )
     assert none.stopped_early == "stage2" and none.dbu is None and none.n_infeasible == 10
     diverged = _evaluate(Script(Scripted(1, 1), [Scripted(1, 1, diverged="flung")]), EvaluationPolicy(n_samples=1))
     assert diverged.n_diverged == 1 and diverged.to_json()["n_diverged"] == 1
@@ -210,12 +230,17 @@ def test_infeasible_perturbed_trials_are_left_out_by_default_or_count_as_failure
 
 def test_p_success_is_the_share_that_held_with_a_wilson_interval():
     """p = share of counted perturbed trials with B > 0 (B = 0.5 counts as held); infeasible ones are left out."""
-    perturbed = [Scripted(1.0, 0.9)] * 6 + [Scripted(0.5, 0.5)] * 3 + [Scripted(0.0, 0.0)] + [Scripted(1.0, 1.0, infeasible=True)] * 2
+    perturbed = (
+        [Scripted(1.0, 0.9)] * 6
+        + [Scripted(0.5, 0.5)] * 3
+        + [Scripted(0.0, 0.0)]
+        + [Scripted(1.0, 1.0, infeasible=True)] * 2
+    )
     score = _evaluate(Script(Scripted(1.0, 1.0), perturbed), EvaluationPolicy(n_samples=12, early_termination=False))
     assert (score.n_held, score.n_counted, score.n_infeasible) == (9, 10, 2)
     assert score.p_success == pytest.approx(0.9)
     lo, hi = score.p_success_ci95
-    assert lo == pytest.approx(0.5958, abs=1e-4) and hi == pytest.approx(0.9821, abs=1e-4)   # Wilson 9/10
+    assert lo == pytest.approx(0.5958, abs=1e-4) and hi == pytest.approx(0.9821, abs=1e-4)  # Wilson 9/10
     js = score.to_json()
     assert js["p_success"] == pytest.approx(0.9) and js["p_success_ci95"] == [lo, hi]
     # All ten held: the interval is [0.722, 1], not a zero-width "1 ± 0".

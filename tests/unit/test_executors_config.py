@@ -35,21 +35,24 @@ def test_settings_read_the_environment(monkeypatch, tmp_path):
 def test_job_body_has_the_seed_defaults():
     body = JobRequest.model_validate({"object_id": 3, "hand": "barrett"})
     st = body.settings()
-    assert (st.sampling.n_candidates, st.uncertainty.n_samples) == (1000, 100)        # seed Section VI
-    assert (st.uncertainty.e_p_mm, st.uncertainty.e_r_deg) == (5.0, 5.0)              # seed Section III-C
+    assert (st.sampling.n_candidates, st.uncertainty.n_samples) == (1000, 100)  # seed Section VI
+    assert (st.uncertainty.e_p_mm, st.uncertainty.e_r_deg) == (5.0, 5.0)  # seed Section III-C
     assert st.early_termination.enabled and st.early_termination.stage2_samples == 10
     assert st.early_termination.stage2_threshold == 0.9
     assert (st.selection.rule, st.selection.top_n) == ("DcU|DbU>=0.9", 30)
     assert set(JobSettings.model_fields) >= {"sampling", "uncertainty", "early_termination", "selection"}
 
 
-@pytest.mark.parametrize("bad", [
-    {"object_id": 1},                                                       # no hand
-    {"object_id": 1, "hand": "barrett", "sampling": {"n_candidates": 0}},
-    {"object_id": 1, "hand": "barrett", "uncertainty": {"e_p_mm": -1}},
-    {"object_id": 1, "hand": "barrett", "uncertainty": {"e_p_m": 0.005}},   # unknown key (wrong unit)
-    {"object_id": 1, "hand": "barrett", "colour": "red"},
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"object_id": 1},  # no hand
+        {"object_id": 1, "hand": "barrett", "sampling": {"n_candidates": 0}},
+        {"object_id": 1, "hand": "barrett", "uncertainty": {"e_p_mm": -1}},
+        {"object_id": 1, "hand": "barrett", "uncertainty": {"e_p_m": 0.005}},  # unknown key (wrong unit)
+        {"object_id": 1, "hand": "barrett", "colour": "red"},
+    ],
+)
 def test_job_body_rejects_bad_values(bad):
     with pytest.raises(ValidationError):
         JobRequest.model_validate(bad)
@@ -62,16 +65,20 @@ def test_queue_ids_are_deterministic_and_valid():
 
 
 def test_enqueue_side_does_not_import_sim():
-    code = ("import sys, worker.enqueue, worker.executors, worker.reaper, worker.settings, worker.job_settings; "
-            "bad = [m for m in sys.modules if m == 'sim' or m.startswith('sim.') or m == 'dartpy']; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, worker.enqueue, worker.executors, worker.reaper, worker.settings, worker.job_settings; "
+        "bad = [m for m in sys.modules if m == 'sim' or m.startswith('sim.') or m == 'dartpy']; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stdout + out.stderr
 
 
 def test_db_imports_nothing_of_ours():
-    code = ("import sys, db.models, db.session, db.queries, db.migrate; "
-            "bad = [m for m in sys.modules if m.split('.')[0] in ('sim', 'worker', 'service')]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, db.models, db.session, db.queries, db.migrate; "
+        "bad = [m for m in sys.modules if m.split('.')[0] in ('sim', 'worker', 'service')]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stdout + out.stderr

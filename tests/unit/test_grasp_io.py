@@ -39,15 +39,18 @@ def test_json_single_object_and_missing_joints(tmp_path):
     assert g.joints == {} and np.array_equal(g.pose, np.eye(4))
 
 
-@pytest.mark.parametrize("content,fragment", [
-    ("not json", "cannot read"),
-    ('"a string"', "expected a JSON list"),
-    ('[{"joints": {}}]', "[0]"),
-    ('[{"pose": [[1, 0], [0, 1]]}]', "bad pose"),
-    ('[{"pose": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]', "bad pose"),
-    ('[{"pose": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "joints": {"spread": "wide"}}]', "numbers"),
-    ('[{"pose": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "joints": [1]}]', "mapping"),
-])
+@pytest.mark.parametrize(
+    "content,fragment",
+    [
+        ("not json", "cannot read"),
+        ('"a string"', "expected a JSON list"),
+        ('[{"joints": {}}]', "[0]"),
+        ('[{"pose": [[1, 0], [0, 1]]}]', "bad pose"),
+        ('[{"pose": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]', "bad pose"),
+        ('[{"pose": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "joints": {"spread": "wide"}}]', "numbers"),
+        ('[{"pose": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "joints": [1]}]', "mapping"),
+    ],
+)
 def test_json_malformed(tmp_path, content, fragment):
     path = tmp_path / "bad.json"
     path.write_text(content)

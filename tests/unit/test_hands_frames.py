@@ -45,7 +45,7 @@ def test_barrett_closing_moves_fingertips_inward_and_forward():
     for f, sign in (("f3", -1.0), ("f1", 1.0), ("f2", 1.0)):
         y_open = _centre(h, q_open, f"{f}_distal")[1][1]
         y_closed = _centre(h, q_closed, f"{f}_distal")[1][1]
-        assert sign * (y_closed - y_open) > 0.02   # tips move toward the palm's centre line (y = 0)
+        assert sign * (y_closed - y_open) > 0.02  # tips move toward the palm's centre line (y = 0)
 
 
 def test_barrett_spread_counter_rotates_f1_f2():
@@ -63,9 +63,9 @@ def test_parallel_jaw_fingers_close_along_x():
     q = h.initial_joint_positions({"opening": 0.06})
     left = dict(h.link_meshes(q))["left_finger"].bounds
     right = dict(h.link_meshes(q))["right_finger"].bounds
-    assert left[0][0] == pytest.approx(0.03, abs=1e-4)      # pad faces at x = ±opening/2 (franka_hand.xacro: 0.02 mm)
+    assert left[0][0] == pytest.approx(0.03, abs=1e-4)  # pad faces at x = ±opening/2 (franka_hand.xacro: 0.02 mm)
     assert right[1][0] == pytest.approx(-0.03, abs=1e-4)
-    assert left[1][2] == pytest.approx(0.1129, abs=1e-4)    # fingertips ahead of the base along +Z
+    assert left[1][2] == pytest.approx(0.1129, abs=1e-4)  # fingertips ahead of the base along +Z
     q = h.initial_joint_positions({"opening": 0.02})
     assert dict(h.link_meshes(q))["left_finger"].bounds[0][0] == pytest.approx(0.01, abs=1e-4)
 
@@ -129,5 +129,5 @@ def test_kinematic_scene_contacts_point_out_of_the_object(box_mesh):
     palm = [c for c in scene.contacts() if c.link == "palm"]
     assert palm and all(c.other == "object" for c in palm)
     for c in palm:
-        np.testing.assert_allclose(c.normal, [0, 0, 1], atol=0.03)   # ODE mesh–mesh normals: within 2°
+        np.testing.assert_allclose(c.normal, [0, 0, 1], atol=0.03)  # ODE mesh–mesh normals: within 2°
         assert c.point[2] == pytest.approx(0.07, abs=2e-3)

@@ -20,8 +20,13 @@ PROBLEM = "application/problem+json"
 
 
 def _settings(tmp_path, **kw) -> Settings:
-    return Settings(database_url=f"sqlite:///{tmp_path}/api.db", redis_url=None, max_upload_bytes=400_000,
-                    cache_dir=tmp_path / "cache", **kw)
+    return Settings(
+        database_url=f"sqlite:///{tmp_path}/api.db",
+        redis_url=None,
+        max_upload_bytes=400_000,
+        cache_dir=tmp_path / "cache",
+        **kw,
+    )
 
 
 @pytest.fixture()
@@ -43,8 +48,11 @@ def _problem(r, status: int, slug: str | None = None) -> dict:
 
 
 def _object_id(client, box=True) -> int:
-    r = client.post("/v1/objects", files={"file": ("box.stl", _stl(trimesh.creation.box(extents=(0.05, 0.09, 0.14))))},
-                    data={"units": "m", "mass_kg": "0.1"})
+    r = client.post(
+        "/v1/objects",
+        files={"file": ("box.stl", _stl(trimesh.creation.box(extents=(0.05, 0.09, 0.14))))},
+        data={"units": "m", "mass_kg": "0.1"},
+    )
     assert r.status_code in (200, 201), r.text
     return r.json()["id"]
 
@@ -77,14 +85,17 @@ def test_limits_unit(tmp_path):
         check_job({"sampling": {"n_candidates": 100}}, _settings(tmp_path, max_trials_per_job=2000))
 
 
-@pytest.mark.parametrize("body, needle", [
-    ({"sampling": {"n_candidates": 100_000}, "uncertainty": {"n_samples": 10_000}}, "trials"),
-    ({"trial": {"hold_s": 1e9}}, "hold_s"),
-    ({"trial": {"close_timeout_s": 1e9}}, "close_timeout_s"),
-    ({"trial": {"lift_speed_m_s": 1e-9}}, "lift_speed_m_s"),
-    ({"selection": {"rule": "__class__|DbU>=0.9"}}, "unknown measure"),
-    ({"selection": {"rule": "DcU|nope>=0.9"}}, "unknown measure"),
-])
+@pytest.mark.parametrize(
+    "body, needle",
+    [
+        ({"sampling": {"n_candidates": 100_000}, "uncertainty": {"n_samples": 10_000}}, "trials"),
+        ({"trial": {"hold_s": 1e9}}, "hold_s"),
+        ({"trial": {"close_timeout_s": 1e9}}, "close_timeout_s"),
+        ({"trial": {"lift_speed_m_s": 1e-9}}, "lift_speed_m_s"),
+        ({"selection": {"rule": "__class__|DbU>=0.9"}}, "unknown measure"),
+        ({"selection": {"rule": "DcU|nope>=0.9"}}, "unknown measure"),
+    ],
+)
 def test_submit_outside_the_limits_is_422_and_stores_nothing(env, body, needle):
     client, executor, app = env
     oid = _object_id(client)
@@ -95,12 +106,22 @@ def test_submit_outside_the_limits_is_422_and_stores_nothing(env, body, needle):
 
 
 # ------------------------------------------------------------------------------- every error a problem+json
-@pytest.mark.parametrize("path", [
-    "/v1/grasp-sets/59521483584705847296", f"/v1/grasp-sets/{2**63}", "/v1/grasp-sets/0",
-    f"/v1/objects/{2**63}", f"/v1/objects/{2**64}/mesh", f"/v1/objects/{2**63}/grasps?hand=barrett",
-    f"/v1/jobs?object_id={2**63}", f"/v1/jobs?offset={2**63}", f"/v1/objects?offset={10**30}",
-    "/v1/jobs/" + "x" * 65, "/v1/jobs/a%20b",
-])
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/v1/grasp-sets/59521483584705847296",
+        f"/v1/grasp-sets/{2**63}",
+        "/v1/grasp-sets/0",
+        f"/v1/objects/{2**63}",
+        f"/v1/objects/{2**64}/mesh",
+        f"/v1/objects/{2**63}/grasps?hand=barrett",
+        f"/v1/jobs?object_id={2**63}",
+        f"/v1/jobs?offset={2**63}",
+        f"/v1/objects?offset={10**30}",
+        "/v1/jobs/" + "x" * 65,
+        "/v1/jobs/a%20b",
+    ],
+)
 def test_out_of_range_ids_and_offsets_are_422(env, path):
     client, _, _ = env
     _problem(client.get(path), 422, "validation")
@@ -126,7 +147,8 @@ def test_json_body_over_the_limit_is_413_and_stores_nothing(env):
 
     def gen():
         for i in range(0, len(data), 65536):
-            yield data[i:i + 65536]
+            yield data[i : i + 65536]
+
     r = client.post("/v1/jobs", content=gen(), headers={"content-type": "application/json"})
     _problem(r, 413)
     assert _n_jobs(app) == 0
@@ -171,9 +193,13 @@ def test_healthz_reports_stuck_jobs_as_degraded(env):
 # ------------------------------------------------------------------------------------- browser protections
 def test_security_headers_on_every_response(env):
     client, _, _ = env
-    for r in (client.get("/healthz"), client.get("/v1/objects/999"), client.get("/v1/objects/0"),
-              client.post("/v1/jobs", content=b"x" * (2 << 20), headers={"content-type": "application/json"}),
-              client.get("/docs")):
+    for r in (
+        client.get("/healthz"),
+        client.get("/v1/objects/999"),
+        client.get("/v1/objects/0"),
+        client.post("/v1/jobs", content=b"x" * (2 << 20), headers={"content-type": "application/json"}),
+        client.get("/docs"),
+    ):
         assert r.headers["x-content-type-options"] == "nosniff", r.request.url
         assert r.headers["x-frame-options"] == "DENY"
         assert "frame-ancestors 'none'" in r.headers["content-security-policy"]
@@ -183,8 +209,7 @@ def test_cross_site_form_posts_are_refused(env):
     client, executor, app = env
     stl = _stl(trimesh.creation.box(extents=(0.05, 0.09, 0.14)))
     form = {"units": "m", "mass_kg": "0.1"}
-    r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form,
-                    headers={"Origin": "http://evil.example"})
+    r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form, headers={"Origin": "http://evil.example"})
     _problem(r, 403, "cross-origin-request")
     r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form, headers={"Sec-Fetch-Site": "cross-site"})
     _problem(r, 403, "cross-origin-request")
@@ -195,8 +220,12 @@ def test_cross_site_form_posts_are_refused(env):
 
         assert s.scalar(sa.select(sa.func.count()).select_from(Object)) == 0
     # Same origin (the dashboard, Swagger UI) and non-browser clients (no Origin) pass.
-    r = client.post("/v1/objects", files={"file": ("b.stl", stl)}, data=form,
-                    headers={"Origin": "http://testserver", "Sec-Fetch-Site": "same-origin"})
+    r = client.post(
+        "/v1/objects",
+        files={"file": ("b.stl", stl)},
+        data=form,
+        headers={"Origin": "http://testserver", "Sec-Fetch-Site": "same-origin"},
+    )
     assert r.status_code == 201, r.text
     oid = r.json()["id"]
     r = client.post("/v1/jobs", json={"object_id": oid, "hand": "barrett"}, headers={"Origin": "https://evil.example"})
@@ -208,16 +237,19 @@ def test_cross_site_form_posts_are_refused(env):
 
 
 def test_allowed_origins_setting(tmp_path):
-    app = create_app(_settings(tmp_path, allowed_origins=["https://ui.example"]), executor=RecordingExecutor(),
-                     dashboard=False)
+    app = create_app(
+        _settings(tmp_path, allowed_origins=["https://ui.example"]), executor=RecordingExecutor(), dashboard=False
+    )
     with TestClient(app) as client:
         r = client.post("/v1/jobs", json={"object_id": 1, "hand": "barrett"}, headers={"Origin": "https://ui.example"})
         assert r.status_code == 422  # past the CSRF check (no such object)
 
 
 def _keyed_app(tmp_path, **kw):
-    return create_app(_settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"], **kw),
-                      executor=RecordingExecutor())
+    return create_app(
+        _settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"], **kw),
+        executor=RecordingExecutor(),
+    )
 
 
 def test_dashboard_cookie_holds_a_session_token_not_the_key(tmp_path):
@@ -242,10 +274,14 @@ def test_dashboard_cookie_holds_a_session_token_not_the_key(tmp_path):
         client.cookies.set(auth.COOKIE, "submit-key-1")  # the raw key is not a session
         assert client.get("/dashboard", follow_redirects=False).status_code in (303, 401)
     # Removing the key from the settings ends its sessions.
-    app2 = create_app(_settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["other-key"],
-                                session_secret="s3cret"), executor=RecordingExecutor())
-    app3 = create_app(_settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"],
-                                session_secret="s3cret"), executor=RecordingExecutor())
+    app2 = create_app(
+        _settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["other-key"], session_secret="s3cret"),
+        executor=RecordingExecutor(),
+    )
+    app3 = create_app(
+        _settings(tmp_path, api_keys_read=["read-key-1"], api_keys_submit=["submit-key-1"], session_secret="s3cret"),
+        executor=RecordingExecutor(),
+    )
     token = app3.state.sessions.issue("submit-key-1")
     assert app3.state.sessions.scope_of(token) == "submit"
     assert app2.state.sessions.scope_of(token) is None
@@ -255,10 +291,18 @@ def test_cookie_secure_behind_a_trusted_tls_proxy(tmp_path):
     from service.dashboard import auth
 
     with TestClient(_keyed_app(tmp_path, trusted_proxies=["testclient"])) as client:
-        r = client.post("/dashboard/login", data={"key": "read-key-1"}, headers={"X-Forwarded-Proto": "https"},
-                        follow_redirects=False)
+        r = client.post(
+            "/dashboard/login",
+            data={"key": "read-key-1"},
+            headers={"X-Forwarded-Proto": "https"},
+            follow_redirects=False,
+        )
         assert "secure" in r.headers["set-cookie"].lower()
     with TestClient(_keyed_app(tmp_path / "b")) as client:  # an untrusted peer's header is ignored
-        r = client.post("/dashboard/login", data={"key": "read-key-1"}, headers={"X-Forwarded-Proto": "https"},
-                        follow_redirects=False)
+        r = client.post(
+            "/dashboard/login",
+            data={"key": "read-key-1"},
+            headers={"X-Forwarded-Proto": "https"},
+            follow_redirects=False,
+        )
         assert r.cookies.get(auth.COOKIE) and "secure" not in r.headers["set-cookie"].lower()

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from sim.errors import InvalidSettings
 from sim.geometry import make_pose
 from sim.measures import C_LIMIT_M, C_LIMIT_RAD, deviation_score, measure_b, measure_c, pose_deviation
 from sim.trial import closing_speed, lift_duration, lift_velocity
 from sim.trial_settings import TrialSettings
-from sim.errors import InvalidSettings
 
 
 def test_measure_b_three_step_score():
@@ -34,17 +34,17 @@ def test_measure_b_follows_each_hands_hold_rule():
     assert barrett.hold_rule == SEED_HOLD_RULE
     b = barrett.hold_rule
     assert measure_b(["palm", "f1_proximal", "f3_distal"], rule=b) == 1.0
-    assert measure_b(["f1_proximal", "f1_distal"], rule=b) == 0.5      # one finger, two links: may dangle
+    assert measure_b(["f1_proximal", "f1_distal"], rule=b) == 0.5  # one finger, two links: may dangle
     assert measure_b(["f3_distal"], rule=b) == 0.0
     assert measure_b(["palm", "f1_proximal", "f3_distal"], held=False, rule=b) == 0.0
     j = jaw.hold_rule
     assert set(j.full_requires) <= set(jaw.link_names)
-    assert measure_b(["left_finger", "right_finger"], rule=j) == 1.0    # the two-pad pinch (seed rule: 0.5)
+    assert measure_b(["left_finger", "right_finger"], rule=j) == 1.0  # the two-pad pinch (seed rule: 0.5)
     assert measure_b(["hand", "left_finger", "right_finger"], rule=j) == 1.0
     assert measure_b(["hand", "left_finger"], rule=j) == 0.5
     assert measure_b(["right_finger"], rule=j) == 0.0 and measure_b(["hand"], rule=j) == 0.0
     assert measure_b(["left_finger", "right_finger"], held=False, rule=j) == 0.0
-    assert measure_b(["left_finger", "right_finger"]) == 0.5           # the seed's count for comparison
+    assert measure_b(["left_finger", "right_finger"]) == 0.5  # the seed's count for comparison
     with pytest.raises(ValueError):
         measure_b(2, rule=j)
 
@@ -71,7 +71,7 @@ def test_pose_deviation_is_frame_invariant():
     com = np.array([0.01, -0.02, 0.03])
     T0 = make_pose(rng.normal(size=3) * 0.1, Rotation.from_rotvec(rng.normal(size=3)))
     T1 = make_pose(rng.normal(size=3) * 0.1, Rotation.from_rotvec(rng.normal(size=3)))
-    H = make_pose(rng.normal(size=3), Rotation.from_rotvec(rng.normal(size=3)))   # another hand frame
+    H = make_pose(rng.normal(size=3), Rotation.from_rotvec(rng.normal(size=3)))  # another hand frame
     a = pose_deviation(T0, T1, com)
     b = pose_deviation(H @ T0, H @ T1, com)
     assert a == pytest.approx(b)
@@ -95,7 +95,7 @@ def test_closing_law_falls_linearly_and_stops_at_tau_m():
     assert np.allclose(np.diff(v) / np.diff(taus), -v0 / tau_m)
     assert closing_speed(tau_m, v0, tau_m) == 0.0
     assert closing_speed(5.0, v0, tau_m) == 0.0
-    assert closing_speed(-1.0, v0, tau_m) == v0   # a pulling load never speeds the motor past v0
+    assert closing_speed(-1.0, v0, tau_m) == v0  # a pulling load never speeds the motor past v0
 
 
 @pytest.mark.parametrize("height,v,a", [(0.1, 0.3, 3.0), (0.01, 0.3, 3.0), (0.2, 0.1, 1.0)])

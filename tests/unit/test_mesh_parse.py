@@ -29,8 +29,9 @@ def test_bounded_parse_gives_the_same_mesh_as_in_process(box_mesh):
 
 def test_wall_clock_limit_kills_the_child(box_mesh):
     with pytest.raises(InvalidMesh) as e:
-        parse_bounded(_stl(trimesh.creation.icosphere(subdivisions=6, radius=0.05)), file_type="stl", units="m",
-                      timeout_s=0.01)
+        parse_bounded(
+            _stl(trimesh.creation.icosphere(subdivisions=6, radius=0.05)), file_type="stl", units="m", timeout_s=0.01
+        )
     assert e.value.defect == "parse-timeout"
 
 

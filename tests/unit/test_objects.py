@@ -237,8 +237,11 @@ def test_canonical_bytes_round_trip_bit_for_bit():
     from sim.objects import canonical_mesh_bytes, mesh_sha256
 
     raw = trimesh.creation.icosphere(subdivisions=2, radius=0.0437)
-    raw.apply_transform(trimesh.transformations.compose_matrix(angles=Rotation.random(random_state=3).as_euler("xyz"),
-                                                                 translate=[0.0123, -0.0456, 0.0789]))
+    raw.apply_transform(
+        trimesh.transformations.compose_matrix(
+            angles=Rotation.random(random_state=3).as_euler("xyz"), translate=[0.0123, -0.0456, 0.0789]
+        )
+    )
     mesh = objects.validate_mesh(raw.vertices, raw.faces)  # full float64 coordinates, no text round trip
     again = load_mesh(canonical_mesh_bytes(mesh), file_type="off")
     np.testing.assert_array_equal(again.vertices, mesh.vertices)

@@ -27,9 +27,13 @@ def _obj_text(parts: list[trimesh.Trimesh], uv_seams: bool = False) -> bytes:
         lines.append(f"o convex_{k}")
         lines += [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in p.vertices]
         if uv_seams:
-            lines += [f"vt {(3 * i + c) % 7 / 7:.3f} {(3 * i + c) % 5 / 5:.3f}" for i in range(len(p.faces)) for c in range(3)]
-            lines += [f"f {a + 1 + offset}/{3 * i + 1} {b + 1 + offset}/{3 * i + 2} {c + 1 + offset}/{3 * i + 3}"
-                      for i, (a, b, c) in enumerate(p.faces)]
+            lines += [
+                f"vt {(3 * i + c) % 7 / 7:.3f} {(3 * i + c) % 5 / 5:.3f}" for i in range(len(p.faces)) for c in range(3)
+            ]
+            lines += [
+                f"f {a + 1 + offset}/{3 * i + 1} {b + 1 + offset}/{3 * i + 2} {c + 1 + offset}/{3 * i + 3}"
+                for i, (a, b, c) in enumerate(p.faces)
+            ]
         else:
             lines += [f"f {a + 1 + offset} {b + 1 + offset} {c + 1 + offset}" for a, b, c in p.faces]
         offset += len(p.vertices)
@@ -60,8 +64,14 @@ def l_decomposition() -> tuple[trimesh.Trimesh, list[trimesh.Trimesh]]:
     b.apply_translation([0.045, 0.045, 0.0])
     shape = trimesh.boolean.union([a, b], engine="manifold")
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(shape.vertices, shape.faces), threshold=0.05, max_convex_hull=8,
-                            resolution=2000, mcts_iterations=60, seed=0)
+    parts = coacd.run_coacd(
+        coacd.Mesh(shape.vertices, shape.faces),
+        threshold=0.05,
+        max_convex_hull=8,
+        resolution=2000,
+        mcts_iterations=60,
+        seed=0,
+    )
     pieces = [trimesh.Trimesh(np.asarray(v), np.asarray(f)) for v, f in parts]
     assert len(pieces) >= 2
     return shape, pieces
@@ -139,9 +149,27 @@ def test_cli_names_the_option(tmp_path: Path) -> None:
     mesh_path.write_bytes(_stl(trimesh.util.concatenate([handle, head])))
     grasp = tmp_path / "g.json"
     grasp.write_text('{"pose": [[1,0,0,0],[0,1,0,0],[0,0,1,0.3],[0,0,0,1]], "joints": {}}')
-    out = subprocess.run([sys.executable, "-m", "service", "trial", str(mesh_path), "--mass", "0.3", "--hand",
-                          "barrett", "--grasp", str(grasp), "--cache-dir", str(tmp_path / "cache")],
-                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "service",
+            "trial",
+            str(mesh_path),
+            "--mass",
+            "0.3",
+            "--hand",
+            "barrett",
+            "--grasp",
+            str(grasp),
+            "--cache-dir",
+            str(tmp_path / "cache"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert out.returncode == 2
     assert "several-bodies" in out.stderr and "--allow-multiple-bodies" in out.stderr
 
@@ -152,15 +180,21 @@ def test_api_accepts_touching_pieces_and_the_option(tmp_path: Path) -> None:
     from service.app import create_app
     from worker.settings import Settings
 
-    settings = Settings(database_url=f"sqlite:///{tmp_path}/api.db", redis_url=None, data_dir=tmp_path / "data",
-                        cache_dir=tmp_path / "cache")
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path}/api.db",
+        redis_url=None,
+        data_dir=tmp_path / "data",
+        cache_dir=tmp_path / "cache",
+    )
     pieces = _hammer_pieces()
     apart = [p.copy() for p in pieces]
     apart[1].apply_translation([0.0, 0.0, 0.05])
     with TestClient(create_app(settings, dashboard=False)) as client:
+
         def upload(data: bytes, **extra: str):
-            return client.post("/v1/objects", files={"file": ("hammer.obj", data)},
-                               data={"units": "m", "mass_kg": "0.3", **extra})
+            return client.post(
+                "/v1/objects", files={"file": ("hammer.obj", data)}, data={"units": "m", "mass_kg": "0.3", **extra}
+            )
 
         r = upload(_obj_text(pieces))
         assert r.status_code == 201, r.text

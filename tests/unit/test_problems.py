@@ -40,8 +40,14 @@ def test_problem_bodies():
     c = TestClient(_app())
     r = c.get("/ours")
     assert r.status_code == 409 and r.headers["content-type"] == PROBLEM_MEDIA_TYPE
-    assert r.json() == {"type": "urn:graspset:problem:job-finished", "title": "Conflict", "status": 409,
-                        "detail": "job x is already succeeded", "instance": "/ours", "job_status": "succeeded"}
+    assert r.json() == {
+        "type": "urn:graspset:problem:job-finished",
+        "title": "Conflict",
+        "status": 409,
+        "detail": "job x is already succeeded",
+        "instance": "/ours",
+        "job_status": "succeeded",
+    }
     r = c.get("/http")
     assert r.status_code == 418 and r.headers["x-tea"] == "1"
     assert r.json()["type"] == "urn:graspset:problem:im-a-teapot" and r.json()["detail"] == "short and stout"
@@ -53,8 +59,13 @@ def test_problem_bodies():
     assert r.status_code == 422 and body["type"] == "urn:graspset:problem:validation"
     assert body["errors"][0]["loc"] == ["path", "n"] and "path.n" in body["detail"]
     r = c.get("/absent")
-    assert r.status_code == 404 and r.json() == {"type": "urn:graspset:problem:not-found", "title": "Not Found",
-                                                 "status": 404, "detail": None, "instance": "/absent"}
+    assert r.status_code == 404 and r.json() == {
+        "type": "urn:graspset:problem:not-found",
+        "title": "Not Found",
+        "status": 404,
+        "detail": None,
+        "instance": "/absent",
+    }
     r = c.post("/ours")
     assert r.status_code == 405 and r.headers["content-type"] == PROBLEM_MEDIA_TYPE
     assert r.json()["type"] == "urn:graspset:problem:method-not-allowed" and "allow" in r.headers

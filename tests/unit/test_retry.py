@@ -18,7 +18,7 @@ def _op_error():
 def test_backoff_is_bounded_and_jittered():
     rng = random.Random(1)
     delays = [backoff_delay(n, base_s=0.5, cap_s=10, rng=rng) for n in range(12)]
-    assert all(0 <= d <= min(10, 0.5 * 2 ** n) for n, d in enumerate(delays))
+    assert all(0 <= d <= min(10, 0.5 * 2**n) for n, d in enumerate(delays))
     assert len({round(d, 6) for d in delays}) == len(delays)  # jittered: no two the same
     assert max(backoff_delay(30, cap_s=10, rng=rng) for _ in range(100)) <= 10
 
@@ -89,8 +89,11 @@ def _patch_tasks(monkeypatch, current, run_chunk):
 
     failed = []
     monkeypatch.setattr(rq_tasks, "_current", lambda: current)
-    monkeypatch.setattr(rq_tasks, "get_settings", lambda: Settings(transient_retry_window_s=0, retry_max=3,
-                                                                   crash_retry_base_s=0, database_url="sqlite://"))
+    monkeypatch.setattr(
+        rq_tasks,
+        "get_settings",
+        lambda: Settings(transient_retry_window_s=0, retry_max=3, crash_retry_base_s=0, database_url="sqlite://"),
+    )
     monkeypatch.setattr(jobs, "run_chunk", run_chunk)
     monkeypatch.setattr(jobs, "fail_job", lambda job_id, detail, *a, **k: failed.append(detail))
     return rq_tasks, failed
@@ -101,6 +104,7 @@ def test_an_outage_outlasting_the_window_refunds_the_retry(monkeypatch):
 
     def down(*a, **k):
         raise _op_error()
+
     rq_tasks, failed = _patch_tasks(monkeypatch, current, down)
     with pytest.raises(sqlalchemy.exc.OperationalError):
         rq_tasks.chunk("job", 0)
@@ -114,6 +118,7 @@ def test_a_timeout_on_the_last_attempt_fails_the_job_saying_so(monkeypatch):
 
     def slow(*a, **k):
         raise JobTimeoutException("Task exceeded maximum timeout value (10 seconds)")
+
     rq_tasks, failed = _patch_tasks(monkeypatch, current, slow)
     with pytest.raises(JobTimeoutException):
         rq_tasks.chunk("job", 0)

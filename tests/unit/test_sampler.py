@@ -74,7 +74,7 @@ def test_same_seed_same_candidates_and_prefix_property(box, barrett, pool):
 def test_every_free_face_and_roll_produces_candidates(pool, jaw_pool):
     # First-contact mode, Barrett on the 5 × 9 × 14 cm box: every face but the one on the table, every roll.
     faces = {c.face for c in pool}
-    assert faces == {"+x", "-x", "+y", "-y", "+z"}       # −z rests on the table: no hand fits below it
+    assert faces == {"+x", "-x", "+y", "-y", "+z"}  # −z rests on the table: no hand fits below it
     for face in faces:
         rolls = {round(c.roll_rad, 6) for c in pool if c.face == face}
         assert rolls == {round(r, 6) for r in COARSE.rolls_rad}, face
@@ -101,7 +101,7 @@ def test_no_candidate_starts_in_collision_or_below_the_table(box, cube, barrett,
 def test_palm_mode_puts_the_palm_surface_at_the_standoff(cube, jaw, jaw_pool):
     rays = approach_rays(cube.mesh, SamplerSettings())
     palm = palm_offset_m(jaw)
-    assert palm == pytest.approx(0.066)                        # franka_description hand.stl top (finger guides)
+    assert palm == pytest.approx(0.066)  # franka_description hand.stl top (finger guides)
     for c in jaw_pool:
         ray = rays[c.ray_index]
         z = c.grasp.pose[:3, 2]
@@ -117,7 +117,7 @@ def test_first_contact_mode_standoff_is_the_gap_to_first_touch(box, barrett, poo
         ray = rays[c.ray_index]
         z = c.grasp.pose[:3, 2]
         assert np.allclose(z, -ray.normal, atol=1e-12)
-        offset = ray.point - c.grasp.pose[:3, 3]                 # the hit point lies on the approach axis
+        offset = ray.point - c.grasp.pose[:3, 3]  # the hit point lies on the approach axis
         assert np.linalg.norm(np.cross(offset, z)) < 1e-9
         # Moving forward by the standoff plus 1 mm touches the object (or table); by standoff − 1 mm does not.
         for extra, expect in ((0.001, True), (-0.001, False)):

@@ -52,7 +52,7 @@ def test_antipodal_contacts_lie_in_both_friction_cones_on_a_box():
     half = math.atan(0.4)
     lo, hi = box.mesh.bounds
     for c in pool:
-        x = c.grasp.pose[:3, 0]                       # the closing axis
+        x = c.grasp.pose[:3, 0]  # the closing axis
         p1, p2 = c.point, c.contact2
         np.testing.assert_allclose(p2 - p1, c.width_m * x, atol=1e-9)
         on = [k for k in range(3) if min(abs(p1[k] - lo[k]), abs(p1[k] - hi[k])) < 1e-9]
@@ -60,10 +60,10 @@ def test_antipodal_contacts_lie_in_both_friction_cones_on_a_box():
         k = on[0]
         n1 = np.zeros(3)
         n1[k] = 1.0 if abs(p1[k] - hi[k]) < 1e-9 else -1.0
-        assert abs(p2[k] - (lo[k] if n1[k] > 0 else hi[k])) < 1e-9   # the opposite face
-        assert math.acos(min(1.0, float(-n1 @ x))) <= half + 1e-9     # inside p1's cone (inward normal −n1)
-        n2 = -n1                                                        # the opposite face's outward normal
-        assert math.acos(min(1.0, float(n2 @ x))) <= half + 1e-9      # inside p2's cone
+        assert abs(p2[k] - (lo[k] if n1[k] > 0 else hi[k])) < 1e-9  # the opposite face
+        assert math.acos(min(1.0, float(-n1 @ x))) <= half + 1e-9  # inside p1's cone (inward normal −n1)
+        n2 = -n1  # the opposite face's outward normal
+        assert math.acos(min(1.0, float(n2 @ x))) <= half + 1e-9  # inside p2's cone
         assert c.width_m <= 0.08 - 0.002
         centre = c.grasp.pose[:3, 3] + hand.tcp_z_m * c.grasp.pose[:3, 2]
         np.testing.assert_allclose(centre, 0.5 * (p1 + p2), atol=1e-9)
@@ -74,24 +74,32 @@ def test_antipodal_contacts_lie_in_both_friction_cones_on_a_box():
 def test_near_duplicates_are_merged_and_counted():
     box = prepare_object(make_box(), mass_kg=0.175)
     hand = get_hand("barrett")
-    dense = SamplerSettings(grid_spacing_m=0.002, standoff_mode="palm", faces=("+z",), rolls_rad=(0.0,),
-                            standoffs_m=(0.01,), preshapes=({"spread": 0.0},))
+    dense = SamplerSettings(
+        grid_spacing_m=0.002,
+        standoff_mode="palm",
+        faces=("+z",),
+        rolls_rad=(0.0,),
+        standoffs_m=(0.01,),
+        preshapes=({"spread": 0.0},),
+    )
     summary: dict = {}
     pool = sample_candidate_pool(box, hand, None, np.random.default_rng(0), dense, summary=summary)
     assert summary["merged_duplicates"] > 0
     origins = np.array([c.grasp.pose[:3, 3] for c in pool])
     d = np.linalg.norm(origins[:, None] - origins[None], axis=2) + np.eye(len(pool))
     assert d.min() > 0.005
-    off = sample_candidate_pool(box, hand, None, np.random.default_rng(0),
-                                SamplerSettings(**{**dense.__dict__, "dedup_position_m": 0.0}))
+    off = sample_candidate_pool(
+        box, hand, None, np.random.default_rng(0), SamplerSettings(**{**dense.__dict__, "dedup_position_m": 0.0})
+    )
     assert len(off) == len(pool) + summary["merged_duplicates"]
 
 
 def test_openrave_provenance_and_surface_rays():
     mug = prepare_object(make_mug(), mass_kg=0.08)
     hand = get_hand("barrett")
-    pool = sample_candidate_pool(mug, hand, 20, np.random.default_rng(2),
-                                 SamplerSettings(surface_rays=200, faces=("+z",)))
+    pool = sample_candidate_pool(
+        mug, hand, 20, np.random.default_rng(2), SamplerSettings(surface_rays=200, faces=("+z",))
+    )
     assert {c.face for c in pool} <= {"+z", "surface"} and "surface" in {c.face for c in pool}
     for c in pool:
         prov = c.provenance()
@@ -113,5 +121,7 @@ def test_prefilter_needs_two_opposing_fingers():
     r = prefilter(scene, jaw, air)
     assert not r.passed and r.reason == "closes on air"
     barrett = get_hand("barrett")
-    r = prefilter(KinematicScene(box, barrett), barrett, Grasp(make_pose([0, 0, 0.6], Rotation.from_euler("x", math.pi)), {}))
+    r = prefilter(
+        KinematicScene(box, barrett), barrett, Grasp(make_pose([0, 0, 0.6], Rotation.from_euler("x", math.pi)), {})
+    )
     assert not r.passed and r.reason == "closes on air"

@@ -13,8 +13,8 @@ TABLE = [
     {"sa": 0.10, "dbu": 0.90, "dcu": 0.80, "db": 1.0},
     {"sa": 0.50, "dbu": 0.85, "dcu": 0.99, "db": 0.5},
     {"sa": 0.20, "dbu": 1.00, "dcu": 0.60, "db": 1.0},
-    {"sa": 0.40, "dbu": None, "dcu": 0.95, "db": 0.0},   # stopped early: no DbU
-    {"sa": 0.00, "dbu": 0.92, "dcu": 0.80, "db": 1.0},   # ties with row 1 on DcU
+    {"sa": 0.40, "dbu": None, "dcu": 0.95, "db": 0.0},  # stopped early: no DbU
+    {"sa": 0.00, "dbu": 0.92, "dcu": 0.80, "db": 1.0},  # ties with row 1 on DcU
     {"sa": 0.60, "dbu": 0.10, "dcu": 0.05, "db": 0.0},
     {"sa": 0.25, "dbu": 0.99, "dcu": float("nan"), "db": 1.0},
 ]
@@ -66,8 +66,9 @@ def test_empty_table_and_nothing_passing():
     assert SelectionRule.parse("DcU|DbU>1.5").apply(TABLE) == []
 
 
-@pytest.mark.parametrize("text", ["", "DcU|", "DcU|DbU=>0.9", "DcU|DbU>=high", "Dc U", "|DbU>=0.9", "DcU:up",
-                                  "DcU|DbU>=0.9|"])
+@pytest.mark.parametrize(
+    "text", ["", "DcU|", "DcU|DbU=>0.9", "DcU|DbU>=high", "Dc U", "|DbU>=0.9", "DcU:up", "DcU|DbU>=0.9|"]
+)
 def test_parse_errors_are_clear_sim_errors(text):
     with pytest.raises(SimError) as info:
         SelectionRule.parse(text)

@@ -17,7 +17,10 @@ def test_paper_profile_is_section_v_a():
     assert paper.breakaway is False and paper.use_grasp_targets is True
     assert default == TrialSettings() and default.breakaway is True and default.use_grasp_targets is False
     assert paper.replace(breakaway=True, use_grasp_targets=False) == default
-    assert TrialSettings.profile("paper", dt=0.0005).dt == 0.0005 and TrialSettings.profile("paper", dt=0.0005).breakaway is False
+    assert (
+        TrialSettings.profile("paper", dt=0.0005).dt == 0.0005
+        and TrialSettings.profile("paper", dt=0.0005).breakaway is False
+    )
     with pytest.raises(InvalidSettings, match="unknown trial settings profile"):
         TrialSettings.profile("fast")
 
@@ -37,7 +40,7 @@ def test_worker_builds_the_jobs_profile_with_its_overrides():
 
     s = _trial_settings({"profile": "paper", "trial": {"lift_height_m": 0.05}})
     assert s.breakaway is False and s.use_grasp_targets and s.lift_height_m == 0.05
-    assert _trial_settings({}) == TrialSettings()      # jobs stored before profiles existed
+    assert _trial_settings({}) == TrialSettings()  # jobs stored before profiles existed
     assert _policy({}, True).infeasible_as_failure is False
     assert _policy({"uncertainty": {"infeasible_as_failure": True}}, True).infeasible_as_failure is True
 

@@ -42,7 +42,7 @@ def test_directions_are_uniform():
     for v in (dp, dr):
         u = v / np.linalg.norm(v, axis=1, keepdims=True)
         np.testing.assert_allclose(u.mean(axis=0), 0.0, atol=0.02)
-        np.testing.assert_allclose((u ** 2).mean(axis=0), 1 / 3, atol=0.01)
+        np.testing.assert_allclose((u**2).mean(axis=0), 1 / 3, atol=0.01)
         # Uniform on the sphere ⇒ each coordinate is uniform on [−1, 1] (Archimedes).
         assert stats.kstest(u[:, 2], stats.uniform(loc=-1, scale=2).cdf).pvalue > 1e-3
 

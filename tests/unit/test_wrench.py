@@ -20,8 +20,10 @@ from sim.wrench import characteristic_length, contact_wrenches, epsilon_from_wre
 
 
 def _contacts(points, normals, other="object"):
-    return [Contact(link=f"l{i}", other=other, point=np.asarray(p, float), normal=np.asarray(n, float))
-            for i, (p, n) in enumerate(zip(points, normals))]
+    return [
+        Contact(link=f"l{i}", other=other, point=np.asarray(p, float), normal=np.asarray(n, float))
+        for i, (p, n) in enumerate(zip(points, normals))
+    ]
 
 
 def _ray_lp(W: np.ndarray, d: np.ndarray) -> float:
@@ -45,9 +47,9 @@ def _enumerated_inradius(W: np.ndarray) -> tuple[float, np.ndarray]:
     best, best_n = np.inf, None
     combos = np.array(list(itertools.combinations(range(len(W)), 6)))
     for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
-        A = W[chunk]                                    # (k, 6, 6)
+        A = W[chunk]  # (k, 6, 6)
         ok = np.abs(np.linalg.det(A)) > 1e-12
-        a = np.linalg.solve(A[ok], np.ones((ok.sum(), 6, 1)))[..., 0]   # a·w = 1 through the 6 wrenches
+        a = np.linalg.solve(A[ok], np.ones((ok.sum(), 6, 1)))[..., 0]  # a·w = 1 through the 6 wrenches
         supporting = np.all(W @ a.T <= 1 + 1e-9, axis=0)
         if not supporting.any():
             continue
@@ -173,10 +175,10 @@ def test_more_friction_never_lowers_epsilon():
 
 def test_degenerate_wrench_sets():
     assert epsilon_from_wrenches(np.zeros((10, 6))) == 0.0
-    assert epsilon_from_wrenches(np.eye(6)) == 0.0                 # 6 points cannot enclose the origin
+    assert epsilon_from_wrenches(np.eye(6)) == 0.0  # 6 points cannot enclose the origin
     W = np.vstack([np.eye(6), -np.eye(6)])
-    assert epsilon_from_wrenches(W) == pytest.approx(1 / np.sqrt(6), rel=1e-9)   # cross-polytope
-    W[:, 5] = 0.0                                                  # flat: rank 5
+    assert epsilon_from_wrenches(W) == pytest.approx(1 / np.sqrt(6), rel=1e-9)  # cross-polytope
+    W[:, 5] = 0.0  # flat: rank 5
     assert epsilon_from_wrenches(W) == 0.0
 
 
@@ -193,9 +195,10 @@ def test_per_link_cap_keeps_a_flat_patch_exact():
     # at its 4 farthest points keeps the corners, so ε is unchanged (wrenches are linear in the contact point).
     grid = [(0.025, y, z) for y in (-0.01, 0.0, 0.01) for z in (-0.01, 0.0, 0.01)]
     corners = [(-0.025, y, z) for y in (-0.01, 0.01) for z in (-0.01, 0.01)]
-    contacts = [Contact("left", "object", np.array(p), np.array([1.0, 0, 0])) for p in grid] + \
-               [Contact("right", "object", np.array(p), np.array([-1.0, 0, 0])) for p in corners]
+    contacts = [Contact("left", "object", np.array(p), np.array([1.0, 0, 0])) for p in grid] + [
+        Contact("right", "object", np.array(p), np.array([-1.0, 0, 0])) for p in corners
+    ]
     full = ferrari_canny(contacts, mu=0.5, char_length=0.05, max_per_link=None)
     capped = ferrari_canny(contacts, mu=0.5, char_length=0.05)
     assert full > 0 and capped == pytest.approx(full, rel=1e-9)
-    assert ferrari_canny(contacts, mu=0.5, char_length=0.05, max_per_link=1) == 0.0   # two points: no closure
+    assert ferrari_canny(contacts, mu=0.5, char_length=0.05, max_per_link=1) == 0.0  # two points: no closure
