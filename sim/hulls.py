@@ -6,13 +6,14 @@ shape directory (:func:`shape_dir`) keyed by their exact input, so a freshly for
 
 from __future__ import annotations
 
-import hashlib
 import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import trimesh
+
+from .cache import content_key, write_atomic
 
 
 def shape_dir() -> Path:
@@ -32,9 +33,8 @@ def reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int = 256) -> tr
     the hull rebuilt from the stored arrays, so a computed and a loaded hull are the same bits.
     """
     pts = np.ascontiguousarray(points, dtype=np.float64)
-    h = hashlib.sha256(pts.tobytes())
-    h.update(np.array([tol_m, max_vertices], dtype=np.float64).tobytes())
-    path = shape_dir() / "hulls" / f"{h.hexdigest()[:32]}.npz"
+    key = content_key(pts.tobytes(), np.array([tol_m, max_vertices], dtype=np.float64).tobytes())
+    path = shape_dir() / "hulls" / f"{key}.npz"
     try:
         with np.load(path) as data:
             return trimesh.Trimesh(vertices=data["vertices"], faces=data["faces"], process=False)
@@ -44,10 +44,7 @@ def reduce_hull(points: np.ndarray, tol_m: float, max_vertices: int = 256) -> tr
         hull = _reduce_hull(pts, tol_m, max_vertices)
     vertices, faces = np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int64)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
-        np.savez(tmp, vertices=vertices, faces=faces)
-        os.replace(tmp, path)
+        write_atomic(path, lambda fh: np.savez(fh, vertices=vertices, faces=faces))
     except OSError:
         pass  # a read-only temp dir only costs the recomputation
     return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)

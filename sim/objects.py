@@ -18,8 +18,6 @@ import hashlib
 import io
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -27,6 +25,7 @@ from typing import Any, cast
 import numpy as np
 import trimesh
 
+from .cache import write_atomic
 from .errors import InvalidMesh, InvalidSettings
 
 #: Default hand–object / object–table Coulomb coefficients: seed Table II, static, Pop-Tarts box (finger tip 0.50,
@@ -524,19 +523,10 @@ def convex_decomposition(
         parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **COACD_PARAMS)
         pieces = tuple(trimesh.Trimesh(np.asarray(v, float), np.asarray(f, np.int64), process=False) for v, f in parts)
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            arrays = {"n": np.array(len(pieces))}
+            arrays: dict[str, Any] = {"n": np.array(len(pieces))}
             for i, p in enumerate(pieces):
                 arrays[f"v{i}"], arrays[f"f{i}"] = np.asarray(p.vertices), np.asarray(p.faces)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-            try:
-                with os.fdopen(fd, "wb") as fh:
-                    np.savez(fh, **cast(dict[str, Any], arrays))
-                os.replace(tmp, path)
-            except BaseException:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-                raise
+            write_atomic(path, lambda fh: np.savez(fh, **arrays))
     _DECOMPOSITION_MEMO[key] = pieces
     while len(_DECOMPOSITION_MEMO) > _DECOMPOSITION_MEMO_SIZE:
         _DECOMPOSITION_MEMO.pop(next(iter(_DECOMPOSITION_MEMO)))

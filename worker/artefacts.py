@@ -1,15 +1,15 @@
 """Where the per-grasp pictures live: ``<data_dir>/artefacts/<job_id>/grasp-<rank:03d>.glb|.png``.
 
 Written by the worker (:mod:`worker.visual_jobs`, which needs ``sim``/dartpy), read by the API's dashboard. This
-module imports nothing of ours so the API process can use it without dartpy.
+module imports only :mod:`sim.cache` (standard library) of ours, so the API process can use it without dartpy.
 """
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from pathlib import Path
+
+from sim.cache import write_atomic
 
 KINDS = ("glb", "png")
 _JOB_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
@@ -33,19 +33,8 @@ def artefact_path(data_dir: str | Path, job_id: str, rank: int, kind: str) -> Pa
 
 def write_artefact(data_dir: str | Path, job_id: str, rank: int, kind: str, data: bytes) -> Path:
     """Write atomically (temp file + rename) so a reader never sees a half-written GLB."""
-    path = artefact_path(data_dir, job_id, rank, kind)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=f".{kind}")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; the API may run as another user on a shared volume
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    # 0644: the API may run as another user on a shared volume
+    return write_atomic(artefact_path(data_dir, job_id, rank, kind), lambda f: f.write(data), mode=0o644)
 
 
 def read_artefact(data_dir: str | Path, job_id: str, rank: int, kind: str) -> bytes | None:
