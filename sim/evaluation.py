@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InvalidSettings, SimError
-from .stats import wilson_interval
+from .stats import mean_se, wilson_interval
 from .uncertainty import E_P_DEFAULT_M, E_R_DEFAULT_RAD, perturbation_matrix, sample_error
 
 #: Stages at which an evaluation can stop before ``n_samples`` perturbed trials.
@@ -187,15 +187,6 @@ def _measures(result: Any) -> tuple[float, float, float]:
     return float(result.measure_b), float(result.measure_c), float(result.measure_c_max)
 
 
-def _mean_se(values: list[float]) -> tuple[float | None, float | None]:
-    if not values:
-        return None, None
-    a = np.asarray(values, dtype=float)
-    mean = float(a.mean())
-    se = float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) >= 2 else None
-    return mean, se
-
-
 def evaluate_grasp(
     obj: Any,
     hand: Any,
@@ -237,9 +228,9 @@ def evaluate_grasp(
     counts = {"run": 0, "infeasible": 0, "diverged": 0}  # perturbed trials
 
     def score(stopped: str | None) -> GraspScore:
-        dbu, dbu_se = _mean_se(bs)
-        dcu, dcu_se = _mean_se(cs)
-        dcu_max, dcu_max_se = _mean_se(cms)
+        dbu, dbu_se = mean_se(bs)
+        dcu, dcu_se = mean_se(cs)
+        dcu_max, dcu_max_se = mean_se(cms)
         return GraspScore(
             db=db,
             dc=dc,

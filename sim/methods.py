@@ -21,7 +21,6 @@ trials' perturbations and draws the rest from the same generator afterwards (aft
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,6 +32,7 @@ from .errors import InvalidSettings
 from .evaluation import STOP_PREFILTER, EvaluationPolicy, GraspScore, evaluate_grasp
 from .grasp import Grasp
 from .static_grasp import StaticSettings, close_static, prefilter, static_epsilon
+from .stats import mean_se
 from .uncertainty import perturbation_matrix, sample_perturbation
 from .wrench import DEFAULT_CONE_EDGES, characteristic_length, ferrari_canny
 
@@ -60,13 +60,6 @@ def parse_methods(value: str | frozenset[str] | set[str] | list[str]) -> frozens
             f"unknown methods {sorted(unknown)}; choose from {', '.join(METHOD_ORDER)}, 'all', 'default'"
         )
     return frozenset(names)
-
-
-def _mean_se(values: list[float]) -> tuple[float | None, float | None]:
-    if not values:
-        return None, None
-    a = np.asarray(values, dtype=float)
-    return float(a.mean()), (float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) >= 2 else None)
 
 
 @dataclass
@@ -211,7 +204,7 @@ def evaluate_candidate(
                 for i in sorted(eps_by_trial)
                 if i >= 1 and (policy.infeasible_as_failure or not infeasible_by_trial.get(i, False))
             ]
-            scores.dau, scores.dau_se = _mean_se(perturbed)
+            scores.dau, scores.dau_se = mean_se(perturbed)
         scores.trials = [
             {
                 "index": t.index,
@@ -247,6 +240,6 @@ def evaluate_candidate(
                 if policy.infeasible_as_failure or not r.start_in_collision
             ]
             scores.static_trials += len(closed)
-            scores.sau, scores.sau_se = _mean_se(values)
+            scores.sau, scores.sau_se = mean_se(values)
     scores.wall_time_s = time.perf_counter() - t0
     return scores

@@ -1,4 +1,5 @@
-"""Small statistics for reporting scores: the Wilson score interval of a binomial proportion.
+"""Small statistics for reporting scores: the mean with its standard error, and the Wilson score interval of a binomial
+proportion.
 
 Issue 8, item 6: every scored grasp reports p = the share of its perturbed trials that held the object (B > 0) with
 a 95 % interval. The Wilson interval (Wilson 1927, "Probable inference, the law of succession, and statistical
@@ -9,6 +10,9 @@ inference", JASA 22:209–212; recommended over the Wald interval by Brown, Cai 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+
+import numpy as np
 
 Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile (two-sided 95 %)
 
@@ -25,3 +29,12 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     centre = (k + z2 / 2.0) / (n + z2)
     half = z / (n + z2) * math.sqrt(k * (n - k) / n + z2 / 4.0)
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mean_se(values: Sequence[float]) -> tuple[float | None, float | None]:
+    """``(mean, standard error)`` of a sample: SE = s/sqrt(n) with the sample standard deviation s (ddof = 1);
+    ``(None, None)`` for no values and SE None for one value."""
+    if not values:
+        return None, None
+    a = np.asarray(values, dtype=float)
+    return float(a.mean()), (float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) >= 2 else None)
