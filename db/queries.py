@@ -97,18 +97,6 @@ def object_by_sha256(session: Session, sha256: str) -> Object | None:
     return session.scalars(sa.select(Object).where(Object.sha256 == sha256)).one_or_none()
 
 
-def list_objects(session: Session, *, limit: int = 100, offset: int = 0) -> list[Object]:
-    """Objects, newest first; ``mesh_bytes`` is deferred (not loaded) for listing."""
-    stmt = (
-        sa.select(Object)
-        .options(sa.orm.defer(Object.mesh_bytes))
-        .order_by(Object.id.desc())
-        .limit(limit)
-        .offset(offset)
-    )
-    return list(session.scalars(stmt))
-
-
 # ------------------------------------------------------------------------------------------------------- hands
 def get_hand(session: Session, name: str) -> Hand | None:
     return session.scalars(sa.select(Hand).where(Hand.name == name)).one_or_none()
@@ -116,19 +104,6 @@ def get_hand(session: Session, name: str) -> Hand | None:
 
 def list_hands(session: Session) -> list[Hand]:
     return list(session.scalars(sa.select(Hand).order_by(Hand.name)))
-
-
-def ensure_hand(session: Session, name: str, **fields: Any) -> Hand:
-    """The hand row named ``name``, created if missing; given ``fields`` (``joint_names``, ``spec`` …) are set."""
-    stmt = _insert(session, Hand).values(
-        name=name, version=fields.get("version", "1"), created_at=utcnow(), description=fields.get("description")
-    )
-    session.execute(stmt.on_conflict_do_nothing(index_elements=["name"]))
-    hand = session.scalars(sa.select(Hand).where(Hand.name == name)).one()
-    for key, value in fields.items():
-        if value is not None and getattr(hand, key) != value:
-            setattr(hand, key, value)
-    return hand
 
 
 # -------------------------------------------------------------------------------------------------------- jobs
@@ -568,13 +543,16 @@ def get_grasp_set(session: Session, grasp_set_id: int) -> GraspSet | None:
     return session.scalars(stmt).one_or_none()
 
 
-def grasp_set_for_job(session: Session, job_id: str) -> GraspSet | None:
+def grasp_set_members(session: Session, grasp_set_id: int, limit: int | None = None) -> list[tuple[int, Candidate]]:
+    """``(rank, candidate)`` of a grasp set's members, best first (rank 1); the first ``limit`` if given."""
     stmt = (
-        sa.select(GraspSet)
-        .where(GraspSet.job_id == job_id)
-        .options(selectinload(GraspSet.members).selectinload(GraspSetMember.candidate))
+        sa.select(GraspSetMember.rank, Candidate)
+        .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
+        .where(GraspSetMember.grasp_set_id == grasp_set_id)
+        .order_by(GraspSetMember.rank)
+        .limit(limit)
     )
-    return session.scalars(stmt).one_or_none()
+    return [(rank, c) for rank, c in session.execute(stmt).all()]
 
 
 def grasp_set_id_for_job(session: Session, job_id: str) -> int | None:

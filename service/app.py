@@ -3,13 +3,12 @@
 On start-up the lifespan applies the migrations (``settings.auto_migrate``), opens the database and the executor
 (RQ on Redis when ``GRASPSET_REDIS_URL`` is set, else the embedded local process pool) and puts them on
 ``app.state`` (``db``, ``settings``, ``executor``, ``api_keys``) for the routes and the dashboard. The API process
-imports ``db``, ``worker.settings`` and ``worker.enqueue`` only — never the simulator (``sim.engine``/dartpy);
-``sim.objects`` (trimesh) is used to validate uploads.
+imports ``db`` and the enqueue side of ``worker`` (``settings``, ``commands``, ``spec``) only — never the simulator
+(``sim.engine``/dartpy); the pure ``sim`` modules validate uploads and job bodies.
 """
 
 from __future__ import annotations
 
-import importlib
 import logging
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -40,7 +39,7 @@ def _secret_values(keys: Any) -> tuple[str, ...]:
 
 
 def _make_executor(settings: Any) -> Any:
-    from worker.enqueue import make_executor
+    from worker.commands import make_executor
 
     return make_executor(settings)
 
@@ -172,14 +171,6 @@ def _install_docs(app: FastAPI) -> None:
 
 
 def _install_dashboard(app: FastAPI) -> None:
-    try:
-        module = importlib.import_module("service.dashboard")
-    except ModuleNotFoundError as exc:  # the dashboard package is optional for the API
-        if exc.name != "service.dashboard":
-            raise
-        return
-    install = getattr(module, "install", None)
-    if install is None:
-        log.warning("service.dashboard has no install(app); dashboard not mounted")
-        return
+    from service.dashboard import install
+
     install(app)

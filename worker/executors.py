@@ -16,7 +16,6 @@ import concurrent.futures as cf
 import importlib
 import logging
 import multiprocessing as mp
-import os
 import queue as queue_mod
 import threading
 import time
@@ -84,7 +83,9 @@ class RQExecutor(Executor):
         if not settings.redis_url and connection is None:
             raise ValueError("RQExecutor needs settings.redis_url")
         self.settings = settings
-        self.connection = connection or Redis.from_url(settings.redis_url, socket_timeout=30, health_check_interval=30)
+        self.connection = connection or Redis.from_url(
+            str(settings.redis_url), socket_timeout=30, health_check_interval=30
+        )
         self.queue = Queue(settings.queue_name, connection=self.connection, serializer=JSONSerializer)
 
     def _options(self, rq_id: str, retry: bool = True) -> dict[str, Any]:
@@ -128,6 +129,8 @@ class RQExecutor(Executor):
             return None
 
     def cancel_job(self, job_id: str, n_chunks: int | None = None) -> None:
+        """Cancel the job's entries still waiting in Redis (plan, finalize and ``n_chunks`` chunks; the count is read
+        from the database when not given)."""
         from rq.job import JobStatus as RQStatus
 
         if n_chunks is None:
@@ -163,14 +166,11 @@ def _db_n_chunks(database_url: str, job_id: str) -> int:
 
 
 # ---------------------------------------------------------------------------------------------------- local
-def _apply_settings_env(env: dict[str, str]) -> None:
-    """Pool-process initializer: exactly the parent's GRASPSET_* environment, and settings read afresh."""
-    for k in [k for k in os.environ if k.startswith("GRASPSET_") and k not in env]:
-        del os.environ[k]
-    os.environ.update(env)
-    from .settings import get_settings
+def _use_parent_settings(settings: Settings) -> None:
+    """Pool-process initializer: the executor's settings are the process settings (``get_settings()``)."""
+    from .settings import use_settings
 
-    get_settings.cache_clear()
+    use_settings(settings)
 
 
 @dataclass
@@ -207,15 +207,14 @@ class LocalExecutor(Executor):
         self._driver.start()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
-        # The fork server may have been started earlier (by another executor or the upload parser) with another
-        # environment; pool processes take this executor's GRASPSET_* variables explicitly.
-        env = {k: v for k, v in os.environ.items() if k.startswith("GRASPSET_")}
+        # The fork server may have been started earlier (by another executor or the upload parser) with other
+        # settings; pool processes take this executor's settings explicitly.
         return cf.ProcessPoolExecutor(
             self.n_workers,
             mp_context=self._ctx,
             max_tasks_per_child=self.settings.local_max_tasks_per_child,
-            initializer=_apply_settings_env,
-            initargs=(env,),
+            initializer=_use_parent_settings,
+            initargs=(self.settings,),
         )
 
     # -- interface
@@ -301,6 +300,7 @@ class LocalExecutor(Executor):
     def _collect(self, task: _Task) -> bool:
         """Handle a finished task; True if the pool broke (a process died)."""
         fut = task.future
+        assert fut is not None  # only submitted tasks are collected
         if fut.cancelled():
             return False
         exc = fut.exception()
@@ -342,14 +342,10 @@ class LocalExecutor(Executor):
     def _fail_job(self, task: _Task, exc: BaseException) -> None:
         from db.queries import mark_job_failed
 
+        from .errors import job_problem
         from .runtime import get_database
 
-        error = {
-            "type": "about:blank",
-            "title": "job step failed",
-            "status": 500,
-            "detail": f"{task.path}{task.args[:2]}: {type(exc).__name__}: {exc}",
-        }
+        error = job_problem("job step failed", 500, f"{task.path}{task.args[:2]}: {type(exc).__name__}: {exc}")
         with get_database(self.database_url).write() as s:
             mark_job_failed(s, task.job_id, error)
 

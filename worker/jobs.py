@@ -16,30 +16,33 @@ execution (RQ is at-least-once) never duplicates or loses rows:
 from __future__ import annotations
 
 import logging
-import math
 import os
 import socket
 import time
 import traceback
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import sqlalchemy as sa
+from sqlalchemy.orm import Session
 
 from db import queries
 from db.models import Candidate, CandidateStatus, ChunkStatus, Hand, Job, JobStatus, Object
 from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
-from .job_settings import EFFECTIVE_KEY
+from .errors import JobLimitError, job_problem
 from .retry import is_transient, retry_transient
 from .runtime import get_database
 from .settings import Settings, get_settings
+from .sim_inputs import load_object_model
+from .spec import EFFECTIVE_KEY, JobSettings
+from .versions import software_versions
+
+__all__ = ["candidate_record", "fail_job", "finalize_job", "load_object_model", "plan_job", "preload", "run_chunk"]
 
 log = logging.getLogger(__name__)
-
-# Per-process caches (a process serves one object most of the time; RQ forks a fresh horse per chunk anyway).
-_object_cache: dict[tuple[int, str], Any] = {}
 
 
 def preload() -> None:
@@ -53,10 +56,7 @@ def preload() -> None:
     import sim.selection
     import sim.trial_settings  # noqa: F401
 
-    try:
-        from . import visual_jobs  # noqa: F401
-    except ImportError:
-        pass
+    from . import visual_jobs  # noqa: F401
 
 
 def _db(database_url: str | None) -> tuple[Database, Settings]:
@@ -66,56 +66,6 @@ def _db(database_url: str | None) -> tuple[Database, Settings]:
 
 def _worker_name(worker: str | None) -> str:
     return worker or f"{socket.gethostname()}:{os.getpid()}"
-
-
-def load_object_model(row: Object, settings: Settings):
-    """The ``sim.objects.ObjectModel`` of an object row, rebuilt from the stored canonical mesh (cached per process;
-    the convex decomposition is cached on local disk in ``settings.cache_dir``)."""
-    from sim.objects import load_mesh, prepare_object
-
-    # Keyed by everything the model is built from: another database (or a re-stored row) with the same id and mesh
-    # but another mass or friction must not get a stale model.
-    key = (row.id, row.sha256, row.mass_kg, row.mu_hand, row.mu_table, row.rest, row.name)
-    model = _object_cache.get(key)
-    if model is None:
-        # validated at ingest (with the uploader's allow_multiple_bodies choice): accept what was stored
-        mesh = load_mesh(row.mesh_bytes, file_type=row.mesh_format, units="m", allow_multiple_bodies=True)
-        model = prepare_object(
-            mesh,
-            mass_kg=row.mass_kg,
-            mu_hand=row.mu_hand,
-            mu_table=row.mu_table,
-            rest=row.rest,
-            cache_dir=settings.cache_dir,
-            name=row.name,
-        )
-        _object_cache.clear()
-        _object_cache[key] = model
-    return model
-
-
-def _policy(job_settings: dict[str, Any], keep_trials: bool):
-    from sim.evaluation import EvaluationPolicy
-
-    unc = job_settings.get("uncertainty", {})
-    et = job_settings.get("early_termination", {})
-    return EvaluationPolicy(
-        n_samples=int(unc.get("n_samples", 100)),
-        e_p_m=float(unc.get("e_p_mm", 5.0)) / 1000.0,
-        e_r_rad=math.radians(float(unc.get("e_r_deg", 5.0))),
-        early_termination=bool(et.get("enabled", True)),
-        stage2_samples=int(et.get("stage2_samples", 10)),
-        stage2_threshold=float(et.get("stage2_threshold", 0.9)),
-        prefilter=bool(et.get("prefilter", True)),
-        keep_trials=keep_trials,
-        infeasible_as_failure=bool(unc.get("infeasible_as_failure", False)),
-    )
-
-
-def _trial_settings(job_settings: dict[str, Any]):
-    from sim.trial_settings import TrialSettings
-
-    return TrialSettings.profile(job_settings.get("profile") or "default", **(job_settings.get("trial") or {}))
 
 
 def _timeout_exceptions() -> tuple[type[BaseException], ...]:
@@ -144,12 +94,6 @@ def _write_retrying(db: Database, settings: Settings, what: str, fn) -> Any:
     )
 
 
-def _worker_versions() -> dict[str, str]:
-    from .enqueue import software_versions
-
-    return software_versions()
-
-
 # --------------------------------------------------------------------------------------------------------- plan
 def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
     """Sample and store the job's candidates and chunks (once). Returns ``{"chunks": [indices still to run]}``."""
@@ -164,11 +108,7 @@ def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
         problem = _settings_problem(job.settings, settings)
         if problem is not None:  # bad science settings fail the job at once (no retry can fix them)
             with db.write() as s:
-                queries.mark_job_failed(
-                    s,
-                    job_id,
-                    {"type": "about:blank", "title": "invalid job settings", "status": 422, "detail": problem},
-                )
+                queries.mark_job_failed(s, job_id, job_problem("invalid job settings", 422, problem))
             return {"chunks": []}
         _sample_and_store(db, settings, job_id)
     with db.session() as s:
@@ -184,35 +124,29 @@ def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
     return {"chunks": chunks}
 
 
-def _settings_problem(job_settings: dict[str, Any], settings: Settings) -> str | None:
-    """Why the job's trial / sampler / evaluation settings cannot be built (None if they can)."""
-    from sim.errors import SimError
-    from sim.sampler import SamplerSettings
-
-    from .limits import JobLimitError, check_job
+def _settings_problem(stored: dict[str, Any], settings: Settings) -> str | None:
+    """Why a stored job body cannot run (None if it can): the checks of submit time (:meth:`JobSettings.check`),
+    again, for rows that got in another way (an older API, direct SQL)."""
+    import pydantic
 
     try:
-        check_job(job_settings, settings)
+        JobSettings.from_stored(stored).check(settings)
     except JobLimitError as exc:
         return str(exc)
-    try:
-        _trial_settings(job_settings)
-        _policy(job_settings, settings.keep_trials)
-        SamplerSettings(**(job_settings.get("sampler") or {}))
-    except (SimError, TypeError, ValueError) as exc:
-        return f"{type(exc).__name__}: {exc}"
+    except pydantic.ValidationError as exc:
+        return f"ValidationError: {exc}"
     return None
 
 
 def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
     from sim.hands import get_hand
-    from sim.sampler import SamplerSettings, sample_candidate_pool
+    from sim.sampler import sample_candidate_pool
 
     with db.session() as s:
-        job = queries.get_job(s, job_id)
-        obj_row = queries.get_object(s, job.object_id)
-        hand_row = s.get(Hand, job.hand_id)
-        job_settings = dict(job.settings)
+        job = s.get_one(Job, job_id)
+        obj_row = s.get_one(Object, job.object_id)
+        hand_row = s.get_one(Hand, job.hand_id)
+        spec = JobSettings.from_stored(job.settings)
         seed, chunk_size, n = job.seed, job.chunk_size, job.candidates_planned
         object_id, hand_id = obj_row.id, hand_row.id
         hand_name = hand_row.name
@@ -220,9 +154,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
     hand = get_hand(hand_name)
     rng = np.random.default_rng(int(seed))
     summary: dict[str, Any] = {}
-    pool = sample_candidate_pool(
-        obj, hand, n, rng, SamplerSettings(**(job_settings.get("sampler") or {})), summary=summary
-    )
+    pool = sample_candidate_pool(obj, hand, n, rng, spec.sampler_settings(), summary=summary)
     rows = []
     for i, c in enumerate(pool):
         g = c.grasp
@@ -245,24 +177,24 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
                 "provenance": c.provenance(),
             }
         )
-    n_samples = int(job_settings.get("uncertainty", {}).get("n_samples", 100))
+    n_samples = spec.uncertainty.n_samples
     with db.write() as s:
         queries.insert_candidates(s, job_id, rows)
         queries.create_chunks(s, job_id, len(rows), chunk_size)
-        job = queries.get_job(s, job_id)
+        job = s.get_one(Job, job_id)
         job.candidates_planned = len(rows)
         job.trials_planned = len(rows) * (1 + n_samples)
-        job.software_versions = {**(job.software_versions or {}), "worker": _worker_versions()}
+        job.software_versions = {**(job.software_versions or {}), "worker": software_versions()}
         # The physics the trials will use, beside the submitted body (GET /v1/jobs/{id} shows it as "friction").
         # and how the candidates were sampled (sampler, near-duplicates merged, distinct approach directions).
         job.settings = {
             **job.settings,
             EFFECTIVE_KEY: {
-                "friction": _trial_settings(job_settings).effective_friction(obj.mu_hand, obj.mu_table),
+                "friction": spec.trial_settings().effective_friction(obj.mu_hand, obj.mu_table),
                 "sampler": summary,
             },
         }
-        hand_row = s.get(Hand, hand_id)
+        hand_row = s.get_one(Hand, hand_id)
         if not hand_row.joint_names:
             hand_row.joint_names = list(hand.preshape_dofs)
 
@@ -290,46 +222,104 @@ class _CancelWatch:
         return self.canceled
 
 
+@dataclass(frozen=True)
+class _ChunkWork:
+    """What a claimed chunk evaluates: its candidates still pending and the job's inputs (read in one transaction)."""
+
+    start: int
+    stop: int
+    pending: list[tuple[int, int, Any, dict[str, Any]]]  # (candidate id, index, pose T_obj_hand (4×4, m), joints)
+    object_row: Any
+    hand_name: str
+    spec: JobSettings
+    seed: int
+
+
 def run_chunk(
     job_id: str, chunk_index: int, database_url: str | None = None, worker: str | None = None
 ) -> dict[str, Any]:
     """Evaluate the pending candidates of one chunk; returns ``{"status", "evaluated", "finalized"}``."""
-    from sim.evaluation import EvaluationCanceled, candidate_rng
-    from sim.grasp import Grasp
     from sim.hands import get_hand
-    from sim.methods import evaluate_candidate
 
     db, settings = _db(database_url)
     worker = _worker_name(worker)
+    work = _claim_chunk(db, job_id, chunk_index, worker)
+    if isinstance(work, str):
+        return {"status": work, "evaluated": 0, "finalized": False}
+    obj, hand = load_object_model(work.object_row, settings), get_hand(work.hand_name)
+    watch = _CancelWatch(db, job_id, settings.cancel_check_interval_s)
+    evaluated = _evaluate_pending(db, settings, job_id, chunk_index, worker, work, obj, hand, watch)
+    if watch.canceled:
+        _write_retrying(
+            db,
+            settings,
+            f"cancel chunk {job_id}/{chunk_index}",
+            lambda s: queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled),
+        )
+        return {"status": "canceled", "evaluated": evaluated, "finalized": False}
+    finalized = False
+    if _finish_chunk(db, settings, job_id, chunk_index, work):
+        finalized = finalize_job(job_id, database_url) is not None
+    return {"status": "succeeded", "evaluated": evaluated, "finalized": finalized}
+
+
+def _claim_chunk(db: Database, job_id: str, chunk_index: int, worker: str) -> _ChunkWork | str:
+    """Claim the chunk and read its work, or the status that says why there is none (``missing``, ``canceled``,
+    ``skipped``: the job is finished, ``already-done``: another worker has or had it)."""
     with db.write() as s:
         job = queries.get_job(s, job_id)
         if job is None:
-            return {"status": "missing", "evaluated": 0, "finalized": False}
+            return "missing"
         if job.cancel_requested or JobStatus(job.status) == JobStatus.canceled:
             queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled)
-            return {"status": "canceled", "evaluated": 0, "finalized": False}
+            return "canceled"
         if JobStatus(job.status).is_terminal:  # succeeded/failed: a late duplicate of this entry has nothing to do
-            return {"status": "skipped", "evaluated": 0, "finalized": False}
+            return "skipped"
         chunk = queries.claim_chunk(s, job_id, chunk_index, worker)
         if chunk is None:
-            return {"status": "already-done", "evaluated": 0, "finalized": False}
+            return "already-done"
         pending = [
-            c
+            (c.id, c.index, c.pose, c.joints)
             for c in queries.chunk_candidates(s, job_id, chunk.start, chunk.stop)
             if CandidateStatus(c.status) == CandidateStatus.pending
         ]
-        pending = [(c.id, c.index, c.pose, c.joints) for c in pending]
-        obj_row = queries.get_object(s, job.object_id)
-        hand_name = s.get(Hand, job.hand_id).name
-        job_settings, seed = dict(job.settings), job.seed
-    obj = load_object_model(obj_row, settings)
-    hand = get_hand(hand_name)
-    trial_settings = _trial_settings(job_settings)
-    policy = _policy(job_settings, settings.keep_trials)
-    watch = _CancelWatch(db, job_id, settings.cancel_check_interval_s)
+        return _ChunkWork(
+            start=chunk.start,
+            stop=chunk.stop,
+            pending=pending,
+            object_row=queries.get_object(s, job.object_id),
+            hand_name=s.get_one(Hand, job.hand_id).name,
+            spec=JobSettings.from_stored(job.settings),
+            seed=job.seed,
+        )
+
+
+def _evaluate_pending(
+    db: Database,
+    settings: Settings,
+    job_id: str,
+    chunk_index: int,
+    worker: str,
+    work: _ChunkWork,
+    obj: Any,
+    hand: Any,
+    watch: _CancelWatch,
+) -> int:
+    """Evaluate and store each pending candidate until done or canceled; returns how many were stored. A candidate
+    that cannot be evaluated is stored as failed with its reason; timeouts and database errors end the chunk."""
+    from sim.evaluation import EvaluationCanceled, candidate_rng
+    from sim.grasp import Grasp
+    from sim.methods import evaluate_candidate
+
+    trial_settings = work.spec.trial_settings()
+    policy = work.spec.evaluation_policy(settings.keep_trials)
+    passthrough: tuple[type[BaseException], ...] = (
+        EvaluationCanceled,
+        sa.exc.SQLAlchemyError,
+        *_timeout_exceptions(),
+    )
     evaluated = 0
-    passthrough = (EvaluationCanceled, sa.exc.SQLAlchemyError, *_timeout_exceptions())
-    for cand_id, index, pose, joints in pending:
+    for cand_id, index, pose, joints in work.pending:
         if watch():
             break
         t0 = time.perf_counter()
@@ -340,7 +330,7 @@ def run_chunk(
                 Grasp(pose=np.asarray(pose), joints=joints),
                 settings=trial_settings,
                 policy=policy,
-                rng=candidate_rng(seed, index),
+                rng=candidate_rng(work.seed, index),
                 should_stop=watch,
             )
         except EvaluationCanceled:
@@ -351,70 +341,55 @@ def run_chunk(
             if is_transient(exc):
                 raise
             log.exception("candidate %s/%d failed", job_id, index)
-            failure = {
-                "status": CandidateStatus.failed,
-                "scores": {},
-                "trials_run": 0,
-                "stopped_early": None,
-                "failure_reason": f"{type(exc).__name__}: {exc}",
-                "result": {"error": traceback.format_exception_only(type(exc), exc)[-1].strip()},
-            }
-            wall = time.perf_counter() - t0
-            _write_retrying(
-                db,
-                settings,
-                f"store failed candidate {job_id}/{index}",
-                lambda s, f=failure, w=wall, cid=cand_id: (
-                    queries.write_candidate_result(s, cid, job_id, wall_time_s=w, worker=worker, **f),
-                    queries.touch_chunk(s, job_id, chunk_index),
-                ),
-            )
-            evaluated += 1
-            continue
-        record = candidate_record(scores, keep_trials=settings.keep_trials)
+            values, what = _failure_record(exc), f"store failed candidate {job_id}/{index}"
+        else:
+            values = {"status": CandidateStatus.done, **candidate_record(scores, keep_trials=settings.keep_trials)}
+            what = f"store candidate {job_id}/{index}"
         wall = time.perf_counter() - t0
-        _write_retrying(
-            db,
-            settings,
-            f"store candidate {job_id}/{index}",
-            lambda s, r=record, w=wall, cid=cand_id: (
-                queries.write_candidate_result(
-                    s, cid, job_id, status=CandidateStatus.done, wall_time_s=w, worker=worker, **r
-                ),
-                queries.touch_chunk(s, job_id, chunk_index),
-            ),
-        )
-        evaluated += 1
-    if watch.canceled:
-        _write_retrying(
-            db,
-            settings,
-            f"cancel chunk {job_id}/{chunk_index}",
-            lambda s: queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.canceled),
-        )
-        return {"status": "canceled", "evaluated": evaluated, "finalized": False}
 
-    def finish(s):
+        def store(s: Session, v: dict[str, Any] = values, w: float = wall, cid: int = cand_id) -> None:
+            queries.write_candidate_result(s, cid, job_id, wall_time_s=w, worker=worker, **v)
+            queries.touch_chunk(s, job_id, chunk_index)
+
+        _write_retrying(db, settings, what, store)
+        evaluated += 1
+    return evaluated
+
+
+def _failure_record(exc: BaseException) -> dict[str, Any]:
+    """``write_candidate_result`` arguments of a candidate whose evaluation raised ``exc``."""
+    return {
+        "status": CandidateStatus.failed,
+        "scores": {},
+        "trials_run": 0,
+        "stopped_early": None,
+        "failure_reason": f"{type(exc).__name__}: {exc}",
+        "result": {"error": traceback.format_exception_only(type(exc), exc)[-1].strip()},
+    }
+
+
+def _finish_chunk(db: Database, settings: Settings, job_id: str, chunk_index: int, work: _ChunkWork) -> bool:
+    """Mark the chunk succeeded (never with holes: a candidate left pending raises); True if every chunk of the job
+    has now succeeded (this one finalizes it)."""
+
+    def finish(s: Session) -> bool:
         left = s.scalar(
             sa.select(sa.func.count())
             .select_from(Candidate)
             .where(
                 Candidate.job_id == job_id,
-                Candidate.index >= chunk.start,
-                Candidate.index < chunk.stop,
+                Candidate.index >= work.start,
+                Candidate.index < work.stop,
                 Candidate.status == CandidateStatus.pending,
             )
         )
         if left:  # never mark a chunk done with holes (a candidate skipped by an error path)
             raise RuntimeError(f"chunk {chunk_index} still has {left} unevaluated candidates")
         queries.finish_chunk(s, job_id, chunk_index, ChunkStatus.succeeded)
-        return queries.chunk_status_counts(s, job_id), queries.get_job(s, job_id).n_chunks
+        n_chunks = s.get_one(Job, job_id).n_chunks
+        return queries.chunk_status_counts(s, job_id).get(ChunkStatus.succeeded.value, 0) == n_chunks
 
-    counts, n_chunks = _write_retrying(db, settings, f"finish chunk {job_id}/{chunk_index}", finish)
-    finalized = False
-    if counts.get(ChunkStatus.succeeded.value, 0) == n_chunks:
-        finalized = finalize_job(job_id, database_url) is not None
-    return {"status": "succeeded", "evaluated": evaluated, "finalized": finalized}
+    return _write_retrying(db, settings, f"finish chunk {job_id}/{chunk_index}", finish)
 
 
 def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
@@ -490,7 +465,6 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
     Returns the grasp set id, or None if the job is canceled/failed/missing or still has unfinished chunks.
     """
     from sim.errors import SimError
-    from sim.selection import SelectionRule
 
     db, settings = _db(database_url)
     with db.write() as s:
@@ -508,22 +482,16 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
             return None
         if queries.count_candidates(s, job_id, CandidateStatus.pending):
             return None  # a succeeded job never has unevaluated candidates (the reconciler re-runs their chunks)
-        sel = dict(job.settings.get("selection") or {})
+        spec = JobSettings.from_stored(job.settings)
         rows = [c for c in queries.list_candidates(s, job_id) if CandidateStatus(c.status) == CandidateStatus.done]
         table = [{k: getattr(c, k) for k in queries.ORDERABLE} for c in rows]
         try:
-            rule = SelectionRule.parse(sel.get("rule", "DcU|DbU>=0.9"), top_n=int(sel.get("top_n", 30)))
-            chosen = rule.apply(table)
+            chosen = spec.selection_rule().apply(table)
         except SimError as exc:
-            queries.mark_job_failed(
-                s, job_id, {"type": "about:blank", "title": "invalid selection rule", "status": 422, "detail": str(exc)}
-            )
+            queries.mark_job_failed(s, job_id, job_problem("invalid selection rule", 422, str(exc)))
             return None
         gs = queries.write_grasp_set(
-            s,
-            job_id,
-            {"rule": sel.get("rule", "DcU|DbU>=0.9"), "top_n": int(sel.get("top_n", 30))},
-            [rows[i].id for i in chosen],
+            s, job_id, {"rule": spec.selection.rule, "top_n": spec.selection.top_n}, [rows[i].id for i in chosen]
         )
         queries.mark_job_succeeded(s, job_id)
         grasp_set_id = gs.id
@@ -533,10 +501,8 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
 
 def _render_artefacts(job_id: str, db: Database, settings: Settings) -> None:
     """The dashboard's per-grasp pictures (GLB + PNG); a rendering failure never fails the job."""
-    try:
-        from .visual_jobs import render_grasp_set_artefacts
-    except ImportError:
-        return
+    from .visual_jobs import render_grasp_set_artefacts
+
     try:
         render_grasp_set_artefacts(job_id, db, settings)
     except Exception:  # pictures are optional
@@ -547,13 +513,4 @@ def fail_job(job_id: str, detail: str, database_url: str | None = None) -> bool:
     """Mark a job failed (terminal error after retries); True if this call did it."""
     db, _ = _db(database_url)
     with db.write() as s:
-        return queries.mark_job_failed(
-            s, job_id, {"type": "about:blank", "title": "job failed", "status": 500, "detail": detail}
-        )
-
-
-def job_status(job_id: str, database_url: str | None = None) -> JobStatus | None:
-    db, _ = _db(database_url)
-    with db.session() as s:
-        status = s.scalar(sa.select(Job.status).where(Job.id == job_id))
-    return None if status is None else JobStatus(status)
+        return queries.mark_job_failed(s, job_id, job_problem("job failed", 500, detail))

@@ -8,7 +8,7 @@ column, so a bad rule fails at submit, not after the whole compute.
 
 Bounds are data (:data:`TRIAL_BOUNDS`, :data:`SAMPLER_BOUNDS`), SI units like the settings they bound. The job-level
 ceilings are settings (``GRASPSET_MAX_TRIALS_PER_JOB``, ``GRASPSET_MAX_TRIAL_SIM_S``, ``GRASPSET_MAX_TRIAL_STEPS``).
-Imports ``sim`` only lazily (pure-Python modules), so the API can use it without dartpy.
+Imports only pure-Python ``sim`` modules (lazily), so the API can use it without dartpy.
 """
 
 from __future__ import annotations
@@ -16,6 +16,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from typing import Any
+
+from . import defaults
+from .errors import JobLimitError
+
+__all__ = ["JobLimitError", "check_job", "check_sampler", "check_selection", "check_trial", "trial_duration_s"]
 
 #: (low, high) inclusive bounds of TrialSettings fields (None = no bound on that side). Units as in TrialSettings.
 TRIAL_BOUNDS: dict[str, tuple[float | None, float | None]] = {
@@ -59,7 +64,7 @@ SAMPLER_BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "box_padding_m": (0.0, 0.5),
     "approach_step_m": (1e-4, 0.5),
     "approach_fine_iterations": (0, 50),
-    # fields of the antipodal sampler (sim/sampler.py on main); bounds apply when the field is given
+    # fields of the antipodal sampler (sim.sampler.SamplerSettings); bounds apply when the field is given
     "surface_rays": (0, 100_000),
     "antipodal_approaches": (1, 64),
     "antipodal_max_points": (1, 200_000),
@@ -68,15 +73,6 @@ SAMPLER_BOUNDS: dict[str, tuple[float | None, float | None]] = {
 }
 SAMPLER_MAX_LENGTHS = {"standoffs_m": 32, "rolls_rad": 64, "preshapes": 64, "faces": 6}
 MAX_TARGET_JOINTS = 64
-
-
-class JobLimitError(ValueError):
-    """The job asks for more than the limits allow, or for something that cannot run. ``errors`` lists each
-    problem as ``{"loc": [...], "msg": ...}`` (the shape of request-validation errors)."""
-
-    def __init__(self, errors: list[dict[str, Any]]) -> None:
-        self.errors = errors
-        super().__init__("; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in errors[:5]))
 
 
 def _number(value: Any) -> float | None:
@@ -107,7 +103,11 @@ def trial_duration_s(trial: Mapping[str, Any]) -> float:
     from sim.trial_settings import TrialSettings
 
     d = TrialSettings()
-    get = lambda k: float(trial.get(k) if trial.get(k) is not None else getattr(d, k))  # noqa: E731
+
+    def get(name: str) -> float:
+        value = trial.get(name)
+        return float(value if value is not None else getattr(d, name))
+
     height, speed, accel = get("lift_height_m"), get("lift_speed_m_s"), get("lift_accel_m_s2")
     lift = height / speed + speed / accel if speed > 0 and accel > 0 else math.inf
     return get("close_timeout_s") + get("settle_s") + lift + get("hold_s")
@@ -121,12 +121,10 @@ def check_trial(trial: Mapping[str, Any], settings: Any) -> list[dict[str, Any]]
         errors.append({"loc": ["trial", "target_joints"], "msg": f"at most {MAX_TARGET_JOINTS} targets"})
     if errors:
         return errors
-    try:
-        from sim.trial_settings import TrialSettings
+    from sim.trial_settings import TrialSettings
 
+    try:
         ts = TrialSettings(**dict(trial))
-    except ImportError:  # pragma: no cover - sim is part of the distribution
-        return errors
     except Exception as exc:  # unknown field, wrong type, sim's own checks
         return [{"loc": ["trial"], "msg": f"{type(exc).__name__}: {exc}"}]
     sim_s = trial_duration_s(trial)
@@ -160,10 +158,8 @@ def check_sampler(sampler: Mapping[str, Any]) -> list[dict[str, Any]]:
             errors.append({"loc": ["sampler", name], "msg": f"at most {n} entries"})
     if errors:
         return errors
-    try:
-        from sim.sampler import SamplerSettings
-    except ImportError:  # the sampler needs the simulator; the worker checks again when it plans
-        return errors
+    from sim.sampler import SamplerSettings
+
     try:
         SamplerSettings(**dict(sampler))
     except Exception as exc:
@@ -179,13 +175,11 @@ def selection_measures() -> tuple[str, ...]:
 
 
 def check_selection(selection: Mapping[str, Any]) -> list[dict[str, Any]]:
-    rule = selection.get("rule", "DcU|DbU>=0.9")
+    rule = selection.get("rule", defaults.SELECTION_RULE)
+    from sim.selection import SelectionRule
+
     try:
-        from sim.selection import SelectionRule
-    except ImportError:  # pragma: no cover
-        return []
-    try:
-        parsed = SelectionRule.parse(rule, top_n=int(selection.get("top_n", 30)))
+        parsed = SelectionRule.parse(rule, top_n=int(selection.get("top_n", defaults.TOP_N)))
     except Exception as exc:
         return [{"loc": ["selection", "rule"], "msg": f"invalid selection rule: {exc}"}]
     known = set(selection_measures())
@@ -206,8 +200,8 @@ def check_job(job_settings: Mapping[str, Any], settings: Any) -> None:
     errors: list[dict[str, Any]] = []
     sampling = job_settings.get("sampling") or {}
     unc = job_settings.get("uncertainty") or {}
-    n = int(sampling.get("n_candidates", 1000))
-    samples = int(unc.get("n_samples", 100))
+    n = int(sampling.get("n_candidates", defaults.N_CANDIDATES))
+    samples = int(unc.get("n_samples", defaults.N_SAMPLES))
     trials = n * (1 + samples)
     if trials > settings.max_trials_per_job:
         errors.append(

@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import threading
 from datetime import timedelta
+from multiprocessing.process import BaseProcess
 from typing import Any
 
 from db import queries
@@ -183,7 +184,7 @@ class ReaperProcess:
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
-        self._proc = None
+        self._proc: BaseProcess | None = None
 
     def start(self) -> ReaperProcess:
         import multiprocessing as mp

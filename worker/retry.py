@@ -39,22 +39,16 @@ def backoff_delay(
 
 def is_transient(exc: BaseException) -> bool:
     """True for errors that mean "the database or Redis was unreachable", not "this work is wrong"."""
-    try:
-        import sqlalchemy.exc as sa_exc
-    except ImportError:  # pragma: no cover - sqlalchemy is a dependency
-        sa_exc = None
-    if sa_exc is not None:
-        if isinstance(exc, sa_exc.DBAPIError) and getattr(exc, "connection_invalidated", False):
-            return True
-        if isinstance(exc, (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.DisconnectionError)):
-            return True
-        if isinstance(exc, sa_exc.TimeoutError):  # QueuePool checkout timed out (the server hangs)
-            return True
-    try:
-        import redis.exceptions as r_exc
-    except ImportError:  # pragma: no cover - redis is a dependency
-        r_exc = None
-    if r_exc is not None and isinstance(exc, (r_exc.ConnectionError, r_exc.TimeoutError, r_exc.BusyLoadingError)):
+    import redis.exceptions as r_exc
+    import sqlalchemy.exc as sa_exc
+
+    if isinstance(exc, sa_exc.DBAPIError) and getattr(exc, "connection_invalidated", False):
+        return True
+    if isinstance(exc, (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.DisconnectionError)):
+        return True
+    if isinstance(exc, sa_exc.TimeoutError):  # QueuePool checkout timed out (the server hangs)
+        return True
+    if isinstance(exc, (r_exc.ConnectionError, r_exc.TimeoutError, r_exc.BusyLoadingError)):
         return True
     if isinstance(exc, (ConnectionError, TimeoutError)) and not _is_rq_timeout(exc):
         return True

@@ -148,7 +148,7 @@ def _safe_url(url: str | None) -> str:
 
 def _announce_start(conn, base: str, settings: Settings) -> None:
     """One start-up line on stderr (name, queue, Redis, database, versions) and the "starting" marker in Redis."""
-    from .enqueue import software_versions
+    from .versions import software_versions
 
     versions = software_versions()
     try:
@@ -186,7 +186,7 @@ def _worker_class():
         def subscribe(self):
             self.pubsub = self.connection.pubsub()
             self.pubsub.subscribe(**{self.pubsub_channel_name: self.handle_payload})
-            self.pubsub_thread = self.pubsub.run_in_thread(
+            self.pubsub_thread = self.pubsub.run_in_thread(  # type: ignore[assignment]
                 sleep_time=1.0, daemon=True, exception_handler=self._pubsub_exception_handler
             )
 

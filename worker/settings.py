@@ -170,7 +170,20 @@ class Settings(BaseSettings):
         return not self.redis_url
 
 
+_process_settings: Settings | None = None
+
+
+def use_settings(settings: Settings) -> None:
+    """Make ``settings`` this process's settings: :func:`get_settings` returns them from now on, here and in the
+    processes forked or started from here afterwards (RQ work-horses, local pool processes). For processes
+    configured on the command line (``graspset worker --db …``), instead of rewriting the environment."""
+    global _process_settings
+    _process_settings = settings
+    get_settings.cache_clear()
+
+
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:
-    """The process-wide settings (read once from the environment / ``.env``)."""
-    return Settings()
+    """The process-wide settings: those given to :func:`use_settings`, else read once from the environment /
+    ``.env``."""
+    return _process_settings if _process_settings is not None else Settings()

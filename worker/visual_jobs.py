@@ -16,10 +16,12 @@ from typing import Any
 import numpy as np
 import sqlalchemy as sa
 
-from db.models import Candidate, GraspSet, GraspSetMember, Hand, Job, Object
+from db import queries
+from db.models import GraspSet, Hand, Job, Object
 from db.session import Database
 
 from .artefacts import data_dir_of, write_artefact
+from .sim_inputs import load_object_model, trial_settings
 
 log = logging.getLogger(__name__)
 
@@ -29,9 +31,7 @@ def final_configuration(obj, hand, grasp, job_settings: dict[str, Any]) -> tuple
     from sim.geometry import invert
     from sim.trial import run_trial
 
-    from .jobs import _trial_settings
-
-    result = run_trial(obj, hand, grasp, _trial_settings(job_settings or {}))
+    result = run_trial(obj, hand, grasp, trial_settings(job_settings or {}))
     if result.infeasible or result.diverged:
         return None
     return invert(np.asarray(result.object_pose_in_hand_final, float)), dict(result.final_joints)
@@ -53,21 +53,13 @@ def render_grasp_set_artefacts(
     from sim.hands import get_hand
     from sim.visual import grasp_artefacts
 
-    from .jobs import load_object_model
-
     with db.session() as s:
         job = s.get(Job, job_id)
         gs = s.scalars(sa.select(GraspSet).where(GraspSet.job_id == job_id)).first()
         if job is None or gs is None:
             return 0
-        obj_row, hand_row = s.get(Object, job.object_id), s.get(Hand, job.hand_id)
-        members = s.execute(
-            sa.select(GraspSetMember.rank, Candidate.pose, Candidate.joints)
-            .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
-            .where(GraspSetMember.grasp_set_id == gs.id)
-            .order_by(GraspSetMember.rank)
-            .limit(max_members)
-        ).all()
+        obj_row, hand_row = s.get_one(Object, job.object_id), s.get_one(Hand, job.hand_id)
+        members = [(rank, c.pose, c.joints) for rank, c in queries.grasp_set_members(s, gs.id, limit=max_members)]
         job_settings = dict(job.settings or {})
     if not members:
         return 0
@@ -83,8 +75,6 @@ def render_grasp_set_artefacts(
         if resimulate and time.monotonic() - t0 < resim_budget_s:
             try:
                 final = final_configuration(obj, hand, grasp, job_settings)
-            except ImportError:
-                resimulate = False  # no dynamic trial in this build: pre-grasp only
             except Exception:  # noqa: BLE001 - a picture without the final pose is still useful
                 log.exception("re-simulating the nominal trial of job %s rank %s failed", job_id, rank)
         art = grasp_artefacts(

@@ -14,40 +14,17 @@ from db import queries
 from db.models import Hand, Object
 from service.api.deps import DatabaseDep, IdPath, OffsetQuery, SessionDep
 from service.api.grasp_views import grasp_public
-from service.api.ingest import file_type_from_name, ingest_object
 from service.api.mesh_parse import parse_bounded
 from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import GraspsPublic, ObjectPublic, ObjectsPublic
 from service.api.security import ReadAccess, SubmitAccess
+from service.ingest import file_type_from_name, ingest_object
+from service.views import object_public
 
 router = APIRouter(prefix="/v1/objects", tags=["objects"])
 
 #: Score columns the planner query may order by (descending: higher is better for every measure).
 ORDERABLE = tuple(queries.ORDERABLE)
-
-
-def object_public(obj: Object) -> ObjectPublic:
-    base = f"/v1/objects/{obj.id}"
-    return ObjectPublic(
-        id=obj.id,
-        name=obj.name,
-        sha256=obj.sha256,
-        source_sha256=obj.source_sha256,
-        units_in=obj.units_in,
-        n_vertices=obj.n_vertices,
-        n_faces=obj.n_faces,
-        volume_m3=obj.volume_m3,
-        extents_m=obj.extents_m,
-        mass_kg=obj.mass_kg,
-        mu_hand=obj.mu_hand,
-        mu_table=obj.mu_table,
-        com_m=obj.com_m,
-        inertia_kgm2=obj.inertia_kgm2,
-        T_world_obj=obj.T_world_obj,
-        is_convex=obj.is_convex,
-        created_at=obj.created_at,
-        links={"self": base, "mesh": f"{base}/mesh", "grasps": f"{base}/grasps"},
-    )
 
 
 def _get_object(session, object_id: int) -> Object:

@@ -1,7 +1,9 @@
 """RFC 9457 "problem details" for every error the API returns (``application/problem+json``).
 
-One exception type (:class:`ProblemError`) for our own errors, and handlers that turn Starlette/FastAPI HTTP
-errors (404, 405, 413, …), request-validation errors and :class:`sim.errors.InvalidMesh` into problem bodies.
+The application's errors (:class:`worker.errors.AppError`: the use cases' ``UnknownHand``, ``JobLimitError``,
+``JobFinished`` …, and :class:`ProblemError`, the API's own) are mapped here in one handler; other handlers turn
+Starlette/FastAPI HTTP errors (404, 405, 413, …), request-validation errors and :class:`sim.errors.InvalidMesh` into
+problem bodies.
 Problem ``type`` URIs are URNs (``urn:graspset:problem:<slug>``): stable identifiers, not links.
 """
 
@@ -18,6 +20,7 @@ from pydantic import BaseModel, ConfigDict
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from sim.errors import InvalidMesh
+from worker.errors import AppError
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 TYPE_PREFIX = "urn:graspset:problem:"
@@ -35,8 +38,9 @@ class Problem(BaseModel):
     instance: str | None = None
 
 
-class ProblemError(Exception):
-    """An error that the API reports as a problem document.
+class ProblemError(AppError):
+    """An error that the API itself reports as a problem document (the use cases raise the other
+    :class:`worker.errors.AppError` subclasses).
 
     ``slug`` names the problem type (``invalid-mesh``, ``not-found``, …); ``extra`` holds extension members.
     """
@@ -58,6 +62,12 @@ class ProblemError(Exception):
         self.title = title or HTTPStatus(status).phrase
         self.headers = headers
         self.extra = extra
+
+    def problem_detail(self) -> str:
+        return self.detail
+
+    def problem_extra(self) -> dict[str, Any]:
+        return self.extra
 
 
 def problem_response(
@@ -94,16 +104,18 @@ def _phrase(status: int) -> str:
         return "Error"
 
 
-async def _problem_error_handler(request: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, ProblemError)
+async def _app_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    """Every :class:`worker.errors.AppError` (and so :class:`ProblemError`): its status, slug, title, detail and
+    extension members."""
+    assert isinstance(exc, AppError)
     return problem_response(
         request,
         exc.status,
         title=exc.title,
-        detail=exc.detail,
+        detail=exc.problem_detail(),
         type_=TYPE_PREFIX + exc.slug,
-        headers=exc.headers,
-        **exc.extra,
+        headers=getattr(exc, "headers", None),
+        **exc.problem_extra(),
     )
 
 
@@ -169,7 +181,7 @@ async def _unhandled_error_handler(request: Request, exc: Exception) -> JSONResp
 def install_problem_handlers(app: FastAPI) -> None:
     """Register the handlers so no error leaves the API as anything but problem+json."""
     app.add_exception_handler(Exception, _unexpected_error_handler)
-    app.add_exception_handler(ProblemError, _problem_error_handler)
+    app.add_exception_handler(AppError, _app_error_handler)
     app.add_exception_handler(Exception, _unhandled_error_handler)
     app.add_exception_handler(StarletteHTTPException, _http_error_handler)
     app.add_exception_handler(RequestValidationError, _validation_error_handler)

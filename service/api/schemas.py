@@ -11,33 +11,14 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
 
-from worker.job_settings import JobRequest
+from worker.spec import JobSpec
 
 
-class JobCreate(JobRequest):
-    """``POST /v1/jobs``: every group is optional but ``object_id`` and ``hand`` (the worker's :class:`JobRequest`,
-    plus an early check of the selection rule's grammar; the limits of :mod:`worker.limits` are checked on submit)."""
-
-    object_id: int = Field(ge=1, le=2**63 - 1, description="id of an uploaded object (POST /v1/objects)")
-    hand: str = Field(min_length=1, max_length=200, description="hand name (GET /v1/hands)")
-
-    @model_validator(mode="after")
-    def _check_rule(self) -> JobCreate:
-        try:
-            from sim.selection import SelectionRule  # pure Python; the grammar lives with the science
-        except ImportError:
-            return self
-        try:
-            SelectionRule.parse(self.selection.rule, top_n=self.selection.top_n)
-        except Exception as exc:  # the parser's own error; its message says what is wrong
-            raise ValueError(f"invalid selection rule: {exc}") from exc
-        return self
-
-    def stored_settings(self) -> dict[str, Any]:
-        """What ``jobs.settings`` holds for this body (see :func:`worker.enqueue.create_job`)."""
-        return {"object_id": self.object_id, "hand": self.hand, **self.settings().model_dump(mode="json")}
+class JobCreate(JobSpec):
+    """``POST /v1/jobs``: every group is optional but ``object_id`` and ``hand`` (the worker's :class:`JobSpec`;
+    the limits and the ``sim`` settings it builds are checked on submit, before the 202)."""
 
 
 class Links(BaseModel):

@@ -7,11 +7,12 @@ Command modules import heavy dependencies (``sim``, dartpy, the web stack) insid
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
-# Modules that contribute sub-commands; a module that is not there yet is skipped.
-COMMAND_MODULES = ("service.cli.physics", "service.cli.science", "service.cli.jobs")
+from . import jobs, physics, science
+
+#: The modules that contribute sub-commands, in the order of ``graspset --help``.
+COMMAND_MODULES = (physics, science, jobs)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -20,13 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
+    for module in COMMAND_MODULES:
         module.register(sub)
     return parser
 

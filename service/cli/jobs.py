@@ -16,6 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from worker import defaults
+from worker.defaults import TRIAL_PROFILES
+
 EXIT_INVALID_INPUT = 2
 
 #: ``generate`` asks for confirmation (interactive) or ``--yes`` when the worst-case estimate exceeds this (s).
@@ -96,20 +99,38 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
         help="accept pieces more than 0.5 mm apart as one rigid object (touching or overlapping pieces, "
         "e.g. a convex decomposition, are one body without it)",
     )
-    p.add_argument("--candidates", type=int, default=1000, metavar="N", help="candidates (Kim et al. 2013, VI: 1000)")
     p.add_argument(
-        "--samples", type=int, default=100, metavar="N", help="perturbed trials per candidate (Kim et al. 2013: 100)"
+        "--candidates",
+        type=int,
+        default=defaults.N_CANDIDATES,
+        metavar="N",
+        help=f"candidates (Kim et al. 2013, VI: {defaults.N_CANDIDATES})",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="job seed (default 0)")
-    p.add_argument("--e-p-mm", type=float, default=5.0, help="expected position error, mm (Kim et al. 2013, III-C: 5)")
     p.add_argument(
-        "--e-r-deg", type=float, default=5.0, help="expected rotation error, degrees (Kim et al. 2013, III-C: 5)"
+        "--samples",
+        type=int,
+        default=defaults.N_SAMPLES,
+        metavar="N",
+        help=f"perturbed trials per candidate (Kim et al. 2013: {defaults.N_SAMPLES})",
+    )
+    p.add_argument("--seed", type=int, default=defaults.SEED, metavar="S", help=f"job seed (default {defaults.SEED})")
+    p.add_argument(
+        "--e-p-mm",
+        type=float,
+        default=defaults.E_P_MM,
+        help=f"expected position error, mm (Kim et al. 2013, III-C: {defaults.E_P_MM:g})",
+    )
+    p.add_argument(
+        "--e-r-deg",
+        type=float,
+        default=defaults.E_R_DEG,
+        help=f"expected rotation error, degrees (Kim et al. 2013, III-C: {defaults.E_R_DEG:g})",
     )
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
     p.add_argument(
         "--profile",
-        choices=("default", "paper"),
-        default="default",
+        choices=TRIAL_PROFILES,
+        default=defaults.PROFILE,
         help="trial settings profile: default (the hand as built) or paper (Kim et al. 2013, Section V-A: break-away "
         "off, per-grasp target joint angles)",
     )
@@ -118,8 +139,10 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="count perturbed trials whose retreat pose collides as failures (default: left out)",
     )
-    p.add_argument("--rule", default="DcU|DbU>=0.9", help='selection rule (default "DcU|DbU>=0.9")')
-    p.add_argument("--top-n", type=int, default=30, help="grasp-set size (default 30)")
+    p.add_argument(
+        "--rule", default=defaults.SELECTION_RULE, help=f'selection rule (default "{defaults.SELECTION_RULE}")'
+    )
+    p.add_argument("--top-n", type=int, default=defaults.TOP_N, help=f"grasp-set size (default {defaults.TOP_N})")
     p.add_argument("--chunk-size", type=int, metavar="N", help="candidates per work item (default: settings)")
     p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: CPU count)")
     _add_store_args(p)
@@ -147,9 +170,8 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from service.api.ingest import file_type_from_name, ingest_object
-    from sim.errors import InvalidMesh
-    from worker import enqueue
+    from worker import commands
+    from worker.errors import AppError
     from worker.runtime import get_database
 
     t0 = time.monotonic()
@@ -158,8 +180,38 @@ def cmd_generate(args: argparse.Namespace) -> int:
         return EXIT_INVALID_INPUT
     settings = _settings(args, local_workers=args.workers)
     db = get_database(settings.database_url, migrate=settings.auto_migrate)
+    obj = _ingest(db, args)
+    if obj is None:
+        return EXIT_INVALID_INPUT
     try:
-        obj = ingest_object(
+        spec = _job_spec(args, obj.id)
+    except ValueError as exc:  # pydantic.ValidationError: say which setting is wrong
+        _err(f"invalid job settings: {exc}")
+        return EXIT_INVALID_INPUT
+    if not _cost_accepted(obj, args, settings):
+        return 1
+    executor = commands.make_executor(settings, database_url=settings.database_url, n_workers=args.workers)
+    try:
+        try:
+            job, _ = commands.submit(db, executor, spec, settings=settings)
+        except AppError as exc:  # unknown hand, job limits
+            _err(str(exc))
+            return EXIT_INVALID_INPUT
+        job = _wait_with_progress(
+            db, executor, job.id, quiet=args.json, timeout_s=args.timeout, every_s=args.progress_every
+        )
+    finally:
+        executor.close()
+    return _report(db, job, args, wall_time_s=time.monotonic() - t0, settings=settings)
+
+
+def _ingest(db, args: argparse.Namespace):
+    """The ``objects`` row of the mesh file (None after printing why the mesh is invalid)."""
+    from service.ingest import file_type_from_name, ingest_object
+    from sim.errors import InvalidMesh
+
+    try:
+        return ingest_object(
             db,
             args.mesh.read_bytes(),
             file_type=file_type_from_name(args.mesh.name),
@@ -172,9 +224,15 @@ def cmd_generate(args: argparse.Namespace) -> int:
         ).object
     except InvalidMesh as exc:
         _err(f"invalid mesh {args.mesh} ({exc.defect}): {exc.message}")
-        return EXIT_INVALID_INPUT
-    request = {
-        "object_id": obj.id,
+        return None
+
+
+def _job_spec(args: argparse.Namespace, object_id: int):
+    """The job body of the flags (:class:`worker.spec.JobSpec`; ``pydantic.ValidationError`` if one is out of range)."""
+    from worker.spec import JobSpec
+
+    request: dict[str, Any] = {
+        "object_id": object_id,
         "hand": args.hand,
         "profile": args.profile,
         "sampling": {"n_candidates": args.candidates, "seed": args.seed},
@@ -189,14 +247,11 @@ def cmd_generate(args: argparse.Namespace) -> int:
     }
     if args.chunk_size:
         request["chunk_size"] = args.chunk_size
-    try:
-        from service.api.schemas import JobCreate
+    return JobSpec.model_validate(request)
 
-        body = JobCreate.model_validate(request)
-    except Exception as exc:  # pydantic.ValidationError: say which setting is wrong
-        _err(f"invalid job settings: {exc}")
-        return EXIT_INVALID_INPUT
 
+def _cost_accepted(obj, args: argparse.Namespace, settings) -> bool:
+    """Print the cost estimate; above :data:`CONFIRM_ABOVE_S` ask (interactive, no ``--yes``). True = start."""
     estimate = estimate_cost(
         obj,
         args.hand,
@@ -206,28 +261,15 @@ def cmd_generate(args: argparse.Namespace) -> int:
         workers=_worker_count(settings, args.workers),
     )
     print(estimate.describe(), file=sys.stderr)
-    if estimate.worst_s is not None and estimate.worst_s > CONFIRM_ABOVE_S and not args.yes:
-        if not (sys.stdin.isatty() and sys.stderr.isatty()):
-            print(
-                "graspset: (not interactive: starting without asking; pass --yes to silence this note)", file=sys.stderr
-            )
-        elif not _confirm(f"This job may take up to {_duration(estimate.worst_s)}. Start it? [y/N] "):
-            _err("not started (pass --yes to start without asking, or lower --candidates / --samples)")
-            return 1
-
-    executor = enqueue.make_executor(settings, database_url=settings.database_url, n_workers=args.workers)
-    try:
-        try:
-            job, _ = enqueue.submit(db, executor, body, settings=settings)
-        except (enqueue.UnknownHand, enqueue.UnknownObject, enqueue.JobLimitError) as exc:
-            _err(str(exc))
-            return EXIT_INVALID_INPUT
-        job = _wait_with_progress(
-            db, enqueue, executor, job.id, quiet=args.json, timeout_s=args.timeout, every_s=args.progress_every
-        )
-    finally:
-        executor.close()
-    return _report(db, job, args, wall_time_s=time.monotonic() - t0, settings=settings)
+    if estimate.worst_s is None or estimate.worst_s <= CONFIRM_ABOVE_S or args.yes:
+        return True
+    if not (sys.stdin.isatty() and sys.stderr.isatty()):
+        print("graspset: (not interactive: starting without asking; pass --yes to silence this note)", file=sys.stderr)
+        return True
+    if _confirm(f"This job may take up to {_duration(estimate.worst_s)}. Start it? [y/N] "):
+        return True
+    _err("not started (pass --yes to start without asking, or lower --candidates / --samples)")
+    return False
 
 
 def _duration(seconds: float) -> str:
@@ -314,7 +356,7 @@ def estimate_cost(
         from sim.sampler import SamplerSettings, sample_candidates
         from sim.trial import run_trial
         from sim.trial_settings import TrialSettings
-        from worker.jobs import load_object_model
+        from worker.sim_inputs import load_object_model
 
         model = load_object_model(obj_row, settings)
         hand = get_hand(hand_name)
@@ -350,12 +392,15 @@ def _progress_line(job) -> str:
 
 
 def _wait_with_progress(
-    db, enqueue, executor, job_id: str, *, quiet: bool, timeout_s: float | None, every_s: float = PROGRESS_EVERY_S
+    db, executor, job_id: str, *, quiet: bool, timeout_s: float | None, every_s: float = PROGRESS_EVERY_S
 ):
     """Poll the job to a terminal state with a rich progress bar on stderr (a terminal), or a plain progress line
     every ``every_s`` seconds (not a terminal: logs, pipes, CI); Ctrl-C cancels the job."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from db.queries import get_job, job_rate
+    from worker import commands
 
     console = Console(stderr=True)
     progress = Progress(
@@ -368,8 +413,6 @@ def _wait_with_progress(
         disable=quiet or not console.is_terminal,
         transient=False,
     )
-    from db.queries import job_rate
-
     plain = not console.is_terminal and every_s > 0
     last_line = [time.monotonic()]
     with progress:
@@ -394,48 +437,34 @@ def _wait_with_progress(
             )
 
         try:
-            return enqueue.wait_for_job(db, job_id, timeout_s=timeout_s, poll_s=0.5, on_progress=on_progress)
+            return commands.wait_for_job(db, job_id, timeout_s=timeout_s, poll_s=0.5, on_progress=on_progress)
         except (KeyboardInterrupt, TimeoutError) as exc:
             console.print(
                 f"[yellow]{'interrupted' if isinstance(exc, KeyboardInterrupt) else exc}: canceling job {job_id}[/]"
             )
-            enqueue.cancel(db, executor, job_id)
+            commands.cancel(db, executor, job_id)
             with db.session() as s:
-                from db.queries import get_job
-
                 return get_job(s, job_id)
 
 
 def _report(db, job, args, *, wall_time_s: float, settings) -> int:
     from db.models import JobStatus
     from db.queries import grasp_set_id_for_job
-    from service.api.grasp_sets import load_grasp_set
-    from service.api.schemas import JobCounts
+    from service import views
+    from service.explain import explain_job
 
     with db.session() as s:
         gs_id = grasp_set_id_for_job(s, job.id)
-        grasp_set = load_grasp_set(s, gs_id) if gs_id is not None else None
+        grasp_set = views.grasp_set_public(s, gs_id) if gs_id is not None else None
+        explanation = explain_job(s, job)
     status = JobStatus(job.status)
     # The same keys as the API's job "counts", plus the trial totals.
     counts = {
-        **JobCounts(
-            candidates_planned=job.candidates_planned,
-            candidates_done=job.candidates_done,
-            stopped_prefilter=job.stopped_prefilter or 0,
-            stopped_nominal=job.stopped_nominal,
-            stopped_stage2=job.stopped_stage2,
-            ran_full=job.ran_full,
-            candidates_failed=job.candidates_failed,
-            trials_infeasible=job.trials_infeasible or 0,
-        ).model_dump(),
+        **views.job_counts(job).model_dump(),
         "trials_done": job.trials_done,
         "trials_planned": job.trials_planned,
     }
     grasps = [g.model_dump(mode="json") for g in grasp_set.grasps] if grasp_set else []
-    from service.explain import explain_job
-
-    with db.session() as s:
-        explanation = explain_job(s, job)
     if args.json:
         print(
             json.dumps(
@@ -608,19 +637,11 @@ def cmd_worker(args: argparse.Namespace) -> int:
     if args.check:
         return _worker_check(settings, args.name)
     import logging
-    import os
 
     from worker.rq_worker import run
-    from worker.settings import get_settings
+    from worker.settings import use_settings
 
-    # The job functions in the work-horses read the process settings (get_settings()): pass the flags on.
-    if args.db:
-        os.environ["GRASPSET_DATABASE_URL"] = args.db
-    if args.redis:
-        os.environ["GRASPSET_REDIS_URL"] = args.redis
-    if args.max_jobs:
-        os.environ["GRASPSET_WORKER_MAX_JOBS"] = str(args.max_jobs)
-    get_settings.cache_clear()
+    use_settings(settings)  # the job functions in the forked work-horses read get_settings(): these, with the flags
 
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     return run(settings, burst=args.burst, name=args.name)
@@ -669,23 +690,13 @@ def _register_jobs(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_jobs(args: argparse.Namespace) -> int:
-    import sqlalchemy as sa
-
-    from db.models import GraspSet, Hand, Job
-    from service.api.jobs import job_public
+    from service import views
     from worker.runtime import get_database
 
     settings = _settings(args)
     db = get_database(settings.database_url, migrate=settings.auto_migrate)
-    q = (
-        sa.select(Job, Hand.name, GraspSet.id)
-        .join(Hand, Hand.id == Job.hand_id)
-        .outerjoin(GraspSet, GraspSet.job_id == Job.id)
-    )
-    if args.status:
-        q = q.where(Job.status.in_(args.status))
     with db.session() as s:
-        rows = [job_public(j, h, g) for j, h, g in s.execute(q.order_by(Job.created_at.desc()).limit(args.limit))]
+        rows = [views.job_public(r) for r in views.job_rows(s, status=args.status, limit=args.limit)]
     if args.json:
         print(json.dumps([r.model_dump(mode="json") for r in rows]))
         return 0

@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from worker import defaults
+
 HANDS = ("barrett", "parallel_jaw")
 EXIT_INVALID_INPUT = 2
-DEFAULT_CACHE_DIR = Path("~/.cache/graspset/decompositions")
 
 
 def _positive_float(text: str) -> float:
@@ -76,19 +77,19 @@ def _add_object_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--cache-dir",
         type=Path,
-        default=DEFAULT_CACHE_DIR,
-        help=f"where convex decompositions are cached (default {DEFAULT_CACHE_DIR})",
+        help="where convex decompositions are cached (default: the workers' cache, GRASPSET_CACHE_DIR or "
+        "~/.cache/graspset)",
     )
     p.add_argument(
         "--e-p-mm",
         type=_nonneg_float,
-        default=5.0,
+        default=defaults.E_P_MM,
         help="expected position error in mm (half-normal, default 5, Kim et al. 2013, III-C)",
     )
     p.add_argument(
         "--e-r-deg",
         type=_nonneg_float,
-        default=5.0,
+        default=defaults.E_R_DEG,
         help="expected rotation error in degrees (half-normal, default 5, Kim et al. 2013, III-C)",
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -160,7 +161,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--grasps", type=Path, required=True, metavar="FILE", help="our JSON grasp file or an ACRONYM-style HDF5 file"
     )
     score.add_argument(
-        "--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials per grasp (default 100)"
+        "--samples",
+        type=_nonneg_int,
+        default=defaults.N_SAMPLES,
+        metavar="N",
+        help=f"perturbed trials per grasp (default {defaults.N_SAMPLES})",
     )
     score.add_argument(
         "--prefilter",
@@ -206,6 +211,15 @@ def _fail(command: str, exc: Exception) -> int:
     return EXIT_INVALID_INPUT
 
 
+def _cache_dir(args: argparse.Namespace) -> Path:
+    """``--cache-dir``, else the process settings' (the same cache the workers use)."""
+    if args.cache_dir is not None:
+        return args.cache_dir.expanduser()
+    from worker.settings import get_settings
+
+    return get_settings().cache_dir
+
+
 def _load_object(args: argparse.Namespace, scale: float = 1.0):
     from sim.objects import load_mesh, prepare_object
 
@@ -216,7 +230,7 @@ def _load_object(args: argparse.Namespace, scale: float = 1.0):
         mu_hand=args.mu_hand,
         mu_table=args.mu_table,
         rest=args.rest,
-        cache_dir=args.cache_dir.expanduser(),
+        cache_dir=_cache_dir(args),
         name=args.mesh.stem,
     )
 

@@ -14,6 +14,8 @@ import math
 import sys
 from pathlib import Path
 
+from worker import defaults
+
 from .physics import (
     _add_object_arguments,
     _add_trial_arguments,
@@ -74,7 +76,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "preshapes.",
     )
     _add_object_arguments(cand)
-    cand.add_argument("--n", type=_nonneg_int, default=1000, help="number of candidates (default 1000)")
+    cand.add_argument(
+        "--n",
+        type=_nonneg_int,
+        default=defaults.N_CANDIDATES,
+        help=f"number of candidates (default {defaults.N_CANDIDATES})",
+    )
     cand.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the random subset (default 0)")
     cand.add_argument(
         "--out", type=Path, required=True, metavar="FILE", help="grasp file to write (.json, or .h5 for ACRONYM)"
@@ -108,7 +115,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     _add_object_arguments(meth)
     _add_evaluation_arguments(meth)
-    meth.add_argument("--samples", type=_nonneg_int, default=100, metavar="N", help="perturbed trials (default 100)")
+    meth.add_argument(
+        "--samples",
+        type=_nonneg_int,
+        default=defaults.N_SAMPLES,
+        metavar="N",
+        help=f"perturbed trials (default {defaults.N_SAMPLES})",
+    )
     meth.add_argument(
         "--prefilter",
         action="store_true",

@@ -23,10 +23,13 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
 
-from db.models import Candidate, Chunk, GraspSetMember, Hand, Job, Object
+from db.models import Candidate, Chunk, GraspSetMember, Job, Object
 from service.api.deps import IdPath, JobIdPath, RankPath
 from service.explain import explain_job
+from service.views import job_rows
+from worker import commands
 from worker.artefacts import available_ranks, data_dir_of, read_artefact
+from worker.errors import NotFound
 from worker.status import ExecutorStatus, executor_status
 
 from . import STATIC_URL, auth, views
@@ -114,13 +117,7 @@ def _not_found(request: Request, message: str) -> HTMLResponse:
 def _jobs_payload(request: Request, job_id: str | None, html: bool) -> dict[str, Any]:
     with _db(request).session() as s:
         if job_id:
-            row = s.execute(
-                sa.select(Job, Object.name, Hand.name)
-                .join(Object, Object.id == Job.object_id, isouter=True)
-                .join(Hand, Hand.id == Job.hand_id, isouter=True)
-                .where(Job.id == job_id)
-            ).first()
-            jobs = [views.job_summary(*row)] if row else []
+            jobs = [views.job_summary(r.job, r.object_name, r.hand_name) for r in job_rows(s, job_id=job_id)]
         else:
             jobs = views.list_jobs(s)
     ex = _executor_status(request)
@@ -204,16 +201,11 @@ def _flatten(d: Any, prefix: str = "") -> list[tuple[str, str]]:
 @router.get("/dashboard/jobs/{job_id}", response_class=HTMLResponse)
 def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
     with _db(request).session() as s:
-        row = s.execute(
-            sa.select(Job, Object.name, Hand.name)
-            .join(Object, Object.id == Job.object_id, isouter=True)
-            .join(Hand, Hand.id == Job.hand_id, isouter=True)
-            .where(Job.id == job_id)
-        ).first()
-        if row is None:
+        rows = job_rows(s, job_id=job_id)
+        if not rows:
             return _not_found(request, f"There is no job {job_id}.")
-        job, oname, hname = row
-        summary = views.job_summary(job, oname, hname)
+        job = rows[0].job
+        summary = views.job_summary(job, rows[0].object_name, rows[0].hand_name)
         grasp_set, members = views.grasp_set_rows(s, job_id)
         points = views.scatter_points(s, job_id, {m["index"]: m["rank"] for m in members})
         stages, note = views.funnel(job)
@@ -449,10 +441,9 @@ def cancel_from_dashboard(request: Request, job_id: JobIdPath) -> JSONResponse:
         return JSONResponse({"detail": f"missing {auth.CSRF_HEADER} header"}, status_code=403)
     if getattr(request.state, "dashboard_scope", None) != "submit":
         return JSONResponse({"detail": "this key may read but not cancel"}, status_code=403)
-    from worker.enqueue import cancel  # the enqueue side: no sim import
-
-    job = cancel(_db(request), getattr(request.app.state, "executor", None), job_id)
-    if job is None:
+    try:
+        job = commands.cancel(_db(request), getattr(request.app.state, "executor", None), job_id)
+    except NotFound:
         return JSONResponse({"detail": f"no job {job_id}"}, status_code=404)
     return JSONResponse({"id": job_id, "status": getattr(job.status, "value", job.status)})
 

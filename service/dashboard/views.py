@@ -1,8 +1,9 @@
-"""Read-side view models for the dashboard: plain dicts built from the SQL tables (the source of truth for job
-state), so templates, the SSE stream and the JSON polling endpoint all show the same numbers.
+"""The dashboard's presentation of the read models (:mod:`service.views`): plain dicts, so templates, the SSE stream
+and the JSON polling endpoint all show the same numbers.
 
-Rates are trials per second of wall time since the job started; the ETA extrapolates the mean time per evaluated
-candidate to the candidates left (early termination makes later candidates cheaper or dearer, so it is an estimate).
+Rates and ETAs are :func:`db.queries.job_rate`'s: trials per second of wall time since the job started, and the mean
+time per evaluated candidate extrapolated to the candidates left (early termination makes later candidates cheaper
+or dearer, so it is an estimate); the dashboard shows an ETA only while the job runs.
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from db.models import Candidate, GraspSet, GraspSetMember, Hand, Job, JobStatus, Object
+from db import queries
+from db.models import Candidate, GraspSet, Hand, Job, JobStatus
+from service.views import job_rows
 
 from .svg import FunnelStage, ScatterPoint
 
@@ -66,10 +69,9 @@ def job_summary(job: Job, object_name: str | None, hand_name: str | None) -> dic
     prefiltered = int(job.stopped_prefilter or 0)
     elapsed = _seconds(job.started_at, job.finished_at)
     trials_done, trials_planned = int(job.trials_done or 0), int(job.trials_planned or 0)
-    rate = trials_done / elapsed if elapsed and elapsed > 0 else None
-    eta = None
-    if status == "running" and done > 0 and elapsed and planned > done:
-        eta = elapsed / done * (planned - done)
+    rate, eta = queries.job_rate(job)
+    if status != "running":
+        eta = None
     denom = max(planned, 1)
     segments = [
         {
@@ -122,14 +124,7 @@ def job_summary(job: Job, object_name: str | None, hand_name: str | None) -> dic
 
 def list_jobs(session: Session, limit: int = 200) -> list[dict[str, Any]]:
     """Every job, newest first (up to ``limit``), as :func:`job_summary` dicts."""
-    rows = session.execute(
-        sa.select(Job, Object.name, Hand.name)
-        .join(Object, Object.id == Job.object_id, isouter=True)
-        .join(Hand, Hand.id == Job.hand_id, isouter=True)
-        .order_by(Job.created_at.desc(), Job.id)
-        .limit(limit)
-    ).all()
-    return [job_summary(job, oname, hname) for job, oname, hname in rows]
+    return [job_summary(r.job, r.object_name, r.hand_name) for r in job_rows(session, limit=limit)]
 
 
 def _ci(se: float | None) -> float | None:
@@ -141,14 +136,8 @@ def grasp_set_rows(session: Session, job_id: str) -> tuple[GraspSet | None, list
     gs = session.scalars(sa.select(GraspSet).where(GraspSet.job_id == job_id)).first()
     if gs is None:
         return None, []
-    rows = session.execute(
-        sa.select(GraspSetMember.rank, Candidate)
-        .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
-        .where(GraspSetMember.grasp_set_id == gs.id)
-        .order_by(GraspSetMember.rank)
-    ).all()
     out = []
-    for rank, c in rows:
+    for rank, c in queries.grasp_set_members(session, gs.id):
         out.append(
             {
                 "rank": rank,
@@ -296,13 +285,8 @@ def object_grasp_sets(session: Session, object_id: int) -> list[dict[str, Any]]:
     ).all()
     out = []
     for gs, hand_name, status in rows:
-        best = session.execute(
-            sa.select(Candidate.dbu, Candidate.dcu)
-            .join(GraspSetMember, GraspSetMember.candidate_id == Candidate.id)
-            .where(GraspSetMember.grasp_set_id == gs.id)
-            .order_by(GraspSetMember.rank)
-            .limit(1)
-        ).first()
+        first = queries.grasp_set_members(session, gs.id, limit=1)
+        best = (first[0][1].dbu, first[0][1].dcu) if first else None
         out.append(
             {
                 "id": gs.id,
@@ -320,10 +304,5 @@ def object_grasp_sets(session: Session, object_id: int) -> list[dict[str, Any]]:
 
 
 def object_jobs(session: Session, object_id: int) -> list[dict[str, Any]]:
-    rows = session.execute(
-        sa.select(Job, Hand.name)
-        .join(Hand, Hand.id == Job.hand_id, isouter=True)
-        .where(Job.object_id == object_id)
-        .order_by(Job.created_at.desc())
-    ).all()
-    return [job_summary(j, None, h) for j, h in rows]
+    """The jobs of an object, newest first, as :func:`job_summary` dicts."""
+    return [job_summary(r.job, None, r.hand_name) for r in job_rows(session, object_id=object_id)]

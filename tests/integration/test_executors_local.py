@@ -9,7 +9,7 @@ import sqlalchemy as sa
 from db import queries
 from db.migrate import upgrade
 from db.models import Candidate, Chunk, ChunkStatus, JobStatus
-from worker import enqueue
+from worker import commands as enqueue
 from worker.executors import LocalExecutor
 from worker.jobs import plan_job, run_chunk
 from worker.runtime import get_database

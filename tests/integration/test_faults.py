@@ -18,7 +18,7 @@ import pytest
 from db import queries
 from db.migrate import upgrade
 from db.models import JobStatus
-from worker import enqueue
+from worker import commands as enqueue
 from worker.executors import RQExecutor
 from worker.runtime import get_database
 from worker.settings import Settings

@@ -17,7 +17,7 @@ import pytest
 from db import queries
 from db.migrate import upgrade
 from db.models import JobStatus
-from worker import enqueue
+from worker import commands as enqueue
 from worker.executors import RQExecutor
 from worker.runtime import get_database
 from worker.settings import Settings
@@ -122,7 +122,7 @@ from sim.evaluation import candidate_rng
 from sim.grasp import Grasp
 from sim.hands import get_hand
 from sim.methods import evaluate_candidate
-from worker.jobs import _policy, _trial_settings, load_object_model
+from worker.sim_inputs import evaluation_policy as _policy, load_object_model, trial_settings as _trial_settings
 from worker.runtime import get_database
 from worker.settings import Settings
 from db import queries

@@ -15,7 +15,7 @@ import sqlalchemy as sa
 from db import queries
 from db.migrate import upgrade
 from db.models import Job, JobStatus, utcnow
-from worker import enqueue
+from worker import commands as enqueue
 from worker.executors import RQExecutor, rq_job_id
 from worker.jobs import plan_job
 from worker.reaper import maintain_once

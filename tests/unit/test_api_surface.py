@@ -490,7 +490,7 @@ def test_api_keys_read_vs_submit(tmp_path, box_mesh):
 @pytest.mark.parametrize("mesh_fixture", ["box_mesh", "cylinder_mesh"])
 def test_ingest_mass_properties_match_prepare_object(request, mesh_fixture):
     """The upload skips the convex decomposition but must record what sim.objects.prepare_object computes."""
-    from service.api.ingest import mass_properties
+    from service.ingest import mass_properties
     from sim.objects import prepare_object
 
     mesh = request.getfixturevalue(mesh_fixture).copy()

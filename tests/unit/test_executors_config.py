@@ -9,8 +9,9 @@ import pytest
 from pydantic import ValidationError
 
 from worker.executors import rq_job_id
-from worker.job_settings import JobRequest, JobSettings
 from worker.settings import Settings
+from worker.spec import JobSettings
+from worker.spec import JobSpec as JobRequest
 
 
 def test_settings_read_the_environment(monkeypatch, tmp_path):
@@ -66,7 +67,7 @@ def test_queue_ids_are_deterministic_and_valid():
 
 def test_enqueue_side_does_not_import_sim():
     code = (
-        "import sys, worker.enqueue, worker.executors, worker.reaper, worker.settings, worker.job_settings; "
+        "import sys, worker.commands, worker.executors, worker.reaper, worker.settings, worker.spec; "
         "bad = [m for m in sys.modules if m == 'sim' or m.startswith('sim.') or m == 'dartpy']; "
         "print(bad); sys.exit(1 if bad else 0)"
     )

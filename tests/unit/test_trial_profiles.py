@@ -27,7 +27,7 @@ def test_paper_profile_is_section_v_a():
 
 def test_profile_names_agree_across_the_layers():
     from service.cli.physics import PROFILES as CLI_PROFILES
-    from worker.job_settings import TRIAL_PROFILES, JobSettings
+    from worker.spec import TRIAL_PROFILES, JobSettings
 
     assert tuple(PROFILES) == CLI_PROFILES == TRIAL_PROFILES
     assert JobSettings().profile == "default" and JobSettings(profile="paper").profile == "paper"
@@ -36,7 +36,8 @@ def test_profile_names_agree_across_the_layers():
 
 
 def test_worker_builds_the_jobs_profile_with_its_overrides():
-    from worker.jobs import _policy, _trial_settings
+    from worker.sim_inputs import evaluation_policy as _policy
+    from worker.sim_inputs import trial_settings as _trial_settings
 
     s = _trial_settings({"profile": "paper", "trial": {"lift_height_m": 0.05}})
     assert s.breakaway is False and s.use_grasp_targets and s.lift_height_m == 0.05

@@ -1,0 +1,192 @@
+"""The job body a client submits (:class:`JobSpec`), checked whole at submit time, and the ``sim`` settings it builds.
+
+A :class:`JobSpec` is ``object_id`` + ``hand`` + the settings groups of :class:`JobSettings` (sampling, uncertainty,
+early termination, selection, trial and sampler overrides). Validation happens in two steps, both before the job row
+is written, so a bad body is a 422 before the 202: pydantic checks types and ranges (and the selection rule's
+grammar), then :meth:`JobSettings.check` checks the limits (:mod:`worker.limits`) and builds every ``sim`` settings
+object the worker will build (:class:`sim.trial_settings.TrialSettings` with the profile, :class:`sim.sampler.
+SamplerSettings`, :class:`sim.evaluation.EvaluationPolicy`, :class:`sim.selection.SelectionRule`). The worker builds
+them from the stored body with :meth:`JobSettings.from_stored`. Defaults come from :mod:`worker.defaults`.
+
+Only pure-Python ``sim`` modules are imported (no dartpy), so the API process can use this module.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from . import defaults
+
+if TYPE_CHECKING:
+    from sim.evaluation import EvaluationPolicy
+    from sim.sampler import SamplerSettings
+    from sim.selection import SelectionRule
+    from sim.trial_settings import TrialSettings
+
+#: Key of ``jobs.settings`` under which the worker's plan step records what the job's trials actually use, beside
+#: the submitted body: ``{"friction": {"mu_hand", "mu_table", "mu_hand_source", "mu_table_source", "model"}}`` (see
+#: ``sim.trial_settings.TrialSettings.effective_friction``). Not part of a request; idempotent re-posts ignore it.
+EFFECTIVE_KEY = "effective"
+
+TRIAL_PROFILES = defaults.TRIAL_PROFILES
+
+
+class _Group(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Sampling(_Group):
+    n_candidates: int = Field(
+        defaults.N_CANDIDATES, ge=1, le=100_000, description="grasp candidates to sample and evaluate"
+    )
+    seed: int = Field(
+        defaults.SEED, ge=0, le=2**63 - 1, description="job seed: candidates and every trial derive from it"
+    )
+
+
+class Uncertainty(_Group):
+    e_p_mm: float = Field(defaults.E_P_MM, ge=0, le=100, description="expected positional error (mm), half-normal")
+    e_r_deg: float = Field(defaults.E_R_DEG, ge=0, le=90, description="expected rotational error (deg), half-normal")
+    n_samples: int = Field(defaults.N_SAMPLES, ge=0, le=10_000, description="perturbed trials per candidate")
+    infeasible_as_failure: bool = Field(
+        defaults.INFEASIBLE_AS_FAILURE,
+        description="count perturbed trials whose retreat pose collides as failures (B = C = 0) instead of leaving "
+        "them out",
+    )
+
+
+class EarlyTermination(_Group):
+    enabled: bool = defaults.EARLY_TERMINATION
+    stage2_samples: int = Field(
+        defaults.STAGE2_SAMPLES, ge=1, le=10_000, description="perturbed trials before the stage-2 check"
+    )
+    stage2_threshold: float = Field(
+        defaults.STAGE2_THRESHOLD, ge=0, le=1, description="mean B required to continue past stage 2"
+    )
+    prefilter: bool = Field(
+        defaults.PREFILTER,
+        description="static pre-filter before the nominal trial: a kinematic closing must touch the object with two "
+        "opposing fingers (or a finger and the palm)",
+    )
+
+
+class Selection(_Group):
+    rule: str = Field(defaults.SELECTION_RULE, description="order-by method | filters, e.g. 'DcU|DbU>=0.9'")
+    top_n: int = Field(defaults.TOP_N, ge=1, le=100_000)
+
+
+class JobSettings(_Group):
+    """The settings groups of a job; ``object_id`` and ``hand`` live beside them in the request body."""
+
+    profile: Literal["default", "paper"] = Field(
+        defaults.PROFILE,
+        description="trial settings profile: 'default' (the hand as built: break-away on, closing to "
+        "stall) or 'paper' (seed Section V-A: break-away off, per-grasp target joint angles); "
+        "the 'trial' overrides apply on top",
+    )
+
+    sampling: Sampling = Field(default_factory=Sampling)
+    uncertainty: Uncertainty = Field(default_factory=Uncertainty)
+    early_termination: EarlyTermination = Field(default_factory=EarlyTermination)
+    selection: Selection = Field(default_factory=Selection)
+    trial: dict[str, Any] = Field(
+        default_factory=dict, description="overrides of sim.trial_settings.TrialSettings fields (SI units)"
+    )
+    sampler: dict[str, Any] = Field(
+        default_factory=dict, description="overrides of sim.sampler.SamplerSettings fields (SI units)"
+    )
+    chunk_size: int | None = Field(None, ge=1, le=10_000, description="candidates per queue entry")
+
+    @classmethod
+    def from_stored(cls, stored: Mapping[str, Any]) -> JobSettings:
+        """The settings of a stored job body (``jobs.settings``: the request plus :data:`EFFECTIVE_KEY`); groups
+        missing from bodies stored by older versions take today's defaults. Raises ``pydantic.ValidationError``."""
+        body = {k: v for k, v in stored.items() if k not in ("object_id", "hand", EFFECTIVE_KEY)}
+        return cls.model_validate({k: v for k, v in body.items() if v is not None or k == "chunk_size"})
+
+    # --- the sim settings objects (imported lazily: pure-Python modules, no dartpy)
+    def trial_settings(self) -> TrialSettings:
+        """The dynamic-trial settings: the profile with the ``trial`` overrides on top."""
+        from sim.trial_settings import TrialSettings
+
+        return TrialSettings.profile(self.profile, **self.trial)
+
+    def sampler_settings(self) -> SamplerSettings:
+        from sim.sampler import SamplerSettings
+
+        return SamplerSettings(**self.sampler)
+
+    def evaluation_policy(self, keep_trials: bool = True) -> EvaluationPolicy:
+        """How many trials each candidate gets (seed Sections III-C and VI); errors in SI (m, rad)."""
+        from sim.evaluation import EvaluationPolicy
+
+        unc, et = self.uncertainty, self.early_termination
+        return EvaluationPolicy(
+            n_samples=unc.n_samples,
+            e_p_m=unc.e_p_mm / 1000.0,
+            e_r_rad=math.radians(unc.e_r_deg),
+            early_termination=et.enabled,
+            stage2_samples=et.stage2_samples,
+            stage2_threshold=et.stage2_threshold,
+            prefilter=et.prefilter,
+            keep_trials=keep_trials,
+            infeasible_as_failure=unc.infeasible_as_failure,
+        )
+
+    def selection_rule(self) -> SelectionRule:
+        from sim.selection import SelectionRule
+
+        return SelectionRule.parse(self.selection.rule, top_n=self.selection.top_n)
+
+    def check(self, settings: Any) -> None:
+        """Raise :class:`worker.errors.JobLimitError` listing every problem: the limits of :mod:`worker.limits`
+        (``settings`` holds the job-level ceilings), then each ``sim`` settings object that cannot be built."""
+        from .errors import JobLimitError
+        from .limits import check_job
+
+        check_job(self.model_dump(mode="json"), settings)
+        errors: list[dict[str, Any]] = []
+        for loc, build in (
+            ("trial", self.trial_settings),
+            ("sampler", self.sampler_settings),
+            ("uncertainty", self.evaluation_policy),
+            ("selection", self.selection_rule),
+        ):
+            try:
+                build()
+            except (TypeError, ValueError) as exc:  # sim's InvalidSettings is a ValueError
+                errors.append({"loc": [loc], "msg": f"{type(exc).__name__}: {exc}"})
+        if errors:
+            raise JobLimitError(errors)
+
+
+class JobSpec(JobSettings):
+    """``POST /v1/jobs`` body (and ``graspset generate``'s job): ``object_id``, ``hand`` and the optional settings
+    groups. The selection rule's grammar is checked here (a pydantic error), the rest by :meth:`check`."""
+
+    object_id: int = Field(ge=1, le=2**63 - 1, description="id of an uploaded object (POST /v1/objects)")
+    hand: str = Field(min_length=1, max_length=200, description="hand name (GET /v1/hands)")
+
+    @model_validator(mode="after")
+    def _check_rule(self) -> JobSpec:
+        try:
+            self.selection_rule()
+        except Exception as exc:  # the parser's own error; its message says what is wrong
+            raise ValueError(f"invalid selection rule: {exc}") from exc
+        return self
+
+    def settings(self) -> JobSettings:
+        return JobSettings.model_validate(self.model_dump(exclude={"object_id", "hand"}))
+
+    def stored_settings(self) -> dict[str, Any]:
+        """What ``jobs.settings`` holds for this body (:func:`worker.commands.create_job`)."""
+        return {"object_id": self.object_id, "hand": self.hand, **self.settings().model_dump(mode="json")}
+
+
+def submitted_settings(stored: Mapping[str, Any]) -> dict[str, Any]:
+    """A stored job body without what the worker added (:data:`EFFECTIVE_KEY`): the body as submitted."""
+    return {k: v for k, v in stored.items() if k != EFFECTIVE_KEY}
