@@ -23,6 +23,7 @@ from typing import Any
 from db import queries
 from db.models import ChunkStatus, JobStatus, utcnow
 
+from .errors import job_problem
 from .executors import RQExecutor, rq_job_id
 from .runtime import get_database
 from .settings import Settings
@@ -112,9 +113,7 @@ def reconcile(executor: RQExecutor, database_url: str, grace_s: float = 30.0) ->
 
 def _fail(db, job_id: str, detail: str) -> None:
     with db.write() as s:
-        queries.mark_job_failed(
-            s, job_id, {"type": "about:blank", "title": "job failed", "status": 500, "detail": detail}
-        )
+        queries.mark_job_failed(s, job_id, job_problem("job failed", 500, detail))
 
 
 def maintain_once(
