@@ -68,7 +68,7 @@ def create_app(
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         own_db = database is None
-        if own_db:
+        if database is None:
             from worker.runtime import get_database
 
             db = get_database(settings.database_url, migrate=settings.auto_migrate)
@@ -119,7 +119,7 @@ def create_app(
     secret = getattr(settings, "session_secret", None)
     app.state.sessions = SessionTokens(
         app.state.api_keys,
-        secret=secret.get_secret_value() if hasattr(secret, "get_secret_value") else secret,
+        secret=secret.get_secret_value() if secret is not None and hasattr(secret, "get_secret_value") else secret,
         ttl_s=getattr(settings, "session_ttl_s", 12 * 3600),
     )
     for module in (health, objects, jobs, grasp_sets, hands):
@@ -146,7 +146,7 @@ def _install_docs(app: FastAPI) -> None:
     @app.get("/docs", include_in_schema=False, response_class=HTMLResponse)
     def swagger_ui() -> HTMLResponse:
         return get_swagger_ui_html(
-            openapi_url=app.openapi_url,
+            openapi_url=app.openapi_url or "/openapi.json",
             title="graspset API",
             oauth2_redirect_url="/docs/oauth2-redirect",
             swagger_js_url="/static/swagger-ui/swagger-ui-bundle.js",
@@ -162,7 +162,7 @@ def _install_docs(app: FastAPI) -> None:
     @app.get("/redoc", include_in_schema=False, response_class=HTMLResponse)
     def redoc() -> HTMLResponse:
         return get_redoc_html(
-            openapi_url=app.openapi_url,
+            openapi_url=app.openapi_url or "/openapi.json",
             title="graspset API",
             redoc_js_url="/static/redoc/redoc.standalone.js",
             redoc_favicon_url="/static/swagger-ui/favicon-32x32.png",

@@ -92,9 +92,9 @@ def explain_job(session: Session, job: Job) -> dict[str, Any] | None:
         elif status == "done":
             stages["ran_full"] += 1
         for m in BEST_MEASURES:
-            v = getattr(r, m)
-            if v is not None and (best[m] is None or v > best[m]["value"]):
-                best[m] = {"value": round(float(v), 4), "candidate_index": int(r.index)}
+            v, seen = getattr(r, m), best[m]
+            if v is not None and (seen is None or v > seen["value"]):
+                best[m] = {"value": round(float(v), 4), "candidate_index": int(r[0])}  # r[0]: Candidate.index
 
     n = max(len(rows), 1)
     hints: list[str] = []

@@ -207,7 +207,7 @@ def _child(
         mesh = load_mesh(
             data, file_type=file_type, units=units, max_faces=max_faces, allow_multiple_bodies=allow_multiple_bodies
         )
-        out = (
+        out: tuple[str, Any, Any] = (
             "ok",
             np.ascontiguousarray(mesh.vertices, dtype=np.float64),
             np.ascontiguousarray(mesh.faces, dtype=np.int64),
@@ -300,6 +300,6 @@ def pid_of_parser_server() -> int | None:
     try:
         from multiprocessing import forkserver
 
-        return forkserver._forkserver._forkserver_pid  # noqa: SLF001
+        return forkserver._forkserver._forkserver_pid  # type: ignore[attr-defined]  # a private attribute
     except AttributeError:
         return None

@@ -139,7 +139,7 @@ def get_object_mesh(
 
         mesh = trimesh.load_mesh(io.BytesIO(data), file_type=obj.mesh_format, process=False)
         exported = mesh.export(file_type=format)
-        data = exported.encode() if isinstance(exported, str) else exported
+        data = exported.encode() if isinstance(exported, str) else bytes(exported)
     return Response(
         data,
         media_type="model/gltf-binary" if format == "glb" else "application/octet-stream",

@@ -121,8 +121,8 @@ async def _app_error_handler(request: Request, exc: Exception) -> JSONResponse:
 
 async def _http_error_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
-    detail = exc.detail if isinstance(exc.detail, str) else None
-    extra = {} if isinstance(exc.detail, str) or exc.detail is None else {"errors": exc.detail}
+    detail: str | None = exc.detail if isinstance(exc.detail, str) else None
+    extra: dict[str, Any] = {} if isinstance(exc.detail, str) or exc.detail is None else {"errors": exc.detail}
     if detail == _phrase(exc.status_code):
         detail = None
     # HTTP errors raised below the routing layer (e.g. the upload limit) may carry a problem slug and extensions.

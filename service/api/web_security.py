@@ -80,7 +80,7 @@ def _header(scope: Scope, name: bytes) -> str | None:
 
 def _peer_is_trusted(scope: Scope, trusted: Iterable[str]) -> bool:
     client = scope.get("client")
-    return bool(client) and client[0] in set(trusted)
+    return client is not None and client[0] in set(trusted)
 
 
 def request_is_https(scope_or_request, trusted_proxies: Iterable[str]) -> bool:

@@ -434,7 +434,7 @@ def run_score_command(args: argparse.Namespace) -> int:
     rows = []
     for i, grasp in enumerate(grasps):
         score = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=candidate_rng(args.seed, i))
-        row = {"index": i}
+        row: dict[str, Any] = {"index": i}
         row.update({k: getattr(score, k) for k in SCORE_KEYS})
         if row["p_success_ci95"] is not None:
             row["p_success_ci95"] = list(row["p_success_ci95"])

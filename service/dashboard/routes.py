@@ -61,7 +61,8 @@ def _guard(request: Request) -> None:
     request.state.dashboard_scope = sc
 
 
-def auth_required_handler(request: Request, exc: DashboardAuthRequired) -> Response:
+def auth_required_handler(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, DashboardAuthRequired)
     if exc.html:
         return RedirectResponse(auth.login_url(request), status_code=303)
     return Response(
@@ -123,7 +124,7 @@ def _jobs_payload(request: Request, job_id: str | None, html: bool) -> dict[str,
     ex = _executor_status(request)
     payload: dict[str, Any] = {"jobs": jobs, "executor": ex.to_json(), "time": time.time()}
     if html:
-        macros = TEMPLATES.env.get_template("_macros.html").module
+        macros: Any = TEMPLATES.env.get_template("_macros.html").module  # the template's macros as attributes
         if job_id:
             if jobs:
                 j = jobs[0]
@@ -272,7 +273,7 @@ def grasp_page(request: Request, job_id: JobIdPath, rank: RankPath) -> HTMLRespo
     if member is None:
         return _not_found(request, f"Job {job_id} has no grasp of rank {rank}.")
     data_dir = _data_dir(request)
-    has_glb = bool(data_dir) and rank in available_ranks(data_dir, job_id, "glb")
+    has_glb = data_dir is not None and rank in available_ranks(data_dir, job_id, "glb")
     return _render(request, "grasp_view.html", {"job": summary, "member": member, "has_glb": has_glb})
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from html import escape
+from typing import Any
 
 # Colours follow the seed's figures where it names them: Fig. 13 marks the chosen DcU+DbU set with red dots;
 # Fig. 15 marks grasps dropped after the first (nominal) trial green and after the tenth pink.
@@ -176,7 +177,7 @@ def progress_segments(trials_by_stage: dict[str, int], trials_planned: int) -> l
     done for the bar only through the caller's choice of ``trials_planned`` — this function does not guess.
     """
     total = max(int(trials_planned), 1)
-    segs = []
+    segs: list[dict[str, Any]] = []
     for stage, label in (("nominal", "nominal"), ("stage2", "first 10"), ("full", "full N")):
         n = max(int(trials_by_stage.get(stage, 0)), 0)
         segs.append(

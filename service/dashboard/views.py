@@ -73,7 +73,7 @@ def job_summary(job: Job, object_name: str | None, hand_name: str | None) -> dic
     if status != "running":
         eta = None
     denom = max(planned, 1)
-    segments = [
+    segments: list[dict[str, Any]] = [
         {
             "stage": "prefilter",
             "label": "pre-filter: no opposing contacts",
@@ -263,9 +263,9 @@ def candidate_failures(session: Session, job_id: str, limit: int = 50) -> tuple[
         .order_by(Candidate.index)
     ).all()
     counts: Counter[str] = Counter()
-    listed = []
+    listed: list[dict[str, Any]] = []
     for idx, status, stopped, reason, n_div in rows:
-        reason = reason or ("infeasible" if stopped == "infeasible" else getattr(status, "value", str(status)))
+        reason = reason or ("infeasible" if stopped == "infeasible" else str(getattr(status, "value", status)))
         counts[reason.split(":")[0][:120]] += 1
         if len(listed) < limit:
             listed.append(
