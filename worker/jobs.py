@@ -20,8 +20,9 @@ import os
 import socket
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import sqlalchemy as sa
@@ -39,6 +40,12 @@ from .settings import Settings, get_settings
 from .sim_inputs import load_object_model
 from .spec import EFFECTIVE_KEY, JobSettings
 from .versions import software_versions
+
+if TYPE_CHECKING:
+    from sim.hands.spec import HandSpec
+    from sim.objects import ObjectModel
+
+T = TypeVar("T")
 
 __all__ = ["candidate_record", "fail_job", "finalize_job", "load_object_model", "plan_job", "preload", "run_chunk"]
 
@@ -78,7 +85,7 @@ def _timeout_exceptions() -> tuple[type[BaseException], ...]:
     return (BaseTimeoutException,)
 
 
-def _write_retrying(db: Database, settings: Settings, what: str, fn) -> Any:
+def _write_retrying(db: Database, settings: Settings, what: str, fn: Callable[[Session], T]) -> T:
     """``fn(session)`` in one write transaction, retried with backoff while the database is unreachable."""
 
     def attempt():
@@ -229,7 +236,7 @@ class _ChunkWork:
     start: int
     stop: int
     pending: list[tuple[int, int, Any, dict[str, Any]]]  # (candidate id, index, pose T_obj_hand (4×4, m), joints)
-    object_row: Any
+    object_row: Object
     hand_name: str
     spec: JobSettings
     seed: int
@@ -287,7 +294,7 @@ def _claim_chunk(db: Database, job_id: str, chunk_index: int, worker: str) -> _C
             start=chunk.start,
             stop=chunk.stop,
             pending=pending,
-            object_row=queries.get_object(s, job.object_id),
+            object_row=s.get_one(Object, job.object_id),
             hand_name=s.get_one(Hand, job.hand_id).name,
             spec=JobSettings.from_stored(job.settings),
             seed=job.seed,
@@ -301,8 +308,8 @@ def _evaluate_pending(
     chunk_index: int,
     worker: str,
     work: _ChunkWork,
-    obj: Any,
-    hand: Any,
+    obj: ObjectModel,
+    hand: HandSpec,
     watch: _CancelWatch,
 ) -> int:
     """Evaluate and store each pending candidate until done or canceled; returns how many were stored. A candidate

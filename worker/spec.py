@@ -27,6 +27,8 @@ if TYPE_CHECKING:
     from sim.selection import SelectionRule
     from sim.trial_settings import TrialSettings
 
+    from .settings import Settings
+
 #: Key of ``jobs.settings`` under which the worker's plan step records what the job's trials actually use, beside
 #: the submitted body: ``{"friction": {"mu_hand", "mu_table", "mu_hand_source", "mu_table_source", "model"}}`` (see
 #: ``sim.trial_settings.TrialSettings.effective_friction``). Not part of a request; idempotent re-posts ignore it.
@@ -142,7 +144,7 @@ class JobSettings(_Group):
 
         return SelectionRule.parse(self.selection.rule, top_n=self.selection.top_n)
 
-    def check(self, settings: Any) -> None:
+    def check(self, settings: Settings) -> None:
         """Raise :class:`worker.errors.JobLimitError` listing every problem: the limits of :mod:`worker.limits`
         (``settings`` holds the job-level ceilings), then each ``sim`` settings object that cannot be built."""
         from .errors import JobLimitError

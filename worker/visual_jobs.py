@@ -21,6 +21,7 @@ from db.models import GraspSet, Hand, Job, Object
 from db.session import Database
 
 from .artefacts import data_dir_of, write_artefact
+from .settings import Settings
 from .sim_inputs import load_object_model, trial_settings
 
 log = logging.getLogger(__name__)
@@ -40,7 +41,7 @@ def final_configuration(obj, hand, grasp, job_settings: dict[str, Any]) -> tuple
 def render_grasp_set_artefacts(
     job_id: str,
     db: Database,
-    settings: Any,
+    settings: Settings,
     *,
     max_members: int = 30,
     resimulate: bool = True,

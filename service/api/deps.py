@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import Depends, Path, Query, Request
 from sqlalchemy.orm import Session
 
 from db.session import Database
+from worker.executors import Executor
+from worker.settings import Settings
 
 
 def get_database(request: Request) -> Database:
@@ -21,18 +23,18 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-def get_settings_dep(request: Request) -> Any:
+def get_settings_dep(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_executor(request: Request) -> Any:
+def get_executor(request: Request) -> Executor:
     return request.app.state.executor
 
 
 DatabaseDep = Annotated[Database, Depends(get_database)]
 SessionDep = Annotated[Session, Depends(get_session)]
-SettingsDep = Annotated[Any, Depends(get_settings_dep)]
-ExecutorDep = Annotated[Any, Depends(get_executor)]
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+ExecutorDep = Annotated[Executor, Depends(get_executor)]
 
 
 #: Largest id the database stores (64-bit signed); larger path/query values are a 422, never a driver overflow.
