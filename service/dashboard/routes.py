@@ -8,7 +8,6 @@ the shared data dir (:mod:`worker.artefacts`). Nothing here imports ``sim``.
 from __future__ import annotations
 
 import asyncio
-import csv
 import io
 import json
 import time
@@ -16,14 +15,13 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
-import sqlalchemy as sa
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
 
-from db.models import Candidate, Chunk, GraspSetMember, Job, Object
+from db.models import Job, Object
 from service.api.deps import IdPath, JobIdPath, RankPath
 from service.explain import explain_job
 from service.views import job_rows
@@ -211,14 +209,9 @@ def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
         points = views.scatter_points(s, job_id, {m["index"]: m["rank"] for m in members})
         stages, note = views.funnel(job)
         failure_counts, failures = views.candidate_failures(s, job_id)
-        mean_wall = s.scalar(sa.select(sa.func.avg(Candidate.wall_time_s)).where(Candidate.job_id == job_id))
-        # A JSON null is not SQL NULL on every dialect, so empty errors are dropped here rather than in SQL.
+        mean_wall = views.mean_candidate_wall_s(s, job_id)
         explanation = explain_job(s, job)
-        chunk_errors = [
-            {"index": c.index, "attempts": c.attempts, "error": _error_text(c.error)}
-            for c in s.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index))
-            if c.error
-        ][:50]
+        chunk_errors = views.chunk_errors(s, job_id)
     data_dir = _data_dir(request)
     glb_ranks = available_ranks(data_dir, job_id, "glb") if data_dir and members else set()
     png_ranks = available_ranks(data_dir, job_id, "png") if data_dir and members else set()
@@ -255,12 +248,6 @@ def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
     return _render(request, "job.html", ctx)
 
 
-def _error_text(err: Any) -> str:
-    if isinstance(err, dict):
-        return ": ".join(str(err[k]) for k in ("title", "detail") if err.get(k)) or json.dumps(err)
-    return str(err)
-
-
 @router.get("/dashboard/jobs/{job_id}/grasps/{rank}", response_class=HTMLResponse)
 def grasp_page(request: Request, job_id: JobIdPath, rank: RankPath) -> HTMLResponse:
     with _db(request).session() as s:
@@ -280,57 +267,12 @@ def grasp_page(request: Request, job_id: JobIdPath, rank: RankPath) -> HTMLRespo
 @router.get("/dashboard/jobs/{job_id}/candidates.csv")
 def candidates_csv(request: Request, job_id: JobIdPath) -> Response:
     """Every candidate of the job with all eight methods' scores (one row per candidate index)."""
-    cols = [
-        "index",
-        "status",
-        "stopped_early",
-        "trials_run",
-        "px",
-        "py",
-        "pz",
-        "qw",
-        "qx",
-        "qy",
-        "qz",
-        "sa",
-        "sau",
-        "sau_se",
-        "da",
-        "dau",
-        "dau_se",
-        "db",
-        "dbu",
-        "dbu_se",
-        "dc",
-        "dcu",
-        "dcu_se",
-        "p_success",
-        "p_success_lo",
-        "p_success_hi",
-        "n_infeasible",
-        "n_diverged",
-        "failure_reason",
-        "wall_time_s",
-    ]
     with _db(request).session() as s:
         if s.get(Job, job_id) is None:
             return _not_found(request, f"There is no job {job_id}.")
-        rank_of = dict(
-            s.execute(
-                sa.select(GraspSetMember.candidate_id, GraspSetMember.rank)
-                .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
-                .where(Candidate.job_id == job_id)
-            ).all()
-        )
-        buf = io.StringIO()
-        w = csv.writer(buf)
-        w.writerow(cols + ["rank"])
-        for c in s.scalars(sa.select(Candidate).where(Candidate.job_id == job_id).order_by(Candidate.index)):
-            vals = [getattr(c, k) for k in cols]
-            vals[1] = getattr(vals[1], "value", vals[1])
-            w.writerow(["" if v is None else v for v in vals] + [rank_of.get(c.id, "")])
+        text = views.candidates_csv(s, job_id)
     return Response(
-        buf.getvalue(),
+        text,
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="candidates-{job_id}.csv"'},
     )

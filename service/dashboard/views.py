@@ -8,6 +8,9 @@ or dearer, so it is an estimate); the dashboard shows an ETA only while the job 
 
 from __future__ import annotations
 
+import csv
+import io
+import json
 import math
 from collections import Counter
 from datetime import UTC, datetime
@@ -17,7 +20,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from db import queries
-from db.models import Candidate, GraspSet, Hand, Job, JobStatus
+from db.models import Candidate, Chunk, GraspSet, GraspSetMember, Hand, Job, JobStatus
 from service.views import job_rows
 
 from .svg import FunnelStage, ScatterPoint
@@ -306,3 +309,49 @@ def object_grasp_sets(session: Session, object_id: int) -> list[dict[str, Any]]:
 def object_jobs(session: Session, object_id: int) -> list[dict[str, Any]]:
     """The jobs of an object, newest first, as :func:`job_summary` dicts."""
     return [job_summary(r.job, None, r.hand_name) for r in job_rows(session, object_id=object_id)]
+
+
+#: Columns of the dashboard's candidates CSV (one row per candidate; a ``rank`` column follows).
+CANDIDATE_CSV_COLUMNS = tuple(
+    "index status stopped_early trials_run px py pz qw qx qy qz sa sau sau_se da dau dau_se db dbu dbu_se dc dcu "
+    "dcu_se p_success p_success_lo p_success_hi n_infeasible n_diverged failure_reason wall_time_s".split()
+)
+
+
+def candidates_csv(session: Session, job_id: str) -> str:
+    """Every candidate of the job with all eight methods' scores (metres, unit quaternions) and its grasp-set rank."""
+    rank_of = dict(
+        session.execute(
+            sa.select(GraspSetMember.candidate_id, GraspSetMember.rank)
+            .join(Candidate, Candidate.id == GraspSetMember.candidate_id)
+            .where(Candidate.job_id == job_id)
+        ).all()
+    )
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow([*CANDIDATE_CSV_COLUMNS, "rank"])
+    for c in session.scalars(sa.select(Candidate).where(Candidate.job_id == job_id).order_by(Candidate.index)):
+        vals = [getattr(c, k) for k in CANDIDATE_CSV_COLUMNS]
+        vals[1] = getattr(vals[1], "value", vals[1])
+        w.writerow(["" if v is None else v for v in vals] + [rank_of.get(c.id, "")])
+    return buf.getvalue()
+
+
+def mean_candidate_wall_s(session: Session, job_id: str) -> float | None:
+    """Mean wall time per evaluated candidate (s), None before the first."""
+    mean = session.scalar(sa.select(sa.func.avg(Candidate.wall_time_s)).where(Candidate.job_id == job_id))
+    return None if mean is None else float(mean)
+
+
+def chunk_errors(session: Session, job_id: str, limit: int = 50) -> list[dict[str, Any]]:
+    """The first ``limit`` chunks that recorded an error: index, attempts and the error as one line."""
+    # A JSON null is not SQL NULL on every dialect, so empty errors are dropped here rather than in SQL.
+    chunks = session.scalars(sa.select(Chunk).where(Chunk.job_id == job_id).order_by(Chunk.index))
+    return [{"index": c.index, "attempts": c.attempts, "error": error_text(c.error)} for c in chunks if c.error][:limit]
+
+
+def error_text(err: Any) -> str:
+    """A stored problem (``title: detail``) or any other error value as one line."""
+    if isinstance(err, dict):
+        return ": ".join(str(err[k]) for k in ("title", "detail") if err.get(k)) or json.dumps(err)
+    return str(err)
