@@ -8,12 +8,14 @@ unperturbed trial; DbU, DcU the means over the perturbed trials) and its selecti
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from db.models import Candidate, GraspSet, Job, JobStatus
+from worker import defaults
 
 _FILTER_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(>=|<=|>|<)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
 
@@ -30,8 +32,8 @@ def measure_name(column: str) -> str:
 def _rule(job: Job) -> tuple[str, int, list[tuple[str, str, float]]]:
     """``(rule text, top_n, [(measure, op, threshold)…])`` of the job's selection settings."""
     sel = (job.settings or {}).get("selection") or {}
-    text = str(sel.get("rule") or "DcU|DbU>=0.9")
-    top_n = int(sel.get("top_n") or 30)
+    text = str(sel.get("rule") or defaults.SELECTION_RULE)
+    top_n = int(sel.get("top_n") or defaults.TOP_N)
     # The filter grammar of sim.selection ("MEASURE OP NUMBER" after each "|"), read here without importing sim.
     filters = [
         (m.group(1).lower(), m.group(2), float(m.group(3)))
@@ -69,6 +71,22 @@ def explain_job(session: Session, job: Job) -> dict[str, Any] | None:
             Candidate.dbu_se,
         ).where(Candidate.job_id == job.id)
     ).all()
+    stages, best = _stages_and_best(rows, n_members)
+    hints = _hints(stages, best, filters, n_members, top_n)
+    summary = _summary(stages, n_members, text, top_n)
+    return {
+        "summary": summary,
+        "rule": text,
+        "top_n": top_n,
+        "grasp_set_size": int(n_members),
+        "stages": stages,
+        "best": best,
+        "hints": hints,
+    }
+
+
+def _stages_and_best(rows: Sequence[Any], n_members: int) -> tuple[dict[str, int], dict[str, Any]]:
+    """Candidates per step and the best of each :data:`BEST_MEASURES` seen (value, candidate index)."""
     stages = {
         "planned": len(rows),
         "infeasible": 0,
@@ -95,8 +113,18 @@ def explain_job(session: Session, job: Job) -> dict[str, Any] | None:
             v, seen = getattr(r, m), best[m]
             if v is not None and (seen is None or v > seen["value"]):
                 best[m] = {"value": round(float(v), 4), "candidate_index": int(r[0])}  # r[0]: Candidate.index
+    return stages, best
 
-    n = max(len(rows), 1)
+
+def _hints(
+    stages: dict[str, int],
+    best: dict[str, Any],
+    filters: list[tuple[str, str, float]],
+    n_members: int,
+    top_n: int,
+) -> list[str]:
+    """What usually helps, most likely first."""
+    n = max(stages["planned"], 1)
     hints: list[str] = []
     if stages["not_lifted_nominal"] + stages["infeasible"] >= 0.5 * n:
         hints.append(
@@ -129,24 +157,19 @@ def explain_job(session: Session, job: Job) -> dict[str, Any] | None:
         )
     if not hints:
         hints.append("Sample more candidates, or relax the selection rule.")
+    return hints
 
+
+def _summary(stages: dict[str, int], n_members: int, text: str, top_n: int) -> str:
+    """One sentence: how many grasps passed the rule and where the candidates were lost."""
     lost = stages["not_lifted_nominal"] + stages["infeasible"]
-    summary = (
+    return (
         f"{'No grasp' if n_members == 0 else f'Only {n_members} grasps'} passed the rule {text!r} "
         f"(top {top_n}): of {stages['planned']} candidates, {lost} failed before the perturbed trials "
         f"({stages['infeasible']} started in collision, {stages['not_lifted_nominal']} did not lift the object "
         f"unperturbed), {stages['stopped_stage2']} stopped after the first perturbed trials, "
         f"{stages['ran_full']} ran all of them."
     )
-    return {
-        "summary": summary,
-        "rule": text,
-        "top_n": top_n,
-        "grasp_set_size": int(n_members),
-        "stages": stages,
-        "best": best,
-        "hints": hints,
-    }
 
 
 def format_explanation(expl: dict[str, Any]) -> list[str]:
