@@ -22,6 +22,7 @@ from sqlalchemy.orm import Session
 from db import queries
 from db.models import Candidate, Chunk, GraspSet, GraspSetMember, Hand, Job, JobStatus
 from service.views import job_rows
+from worker import defaults
 
 from .svg import FunnelStage, ScatterPoint
 
@@ -220,10 +221,10 @@ def funnel(job: Job) -> tuple[list[FunnelStage], str | None]:
     settings = job.settings or {}
     n = int((settings.get("uncertainty") or {}).get("n_samples") or 0)
     et = settings.get("early_termination") or {}
-    k = int(et.get("stage2_samples") or 10)
+    k = int(et.get("stage2_samples") or defaults.STAGE2_SAMPLES)
     if n:
         k = min(k, n)
-    if et.get("enabled", True) is False:
+    if et.get("enabled", defaults.EARLY_TERMINATION) is False:
         stages = [
             FunnelStage("planned", int(job.candidates_planned or 0)),
             FunnelStage("evaluated", done, int(job.trials_done or 0)),
