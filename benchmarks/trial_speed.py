@@ -5,6 +5,7 @@ and at the reference setting (dt 0.5 ms, controller every step, full collision p
     .venv/bin/python benchmarks/trial_speed.py --json            # prints the JSON the acceptance check reads
     .venv/bin/python benchmarks/trial_speed.py --json --approach-mm 0   # trials start at the pre-grasp (no retreat)
     .venv/bin/python benchmarks/trial_speed.py --json --friction pyramid   # DART's box as is (before issue 8)
+    .venv/bin/python benchmarks/trial_speed.py --json --perturbed 4        # + 4 perturbed trials per grasp, both
 
 Each object's grasp set is its five test grasps (``BARRETT_GRASP_SETS`` in tests/physics/known_grasps.py);
 ``outcomes`` lists each grasp's Measure B in that order. Also reported (extra keys): CPU seconds, whether the
@@ -48,6 +49,32 @@ def _run(name: str, settings, repeats: int):
         outcomes.append(r.measure_b)
     return {"median_s": statistics.median(walls), "max_s": max(walls), "outcomes": outcomes,
             "cpu_median_s": statistics.median(cpus), "trials": len(walls)}
+
+
+def _perturbed(name: str, settings, per_grasp: int, seed: int = 11) -> dict:
+    """Outcome statistics over ``per_grasp`` perturbed trials (5 mm / 5°, seeded) of each of the object's test
+    grasps: trials held (B > 0), mean B and C, median wall and CPU seconds."""
+    import numpy as np
+
+    from sim.hands import get_hand
+    from sim.trial import run_trial
+    from sim.uncertainty import sample_perturbation
+    from tests.physics.known_grasps import BARRETT_GRASP_SETS, physics_object
+
+    obj, hand, rng = physics_object(name), get_hand("barrett"), np.random.default_rng(seed)
+    walls, cpus, bs, cs = [], [], [], []
+    for grasp in BARRETT_GRASP_SETS[name]:
+        for _ in range(per_grasp):
+            delta = sample_perturbation(rng)
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = run_trial(obj, hand, grasp, settings, perturbation=delta)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+            bs.append(r.measure_b)
+            cs.append(r.measure_c)
+    return {"trials": len(bs), "held": sum(b > 0 for b in bs), "mean_b": statistics.fmean(bs),
+            "mean_c": statistics.fmean(cs), "median_s": statistics.median(walls),
+            "cpu_median_s": statistics.median(cpus)}
 
 
 def _rss_mb() -> float:
@@ -110,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
                          "before the rebuild needs 0, see tests/physics/known_grasps.py)")
     ap.add_argument("--friction", choices=("cone", "pyramid"), default="cone",
                     help="TrialSettings.friction for every timed trial (default: the default setting's)")
+    ap.add_argument("--perturbed", type=int, default=0, metavar="N",
+                    help="also run N perturbed trials of each test grasp under both settings and compare their "
+                         "statistics (held, mean B and C): perturbed outcomes are what a score is made of")
     args = ap.parse_args(argv)
     if args.approach_mm is not None:
         _CHANGES["approach_distance_m"] = args.approach_mm / 1000.0
@@ -124,6 +154,10 @@ def main(argv: list[str] | None = None) -> int:
         ref = _run(name, TrialSettings.reference(**_CHANGES), 1)
         result["objects"][name] = {"default": d, "reference": ref, "speedup": ref["median_s"] / d["median_s"],
                                    "same_outcomes": d["outcomes"] == ref["outcomes"]}
+        if args.perturbed > 0:
+            result["objects"][name]["perturbed"] = {
+                "default": _perturbed(name, _settings(), args.perturbed),
+                "reference": _perturbed(name, TrialSettings.reference(**_CHANGES), args.perturbed)}
         if not args.json:
             print(name, json.dumps(result["objects"][name]), file=sys.stderr, flush=True)
     tps1, rss1 = _throughput(1, args.throughput_trials)

@@ -56,3 +56,47 @@ def sweep_approach(scene, T_plan: np.ndarray, joints: dict[str, float] | None, d
             return Sweep(free)
         free = back
     return Sweep(0.0)
+
+
+def sweep_free_closing(scene, T_obj_hand: np.ndarray, q0: dict[str, float],
+                       motors: list[tuple[tuple[tuple[str, float], ...], float]],
+                       bounds: dict[str, tuple[float, float]], period_s: float, max_time_s: float
+                       ) -> tuple[float, dict[str, float]]:
+    """The free part of the closing, swept kinematically like the free part of the approach.
+
+    Until a finger touches something nothing but the fingers moves, and each motor's joints follow
+    ``q_j(t) = q0_j + r_j · v0 · t`` (its couplings ``(joint, r_j)`` and speed ``v0``: the closing law at zero load),
+    the motor stopping when one of its joints reaches its ``bounds`` (lower, upper). ``scene`` (a
+    :class:`sim.engine.KinematicScene`) holds the hand at ``T_obj_hand`` (object mesh frame) with the full joint
+    vector ``q0``; the configuration is checked every ``period_s`` (the controller period, so the simulation
+    continues on the controller's grid) against the object, the table and the hand itself. Returns ``(t, q)``: the
+    last collision-free time (s, at most ``max_time_s``, a multiple of ``period_s``) and the finger joint values
+    then. ``t`` is 0 when the first period already touches."""
+    theta_max = []
+    for couplings, _ in motors:
+        room = []
+        for j, r in couplings:
+            lo, hi = bounds[j]
+            if r > 0:
+                room.append((hi - q0[j]) / r)
+            elif r < 0:
+                room.append((lo - q0[j]) / r)
+        theta_max.append(max(0.0, min(room)) if room else 0.0)
+
+    def at(t: float) -> dict[str, float]:
+        q = {}
+        for (couplings, v0), th_max in zip(motors, theta_max):
+            th = min(v0 * t, th_max)
+            for j, r in couplings:
+                q[j] = q0[j] + r * th
+        return q
+
+    scene.set_hand(T_obj_hand, q0)
+    t_end = min(max_time_s, max((th / v0 for (_, v0), th in zip(motors, theta_max)), default=0.0))
+    n = int(math.ceil(t_end / period_s - 1e-9))
+    for k in range(1, n + 1):
+        q = at(k * period_s)
+        scene.set_joint_positions(q)
+        if scene.in_collision() or scene.in_self_collision():
+            return (k - 1) * period_s, at((k - 1) * period_s)
+    return n * period_s, at(n * period_s)

@@ -406,6 +406,10 @@ class KinematicScene:
         """True if the hand at its current configuration touches or penetrates the object or the table."""
         return bool(self._hand_group.collide(self._env_group, self._option, None))
 
+    def in_self_collision(self) -> bool:
+        """True if two hand links touch (parent–child pairs and :attr:`HandSpec.self_collision_ignore` excepted)."""
+        return bool(self._hand_group.collide(self._self_option, dart.collision.CollisionResult()))
+
     def link_meshes(self) -> list[tuple[str, trimesh.Trimesh]]:
         """Each hand link's geometry posed in the object mesh frame at the current configuration."""
         out = []
@@ -529,6 +533,10 @@ class DynamicScene:
     @property
     def time(self) -> float:
         return float(self.world.getTime())
+
+    def set_time(self, t: float) -> None:
+        """Set the simulation clock (s), e.g. to where a kinematically swept phase ended."""
+        self.world.setTime(float(t))
 
     def object_pose(self) -> np.ndarray:
         """``T_world_obj`` (the object body frame is the mesh frame)."""

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .approach import offset_along_approach, sweep_approach
+from .approach import offset_along_approach, sweep_approach, sweep_free_closing
 from .contact import Contact
 from .engine import DynamicScene, KinematicScene
 from .errors import InvalidSettings, SimulationDiverged
@@ -219,13 +219,25 @@ def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = Trial
         return _failed(None, sweep.reason, T0, 0.0, wall0, hand.initial_joint_positions(pre), start_m)
     if settings.use_grasp_targets and grasp.targets:
         settings = settings.replace(target_joints=tuple({**dict(settings.target_joints), **grasp.targets}.items()))
-    scene = DynamicScene(obj, hand, offset_along_approach(T_plan, -start_m), hand.initial_joint_positions(pre),
+    q_start = hand.initial_joint_positions(pre)
+    t_skip = 0.0
+    if start_m == 0.0 and settings.free_closing == "kinematic":
+        names = hand.finger_joint_names()
+        lo, hi = _closing_bounds(hand, names, settings)
+        motors = [(m.couplings, settings.v0 if settings.v0 is not None else m.v0) for m in hand.motors]
+        t_skip, q_free = sweep_free_closing(_kinematic_scene(obj, hand, settings.detector), T_plan, q_start, motors,
+                                            {n: (lo[i], hi[i]) for i, n in enumerate(names)}, settings.control_dt,
+                                            settings.close_timeout_s)
+        q_start = {**q_start, **q_free}
+    scene = DynamicScene(obj, hand, offset_along_approach(T_plan, -start_m), q_start,
                          dt=settings.dt, detector=settings.detector, matrix_free=settings.matrix_free,
                          mu_hand=settings.mu_hand, mu_table=settings.mu_table,
                          support_tol_m=settings.support_tol_m, piece_tol_m=settings.piece_tol_m,
                          friction=settings.friction)
+    if t_skip > 0.0:
+        scene.set_time(t_skip)
     try:
-        return _simulate(scene, obj, hand, settings, T0, start_m, wall0, T_world_obj)
+        return _simulate(scene, obj, hand, settings, T0, start_m, wall0, T_world_obj, t_skip)
     except SimulationDiverged as e:
         return _failed(e.reason, None, T0, scene.time, wall0, scene.joint_positions(), start_m)
 
@@ -293,25 +305,33 @@ def _approach(scene: DynamicScene, s: TrialSettings, start_m: float, hold_limits
     return stop, max(start_m - travelled, 0.0)
 
 
-def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand_obj0: np.ndarray,
-              start_m: float, wall0: float, T_world_obj0: np.ndarray) -> TrialResult:
-    names = scene.finger_joints
-    n = len(names)
-    motors = _make_motors(hand, names, s)
-    spec_lo = np.array([hand.joint(j).lower for j in names])
-    spec_hi = np.array([hand.joint(j).upper for j in names])
+def _closing_bounds(hand: HandSpec, names: list[str], s: TrialSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Per finger joint (order ``names``) the (lower, upper) bounds of the closing: the joint limits, tightened on
+    the closing side by any of ``s.target_joints``."""
     targets = dict(s.target_joints)
     unknown = set(targets) - set(names)
     if unknown:
         raise InvalidSettings(f"target_joints names no finger joint of {hand.name!r}: {sorted(unknown)}")
-    closing_sign = {i: np.sign(r) for m in motors for i, r in zip(m.idx, m.ratio)}
-    hi, lo = spec_hi.copy(), spec_lo.copy()
+    closing_sign = {j: np.sign(r) for m in hand.motors for j, r in m.couplings}
+    lo = np.array([hand.joint(j).lower for j in names])
+    hi = np.array([hand.joint(j).upper for j in names])
     for i, j in enumerate(names):   # a target angle bounds the joint on its closing side
         if j in targets:
-            if closing_sign.get(i, 1.0) > 0:
+            if closing_sign.get(j, 1.0) > 0:
                 hi[i] = min(hi[i], targets[j])
             else:
                 lo[i] = max(lo[i], targets[j])
+    return lo, hi
+
+
+def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand_obj0: np.ndarray,
+              start_m: float, wall0: float, T_world_obj0: np.ndarray, t_skip: float = 0.0) -> TrialResult:
+    """The simulated trial from the scene's state on; ``t_skip`` (s): the closing already ran that long in free
+    space (swept kinematically, :func:`sim.approach.sweep_free_closing`), so its clock starts at 0."""
+    names = scene.finger_joints
+    n = len(names)
+    motors = _make_motors(hand, names, s)
+    lo, hi = _closing_bounds(hand, names, s)
     for m in motors:
         m.q0 = scene.finger_positions()
     scene.set_finger_limits(lo, hi)
@@ -330,7 +350,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
         approach_stop, shortfall = _approach(scene, s, start_m, hold, com, com_world0)
         for m in motors:
             m.q0 = scene.finger_positions()
-    t_close0 = scene.time
+    t_close0 = scene.time - t_skip
     phase, t_lift0, t_hold0 = "close", None, None
     phases["close"] = t_close0
     t_lift_len = lift_duration(s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)

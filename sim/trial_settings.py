@@ -43,6 +43,9 @@ class TrialSettings:
     stall_speed: float = 0.05         # motor speed (× v0) below which a motor counts as not moving
     stall_time_s: float = 0.05        # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
     settle_s: float = 0.05            # s every motor must stay stopped before the lift starts
+    free_closing: str = "kinematic"   # "kinematic": the closing until a finger is one controller period from a
+                                      # touch is swept, not simulated (nothing else moves then; the clock still
+                                      # counts it); "simulated": every step of it is integrated (the reference)
 
     # Lift (trapezoidal velocity profile along world +Z) and hold.
     lift_height_m: float = 0.10
@@ -97,6 +100,7 @@ class TrialSettings:
             (self.approach_distance_m >= 0 and self.approach_speed_m_s > 0 and self.approach_step_m > 0
              and self.approach_max_force_n > 0 and self.approach_guard_s >= 0, "bad approach settings"),
             (self.friction in ("cone", "pyramid"), "friction must be cone|pyramid"),
+            (self.free_closing in ("kinematic", "simulated"), "free_closing must be kinematic|simulated"),
             (self.c_limit_m > 0 and self.c_limit_rad > 0, "C limits must be > 0"),
         ]
         for ok, msg in checks:
@@ -145,9 +149,10 @@ class TrialSettings:
 
     @classmethod
     def reference(cls, **changes) -> "TrialSettings":
-        """The slow reference setting of the issue: dt 0.5 ms, controller every step (seed V-C used 0.2–0.5 ms)."""
+        """The slow reference setting of the issue: dt 0.5 ms, controller every step (seed V-C used 0.2–0.5 ms), full
+        collision pieces, every step of the closing simulated."""
         return cls(**{"dt": 0.0005, "control_every": 1, "matrix_free": False, "support_tol_m": None,
-                      "piece_tol_m": None, **changes})
+                      "piece_tol_m": None, "free_closing": "simulated", **changes})
 
 
 #: The named trial-settings profiles: field overrides of the :class:`TrialSettings` defaults (see

@@ -42,11 +42,23 @@ def barrett_side_grasp(x: float, y: float, z: float, azimuth_deg: float, spread:
 # palm face that much plus 3 mm off the surface.
 OFF_M = 0.0114 + 0.003
 
-# Barrett test grasps: palm a few mm off the side face (box: its 9 × 14 cm face, the fingers closing across its 5 cm
-# depth; cylinder; mug: opposite the handle).
-BOX_X_M = 0.025 + OFF_M
+def barrett_top_grasp(z: float, yaw_deg: float, spread: float) -> Grasp:
+    """Palm centre at (0, 0, z) in the mesh frame, approaching straight down, turned ``yaw_deg`` about the vertical
+    (90°: F3 closes along mesh ±X)."""
+    return Grasp(make_pose([0.0, 0.0, z], Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.radians(yaw_deg))),
+                 {"spread": spread})
+
+
+# Barrett from above the box (top face at z = +0.07), F3 closing across its 5 cm width against F1/F2 in the tripod
+# preshape (spread 60°, OpenRAVE's first Barrett–mug preshape); the palm face 15.4 mm over the top, so the knuckles and
+# the F3 post (11.4 mm proud of the palm face, HERB meshes) clear it by 4 mm. (Side grasps of the 5 cm-deep box are
+# not test grasps: with the distal following its 0.3214 coupling the fingertips curl past its far edges and the
+# outcome flips between controller rates.)
+BARRETT_TOP_BOX = barrett_top_grasp(0.0854, 90.0, math.pi / 3)
+
+# Barrett test grasps: the box from above; palm a few mm off the side (cylinder; mug: opposite the handle).
 BARRETT_GRASPS = {
-    "box": barrett_side_grasp(BOX_X_M, 0.0, 0.0, 0.0),
+    "box": BARRETT_TOP_BOX,
     "cylinder": barrett_side_grasp(0.0365 + OFF_M, 0.0, 0.0, 0.0),
     # mug: the BH8-280's palm is 89 mm across and its base 13 cm behind the palm face at the 5 cm retreat, where a 5°
     # error about the mug's COM moves it ~11 mm: the palm centre stays 70 mm above the table (at mid-height, 47.5 mm,
@@ -54,17 +66,11 @@ BARRETT_GRASPS = {
     "mug": barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.07, 180.0),
 }
 
-# Barrett from above the box (top face at z = +0.07), F3 closing across its 5 cm width against F1/F2 in the tripod
-# preshape (spread 60°, OpenRAVE's first Barrett–mug preshape); the palm face 15.4 mm over the top, so the knuckles and
-# the F3 post (11.4 mm proud of the palm face, HERB meshes) clear it by 4 mm.
-BARRETT_TOP_BOX = Grasp(make_pose([0.0, 0.0, 0.0854], Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.pi / 2)),
-                        {"spread": math.pi / 3})
-
-# More collision-free Barrett grasps per object (the same clearance; other heights and azimuths), used by
+# More collision-free Barrett grasps per object (the same clearance; other heights, yaws and azimuths), used by
 # benchmarks/trial_speed.py.
 BARRETT_GRASP_SETS = {
-    "box": [BARRETT_GRASPS["box"], barrett_side_grasp(BOX_X_M, 0.0, 0.015, 0.0), barrett_side_grasp(-BOX_X_M, 0.0, 0.0, 180.0),
-            barrett_side_grasp(-BOX_X_M, 0.0, 0.015, 180.0), barrett_side_grasp(-BOX_X_M, 0.0, 0.03, 180.0)],
+    "box": [BARRETT_TOP_BOX, barrett_top_grasp(0.0854, 100.0, math.pi / 3), barrett_top_grasp(0.09, 80.0, math.pi / 3),
+            barrett_top_grasp(0.0854, 270.0, math.pi / 3), barrett_top_grasp(0.09, 270.0, math.pi / 4)],
     "cylinder": [barrett_side_grasp((0.0365 + OFF_M) * math.cos(math.radians(a)), (0.0365 + OFF_M) * math.sin(math.radians(a)), z, a)
                  for a, z in ((0, 0.0), (72, 0.04), (144, -0.04), (216, 0.02), (288, -0.02))],
     "mug": [BARRETT_GRASPS["mug"], barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.075, 180.0), barrett_side_grasp(-0.04 - OFF_M, 0.0, 0.08, 180.0),
