@@ -116,6 +116,17 @@ def test_running_statistics_known_values():
         running_statistics(S, every=0)
 
 
+def test_running_statistics_leave_out_uncounted_trials():
+    """NaN = a trial left out (infeasible): process 0 counts trials 1 and 3 only, process 1 none until trial 2."""
+    S = np.array([[1.0, np.nan, 0.0, np.nan], [np.nan, 1.0, 1.0, 0.0]])
+    s = running_statistics(S, every=1)
+    # running means — process 0: 1, 1, 0.5, 0.5; process 1: (none), 1, 1, 2/3
+    assert s["mean"][0] == pytest.approx(1.0) and s["std"][0] == pytest.approx(0.0)
+    assert s["mean"][1:] == pytest.approx([1.0, 0.75, (0.5 + 2 / 3) / 2])
+    assert s["std"][3] == pytest.approx(np.std([0.5, 2 / 3], ddof=1))
+    assert running_statistics(np.full((2, 2), np.nan), every=1)["mean"] == [None, None]
+
+
 @pytest.fixture(scope="module")
 def box_jaw():
     return prepare_object(make_box(), mass_kg=0.3), get_hand("parallel_jaw"), \
