@@ -7,7 +7,7 @@ termination stops, and how good the selected set is.
 
 It runs the job's own steps in this process and a pool of worker processes (no queue, no database): candidates by
 the job's sampler (``sim.sampler.sample_candidate_pool`` with the job's seed, default settings), each evaluated with
-``candidate_rng(seed, i)`` under the job's evaluation policy (``worker.jobs._policy`` of a default body with the given
+``candidate_rng(seed, i)`` under the job's evaluation policy (``worker.sim_inputs.evaluation_policy`` of a default body with the given
 N), then the default selection rule ``DcU|DbU>=0.9`` top 30. Reported per hand: sampler summary (method, merged
 near-duplicates, distinct approach directions), pre-filter rejects, nominal failures, stage-2 drops, full runs, trials
 run, the share of pre-filter passers whose nominal trial held the object (B > 0; the issue's ≥ 60 % target), the
@@ -44,7 +44,7 @@ def _mug():
 
 def _init(hand_name: str, body: dict) -> None:
     from sim.hands import get_hand
-    from worker.jobs import _policy, _trial_settings
+    from worker.sim_inputs import evaluation_policy as _policy, trial_settings as _trial_settings
 
     _STATE.update(obj=_mug(), hand=get_hand(hand_name), policy=_policy(body, keep_trials=False),
                   settings=_trial_settings(body), seed=int(body["sampling"]["seed"]))

@@ -43,7 +43,7 @@ def bare_loop(obj, hand, body: dict) -> dict:
     from sim.evaluation import candidate_rng
     from sim.methods import evaluate_candidate
     from sim.sampler import SamplerSettings, sample_candidates
-    from worker.jobs import _policy, _trial_settings
+    from worker.sim_inputs import evaluation_policy as _policy, trial_settings as _trial_settings
 
     t0 = time.perf_counter()
     seed = body["sampling"]["seed"]
@@ -77,7 +77,7 @@ def service_run(db, database_url: str, object_id: int, body: dict, n_workers: in
                 redis_url: str | None, cache_dir: str) -> dict:
     """Submit the job and time it from submission to ``succeeded`` with ``n_workers`` workers."""
     from db import queries
-    from worker import enqueue
+    from worker import commands as enqueue
     from worker.executors import LocalExecutor, RQExecutor
     from worker.settings import Settings
 
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     obj = load_object_model(row, Settings(cache_dir=Path(args.cache_dir)))
     body = {"hand": "barrett", "sampling": {"n_candidates": args.candidates, "seed": args.seed},
             "uncertainty": {"n_samples": args.samples}, "chunk_size": args.chunk_size}
-    from worker.job_settings import JobSettings
+    from worker.spec import JobSettings
 
     full = JobSettings.model_validate({k: v for k, v in body.items() if k != "hand"}).model_dump(mode="json")
     full["hand"] = "barrett"
