@@ -73,7 +73,9 @@ def run_convergence(
     if processes < 1 or iterations < 1:
         raise InvalidSettings("processes and iterations must be ≥ 1")
     if trial_fn is None:
-        from ..trial import run_trial as trial_fn
+        from ..trial import run_trial
+
+        trial_fn = run_trial
     indices = list(range(len(grasps))) if grasp_indices is None else list(grasp_indices)
     summary: dict = {
         "processes": processes,
