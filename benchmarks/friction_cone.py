@@ -39,8 +39,10 @@ def measure(friction: str) -> dict:
     from sim.engine import GRAVITY_M_S2
     from tests.physics import test_friction_cone as T
 
-    onset = {d: _bisect(lambda r, d=d: np.linalg.norm(T._push(T._block_scene(friction), r, d, 0.3)) > 0.5e-3,
-                        0.7, 1.8) for d in DIRECTIONS_DEG}
+    onset = {
+        d: _bisect(lambda r, d=d: np.linalg.norm(T._push(T._block_scene(friction), r, d, 0.3)) > 0.5e-3, 0.7, 1.8)
+        for d in DIRECTIONS_DEG
+    }
     sliding = {}
     for d in DIRECTIONS_DEG:
         scene = T._block_scene(friction)
@@ -56,10 +58,13 @@ def measure(friction: str) -> dict:
     for diagonal in (False, True):
         load = T.SLAB_MASS_KG * GRAVITY_M_S2 * (math.sqrt(2.0) if diagonal else 1.0)
         mu_star = load / (2.0 * T.PAD_FORCE_N)
-        holds_above = _bisect(lambda r: T._pinch(r * mu_star, diagonal, friction)[0] < 1e-3, 0.5, 1.6, 8)
+        holds_above = _bisect(lambda r, m=mu_star, d=diagonal: T._pinch(r * m, d, friction)[0] < 1e-3, 0.5, 1.6, 8)
         pinch["45deg" if diagonal else "gravity"] = holds_above
-    return {"slide_onset_over_mu_m_g": onset, "sliding_friction_over_mu_m_g": sliding,
-            "pinch_hold_mu_over_theory": pinch}
+    return {
+        "slide_onset_over_mu_m_g": onset,
+        "sliding_friction_over_mu_m_g": sliding,
+        "pinch_hold_mu_over_theory": pinch,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

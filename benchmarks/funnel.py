@@ -5,14 +5,13 @@ termination stops, and how good the selected set is.
     .venv/bin/python benchmarks/funnel.py --json --samples 100           # the job default N (slow)
     .venv/bin/python benchmarks/funnel.py --json --no-prefilter          # the same candidates without the pre-filter
 
-It runs the job's own steps in this process and a pool of worker processes (no queue, no database): candidates by
-the job's sampler (``sim.sampler.sample_candidate_pool`` with the job's seed, default settings), each evaluated with
-``candidate_rng(seed, i)`` under the job's evaluation policy (``worker.sim_inputs.evaluation_policy`` of a default body with the given
-N), then the default selection rule ``DcU|DbU>=0.9`` top 30. Reported per hand: sampler summary (method, merged
-near-duplicates, distinct approach directions), pre-filter rejects, nominal failures, stage-2 drops, full runs, trials
-run, the share of pre-filter passers whose nominal trial held the object (B > 0; the issue's ≥ 60 % target), the
-selected set's size and mean DbU / p_success, and wall time.
-"""
+It runs the job's own steps in this process and a pool of worker processes (no queue, no database): candidates by the
+job's sampler (``sim.sampler.sample_candidate_pool`` with the job's seed, default settings), each evaluated with
+``candidate_rng(seed, i)`` under the job's evaluation policy (``worker.sim_inputs.evaluation_policy`` of a default body
+with the given N), then the default selection rule ``DcU|DbU>=0.9`` top 30. Reported per hand: sampler summary (method,
+merged near-duplicates, distinct approach directions), pre-filter rejects, nominal failures, stage-2 drops, full runs,
+trials run, the share of pre-filter passers whose nominal trial held the object (B > 0; the issue's ≥ 60 % target), the
+selected set's size and mean DbU / p_success, and wall time."""
 
 from __future__ import annotations
 
@@ -44,10 +43,16 @@ def _mug():
 
 def _init(hand_name: str, body: dict) -> None:
     from sim.hands import get_hand
-    from worker.sim_inputs import evaluation_policy as _policy, trial_settings as _trial_settings
+    from worker.sim_inputs import evaluation_policy as _policy
+    from worker.sim_inputs import trial_settings as _trial_settings
 
-    _STATE.update(obj=_mug(), hand=get_hand(hand_name), policy=_policy(body, keep_trials=False),
-                  settings=_trial_settings(body), seed=int(body["sampling"]["seed"]))
+    _STATE.update(
+        obj=_mug(),
+        hand=get_hand(hand_name),
+        policy=_policy(body, keep_trials=False),
+        settings=_trial_settings(body),
+        seed=int(body["sampling"]["seed"]),
+    )
 
 
 def _evaluate(job: tuple[int, dict]) -> dict:
@@ -59,8 +64,14 @@ def _evaluate(job: tuple[int, dict]) -> dict:
 
     i, g = job
     grasp = Grasp(np.asarray(g["pose"], float), g["joints"])
-    s = evaluate_candidate(_STATE["obj"], _STATE["hand"], grasp, settings=_STATE["settings"], policy=_STATE["policy"],
-                           rng=candidate_rng(_STATE["seed"], i))
+    s = evaluate_candidate(
+        _STATE["obj"],
+        _STATE["hand"],
+        grasp,
+        settings=_STATE["settings"],
+        policy=_STATE["policy"],
+        rng=candidate_rng(_STATE["seed"], i),
+    )
     out = s.to_json()
     out.pop("trials", None)
     return out
@@ -73,12 +84,16 @@ def run_hand(hand_name: str, n: int, samples: int, workers: int, prefilter: bool
     from sim.sampler import SamplerSettings, sample_candidate_pool
     from sim.selection import SelectionRule
 
-    body = {"sampling": {"n_candidates": n, "seed": seed}, "uncertainty": {"n_samples": samples},
-            "early_termination": {"enabled": True, "prefilter": prefilter}}
+    body = {
+        "sampling": {"n_candidates": n, "seed": seed},
+        "uncertainty": {"n_samples": samples},
+        "early_termination": {"enabled": True, "prefilter": prefilter},
+    }
     t0 = time.perf_counter()
     summary: dict = {}
-    pool = sample_candidate_pool(_mug(), get_hand(hand_name), n, np.random.default_rng(seed), SamplerSettings(),
-                                 summary=summary)
+    pool = sample_candidate_pool(
+        _mug(), get_hand(hand_name), n, np.random.default_rng(seed), SamplerSettings(), summary=summary
+    )
     t_sample = time.perf_counter() - t0
     jobs = [(i, {"pose": c.grasp.pose.tolist(), "joints": dict(c.grasp.joints)}) for i, c in enumerate(pool)]
     with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(hand_name, body)) as ex:
@@ -91,7 +106,9 @@ def run_hand(hand_name: str, n: int, samples: int, workers: int, prefilter: bool
     scored = [r for r in rows if r.get("dbu") is not None]
     selected = [scored[k] for k in rule.apply(scored)] if scored else []
     return {
-        "hand": hand_name, "sampler": summary, "sample_s": round(t_sample, 2),
+        "hand": hand_name,
+        "sampler": summary,
+        "sample_s": round(t_sample, 2),
         "candidates": len(rows),
         "prefilter_rejects": stopped.count("prefilter"),
         "nominal_infeasible": stopped.count("infeasible"),
@@ -118,11 +135,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-prefilter", action="store_true")
     args = ap.parse_args(argv)
-    result = {"object": "generated mug, 80 g, mu 0.47 / 0.19", "samples": args.samples, "seed": args.seed,
-              "prefilter": not args.no_prefilter, "hands": {}}
+    result = {
+        "object": "generated mug, 80 g, mu 0.47 / 0.19",
+        "samples": args.samples,
+        "seed": args.seed,
+        "prefilter": not args.no_prefilter,
+        "hands": {},
+    }
     for hand in args.hands.split(","):
-        result["hands"][hand] = run_hand(hand, args.candidates, args.samples, args.workers, not args.no_prefilter,
-                                         args.seed)
+        result["hands"][hand] = run_hand(
+            hand, args.candidates, args.samples, args.workers, not args.no_prefilter, args.seed
+        )
         if not args.json:
             print(json.dumps(result["hands"][hand], indent=2), file=sys.stderr)
     result["load_average"] = list(os.getloadavg())

@@ -25,7 +25,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-OLD_BACKOFF_MAX_M, OLD_BACKOFF_STEP_M = 0.02, 0.002   # the back-off of TrialSettings before issue 8
+OLD_BACKOFF_MAX_M, OLD_BACKOFF_STEP_M = 0.02, 0.002  # the back-off of TrialSettings before issue 8
 
 
 def _grasps():
@@ -68,15 +68,30 @@ def measure(samples: int, seed: int, e_p_m: float, e_r_rad: float, approach_m: f
             new += sweep_approach(scene, T, joints, approach_m, step_m).infeasible
             old += _old_rule_infeasible(scene, T, joints)
         nominal = sweep_approach(scene, grasp.pose, joints, approach_m, step_m).infeasible
-        rows[label] = {"samples": samples, "infeasible": new, "share": new / samples, "nominal_infeasible": nominal,
-                       "old_rule_infeasible": old, "old_rule_share": old / samples}
+        rows[label] = {
+            "samples": samples,
+            "infeasible": new,
+            "share": new / samples,
+            "nominal_infeasible": nominal,
+            "old_rule_infeasible": old,
+            "old_rule_share": old / samples,
+        }
     total = sum(r["infeasible"] for r in rows.values())
     n = samples * len(rows)
-    return {"grasps": rows, "overall_share": total / n,
-            "overall_old_rule_share": sum(r["old_rule_infeasible"] for r in rows.values()) / n,
-            "settings": {"samples": samples, "seed": seed, "e_p_mm": e_p_m * 1e3, "e_r_deg": math.degrees(e_r_rad),
-                         "approach_distance_m": approach_m, "approach_step_m": step_m,
-                         "old_rule": {"backoff_max_m": OLD_BACKOFF_MAX_M, "backoff_step_m": OLD_BACKOFF_STEP_M}}}
+    return {
+        "grasps": rows,
+        "overall_share": total / n,
+        "overall_old_rule_share": sum(r["old_rule_infeasible"] for r in rows.values()) / n,
+        "settings": {
+            "samples": samples,
+            "seed": seed,
+            "e_p_mm": e_p_m * 1e3,
+            "e_r_deg": math.degrees(e_r_rad),
+            "approach_distance_m": approach_m,
+            "approach_step_m": step_m,
+            "old_rule": {"backoff_max_m": OLD_BACKOFF_MAX_M, "backoff_step_m": OLD_BACKOFF_STEP_M},
+        },
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,12 +106,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--approach-mm", type=float, default=d.approach_distance_m * 1e3)
     ap.add_argument("--json", action="store_true", help="print only the JSON")
     args = ap.parse_args(argv)
-    out = measure(args.samples, args.seed, args.e_p_mm / 1e3, math.radians(args.e_r_deg), args.approach_mm / 1e3,
-                  d.approach_step_m)
+    out = measure(
+        args.samples,
+        args.seed,
+        args.e_p_mm / 1e3,
+        math.radians(args.e_r_deg),
+        args.approach_mm / 1e3,
+        d.approach_step_m,
+    )
     if not args.json:
         for label, r in out["grasps"].items():
-            print(f"{label:28s} infeasible {r['share']:6.1%} (old rule {r['old_rule_share']:6.1%})"
-                  f"{'  nominal infeasible' if r['nominal_infeasible'] else ''}", file=sys.stderr)
+            print(
+                f"{label:28s} infeasible {r['share']:6.1%} (old rule {r['old_rule_share']:6.1%})"
+                f"{'  nominal infeasible' if r['nominal_infeasible'] else ''}",
+                file=sys.stderr,
+            )
     print(json.dumps(out, indent=None if args.json else 2))
     return 0
 

@@ -43,12 +43,18 @@ def bare_loop(obj, hand, body: dict) -> dict:
     from sim.evaluation import candidate_rng
     from sim.methods import evaluate_candidate
     from sim.sampler import SamplerSettings, sample_candidates
-    from worker.sim_inputs import evaluation_policy as _policy, trial_settings as _trial_settings
+    from worker.sim_inputs import evaluation_policy as _policy
+    from worker.sim_inputs import trial_settings as _trial_settings
 
     t0 = time.perf_counter()
     seed = body["sampling"]["seed"]
-    grasps = sample_candidates(obj, hand, body["sampling"]["n_candidates"], np.random.default_rng(seed),
-                               SamplerSettings(**body.get("sampler", {})))
+    grasps = sample_candidates(
+        obj,
+        hand,
+        body["sampling"]["n_candidates"],
+        np.random.default_rng(seed),
+        SamplerSettings(**body.get("sampler", {})),
+    )
     policy = _policy(body, keep_trials=True)
     trial_settings = _trial_settings(body)
     trials = 0
@@ -73,8 +79,16 @@ def _wait_workers(redis_url: str, queue: str, n: int, timeout_s: float = 120) ->
     conn.close()
 
 
-def service_run(db, database_url: str, object_id: int, body: dict, n_workers: int, executor: str,
-                redis_url: str | None, cache_dir: str) -> dict:
+def service_run(
+    db,
+    database_url: str,
+    object_id: int,
+    body: dict,
+    n_workers: int,
+    executor: str,
+    redis_url: str | None,
+    cache_dir: str,
+) -> dict:
     """Submit the job and time it from submission to ``succeeded`` with ``n_workers`` workers."""
     from db import queries
     from worker import commands as enqueue
@@ -82,16 +96,34 @@ def service_run(db, database_url: str, object_id: int, body: dict, n_workers: in
     from worker.settings import Settings
 
     queue = f"gs-bench-{uuid.uuid4().hex[:8]}"
-    settings = Settings(database_url=database_url, redis_url=redis_url if executor == "rq" else None,
-                        queue_name=queue, local_workers=n_workers, cache_dir=Path(cache_dir))
+    settings = Settings(
+        database_url=database_url,
+        redis_url=redis_url if executor == "rq" else None,
+        queue_name=queue,
+        local_workers=n_workers,
+        cache_dir=Path(cache_dir),
+    )
     procs = []
     try:
         if executor == "rq":
-            env = {**os.environ, "GRASPSET_REDIS_URL": redis_url, "GRASPSET_DATABASE_URL": database_url,
-                   "GRASPSET_QUEUE_NAME": queue, "GRASPSET_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT)}
+            env = {
+                **os.environ,
+                "GRASPSET_REDIS_URL": redis_url,
+                "GRASPSET_DATABASE_URL": database_url,
+                "GRASPSET_QUEUE_NAME": queue,
+                "GRASPSET_CACHE_DIR": cache_dir,
+                "PYTHONPATH": str(ROOT),
+            }
             for k in range(n_workers):
-                procs.append(subprocess.Popen([sys.executable, "-m", "worker.rq_worker", "--name", f"{queue}-{k}"],
-                                              env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                procs.append(
+                    subprocess.Popen(
+                        [sys.executable, "-m", "worker.rq_worker", "--name", f"{queue}-{k}"],
+                        env=env,
+                        cwd=ROOT,
+                        stdout=subprocess.DEVNULL,
+                        stderr=subprocess.DEVNULL,
+                    )
+                )
             _wait_workers(redis_url, queue, n_workers)
             ex = RQExecutor(settings)
         else:
@@ -109,14 +141,23 @@ def service_run(db, database_url: str, object_id: int, body: dict, n_workers: in
         chunk_s = sum((c.finished_at - c.started_at).total_seconds() for c in chunks if c.finished_at and c.started_at)
         eval_s = sum(c.wall_time_s or 0.0 for c in cands)
         # Inside the work-horses: chunk time not spent evaluating candidates (fork, object rebuild, DB writes).
-        accounting = {"sum_candidate_eval_s": round(eval_s, 2), "sum_chunk_s": round(chunk_s, 2),
-                      # Job wall time not covered by candidate evaluations, per worker: sampling, queue hops, DB, forks.
-                      "non_eval_share_pct": round(100 * (wall - eval_s / n_workers) / wall, 2),
-                      "in_chunk_overhead_s": round(chunk_s - eval_s, 2),
-                      "in_chunk_overhead_per_trial_ms": round(1000 * (chunk_s - eval_s) / max(job.trials_done, 1), 2)}
-        return {"wall_s": wall, "status": job.status.value, "trials": job.trials_done,
-                "candidates": job.candidates_done, "counts": queries.job_counts(job), "job_id": job.id,
-                "accounting": accounting}
+        accounting = {
+            "sum_candidate_eval_s": round(eval_s, 2),
+            "sum_chunk_s": round(chunk_s, 2),
+            # Job wall time not covered by candidate evaluations, per worker: sampling, queue hops, DB, forks.
+            "non_eval_share_pct": round(100 * (wall - eval_s / n_workers) / wall, 2),
+            "in_chunk_overhead_s": round(chunk_s - eval_s, 2),
+            "in_chunk_overhead_per_trial_ms": round(1000 * (chunk_s - eval_s) / max(job.trials_done, 1), 2),
+        }
+        return {
+            "wall_s": wall,
+            "status": job.status.value,
+            "trials": job.trials_done,
+            "candidates": job.candidates_done,
+            "counts": queries.job_counts(job),
+            "job_id": job.id,
+            "accounting": accounting,
+        }
     finally:
         for p in procs:
             p.terminate()
@@ -142,8 +183,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--chunk-size", type=int, default=10)
     ap.add_argument("--workers", default="1,2", help="comma-separated worker counts")
     ap.add_argument("--repeats", type=int, default=1)
-    ap.add_argument("--executor", choices=("rq", "local"), default=None,
-                    help="default: rq when GRASPSET_REDIS_URL is set, else local")
+    ap.add_argument(
+        "--executor",
+        choices=("rq", "local"),
+        default=None,
+        help="default: rq when GRASPSET_REDIS_URL is set, else local",
+    )
     ap.add_argument("--db", default=None, help="database URL (default: a temporary SQLite file)")
     ap.add_argument("--cache-dir", default=os.path.expanduser("~/.cache/graspset"))
     ap.add_argument("--json", action="store_true", help="print one JSON document")
@@ -168,13 +213,18 @@ def main(argv: list[str] | None = None) -> int:
     from worker.settings import Settings
 
     with db.write() as s:
-        row, _ = queries.get_or_create_object(s, sha256=mesh_sha256(mug), mesh_bytes=mug.export(file_type="ply"),
-                                              mass_kg=0.08, name="mug", units_in="m")
+        row, _ = queries.get_or_create_object(
+            s, sha256=mesh_sha256(mug), mesh_bytes=mug.export(file_type="ply"), mass_kg=0.08, name="mug", units_in="m"
+        )
         object_id = row.id
     # The very ObjectModel the workers build (from the stored mesh bytes); warms the CoACD cache too.
     obj = load_object_model(row, Settings(cache_dir=Path(args.cache_dir)))
-    body = {"hand": "barrett", "sampling": {"n_candidates": args.candidates, "seed": args.seed},
-            "uncertainty": {"n_samples": args.samples}, "chunk_size": args.chunk_size}
+    body = {
+        "hand": "barrett",
+        "sampling": {"n_candidates": args.candidates, "seed": args.seed},
+        "uncertainty": {"n_samples": args.samples},
+        "chunk_size": args.chunk_size,
+    }
     from worker.spec import JobSettings
 
     full = JobSettings.model_validate({k: v for k, v in body.items() if k != "hand"}).model_dump(mode="json")
@@ -184,19 +234,35 @@ def main(argv: list[str] | None = None) -> int:
     bare = [bare_loop(obj, hand, full) for _ in range(args.repeats)]
     bare_wall = statistics.median(b["wall_s"] for b in bare)
     trials = bare[0]["trials"]
-    result = {"object": "mug (generated, 80 g)", "hand": "barrett", "candidates": args.candidates,
-              "samples": args.samples, "chunk_size": args.chunk_size, "executor": executor,
-              "database": db.dialect, "cpu_count": os.cpu_count(), "loadavg_before": [round(x, 2) for x in load_before],
-              "repeats": args.repeats, "trials": trials,
-              "bare_loop": {"wall_s": round(bare_wall, 2), "trials_per_s": round(trials / bare_wall, 2)},
-              "workers": {}}
+    result = {
+        "object": "mug (generated, 80 g)",
+        "hand": "barrett",
+        "candidates": args.candidates,
+        "samples": args.samples,
+        "chunk_size": args.chunk_size,
+        "executor": executor,
+        "database": db.dialect,
+        "cpu_count": os.cpu_count(),
+        "loadavg_before": [round(x, 2) for x in load_before],
+        "repeats": args.repeats,
+        "trials": trials,
+        "bare_loop": {"wall_s": round(bare_wall, 2), "trials_per_s": round(trials / bare_wall, 2)},
+        "workers": {},
+    }
     for n in [int(x) for x in args.workers.split(",")]:
-        runs = [service_run(db, database_url, object_id, full, n, executor, redis_url, args.cache_dir)
-                for _ in range(args.repeats)]
+        runs = [
+            service_run(db, database_url, object_id, full, n, executor, redis_url, args.cache_dir)
+            for _ in range(args.repeats)
+        ]
         wall = statistics.median(r["wall_s"] for r in runs)
-        entry = {"wall_s": round(wall, 2), "trials_per_s": round(trials / wall, 2),
-                 "status": [r["status"] for r in runs], "same_trials_as_bare": all(r["trials"] == trials for r in runs),
-                 "counts": runs[0]["counts"], "accounting": runs[0]["accounting"]}
+        entry = {
+            "wall_s": round(wall, 2),
+            "trials_per_s": round(trials / wall, 2),
+            "status": [r["status"] for r in runs],
+            "same_trials_as_bare": all(r["trials"] == trials for r in runs),
+            "counts": runs[0]["counts"],
+            "accounting": runs[0]["accounting"],
+        }
         if n == 1:
             entry["overhead_per_trial_ms"] = round(1000 * (wall - bare_wall) / max(trials, 1), 2)
             entry["overhead_pct"] = round(100 * (wall - bare_wall) / bare_wall, 1)

@@ -32,8 +32,9 @@ from tests.conftest import make_box, make_cylinder, make_mug  # noqa: E402
 
 #: A denser pool than the defaults: the Barrett's converging fingertips leave few collision-free palm-standoff
 #: pre-grasps on small objects at the 20 mm grid.
-DENSE = SamplerSettings(grid_spacing_m=0.01, rolls_rad=tuple(np.arange(8) * np.pi / 4),
-                        standoffs_m=(0.005, 0.01, 0.02, 0.03))
+DENSE = SamplerSettings(
+    grid_spacing_m=0.01, rolls_rad=tuple(np.arange(8) * np.pi / 4), standoffs_m=(0.005, 0.01, 0.02, 0.03)
+)
 OBJECTS = {"box": (make_box, 0.3), "cylinder": (make_cylinder, 0.5), "mug": (make_mug, 0.08)}
 
 
@@ -53,10 +54,17 @@ def measure(name: str, hand_name: str, n: int, seed: int, cache_dir: Path) -> di
         eps.append(e)
         n_contacts.append(len(r.object_contacts))
     t = np.array(times) * 1e3
-    return {"object": name, "hand": hand_name, "candidates": len(grasps),
-            "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)), "max_ms": float(t.max()),
-            "median_cpu_ms": float(np.median(cpu) * 1e3),
-            "force_closure_fraction": float(np.mean(np.array(eps) > 0)), "median_object_contacts": float(np.median(n_contacts))}
+    return {
+        "object": name,
+        "hand": hand_name,
+        "candidates": len(grasps),
+        "median_ms": float(np.median(t)),
+        "p90_ms": float(np.percentile(t, 90)),
+        "max_ms": float(t.max()),
+        "median_cpu_ms": float(np.median(cpu) * 1e3),
+        "force_closure_fraction": float(np.mean(np.array(eps) > 0)),
+        "median_object_contacts": float(np.median(n_contacts)),
+    }
 
 
 def main() -> int:
@@ -68,16 +76,24 @@ def main() -> int:
     p.add_argument("--cache-dir", type=Path, default=Path(os.path.expanduser("~/.cache/graspset/decompositions")))
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
-    rows = [measure(o, h, args.n, args.seed, args.cache_dir) for o in args.objects.split(",") for h in args.hands.split(",")]
-    out = {"rows": rows, "median_of_medians_ms": float(np.median([r["median_ms"] for r in rows])),
-           "median_of_medians_cpu_ms": float(np.median([r["median_cpu_ms"] for r in rows])), "target_ms": 20.0,
-           "load_average_1min": os.getloadavg()[0]}
+    rows = [
+        measure(o, h, args.n, args.seed, args.cache_dir) for o in args.objects.split(",") for h in args.hands.split(",")
+    ]
+    out = {
+        "rows": rows,
+        "median_of_medians_ms": float(np.median([r["median_ms"] for r in rows])),
+        "median_of_medians_cpu_ms": float(np.median([r["median_cpu_ms"] for r in rows])),
+        "target_ms": 20.0,
+        "load_average_1min": os.getloadavg()[0],
+    }
     if args.json:
         print(json.dumps(out, indent=1))
     else:
         for r in rows:
-            print(f"{r['object']:9s} {r['hand']:13s} n={r['candidates']:4d} median {r['median_ms']:6.2f} ms  "
-                  f"p90 {r['p90_ms']:6.2f} ms  force closure {100 * r['force_closure_fraction']:.0f} %")
+            print(
+                f"{r['object']:9s} {r['hand']:13s} n={r['candidates']:4d} median {r['median_ms']:6.2f} ms  "
+                f"p90 {r['p90_ms']:6.2f} ms  force closure {100 * r['force_closure_fraction']:.0f} %"
+            )
     return 0
 
 

@@ -41,14 +41,19 @@ def _run(name: str, settings, repeats: int):
     hand = get_hand("barrett")
     walls, cpus, outcomes = [], [], []
     for grasp in BARRETT_GRASP_SETS[name]:
-        for k in range(repeats):
+        for _ in range(repeats):
             t0, c0 = time.perf_counter(), time.process_time()
             r = run_trial(obj, hand, grasp, settings)
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
         outcomes.append(r.measure_b)
-    return {"median_s": statistics.median(walls), "max_s": max(walls), "outcomes": outcomes,
-            "cpu_median_s": statistics.median(cpus), "trials": len(walls)}
+    return {
+        "median_s": statistics.median(walls),
+        "max_s": max(walls),
+        "outcomes": outcomes,
+        "cpu_median_s": statistics.median(cpus),
+        "trials": len(walls),
+    }
 
 
 def _perturbed(name: str, settings, per_grasp: int, seed: int = 11) -> dict:
@@ -72,16 +77,21 @@ def _perturbed(name: str, settings, per_grasp: int, seed: int = 11) -> dict:
             cpus.append(time.process_time() - c0)
             bs.append(r.measure_b)
             cs.append(r.measure_c)
-    return {"trials": len(bs), "held": sum(b > 0 for b in bs), "mean_b": statistics.fmean(bs),
-            "mean_c": statistics.fmean(cs), "median_s": statistics.median(walls),
-            "cpu_median_s": statistics.median(cpus)}
+    return {
+        "trials": len(bs),
+        "held": sum(b > 0 for b in bs),
+        "mean_b": statistics.fmean(bs),
+        "mean_c": statistics.fmean(cs),
+        "median_s": statistics.median(walls),
+        "cpu_median_s": statistics.median(cpus),
+    }
 
 
 def _rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # Linux: kB
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
 
 
-_CHANGES: dict = {}   # TrialSettings overrides of this run (--approach-mm), also set in the pool's processes
+_CHANGES: dict = {}  # TrialSettings overrides of this run (--approach-mm), also set in the pool's processes
 
 
 def _settings(**changes):
@@ -97,7 +107,7 @@ def _worker_init(changes: dict | None = None) -> None:
 
     if changes is not None:
         _CHANGES.update(changes)
-    for name in OBJECTS:   # warm the caches (mesh shapes, reduced hulls) outside the timed part
+    for name in OBJECTS:  # warm the caches (mesh shapes, reduced hulls) outside the timed part
         run_trial(physics_object(name), get_hand("barrett"), BARRETT_GRASPS[name], _settings())
 
 
@@ -115,7 +125,7 @@ def _worker_trial(job: tuple[str, int]) -> float:
 def _throughput(workers: int, n_trials: int) -> tuple[float, float]:
     jobs = [(OBJECTS[i % 3], i // 3) for i in range(n_trials)]
     with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(dict(_CHANGES),)) as pool:
-        list(pool.map(_worker_init_ping, range(workers * 2)))   # wait until every worker is initialised
+        list(pool.map(_worker_init_ping, range(workers * 2)))  # wait until every worker is initialised
         t0 = time.perf_counter()
         out = list(pool.map(_worker_trial, jobs))
         elapsed = time.perf_counter() - t0
@@ -132,14 +142,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print only the JSON result")
     ap.add_argument("--repeats", type=int, default=2, help="default-setting runs of each test grasp (timing)")
     ap.add_argument("--throughput-trials", type=int, default=18, help="trials per throughput measurement")
-    ap.add_argument("--approach-mm", type=float, default=None,
-                    help="retreat of the guarded approach in mm (default: TrialSettings' 50 mm; the Barrett model "
-                         "before the rebuild needs 0, see tests/physics/known_grasps.py)")
-    ap.add_argument("--friction", choices=("cone", "pyramid"), default="cone",
-                    help="TrialSettings.friction for every timed trial (default: the default setting's)")
-    ap.add_argument("--perturbed", type=int, default=0, metavar="N",
-                    help="also run N perturbed trials of each test grasp under both settings and compare their "
-                         "statistics (held, mean B and C): perturbed outcomes are what a score is made of")
+    ap.add_argument(
+        "--approach-mm",
+        type=float,
+        default=None,
+        help="retreat of the guarded approach in mm (default: TrialSettings' 50 mm; the Barrett model "
+        "before the rebuild needs 0, see tests/physics/known_grasps.py)",
+    )
+    ap.add_argument(
+        "--friction",
+        choices=("cone", "pyramid"),
+        default="cone",
+        help="TrialSettings.friction for every timed trial (default: the default setting's)",
+    )
+    ap.add_argument(
+        "--perturbed",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also run N perturbed trials of each test grasp under both settings and compare their "
+        "statistics (held, mean B and C): perturbed outcomes are what a score is made of",
+    )
     args = ap.parse_args(argv)
     if args.approach_mm is not None:
         _CHANGES["approach_distance_m"] = args.approach_mm / 1000.0
@@ -147,17 +170,22 @@ def main(argv: list[str] | None = None) -> int:
 
     from sim.trial_settings import TrialSettings
 
-    _worker_init()   # warm caches in this process too, so both settings are timed on equal terms
+    _worker_init()  # warm caches in this process too, so both settings are timed on equal terms
     result: dict = {"objects": {}}
     for name in OBJECTS:
         d = _run(name, _settings(), args.repeats)
         ref = _run(name, TrialSettings.reference(**_CHANGES), 1)
-        result["objects"][name] = {"default": d, "reference": ref, "speedup": ref["median_s"] / d["median_s"],
-                                   "same_outcomes": d["outcomes"] == ref["outcomes"]}
+        result["objects"][name] = {
+            "default": d,
+            "reference": ref,
+            "speedup": ref["median_s"] / d["median_s"],
+            "same_outcomes": d["outcomes"] == ref["outcomes"],
+        }
         if args.perturbed > 0:
             result["objects"][name]["perturbed"] = {
                 "default": _perturbed(name, _settings(), args.perturbed),
-                "reference": _perturbed(name, TrialSettings.reference(**_CHANGES), args.perturbed)}
+                "reference": _perturbed(name, TrialSettings.reference(**_CHANGES), args.perturbed),
+            }
         if not args.json:
             print(name, json.dumps(result["objects"][name]), file=sys.stderr, flush=True)
     tps1, rss1 = _throughput(1, args.throughput_trials)

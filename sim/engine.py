@@ -10,8 +10,8 @@ It builds DART worlds from an :class:`~sim.objects.ObjectModel` and an engine-ne
   preshape joints velocity-locked. The closing law itself lives in :mod:`sim.trial`.
 
 Frames: world has the table top at z = 0 and +Z up; the hand skeleton's root body has the hand frame; the object
-body's frame is the object mesh frame. Facts relied on are in ``/work/shared/notes/dartpy-field-notes.md`` and are
-checked by ``tests/physics/test_engine_facts.py``.
+body's frame is the object mesh frame. The measured dartpy behaviour this module relies on (the "field notes" cited
+below) is checked by ``tests/physics/test_engine_facts.py``.
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ from .hands.spec import BoxGeom, HandSpec
 from .hulls import reduce_hull, shape_dir, support_hull
 
 TABLE_EXTENTS_M = (2.0, 2.0, 0.1)  # the fixed table box; its top face is the plane z = 0
-GRAVITY_M_S2 = 9.81                # standard gravity
+GRAVITY_M_S2 = 9.81  # standard gravity
 DETECTORS = ("ode", "fcl", "bullet", "dart")
-FRICTION_MODELS = ("cone", "pyramid")   # see "Friction cone" below and docs/friction.md
+FRICTION_MODELS = ("cone", "pyramid")  # see "Friction cone" below and docs/friction.md
 
 _shape_lock = threading.Lock()
 _mesh_shape_cache: dict[str, list] = {}
@@ -133,8 +133,7 @@ def reduced_pieces(obj, tol_m: float | None) -> tuple[trimesh.Trimesh, ...]:
     return _reduced_cache[key][1]
 
 
-def _build_object(obj, mu: float, mobile: bool, support_tol_m: float | None = None,
-                  piece_tol_m: float | None = None):
+def _build_object(obj, mu: float, mobile: bool, support_tol_m: float | None = None, piece_tol_m: float | None = None):
     """The object skeleton: body ``object`` (frame = mesh frame) carries the collision pieces (hulls reduced within
     ``piece_tol_m``); with ``support_tol_m`` a welded body ``object_support`` carries the object's reduced convex
     hull, used against the table instead of the pieces."""
@@ -168,12 +167,12 @@ def _link_inertia(link) -> object:
     meshes = [g.mesh() for g in link.geoms]
     vol = np.array([m.volume for m in meshes])
     com = sum(v * m.center_mass for v, m in zip(vol, meshes)) / vol.sum()
-    I = np.zeros((3, 3))
+    inertia = np.zeros((3, 3))
     for v, m in zip(vol, meshes):
         mi = mass * v / vol.sum()
         d = m.center_mass - com
-        I += m.moment_inertia / m.mass * mi + mi * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
-    return dart.dynamics.Inertia(mass, com, I)
+        inertia += m.moment_inertia / m.mass * mi + mi * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+    return dart.dynamics.Inertia(mass, com, inertia)
 
 
 @dataclass
@@ -216,8 +215,7 @@ def _build_hand(hand: HandSpec, mu: float, T_world_hand: np.ndarray, q: dict[str
         bn.setGravityMode(False)  # the hand is kinematic in the seed's model (III-A): no hand dynamics
         for i, g in enumerate(link.geoms):
             if isinstance(g, BoxGeom):
-                _add_shape(bn, dart.dynamics.BoxShape(np.asarray(g.extents, float)), f"{name}#{i}", mu,
-                           T=g.T_link_geom)
+                _add_shape(bn, dart.dynamics.BoxShape(np.asarray(g.extents, float)), f"{name}#{i}", mu, T=g.T_link_geom)
             else:  # a convex mesh, already posed in the link frame
                 _add_shape(bn, mesh_shapes((g.mesh(),))[0], f"{name}#{i}", mu)
     # Finger–finger and finger–palm contacts are real (a finger stops at the palm or another finger); parent–child
@@ -256,7 +254,7 @@ def _ignore_hand_pairs(flt, hand: HandSpec, model: _HandModel) -> None:
 FRICTION_UPDATE_EVERY = 10
 #: Tangential force (N) below which a contact carries no direction information and is ignored by the update.
 FRICTION_MIN_TANGENTIAL_N = 1e-6
-_TANGENT_EPS2 = 1e-12   # DART_CONTACT_CONSTRAINT_EPSILON_SQUARED in ContactConstraint.cpp
+_TANGENT_EPS2 = 1e-12  # DART_CONTACT_CONSTRAINT_EPSILON_SQUARED in ContactConstraint.cpp
 
 
 def dart_tangent_basis(normals: np.ndarray) -> np.ndarray:
@@ -266,12 +264,12 @@ def dart_tangent_basis(normals: np.ndarray) -> np.ndarray:
     n = np.asarray(normals, float).reshape(-1, 3)
     x, y, z = n[:, 0], n[:, 1], n[:, 2]
     zero = np.zeros_like(x)
-    t2 = np.stack([y, -x, zero], axis=1)                             # n × Z
+    t2 = np.stack([y, -x, zero], axis=1)  # n × Z
     small = x * x + y * y < _TANGENT_EPS2
     if small.any():
-        t2[small] = np.stack([zero, z, -y], axis=1)[small]           # n × X
+        t2[small] = np.stack([zero, z, -y], axis=1)[small]  # n × X
         small &= y * y + z * z < _TANGENT_EPS2
-        t2[small] = np.stack([-z, zero, x], axis=1)[small]           # n × Y
+        t2[small] = np.stack([-z, zero, x], axis=1)[small]  # n × Y
     t2 /= np.sqrt(np.einsum("ij,ij->i", t2, t2))[:, None]
     t1 = np.stack([y * t2[:, 2] - z * t2[:, 1], z * t2[:, 0] - x * t2[:, 2], x * t2[:, 1] - y * t2[:, 0]], axis=1)
     return np.stack([t1, t2], axis=1)
@@ -294,7 +292,7 @@ def pyramid_capacity_ratio(normals: np.ndarray, forces: np.ndarray) -> tuple[np.
 _ENV = {"object", "table"}
 
 
-_LIMIT_SNAP = 1e-9   # rad or m: a position error this small is rounding, not a load (see set_finger_servo)
+_LIMIT_SNAP = 1e-9  # rad or m: a position error this small is rounding, not a load (see set_finger_servo)
 
 
 def _shape_owner(contact_object) -> str:
@@ -346,7 +344,8 @@ class KinematicScene:
                 q[k] = float(v)
         self._T_obj_hand = np.asarray(T_obj_hand, float)
         self._hand.root_joint.setPositions(
-            dart.dynamics.FreeJoint.convertToPositions(_iso(self.T_world_obj @ self._T_obj_hand)))
+            dart.dynamics.FreeJoint.convertToPositions(_iso(self.T_world_obj @ self._T_obj_hand))
+        )
         self.set_joint_positions(q)
 
     def finger_joint_names(self) -> list[str]:
@@ -444,18 +443,30 @@ class ContactReading:
 class DynamicScene:
     """The dynamic trial's DART world (see the module docstring). All poses and vectors are in the world frame.
 
-    ``dt`` (s) is the integration step. ``support_tol_m`` (None: off) makes the object touch the table through
-    its convex hull reduced within that tolerance (:func:`support_hull`) instead of its collision pieces;
-    ``piece_tol_m`` reduces each collision piece's hull the same way for the hand contacts. ``matrix_free`` turns on the constraint solver's matrix-free contact option
-    (field notes: much faster with many contacts, at the price of slow creep at rest). ``friction`` is ``"cone"``
-    (Coulomb's cone: DART's friction pyramid with the compensated coefficients of the "Friction cone" block above,
-    updated by :meth:`step`) or ``"pyramid"`` (DART's box as is: up to √2·μ along the diagonals).
-    """
+    ``dt`` (s) is the integration step. ``support_tol_m`` (None: off) makes the object touch the table through its
+    convex hull reduced within that tolerance (:func:`support_hull`) instead of its collision pieces; ``piece_tol_m``
+    reduces each collision piece's hull the same way for the hand contacts. ``matrix_free`` turns on the constraint
+    solver's matrix-free contact option (field notes: much faster with many contacts, at the price of slow creep at
+    rest). ``friction`` is ``"cone"`` (Coulomb's cone: DART's friction pyramid with the compensated coefficients of the
+    "Friction cone" block above, updated by :meth:`step`) or ``"pyramid"`` (DART's box as is: up to √2·μ along the
+    diagonals)."""
 
-    def __init__(self, obj, hand: HandSpec, T_obj_hand: np.ndarray, q0: dict[str, float], *, dt: float,
-                 detector: str = "ode", matrix_free: bool = False, mu_hand: float | None = None,
-                 mu_table: float | None = None, support_tol_m: float | None = 0.001,
-                 piece_tol_m: float | None = None, friction: str = "cone"):
+    def __init__(
+        self,
+        obj,
+        hand: HandSpec,
+        T_obj_hand: np.ndarray,
+        q0: dict[str, float],
+        *,
+        dt: float,
+        detector: str = "ode",
+        matrix_free: bool = False,
+        mu_hand: float | None = None,
+        mu_table: float | None = None,
+        support_tol_m: float | None = 0.001,
+        piece_tol_m: float | None = None,
+        friction: str = "cone",
+    ):
         if not (1e-5 <= dt <= 0.05):
             raise InvalidSettings(f"dt={dt} s is outside [1e-5, 0.05]")
         if friction not in FRICTION_MODELS:
@@ -481,7 +492,8 @@ class DynamicScene:
         # μ_hand and object–table pairs μ_table.
         self._table = _build_table(mu_table)
         self._object, self._obj_joint, self._obj_body, support = _build_object(
-            obj, max(mu_hand, mu_table), mobile=True, support_tol_m=support_tol_m, piece_tol_m=piece_tol_m)
+            obj, max(mu_hand, mu_table), mobile=True, support_tol_m=support_tol_m, piece_tol_m=piece_tol_m
+        )
         T_world_obj = np.asarray(obj.T_world_obj, float)
         self._hand = _build_hand(hand, mu_hand, T_world_obj @ np.asarray(T_obj_hand, float), q0)
         for skel in (self._table, self._object, self._hand.skel):
@@ -524,8 +536,9 @@ class DynamicScene:
                 name = j.parent
             self._chain[link.name] = idx
         self._prismatic = np.array([hand.joint(n).kind == "prismatic" for n in self.finger_joints])
-        self._chain_mask = {link: np.isin(np.arange(len(self.finger_joints)), idx).astype(float)
-                            for link, idx in self._chain.items()}
+        self._chain_mask = {
+            link: np.isin(np.arange(len(self.finger_joints)), idx).astype(float) for link, idx in self._chain.items()
+        }
         self._axes_local = np.array([hand.joint(n).axis for n in self.finger_joints], float)
         self._init_friction_cone(friction, mu_hand, mu_table)
 
@@ -579,9 +592,9 @@ class DynamicScene:
         if len(links) == 0:
             return np.zeros(n)
         origins, axes = self.finger_joint_frames()
-        mask = np.array([self._chain_mask[link] for link in links])           # (k, n)
-        r = points[:, None, :] - origins[None, :, :]                          # (k, n, 3)
-        moment = np.cross(r, forces[:, None, :])                              # (k, n, 3)
+        mask = np.array([self._chain_mask[link] for link in links])  # (k, n)
+        r = points[:, None, :] - origins[None, :, :]  # (k, n, 3)
+        moment = np.cross(r, forces[:, None, :])  # (k, n, 3)
         lever = np.where(self._prismatic[None, :, None], forces[:, None, :], moment)
         return np.einsum("kni,ni,kn->n", lever, axes, mask)
 
@@ -625,8 +638,11 @@ class DynamicScene:
         (m, world; default the centre of mass) and kept over the following steps until set again (zero removes it).
         The trial never pushes the object this way; the friction tests do (tests/physics/test_friction_cone.py)."""
         T = self.object_pose()
-        p_local = (np.asarray(self._obj_body.getLocalCOM(), float) if point_world is None
-                   else invert(T) @ np.append(np.asarray(point_world, float), 1.0))[:3]
+        p_local = (
+            np.asarray(self._obj_body.getLocalCOM(), float)
+            if point_world is None
+            else invert(T) @ np.append(np.asarray(point_world, float), 1.0)
+        )[:3]
         self._obj_body.setExtForce(np.asarray(force_world, float), p_local, False, True)
 
     def step(self, n: int = 1) -> None:
@@ -740,8 +756,14 @@ class DynamicScene:
         """The contacts of the last step. ``force`` acts on ``a`` (DART applies it to collisionObject1's body)."""
         out = []
         for c in self.world.getLastCollisionResult().getContacts():
-            out.append(ContactReading(
-                _shape_owner(c.collisionObject1), _shape_owner(c.collisionObject2),
-                np.asarray(c.point, float), np.asarray(c.normal, float), float(c.penetrationDepth),
-                np.asarray(c.force, float)))
+            out.append(
+                ContactReading(
+                    _shape_owner(c.collisionObject1),
+                    _shape_owner(c.collisionObject2),
+                    np.asarray(c.point, float),
+                    np.asarray(c.normal, float),
+                    float(c.penetrationDepth),
+                    np.asarray(c.force, float),
+                )
+            )
         return out

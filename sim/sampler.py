@@ -7,14 +7,12 @@
 2. For each hit, roll angle and preshape, the hand's +Z (approach) is the inward normal and the roll turns the hand
    about it. Standoffs are positive (the seed's Section VI: "positive values for the distance between the palm and
    the object ... to avoid unwanted collision at the pre-grasp stage"; OpenRAVE's default list is (0, 0.025) m).
-   ``standoff_mode="palm"`` (default, the seed's wording): the palm surface (:func:`palm_offset_m`) sits
-   ``standoff`` back from the hit point along the approach, and the open fingers straddle whatever fits between them. ``"first-contact"``
+   ``standoff_mode="palm"`` (the seed's wording): the palm surface (:func:`palm_offset_m`) sits ``standoff`` back
+   from the hit point along the approach, and the open fingers straddle whatever fits between them. ``"first-contact"``
    (OpenRAVE grasper's move-until-contact): the open hand starts outside the padded box, moves along the approach
-   until it first touches the object or the table (coarse steps, then bisection) and backs off by the standoff —
-   with the Barrett's converging fingertips this leaves the object in front of the tips, so closing rarely touches.
-   ``"mixed"`` (default): all palm-mode pre-grasps first (in random order); if there are fewer than requested —
-   the Barrett's open fingertips converge to ~12 mm apart, so on the 8 cm mug only thin parts fit between them —
-   the rest are first-contact pre-grasps, so a job always gets the candidate count it asked for.
+   until it first touches the object or the table (coarse steps, then bisection) and backs off by the standoff.
+   ``"mixed"`` (default): all palm-mode pre-grasps first (in random order); if there are fewer than requested, the
+   rest are first-contact pre-grasps, so a job always gets the candidate count it asked for.
 3. Candidates whose open hand collides with the object or the table at the pre-grasp, or whose hand origin lies
    below the table top, are dropped. A seeded random subset of the requested size is kept: the pool is shuffled
    with the generator and walked until enough valid candidates are found (same distribution as subsetting all
@@ -36,7 +34,6 @@ from .grasp import Grasp
 OPENRAVE_ROLLS_RAD: tuple[float, ...] = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
 
 
-
 @dataclass(frozen=True)
 class SamplerSettings:
     """Every knob of the candidate sampler (metres, radians).
@@ -44,7 +41,8 @@ class SamplerSettings:
     ``grid_spacing_m`` 0.02 and ``box_padding_m`` 0.01: OpenRAVE ``computeBoxApproachRays`` (delta, extents + 0.01).
     ``standoffs_m`` (0.01, 0.025): OpenRAVE's (0, 0.025) without the zero (seed Section VI wants a positive palm
     distance). ``rolls_rad``: OpenRAVE's four rolls. ``preshapes``: None → the hand's ``default_preshapes`` (Barrett:
-    OpenRAVE's Barrett–mug preshapes; parallel jaw: fully open), or its default joints. ``approach_step_m`` / ``approach_fine_iterations``: the move-until-contact search.
+    OpenRAVE's Barrett–mug preshapes; parallel jaw: fully open), or its default joints. ``approach_step_m`` /
+    ``approach_fine_iterations``: the move-until-contact search.
     ``faces``: which bounding-box faces cast rays (``+x -x +y -y +z -z``). ``standoff_mode``: ``"palm"`` or
     ``"first-contact"`` or ``"mixed"`` (module docstring).
     """
@@ -58,12 +56,12 @@ class SamplerSettings:
     approach_fine_iterations: int = 8
     faces: tuple[str, ...] = ("+x", "-x", "+y", "-y", "+z", "-z")
     standoff_mode: str = "mixed"
-    method: str = "auto"              # "openrave" | "antipodal" | "auto" (antipodal for parallel jaws)
-    surface_rays: int = 0             # OpenRAVE's optional rays from seeded surface samples along −normal
-    dedup_position_m: float = 0.005   # near-duplicates (hand origins this close and ...
-    dedup_angle_rad: float = math.radians(10.0)   # ... orientations this close, same preshape) are merged
+    method: str = "auto"  # "openrave" | "antipodal" | "auto" (antipodal for parallel jaws)
+    surface_rays: int = 0  # OpenRAVE's optional rays from seeded surface samples along −normal
+    dedup_position_m: float = 0.005  # near-duplicates (hand origins this close and ...
+    dedup_angle_rad: float = math.radians(10.0)  # ... orientations this close, same preshape) are merged
     antipodal_mu: float | None = None  # friction cone of the antipodal sampler (None: the object's μ_hand)
-    antipodal_approaches: int = 8     # approach directions sampled about each antipodal grasp axis
+    antipodal_approaches: int = 8  # approach directions sampled about each antipodal grasp axis
     antipodal_max_points: int = 20000  # surface points tried before the antipodal sampler gives up
 
     def __post_init__(self) -> None:
@@ -76,7 +74,9 @@ class SamplerSettings:
         if self.antipodal_mu is not None and not self.antipodal_mu > 0:
             raise InvalidSettings("antipodal_mu must be > 0")
         if self.standoff_mode not in ("palm", "first-contact", "mixed"):
-            raise InvalidSettings(f"standoff_mode must be 'palm', 'first-contact' or 'mixed', got {self.standoff_mode!r}")
+            raise InvalidSettings(
+                f"standoff_mode must be 'palm', 'first-contact' or 'mixed', got {self.standoff_mode!r}"
+            )
         if not self.grid_spacing_m > 0 or self.box_padding_m < 0 or not self.approach_step_m > 0:
             raise InvalidSettings("grid_spacing_m and approach_step_m must be > 0 and box_padding_m >= 0")
         if not self.standoffs_m or any(s <= 0 for s in self.standoffs_m):
@@ -130,11 +130,17 @@ class Candidate:
 
     def provenance(self) -> dict:
         """JSON-ready record of how the candidate was made (stored with it and returned by the API / CSV)."""
-        out = {"sampler": self.sampler, "face": self.face, "ray_index": int(self.ray_index),
-               "approach": [float(v) for v in self.approach], "roll_rad": float(self.roll_rad),
-               "standoff_m": float(self.standoff_m), "standoff_mode": self.standoff_mode,
-               "preshape": {k: float(v) for k, v in self.preshape.items()},
-               "point": None if self.point is None else [float(v) for v in self.point]}
+        out = {
+            "sampler": self.sampler,
+            "face": self.face,
+            "ray_index": int(self.ray_index),
+            "approach": [float(v) for v in self.approach],
+            "roll_rad": float(self.roll_rad),
+            "standoff_m": float(self.standoff_m),
+            "standoff_mode": self.standoff_mode,
+            "preshape": {k: float(v) for k, v in self.preshape.items()},
+            "point": None if self.point is None else [float(v) for v in self.point],
+        }
         if self.sampler == "antipodal":
             out["contact2"] = [float(v) for v in self.contact2]
             out["width_m"] = float(self.width_m)
@@ -153,7 +159,7 @@ def approach_rays(mesh, settings: SamplerSettings = SamplerSettings()) -> list[A
         sign = 1.0 if face[0] == "+" else -1.0
         u_axis, v_axis = [a for a in range(3) if a != axis]
 
-        def grid(ex: float) -> np.ndarray:   # OpenRAVE: r_[arange(-ex, -0.25δ, δ), 0, arange(δ, ex, δ)]
+        def grid(ex: float) -> np.ndarray:  # OpenRAVE: r_[arange(-ex, -0.25δ, δ), 0, arange(δ, ex, δ)]
             return np.r_[np.arange(-ex, -0.25 * d, d), 0.0, np.arange(d, ex, d)]
 
         U, V = np.meshgrid(grid(e[u_axis]), grid(e[v_axis]))
@@ -166,12 +172,12 @@ def approach_rays(mesh, settings: SamplerSettings = SamplerSettings()) -> list[A
         origins.append(o)
         dirs.append(np.tile(direction, (U.size, 1)))
         faces += [face] * U.size
-    O, D = np.concatenate(origins), np.concatenate(dirs)
-    locations, index_ray, index_tri = mesh.ray.intersects_location(O, D, multiple_hits=False)
+    starts, dirs_all = np.concatenate(origins), np.concatenate(dirs)
+    locations, index_ray, index_tri = mesh.ray.intersects_location(starts, dirs_all, multiple_hits=False)
     rays = []
     for loc, ri, ti in sorted(zip(locations, index_ray, index_tri), key=lambda t: t[1]):
         n = np.asarray(mesh.face_normals[ti], float)
-        if n @ D[ri] > 0:       # make the normal point back along the ray (out of the object), as OpenRAVE does
+        if n @ dirs_all[ri] > 0:  # make the normal point back along the ray (out of the object), as OpenRAVE does
             n = -n
         rays.append(ApproachRay(point=np.asarray(loc, float), normal=n, face=faces[ri]))
     return rays
@@ -202,8 +208,9 @@ def _pose(R: np.ndarray, point: np.ndarray, back_m: float) -> np.ndarray:
     return T
 
 
-def _contact_distance(scene, R: np.ndarray, ray: ApproachRay, preshape: dict, start_m: float,
-                      settings: SamplerSettings) -> float | None:
+def _contact_distance(
+    scene, R: np.ndarray, ray: ApproachRay, preshape: dict, start_m: float, settings: SamplerSettings
+) -> float | None:
     """How far back from the hit point (m, along −approach) the open hand first touches; None if it starts in
     collision or never touches."""
     scene.set_hand(_pose(R, ray.point, start_m), preshape)
@@ -237,9 +244,15 @@ def sampler_method(hand, settings: SamplerSettings) -> str:
     return "antipodal" if hand.is_parallel_jaw else "openrave"
 
 
-def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
-                          settings: SamplerSettings = SamplerSettings(), scene=None,
-                          summary: dict | None = None) -> list[Candidate]:
+def sample_candidate_pool(
+    obj,
+    hand,
+    n: int | None,
+    rng: np.random.Generator,
+    settings: SamplerSettings = SamplerSettings(),
+    scene=None,
+    summary: dict | None = None,
+) -> list[Candidate]:
     """Up to ``n`` valid, distinct candidates (all of them if ``n`` is None) in the generator's random order.
 
     ``scene`` is a :class:`sim.engine.KinematicScene` for ``obj`` and ``hand`` (built if None). OpenRAVE's sampler in
@@ -264,11 +277,25 @@ def sample_candidate_pool(obj, hand, n: int | None, rng: np.random.Generator,
     else:
         out = _pool(obj, hand, n, rng, dataclasses.replace(settings, standoff_mode="palm"), scene, kept)
         if n is None or len(out) < n:
-            out += _pool(obj, hand, None if n is None else n - len(out), rng,
-                         dataclasses.replace(settings, standoff_mode="first-contact"), scene, kept)
+            out += _pool(
+                obj,
+                hand,
+                None if n is None else n - len(out),
+                rng,
+                dataclasses.replace(settings, standoff_mode="first-contact"),
+                scene,
+                kept,
+            )
     if summary is not None:
-        summary.update({"method": method, "requested": n, "returned": len(out), "merged_duplicates": kept.merged,
-                        "approach_directions": distinct_directions([c.approach for c in out])})
+        summary.update(
+            {
+                "method": method,
+                "requested": n,
+                "returned": len(out),
+                "merged_duplicates": kept.merged,
+                "approach_directions": distinct_directions([c.approach for c in out]),
+            }
+        )
     return out
 
 
@@ -315,12 +342,15 @@ def _surface_rays(mesh, k: int, rng: np.random.Generator) -> list[ApproachRay]:
     import trimesh
 
     pts, faces = trimesh.sample.sample_surface(mesh, k, seed=int(rng.integers(2**31)))
-    return [ApproachRay(point=np.asarray(p, float), normal=np.asarray(mesh.face_normals[f], float), face="surface")
-            for p, f in zip(pts, faces)]
+    return [
+        ApproachRay(point=np.asarray(p, float), normal=np.asarray(mesh.face_normals[f], float), face="surface")
+        for p, f in zip(pts, faces)
+    ]
 
 
-def _pool(obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerSettings, scene,
-          kept: "_Distinct") -> list[Candidate]:
+def _pool(
+    obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerSettings, scene, kept: _Distinct
+) -> list[Candidate]:
     preshapes = [hand.resolve_joints(p) for p in settings.preshapes_for(hand)]
     rays = approach_rays(obj.mesh, settings) + _surface_rays(obj.mesh, settings.surface_rays, rng)
     half_diag = 0.5 * float(np.linalg.norm(obj.mesh.bounds[1] - obj.mesh.bounds[0])) + settings.box_padding_m
@@ -347,15 +377,25 @@ def _pool(obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerS
             if h is None:
                 continue
         T = _pose(R, ray.point, h + standoff)
-        if (T_world_obj @ T)[2, 3] < 0.0:          # hand origin below the table top
+        if (T_world_obj @ T)[2, 3] < 0.0:  # hand origin below the table top
             continue
         scene.set_hand(T, pre)
         if scene.in_collision():
             continue
         if not kept.add(T, pre):
             continue
-        out.append(Candidate(Grasp(T, pre), ray.face, float(roll), float(standoff), dict(pre), int(ri),
-                             settings.standoff_mode, point=ray.point))
+        out.append(
+            Candidate(
+                Grasp(T, pre),
+                ray.face,
+                float(roll),
+                float(standoff),
+                dict(pre),
+                int(ri),
+                settings.standoff_mode,
+                point=ray.point,
+            )
+        )
     return out
 
 
@@ -371,8 +411,9 @@ def _cone_direction(axis: np.ndarray, half_angle: float, rng: np.random.Generato
     return cos_t * axis + sin_t * (math.cos(phi) * u + math.sin(phi) * v)
 
 
-def antipodal_candidates(obj, hand, n: int, rng: np.random.Generator, settings: SamplerSettings, scene,
-                         kept: "_Distinct | None" = None) -> list[Candidate]:
+def antipodal_candidates(
+    obj, hand, n: int, rng: np.random.Generator, settings: SamplerSettings, scene, kept: _Distinct | None = None
+) -> list[Candidate]:
     """Parallel-jaw candidates by the antipodal recipe (Dex-Net 2.0, Mahler et al. 2017; ACRONYM, Eppner et al.
     2021), object mesh frame, SI units.
 
@@ -390,7 +431,7 @@ def antipodal_candidates(obj, hand, n: int, rng: np.random.Generator, settings: 
     mu = settings.antipodal_mu if settings.antipodal_mu is not None else float(obj.mu_hand)
     half = math.atan(mu)
     cos_half = math.cos(half)
-    (dof_name, dof), = hand.preshape_dofs.items()
+    ((dof_name, dof),) = hand.preshape_dofs.items()
     stroke = dof.upper
     open_pre = hand.resolve_joints({dof_name: stroke})
     T_world_obj = np.asarray(obj.T_world_obj, float)
@@ -436,15 +477,28 @@ def antipodal_candidates(obj, hand, n: int, rng: np.random.Generator, settings: 
                 scene.set_hand(T, open_pre)
                 if scene.in_collision() or not kept.add(T, open_pre):
                     continue
-                out.append(Candidate(Grasp(T, dict(open_pre)), "antipodal", float(phi % (2 * math.pi)), 0.0,
-                                     dict(open_pre), -1, "antipodal", sampler="antipodal", point=np.asarray(p1, float),
-                                     contact2=p2, width_m=width))
+                out.append(
+                    Candidate(
+                        Grasp(T, dict(open_pre)),
+                        "antipodal",
+                        float(phi % (2 * math.pi)),
+                        0.0,
+                        dict(open_pre),
+                        -1,
+                        "antipodal",
+                        sampler="antipodal",
+                        point=np.asarray(p1, float),
+                        contact2=p2,
+                        width_m=width,
+                    )
+                )
                 if len(out) >= n:
                     break
     return out
 
 
-def sample_candidates(obj, hand, n: int, rng: np.random.Generator, settings: SamplerSettings = SamplerSettings(),
-                      scene=None) -> list[Grasp]:
+def sample_candidates(
+    obj, hand, n: int, rng: np.random.Generator, settings: SamplerSettings = SamplerSettings(), scene=None
+) -> list[Grasp]:
     """``n`` collision-free pre-grasps (fewer if the pool has fewer valid ones), deterministic for a given ``rng``."""
     return [c.grasp for c in sample_candidate_pool(obj, hand, n, rng, settings, scene)]

@@ -1,14 +1,14 @@
 """Static (kinematic) grasping for methods Sa and SaU (seed Section V-A, "the existing method" of OpenRAVE/GraspIt!).
 
-The object stays fixed. Starting where the kinematic approach stopped (:mod:`sim.approach`: the pre-grasp when its
-path is clear, else the last collision-free step before the first contact), every finger joint closes kinematically: coarse steps of the
-closing motor's coordinate, and when a step ends in collision, a bisection of that step (the fine steps) finds the
-last collision-free configuration. A joint stops when a link it moves (its own link or one further out on the
-finger) touches the object or the table, or when it reaches its limit. Couplings are honoured: the joints of one
-motor move at the motor's ratios (Barrett distal = proximal/3); without break-away (the default, as OpenRAVE's
-grasper treats the Barrett's mimic distal joint and as the seed's Section V-A settings) a stopped joint also stops
-the joints further out on its finger; with break-away those keep closing alone. Joints of one motor that are not on
-one chain (the two jaws of a parallel gripper) stop independently, so both jaws reach a fixed object.
+The object stays fixed. Starting where the kinematic approach stopped (:mod:`sim.approach`: the pre-grasp when its path
+is clear, else the last collision-free step before the first contact), every finger joint closes kinematically: coarse
+steps of the closing motor's coordinate, and when a step ends in collision, a bisection of that step (the fine steps)
+finds the last collision-free configuration. A joint stops when a link it moves (its own link or one further out on the
+finger) touches the object or the table, or when it reaches its limit. Couplings are honoured: the joints of one motor
+move at the motor's ratios (Barrett distal = proximal/3); without break-away (the default, as OpenRAVE's grasper treats
+the Barrett's mimic distal joint and as the seed's Section V-A settings) a stopped joint also stops the joints further
+out on its finger; with break-away those keep closing alone. Joints of one motor that are not on one chain (the two jaws
+of a parallel gripper) stop independently, so both jaws reach a fixed object.
 
 At the end every stopped finger is advanced by its last bisection interval (≤ ``coarse step / 2**fine_iterations``,
 micrometres) so it just touches, and the engine's contacts are read: those are what Measure A sees.
@@ -113,8 +113,9 @@ def _finger_structure(hand) -> tuple[dict[str, set[str]], dict[str, list[str]]]:
     return moved, outer
 
 
-def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSettings(),
-                 perturbation: np.ndarray | None = None) -> StaticResult:
+def close_static(
+    scene, hand, grasp: Grasp, settings: StaticSettings = StaticSettings(), perturbation: np.ndarray | None = None
+) -> StaticResult:
     """Close ``hand`` kinematically on the fixed object of ``scene`` (a :class:`sim.engine.KinematicScene`).
 
     ``perturbation`` Δ (4×4, object mesh frame) moves the hand relative to the object: ``T_obj_hand = Δ @ grasp.pose``
@@ -125,13 +126,20 @@ def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSet
     joints0 = hand.initial_joint_positions(grasp.joints)
     sweep = sweep_approach(scene, T, grasp.joints, settings.approach_distance_m, settings.approach_step_m)
     if sweep.infeasible:
-        return StaticResult(contacts=[], link_names=[], joints=dict(joints0), start_in_collision=True,
-                            approach_shortfall_m=sweep.start_m, T_obj_hand=T, wall_time_s=time.perf_counter() - t0)
+        return StaticResult(
+            contacts=[],
+            link_names=[],
+            joints=dict(joints0),
+            start_in_collision=True,
+            approach_shortfall_m=sweep.start_m,
+            T_obj_hand=T,
+            wall_time_s=time.perf_counter() - t0,
+        )
     T = offset_along_approach(T, -sweep.start_m)
     scene.set_hand(T, grasp.joints)
 
     moved, outer = _finger_structure(hand)
-    step: dict[str, float] = {}      # joint increment per coarse step
+    step: dict[str, float] = {}  # joint increment per coarse step
     for motor in hand.motors:
         for name, ratio in motor.couplings:
             kind = hand.joint(name).kind
@@ -157,7 +165,7 @@ def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSet
         return min(max(q[name] + fraction * step[name], lo), hi)
 
     while active:
-        for name in list(active):   # joints already at their limit in the closing direction
+        for name in list(active):  # joints already at their limit in the closing direction
             lo, hi = limits[name]
             if (step[name] > 0 and q[name] >= hi - 1e-12) or (step[name] < 0 and q[name] <= lo + 1e-12):
                 stop(name, "limit")
@@ -169,7 +177,7 @@ def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSet
             for n in moving:
                 q[n] = target(n, 1.0)
             continue
-        lo_f, hi_f = 0.0, 1.0       # bisection on the fraction of this coarse step
+        lo_f, hi_f = 0.0, 1.0  # bisection on the fraction of this coarse step
         for _ in range(settings.fine_iterations):
             mid = 0.5 * (lo_f + hi_f)
             scene.set_joint_positions({n: target(n, mid) for n in moving})
@@ -185,7 +193,7 @@ def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSet
             q[n] = free[n]
         scene.set_joint_positions(free)
         blocked = [n for n in moving if moved[n] & touching]
-        if not blocked:             # a link moved by several joints at once: stop every joint that moves it
+        if not blocked:  # a link moved by several joints at once: stop every joint that moves it
             blocked = moving
         for n in blocked:
             stop(n, "contact", hit)
@@ -198,13 +206,20 @@ def close_static(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSet
     links = sorted({c.link for c in contacts if c.other == "object"})
     full = dict(joints0)
     full.update(final)
-    return StaticResult(contacts=contacts, link_names=links, joints=full, approach_shortfall_m=sweep.start_m,
-                        stop_reasons=reasons,
-                        T_obj_hand=T, wall_time_s=time.perf_counter() - t0)
+    return StaticResult(
+        contacts=contacts,
+        link_names=links,
+        joints=full,
+        approach_shortfall_m=sweep.start_m,
+        stop_reasons=reasons,
+        T_obj_hand=T,
+        wall_time_s=time.perf_counter() - t0,
+    )
 
 
-def static_epsilon(obj, result: StaticResult, n_edges: int = DEFAULT_CONE_EDGES,
-                   char_length: float | None = None) -> float:
+def static_epsilon(
+    obj, result: StaticResult, n_edges: int = DEFAULT_CONE_EDGES, char_length: float | None = None
+) -> float:
     """Measure A of a static closing: ε of its hand–object contacts with the object's μ, torques about the COM,
     scaled by the object's characteristic length (largest COM–vertex distance) unless one is given."""
     if result.start_in_collision:
@@ -229,8 +244,13 @@ class PrefilterResult:
     wall_time_s: float
 
     def to_json(self) -> dict:
-        return {"passed": self.passed, "fingers": list(self.fingers), "links": list(self.links),
-                "reason": self.reason, "wall_time_s": self.wall_time_s}
+        return {
+            "passed": self.passed,
+            "fingers": list(self.fingers),
+            "links": list(self.links),
+            "reason": self.reason,
+            "wall_time_s": self.wall_time_s,
+        }
 
 
 #: Two contact normals (out of the object) "oppose" when the angle between them exceeds 90°: the pair can squeeze.
@@ -252,7 +272,7 @@ def prefilter(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSettin
         why = "closes on air" if not fingers else f"only {fingers[0]} touches the object"
         return PrefilterResult(False, fingers, r.link_names, why, r.wall_time_s)
     for i, a in enumerate(fingers):
-        for b in fingers[i + 1:]:
+        for b in fingers[i + 1 :]:
             na, nb = np.array(by_finger[a]), np.array(by_finger[b])
             if float((na @ nb.T).min()) < OPPOSING_COS:
                 return PrefilterResult(True, fingers, r.link_names, None, r.wall_time_s)

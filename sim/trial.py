@@ -63,15 +63,15 @@ class TrialResult:
     object_pose_in_hand_final: np.ndarray
     final_contacts: list[Contact] = field(default_factory=list)
     final_joints: dict[str, float] = field(default_factory=dict)
-    approach_start_m: float = 0.0     # distance before the pre-grasp at which the simulated approach started
-                                      # (0: the swept path was clear and the trial started at the pre-grasp)
+    approach_start_m: float = 0.0  # distance before the pre-grasp at which the simulated approach started
+    # (0: the swept path was clear and the trial started at the pre-grasp)
     approach_shortfall_m: float = 0.0  # how far short of the pre-grasp the guarded move stopped (0: reached it)
     approach_stop: str = "pre-grasp"  # "pre-grasp" | "force" (guarded stop) | "none" (infeasible: never ran)
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
-    delta_p_m: float = 0.0            # final position deviation of the COM in the hand frame
-    delta_r_rad: float = 0.0          # final orientation deviation
-    phase_times_s: dict[str, float] = field(default_factory=dict)   # sim time at which each phase started
+    delta_p_m: float = 0.0  # final position deviation of the COM in the hand frame
+    delta_r_rad: float = 0.0  # final orientation deviation
+    phase_times_s: dict[str, float] = field(default_factory=dict)  # sim time at which each phase started
     breakaway_fingers: list[str] = field(default_factory=list)
 
     @property
@@ -116,7 +116,7 @@ def lift_velocity(t: float, height: float, v_max: float, accel: float) -> float:
     """Trapezoidal (or triangular, for short lifts) velocity profile (m/s) at time ``t`` (s) after the lift starts."""
     if height <= 0 or t <= 0:
         return 0.0
-    if height < v_max * v_max / accel:       # triangle: never reaches v_max
+    if height < v_max * v_max / accel:  # triangle: never reaches v_max
         t_acc = math.sqrt(height / accel)
         v_peak, t_flat = accel * t_acc, 0.0
     else:
@@ -155,8 +155,8 @@ def _kinematic_scene(obj, hand: HandSpec, detector: str) -> KinematicScene:
 
 @dataclass
 class _Motor:
-    idx: list[int]               # finger joint indices driven
-    ratio: np.ndarray            # dq/dθ per driven joint
+    idx: list[int]  # finger joint indices driven
+    ratio: np.ndarray  # dq/dθ per driven joint
     v0: float
     tau_m: float
     breakaway_idx: int | None
@@ -165,9 +165,9 @@ class _Motor:
     name: str
     broken: bool = False
     still_since: float | None = None
-    stopped: bool = False          # stopped now (eq. 1 at τ ≥ τm, at its limits, or stalled for stall_time_s)
-    has_stopped: bool = False      # stopped at least once since the closing (or its break-away) began
-    q0: np.ndarray | None = None   # joint positions the coupling is measured from
+    stopped: bool = False  # stopped now (eq. 1 at τ ≥ τm, at its limits, or stalled for stall_time_s)
+    has_stopped: bool = False  # stopped at least once since the closing (or its break-away) began
+    q0: np.ndarray | None = None  # joint positions the coupling is measured from
 
 
 def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Motor]:
@@ -175,26 +175,44 @@ def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Mo
     for m in hand.motors:
         idx = [names.index(j) for j, _ in m.couplings]
         ba = names.index(m.breakaway_joint) if (s.breakaway and m.breakaway_joint) else None
-        motors.append(_Motor(
-            idx=idx, ratio=np.array([r for _, r in m.couplings], float),
-            v0=s.v0 if s.v0 is not None else m.v0, tau_m=s.tau_m if s.tau_m is not None else m.tau_m,
-            breakaway_idx=ba,
-            breakaway_torque=(s.breakaway_torque if s.breakaway_torque is not None else m.breakaway_torque),
-            speedup=m.breakaway_speedup, name=m.finger))
+        motors.append(
+            _Motor(
+                idx=idx,
+                ratio=np.array([r for _, r in m.couplings], float),
+                v0=s.v0 if s.v0 is not None else m.v0,
+                tau_m=s.tau_m if s.tau_m is not None else m.tau_m,
+                breakaway_idx=ba,
+                breakaway_torque=(s.breakaway_torque if s.breakaway_torque is not None else m.breakaway_torque),
+                speedup=m.breakaway_speedup,
+                name=m.finger,
+            )
+        )
     return motors
 
 
 def _failed(reason_diverged, reason_infeasible, T0, t_sim, wall0, joints=None, start_m=0.0) -> TrialResult:
     return TrialResult(
-        measure_b=0.0, measure_c=0.0, measure_c_max=0.0, contact_links=[], lifted=False,
-        diverged=reason_diverged, infeasible=reason_infeasible is not None, infeasible_reason=reason_infeasible,
-        object_pose_in_hand_initial=T0, object_pose_in_hand_final=T0, final_joints=joints or {},
-        approach_start_m=start_m, approach_stop="none" if reason_infeasible is not None else "pre-grasp",
-        sim_time_s=t_sim, wall_time_s=time.perf_counter() - wall0)
+        measure_b=0.0,
+        measure_c=0.0,
+        measure_c_max=0.0,
+        contact_links=[],
+        lifted=False,
+        diverged=reason_diverged,
+        infeasible=reason_infeasible is not None,
+        infeasible_reason=reason_infeasible,
+        object_pose_in_hand_initial=T0,
+        object_pose_in_hand_final=T0,
+        final_joints=joints or {},
+        approach_start_m=start_m,
+        approach_stop="none" if reason_infeasible is not None else "pre-grasp",
+        sim_time_s=t_sim,
+        wall_time_s=time.perf_counter() - wall0,
+    )
 
 
-def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = TrialSettings(),
-              perturbation: np.ndarray | None = None) -> TrialResult:
+def run_trial(
+    obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = TrialSettings(), perturbation: np.ndarray | None = None
+) -> TrialResult:
     """Simulate one grasp (seed III-A) after a guarded approach (module docstring).
 
     ``perturbation`` Δ moves the hand: the planned pre-grasp is ``T_obj_hand' = Δ @ grasp.pose`` (object mesh frame);
@@ -212,8 +230,13 @@ def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = Trial
         T_plan = np.asarray(perturbation, float) @ T_plan
     T_world_obj = np.asarray(obj.T_world_obj, float)
     T0 = invert(T_plan)
-    sweep = sweep_approach(_kinematic_scene(obj, hand, settings.detector), T_plan, pre, settings.approach_distance_m,
-                           settings.approach_step_m)
+    sweep = sweep_approach(
+        _kinematic_scene(obj, hand, settings.detector),
+        T_plan,
+        pre,
+        settings.approach_distance_m,
+        settings.approach_step_m,
+    )
     start_m = sweep.start_m
     if sweep.infeasible:
         return _failed(None, sweep.reason, T0, 0.0, wall0, hand.initial_joint_positions(pre), start_m)
@@ -225,15 +248,30 @@ def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = Trial
         names = hand.finger_joint_names()
         lo, hi = _closing_bounds(hand, names, settings)
         motors = [(m.couplings, settings.v0 if settings.v0 is not None else m.v0) for m in hand.motors]
-        t_skip, q_free = sweep_free_closing(_kinematic_scene(obj, hand, settings.detector), T_plan, q_start, motors,
-                                            {n: (lo[i], hi[i]) for i, n in enumerate(names)}, settings.control_dt,
-                                            settings.close_timeout_s)
+        t_skip, q_free = sweep_free_closing(
+            _kinematic_scene(obj, hand, settings.detector),
+            T_plan,
+            q_start,
+            motors,
+            {n: (lo[i], hi[i]) for i, n in enumerate(names)},
+            settings.control_dt,
+            settings.close_timeout_s,
+        )
         q_start = {**q_start, **q_free}
-    scene = DynamicScene(obj, hand, offset_along_approach(T_plan, -start_m), q_start,
-                         dt=settings.dt, detector=settings.detector, matrix_free=settings.matrix_free,
-                         mu_hand=settings.mu_hand, mu_table=settings.mu_table,
-                         support_tol_m=settings.support_tol_m, piece_tol_m=settings.piece_tol_m,
-                         friction=settings.friction)
+    scene = DynamicScene(
+        obj,
+        hand,
+        offset_along_approach(T_plan, -start_m),
+        q_start,
+        dt=settings.dt,
+        detector=settings.detector,
+        matrix_free=settings.matrix_free,
+        mu_hand=settings.mu_hand,
+        mu_table=settings.mu_table,
+        support_tol_m=settings.support_tol_m,
+        piece_tol_m=settings.piece_tol_m,
+        friction=settings.friction,
+    )
     if t_skip > 0.0:
         scene.set_time(t_skip)
     try:
@@ -242,8 +280,9 @@ def run_trial(obj, hand: HandSpec, grasp: Grasp, settings: TrialSettings = Trial
         return _failed(e.reason, None, T0, scene.time, wall0, scene.joint_positions(), start_m)
 
 
-def _check_state(scene: DynamicScene, s: TrialSettings, com: np.ndarray, com_world0: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _check_state(
+    scene: DynamicScene, s: TrialSettings, com: np.ndarray, com_world0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The one place the trial's divergence bounds are checked: returns ``(T_world_obj, T_world_hand)`` or raises
     :class:`SimulationDiverged` (non-finite state, object faster than ``max_object_speed_m_s`` or farther than
     ``max_object_distance_m`` from where it started)."""
@@ -265,11 +304,18 @@ def _check_penetration(s: TrialSettings, t: float, links: list[str], others: lis
     if len(deps) and deps.max() > s.max_penetration_m:
         k = int(np.argmax(deps))
         raise SimulationDiverged(
-            f"penetration {deps[k] * 1e3:.1f} mm of {links[k]} into the {others[k]} at t={t:.3f} s")
+            f"penetration {deps[k] * 1e3:.1f} mm of {links[k]} into the {others[k]} at t={t:.3f} s"
+        )
 
 
-def _approach(scene: DynamicScene, s: TrialSettings, start_m: float, hold_limits: np.ndarray, com: np.ndarray,
-              com_world0: np.ndarray) -> tuple[str, float]:
+def _approach(
+    scene: DynamicScene,
+    s: TrialSettings,
+    start_m: float,
+    hold_limits: np.ndarray,
+    com: np.ndarray,
+    com_world0: np.ndarray,
+) -> tuple[str, float]:
     """The simulated part of the guarded move: the wrist moves ``start_m`` (m) along the hand's +Z (world frame
     velocity ``approach_speed_m_s``, the last period shortened to land on the pre-grasp) with the fingers held open,
     until it reaches the pre-grasp or the net contact force on the hand has exceeded ``approach_max_force_n`` for
@@ -315,7 +361,7 @@ def _closing_bounds(hand: HandSpec, names: list[str], s: TrialSettings) -> tuple
     closing_sign = {j: np.sign(r) for m in hand.motors for j, r in m.couplings}
     lo = np.array([hand.joint(j).lower for j in names])
     hi = np.array([hand.joint(j).upper for j in names])
-    for i, j in enumerate(names):   # a target angle bounds the joint on its closing side
+    for i, j in enumerate(names):  # a target angle bounds the joint on its closing side
         if j in targets:
             if closing_sign.get(j, 1.0) > 0:
                 hi[i] = min(hi[i], targets[j])
@@ -324,8 +370,17 @@ def _closing_bounds(hand: HandSpec, names: list[str], s: TrialSettings) -> tuple
     return lo, hi
 
 
-def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand_obj0: np.ndarray,
-              start_m: float, wall0: float, T_world_obj0: np.ndarray, t_skip: float = 0.0) -> TrialResult:
+def _simulate(
+    scene: DynamicScene,
+    obj,
+    hand: HandSpec,
+    s: TrialSettings,
+    T_hand_obj0: np.ndarray,
+    start_m: float,
+    wall0: float,
+    T_world_obj0: np.ndarray,
+    t_skip: float = 0.0,
+) -> TrialResult:
     """The simulated trial from the scene's state on; ``t_skip`` (s): the closing already ran that long in free
     space (swept kinematically, :func:`sim.approach.sweep_free_closing`), so its clock starts at 0."""
     names = scene.finger_joints
@@ -346,7 +401,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
         hold = np.zeros(n)
         for m in motors:
             for i in m.idx:
-                hold[i] = s.hold_torque_factor * m.tau_m   # open fingers held by the (non-back-drivable) drive
+                hold[i] = s.hold_torque_factor * m.tau_m  # open fingers held by the (non-back-drivable) drive
         approach_stop, shortfall = _approach(scene, s, start_m, hold, com, com_world0)
         for m in motors:
             m.q0 = scene.finger_positions()
@@ -355,7 +410,7 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     phases["close"] = t_close0
     t_lift_len = lift_duration(s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)
     all_stopped_since = None
-    max_dp = max_dr = 0.0   # from the closing on: includes any push or shortfall of the approach
+    max_dp = max_dr = 0.0  # from the closing on: includes any push or shortfall of the approach
     window = deque(maxlen=max(1, int(round(s.contact_window_s / s.control_dt))))
     table_window = deque(maxlen=window.maxlen)
     last_contacts = ([], [], [], [], [], [])
@@ -389,9 +444,12 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
                 if -g[m.breakaway_idx] >= m.breakaway_torque:
                     m.broken = True
                     m.has_stopped = False
-                    m.q0 = q.copy()   # the distal now closes from where it is
-            active = [(i, r * (m.speedup if m.broken else 1.0)) for i, r in zip(m.idx, m.ratio)
-                      if not (m.broken and i == m.breakaway_idx)]
+                    m.q0 = q.copy()  # the distal now closes from where it is
+            active = [
+                (i, r * (m.speedup if m.broken else 1.0))
+                for i, r in zip(m.idx, m.ratio)
+                if not (m.broken and i == m.breakaway_idx)
+            ]
             tau = -sum(r * g[i] for i, r in active)
             v = closing_speed(tau, m.v0, m.tau_m)
             cmd = max(v, s.squeeze_fraction * m.v0)
@@ -440,8 +498,11 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
                 phases["hold"] = t
                 scene.set_hand_velocity(np.zeros(3))
             else:
-                scene.set_hand_velocity(np.array([0.0, 0.0, lift_velocity(tl + 0.5 * dt_c, s.lift_height_m,
-                                                                         s.lift_speed_m_s, s.lift_accel_m_s2)]))
+                scene.set_hand_velocity(
+                    np.array(
+                        [0.0, 0.0, lift_velocity(tl + 0.5 * dt_c, s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)]
+                    )
+                )
         if phase == "hold" and t - t_hold0 >= s.hold_s:
             break
 
@@ -454,16 +515,37 @@ def _simulate(scene: DynamicScene, obj, hand: HandSpec, s: TrialSettings, T_hand
     links = sorted(set().union(*window)) if window else []
     T_obj_world = invert(T_wo)
     final_contacts = [
-        Contact(link=link, other=other, point=(T_obj_world @ np.append(p, 1.0))[:3], normal=T_obj_world[:3, :3] @ nrm,
-                depth=float(depth), force=T_obj_world[:3, :3] @ (-f))
-        for link, other, p, nrm, f, depth in zip(*last_contacts) if other == "object"]
+        Contact(
+            link=link,
+            other=other,
+            point=(T_obj_world @ np.append(p, 1.0))[:3],
+            normal=T_obj_world[:3, :3] @ nrm,
+            depth=float(depth),
+            force=T_obj_world[:3, :3] @ (-f),
+        )
+        for link, other, p, nrm, f, depth in zip(*last_contacts)
+        if other == "object"
+    ]
     return TrialResult(
         measure_b=measure_b(links, held=lifted, rule=hand.hold_rule),
         measure_c=measure_c(dp, dr, s.c_limit_m, s.c_limit_rad),
         measure_c_max=measure_c(max_dp, max_dr, s.c_limit_m, s.c_limit_rad),
-        contact_links=links, lifted=bool(lifted), diverged=None, infeasible=False, infeasible_reason=None,
-        object_pose_in_hand_initial=T_hand_obj0, object_pose_in_hand_final=T_ho, final_contacts=final_contacts,
-        final_joints=scene.joint_positions(), approach_start_m=start_m,
-        approach_shortfall_m=shortfall, approach_stop=approach_stop, sim_time_s=scene.time,
-        wall_time_s=time.perf_counter() - wall0, delta_p_m=dp, delta_r_rad=dr, phase_times_s=phases,
-        breakaway_fingers=[m.name for m in motors if m.broken])
+        contact_links=links,
+        lifted=bool(lifted),
+        diverged=None,
+        infeasible=False,
+        infeasible_reason=None,
+        object_pose_in_hand_initial=T_hand_obj0,
+        object_pose_in_hand_final=T_ho,
+        final_contacts=final_contacts,
+        final_joints=scene.joint_positions(),
+        approach_start_m=start_m,
+        approach_shortfall_m=shortfall,
+        approach_stop=approach_stop,
+        sim_time_s=scene.time,
+        wall_time_s=time.perf_counter() - wall0,
+        delta_p_m=dp,
+        delta_r_rad=dr,
+        phase_times_s=phases,
+        breakaway_fingers=[m.name for m in motors if m.broken],
+    )

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 from ..errors import InvalidHand
 from .barrett import barrett_bh8_280
@@ -14,7 +14,7 @@ HAND_NAMES: tuple[str, ...] = ("barrett", "parallel_jaw")
 _BUILDERS = {"barrett": barrett_bh8_280, "parallel_jaw": franka_parallel_jaw}
 
 
-@lru_cache(maxsize=None)
+@cache
 def get_hand(name: str) -> HandSpec:
     """The built-in hand ``name`` (one of :data:`HAND_NAMES`); raises :class:`InvalidHand` otherwise."""
     try:

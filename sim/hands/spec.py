@@ -8,8 +8,8 @@ object). :mod:`sim.engine` turns a :class:`HandSpec` into a DART skeleton; nothi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import trimesh
@@ -129,10 +129,10 @@ class HandSpec:
     # the palm slot it turns in). Every other pair of hand links collides, so a finger stops at the palm or at
     # another finger. Parent–child pairs are always ignored.
     self_collision_ignore: tuple[tuple[str, str], ...] = ()
-    palm_z_m: float = 0.0   # height (m, along hand +Z) of the palm face an object can rest against
-    tcp_z_m: float = 0.0    # height (m, along hand +Z) of the grasp centre between the fingertips (parallel jaws)
-    default_preshapes: tuple[dict[str, float], ...] = ()   # the sampler's preshapes (empty: the default joints)
-    hold_rule: HoldRule = SEED_HOLD_RULE   # which contact links make a secure hold (Measure B, sim.measures)
+    palm_z_m: float = 0.0  # height (m, along hand +Z) of the palm face an object can rest against
+    tcp_z_m: float = 0.0  # height (m, along hand +Z) of the grasp centre between the fingertips (parallel jaws)
+    default_preshapes: tuple[dict[str, float], ...] = ()  # the sampler's preshapes (empty: the default joints)
+    hold_rule: HoldRule = SEED_HOLD_RULE  # which contact links make a secure hold (Measure B, sim.measures)
 
     @property
     def link_names(self) -> tuple[str, ...]:
@@ -160,8 +160,8 @@ class HandSpec:
         return len(self.motors) == 1 and all(self.joint(j).kind == "prismatic" for j, _ in self.motors[0].couplings)
 
     def finger_of(self, link: str) -> str:
-        """The finger a link belongs to: the innermost finger joint on its path to the root (e.g. ``f1_proximal_joint``), or ``"palm"``
-        for links no finger joint moves (palm, Barrett knuckles)."""
+        """The finger a link belongs to: the innermost finger joint on its path to the root (e.g.
+        ``f1_proximal_joint``), or ``"palm"`` for links no finger joint moves (palm, Barrett knuckles)."""
         parent = {j.child: j for j in self.joints}
         finger = "palm"
         while link in parent:
@@ -180,11 +180,14 @@ class HandSpec:
         return {k: d.default for k, d in self.preshape_dofs.items()}
 
     def resolve_joints(self, joints: dict[str, float] | None) -> dict[str, float]:
-        """Preshape values with defaults filled in; raises :class:`InvalidGrasp` on unknown names or values out of range."""
+        """Preshape values with defaults filled in; raises :class:`InvalidGrasp` on unknown names or values out of
+        range."""
         out = self.default_joints()
         for k, v in (joints or {}).items():
             if k not in self.preshape_dofs:
-                raise InvalidGrasp(f"hand {self.name!r} has no preshape DOF {k!r} (known: {sorted(self.preshape_dofs)})")
+                raise InvalidGrasp(
+                    f"hand {self.name!r} has no preshape DOF {k!r} (known: {sorted(self.preshape_dofs)})"
+                )
             d = self.preshape_dofs[k]
             v = float(v)
             if not np.isfinite(v) or v < d.lower - 1e-9 or v > d.upper + 1e-9:
@@ -210,7 +213,9 @@ class HandSpec:
             T[j.child] = T[j.parent] @ j.T_parent_joint @ M
         return T
 
-    def link_meshes(self, q: dict[str, float], T_frame_hand: np.ndarray | None = None) -> list[tuple[str, trimesh.Trimesh]]:
+    def link_meshes(
+        self, q: dict[str, float], T_frame_hand: np.ndarray | None = None
+    ) -> list[tuple[str, trimesh.Trimesh]]:
         """Each link's geometry posed in the frame of ``T_frame_hand`` (the hand frame if None)."""
         T0 = np.eye(4) if T_frame_hand is None else np.asarray(T_frame_hand, float)
         poses = self.forward_kinematics(q)

@@ -11,14 +11,13 @@ import json
 import numpy as np
 import pytest
 
-from sim.trial_settings import TrialSettings
-
 from service.cli import main
 from sim.evaluation import EvaluationCanceled, EvaluationPolicy, candidate_rng, evaluate_grasp
 from sim.geometry import invert, make_pose
 from sim.grasp import Grasp
 from sim.hands import get_hand
 from sim.objects import prepare_object
+from sim.trial_settings import TrialSettings
 from sim.uncertainty import perturbation_matrix
 from tests.conftest import make_cylinder
 
@@ -26,10 +25,30 @@ SIDE_ON_Y_CLOSING = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], float)  # hand 
 RADIUS = 0.0365
 SIDE_GRASP = {"pose": make_pose([RADIUS + 0.005, 0, 0], SIDE_ON_Y_CLOSING).tolist(), "joints": {"spread": 0.0}}
 AIR_GRASP = {"pose": make_pose([0, 0, 0.4], np.diag([1.0, -1.0, -1.0])).tolist(), "joints": {}}
-TRIAL_KEYS = {"measure_b", "measure_c", "contact_links", "lifted", "diverged", "infeasible",
-              "object_pose_in_hand_initial", "object_pose_in_hand_final", "sim_time_s", "wall_time_s"}
-SCORE_KEYS = {"dbu", "dcu", "dbu_se", "dcu_se", "trials_run", "stopped_early", "p_success", "p_success_ci95",
-              "n_infeasible", "infeasible_share"}
+TRIAL_KEYS = {
+    "measure_b",
+    "measure_c",
+    "contact_links",
+    "lifted",
+    "diverged",
+    "infeasible",
+    "object_pose_in_hand_initial",
+    "object_pose_in_hand_final",
+    "sim_time_s",
+    "wall_time_s",
+}
+SCORE_KEYS = {
+    "dbu",
+    "dcu",
+    "dbu_se",
+    "dcu_se",
+    "trials_run",
+    "stopped_early",
+    "p_success",
+    "p_success_ci95",
+    "n_infeasible",
+    "infeasible_share",
+}
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +70,19 @@ def _run(capsys, argv) -> object:
 
 
 def test_trial_json_and_frames(files, capsys):
-    argv = ["trial", str(files / "cyl.stl"), "--mass", "0.595", "--hand", "barrett", "--grasp", str(files / "side.json"),
-            "--json", "--cache-dir", str(files / "cache")]
+    argv = [
+        "trial",
+        str(files / "cyl.stl"),
+        "--mass",
+        "0.595",
+        "--hand",
+        "barrett",
+        "--grasp",
+        str(files / "side.json"),
+        "--json",
+        "--cache-dir",
+        str(files / "cache"),
+    ]
     out = _run(capsys, argv)
     assert TRIAL_KEYS <= out.keys()
     assert out["measure_b"] in (0.0, 0.5, 1.0) and 0.0 <= out["measure_c"] <= 1.0
@@ -71,16 +101,36 @@ def test_trial_json_and_frames(files, capsys):
     assert p["seed"] == 7
     obj = prepare_object(make_cylinder(), mass_kg=0.595)
     delta = perturbation_matrix(p["translation_m"], p["rotvec_rad"], obj.com)
-    assert perturbed["approach_start_m"] == 0.0 and not perturbed["infeasible"]  # this seed's pose error clears the bottle
-    np.testing.assert_allclose(perturbed["object_pose_in_hand_initial"],
-                               invert(delta @ np.array(SIDE_GRASP["pose"])), atol=1e-9)
+    assert (
+        perturbed["approach_start_m"] == 0.0 and not perturbed["infeasible"]
+    )  # this seed's pose error clears the bottle
+    np.testing.assert_allclose(
+        perturbed["object_pose_in_hand_initial"], invert(delta @ np.array(SIDE_GRASP["pose"])), atol=1e-9
+    )
     assert 0.0 < np.linalg.norm(p["translation_m"]) < 0.05 and np.linalg.norm(p["rotvec_rad"]) > 0.01
 
 
 def test_score_stops_an_air_grasp_after_the_nominal_trial(files, capsys):
-    rows = _run(capsys, ["score", str(files / "cyl.stl"), "--mass", "0.595", "--hand", "barrett",
-                         "--grasps", str(files / "air_list.json"), "--samples", "50", "--seed", "3", "--limit", "1",
-                         "--json"])
+    rows = _run(
+        capsys,
+        [
+            "score",
+            str(files / "cyl.stl"),
+            "--mass",
+            "0.595",
+            "--hand",
+            "barrett",
+            "--grasps",
+            str(files / "air_list.json"),
+            "--samples",
+            "50",
+            "--seed",
+            "3",
+            "--limit",
+            "1",
+            "--json",
+        ],
+    )
     assert len(rows) == 1 and SCORE_KEYS <= rows[0].keys()
     assert rows[0]["db"] == 0.0 and rows[0]["stopped_early"] == "nominal" and rows[0]["trials_run"] == 1
     assert rows[0]["dbu"] is None and rows[0]["dcu"] is None
@@ -101,14 +151,17 @@ def test_score_is_bit_identical(files, capsys):
     counted = 2 - row["n_infeasible"]
     if counted:
         lo, hi = row["p_success_ci95"]
-        assert row["p_success"] * counted == pytest.approx(round(row["p_success"] * counted)) and lo <= row["p_success"] <= hi
+        assert (
+            row["p_success"] * counted == pytest.approx(round(row["p_success"] * counted))
+            and lo <= row["p_success"] <= hi
+        )
     else:
         assert row["p_success"] is None and row["p_success_ci95"] is None
 
 
-
 def test_score_reads_acronym_with_its_scale_and_gripper_configuration(files, capsys):
-    """A parallel-jaw top grasp on the 175 g box: our JSON file (metres) vs an ACRONYM file (mesh in mm, scale 0.001)."""
+    """A parallel-jaw top grasp on the 175 g box: our JSON file (metres) vs an ACRONYM file (mesh in mm, scale
+    0.001)."""
     from sim.grasp_io import write_grasps
     from tests.conftest import make_box
 
@@ -130,10 +183,14 @@ def test_score_reads_acronym_with_its_scale_and_gripper_configuration(files, cap
     assert acr[0]["db"] == ours[0]["db"] and acr[0]["dbu"] == ours[0]["dbu"]
     assert acr[0]["dcu"] == pytest.approx(ours[0]["dcu"], abs=0.02)
     # Without the scale the millimetre mesh is 1000× too big for the hand frame: rejected as absurd.
-    assert main(["score", str(files / "box_mm.stl"), "--grasps", str(files / "top.h5"), "--mesh-scale", "1"] + base) == 2
+    assert (
+        main(["score", str(files / "box_mm.stl"), "--grasps", str(files / "top.h5"), "--mesh-scale", "1"] + base) == 2
+    )
     assert "absurd-size" in capsys.readouterr().err
-    assert main(["score", str(files / "box.stl"), "--grasps", str(files / "top.h5"), "--mass", "0.2", "--hand",
-                 "barrett"]) == 2
+    assert (
+        main(["score", str(files / "box.stl"), "--grasps", str(files / "top.h5"), "--mass", "0.2", "--hand", "barrett"])
+        == 2
+    )
     assert "use --hand parallel_jaw" in capsys.readouterr().err
 
 
@@ -143,9 +200,16 @@ def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
     grasp = Grasp.from_json(SIDE_GRASP)
     seen = []
     with pytest.raises(EvaluationCanceled) as info:
-        evaluate_grasp(obj, hand, grasp, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=5),
-                       rng=candidate_rng(1, 0),
-                       should_stop=lambda: len(seen) >= 1, on_trial=lambda i, r: seen.append((i, r)))
+        evaluate_grasp(
+            obj,
+            hand,
+            grasp,
+            settings=TrialSettings(),
+            policy=EvaluationPolicy(n_samples=5),
+            rng=candidate_rng(1, 0),
+            should_stop=lambda: len(seen) >= 1,
+            on_trial=lambda i, r: seen.append((i, r)),
+        )
     assert [i for i, _ in seen] == [0] and info.value.trials_run == 1
     assert info.value.partial.db == seen[0][1].measure_b == 1.0
 
@@ -154,14 +218,26 @@ def test_evaluate_grasp_with_the_real_trial_cancels_and_reports(files):
 def test_full_score_follows_the_policy_with_the_real_trial(files):
     obj = prepare_object(make_cylinder(), mass_kg=0.595)
     hand = get_hand("barrett")
-    score = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), settings=TrialSettings(),
-                           policy=EvaluationPolicy(n_samples=20), rng=candidate_rng(5, 0))
+    score = evaluate_grasp(
+        obj,
+        hand,
+        Grasp.from_json(SIDE_GRASP),
+        settings=TrialSettings(),
+        policy=EvaluationPolicy(n_samples=20),
+        rng=candidate_rng(5, 0),
+    )
     bs = [t.measure_b for t in score.trials]
     if score.stopped_early == "stage2":
         assert score.trials_run == 11 and np.mean(bs) < 0.9
     else:
         assert score.stopped_early is None and score.trials_run == 21 and np.mean(bs[:10]) >= 0.9
     assert score.dbu == pytest.approx(np.mean(bs))
-    again = evaluate_grasp(obj, hand, Grasp.from_json(SIDE_GRASP), settings=TrialSettings(),
-                           policy=EvaluationPolicy(n_samples=20), rng=candidate_rng(5, 0))
+    again = evaluate_grasp(
+        obj,
+        hand,
+        Grasp.from_json(SIDE_GRASP),
+        settings=TrialSettings(),
+        policy=EvaluationPolicy(n_samples=20),
+        rng=candidate_rng(5, 0),
+    )
     assert again.to_json()["trials"] == score.to_json()["trials"] and again.dbu == score.dbu

@@ -31,8 +31,25 @@ def _two_bodies(tmp_path):
 
 def test_invalid_mesh_subprocess_exit_2_one_line(tmp_path, grasp_file):
     mesh = _two_bodies(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "service", "trial", str(mesh), "--mass", "0.1", "--hand", "barrett",
-                           "--grasp", str(grasp_file), "--json"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "service",
+            "trial",
+            str(mesh),
+            "--mass",
+            "0.1",
+            "--hand",
+            "barrett",
+            "--grasp",
+            str(grasp_file),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2, proc.stderr
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
@@ -69,7 +86,9 @@ def test_bad_grasps_exit_2(tmp_path, capsys):
     two.write_text(json.dumps([{"pose": np.eye(4).tolist()}] * 2))
     assert main(["trial", str(mesh), "--mass", "0.1", "--hand", "barrett", "--grasp", str(two)]) == 2
     assert "exactly one grasp" in capsys.readouterr().err
-    assert main(["score", str(mesh), "--mass", "0.1", "--hand", "barrett", "--grasps", str(tmp_path / "none.json")]) == 2
+    assert (
+        main(["score", str(mesh), "--mass", "0.1", "--hand", "barrett", "--grasps", str(tmp_path / "none.json")]) == 2
+    )
     assert "does not exist" in capsys.readouterr().err
     with pytest.raises(SystemExit) as info:  # argparse: a negative mass never reaches the library
         main(["trial", str(mesh), "--mass", "-1", "--hand", "barrett", "--grasp", str(two)])
@@ -79,15 +98,46 @@ def test_bad_grasps_exit_2(tmp_path, capsys):
 def test_tables_without_json(capsys):
     from service.cli.physics import _print_score_table, _print_trial_table
 
-    _print_score_table([{"index": 0, "db": 1.0, "dc": 0.9, "dbu": 0.95, "dbu_se": 0.02, "dcu": 0.81, "dcu_se": 0.01,
-                         "trials_run": 11, "stopped_early": None, "p_success": 1.0, "p_success_ci95": [0.7225, 1.0]},
-                        {"index": 1, "db": 0.0, "dc": 0.5, "dbu": None, "dbu_se": None, "dcu": None, "dcu_se": None,
-                         "trials_run": 1, "stopped_early": "nominal"}])
+    _print_score_table(
+        [
+            {
+                "index": 0,
+                "db": 1.0,
+                "dc": 0.9,
+                "dbu": 0.95,
+                "dbu_se": 0.02,
+                "dcu": 0.81,
+                "dcu_se": 0.01,
+                "trials_run": 11,
+                "stopped_early": None,
+                "p_success": 1.0,
+                "p_success_ci95": [0.7225, 1.0],
+            },
+            {
+                "index": 1,
+                "db": 0.0,
+                "dc": 0.5,
+                "dbu": None,
+                "dbu_se": None,
+                "dcu": None,
+                "dcu_se": None,
+                "trials_run": 1,
+                "stopped_early": "nominal",
+            },
+        ]
+    )
     out = capsys.readouterr().out
     assert "0.950" in out and "11" in out and "nominal" in out and "—" in out
-    assert "1.00 [0.72, 1.00]" in out      # 10 of 10 held: an interval, not "1.000 ± 0.000"
-    _print_trial_table({"measure_b": 0.5, "measure_c": 0.7, "lifted": True, "diverged": None,
-                        "contact_links": ["f1_distal", "f3_distal"],
-                        "perturbation": {"seed": 3, "translation_m": [0.003, 0, 0.004], "rotvec_rad": [0, 0, 0.1]}})
+    assert "1.00 [0.72, 1.00]" in out  # 10 of 10 held: an interval, not "1.000 ± 0.000"
+    _print_trial_table(
+        {
+            "measure_b": 0.5,
+            "measure_c": 0.7,
+            "lifted": True,
+            "diverged": None,
+            "contact_links": ["f1_distal", "f3_distal"],
+            "perturbation": {"seed": 3, "translation_m": [0.003, 0, 0.004], "rotvec_rad": [0, 0, 0.1]},
+        }
+    )
     out = capsys.readouterr().out
     assert "f1_distal, f3_distal" in out and "5.00 mm" in out and "5.73°" in out

@@ -26,11 +26,15 @@ def test_a_finger_joint_resting_on_its_lower_limit_follows_a_closing_command():
     left at −2e-15 rad by a step with a zero command never moved again (it stayed at 0 while its proximal closed
     to 140°). Now it follows: 1 rad/s for 10 ms moves it 10 mrad."""
     hand = get_hand("barrett")
-    scene = DynamicScene(physics_object("mug"), hand, np.asarray(BARRETT_IN_AIR.pose),
-                         hand.initial_joint_positions(hand.resolve_joints({})), dt=0.0005)
-    n = len(scene.finger_joints)
+    scene = DynamicScene(
+        physics_object("mug"),
+        hand,
+        np.asarray(BARRETT_IN_AIR.pose),
+        hand.initial_joint_positions(hand.resolve_joints({})),
+        dt=0.0005,
+    )
     prox = np.array([j.endswith("proximal_joint") for j in scene.finger_joints])
-    limits = np.where(prox, 0.5, 1.556)   # the trial's split of τm = 1 N·m over proximal and distal
+    limits = np.where(prox, 0.5, 1.556)  # the trial's split of τm = 1 N·m over proximal and distal
     scene.set_finger_servo(np.where(prox, 2.0, 0.0), limits)
     scene.step(20)
     q0 = scene.finger_positions()
@@ -79,7 +83,7 @@ def test_free_closing_sweep_stops_one_period_before_the_first_touch():
     later = {j: q[j] + r * v0 * period for couplings, v0 in motors for j, r in couplings}
     scene.set_hand(np.asarray(grasp.pose), {**q0, **later})
     assert scene.in_collision()
-    for couplings, _ in motors:   # the coupling holds along the sweep
+    for couplings, _ in motors:  # the coupling holds along the sweep
         (j0, r0), (j1, r1) = couplings
         assert q[j1] - q0[j1] == pytest.approx((r1 / r0) * (q[j0] - q0[j0]), abs=1e-9)
 

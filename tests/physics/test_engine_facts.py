@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sim.engine import DynamicScene, GRAVITY_M_S2
+from sim.engine import GRAVITY_M_S2, DynamicScene
 from sim.geometry import make_pose
 from sim.hands import get_hand
 
@@ -52,7 +51,7 @@ def test_jacobian_transpose_matches_a_hand_computed_lever():
     i = scene.finger_joints.index("f3_proximal_joint")
     j = scene.finger_joints.index("f3_distal_joint")
     p = origins[j] + np.array([0.0, 0.0, 0.0])
-    f = np.array([0.0, 0.0, 3.0])   # at proximal 0 the F3 link lies along hand +Y: push along the approach
+    f = np.array([0.0, 0.0, 3.0])  # at proximal 0 the F3 link lies along hand +Y: push along the approach
     g = scene.joint_loads(["f3_distal"], p[None, :], f[None, :])
     assert g[i] == pytest.approx(axes[i] @ np.cross(p - origins[i], f))
     assert g[j] == pytest.approx(0.0, abs=1e-12)

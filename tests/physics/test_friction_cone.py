@@ -38,22 +38,28 @@ from sim.trial_settings import TrialSettings
 DT = TrialSettings().dt
 DIRECTIONS_DEG = (0.0, 22.5, 45.0, 67.5)
 
-BLOCK_EXTENTS_M = (0.10, 0.10, 0.04)   # low and wide: a push at its centre of mass cannot tip it (μ h / w ≪ 1)
+BLOCK_EXTENTS_M = (0.10, 0.10, 0.04)  # low and wide: a push at its centre of mass cannot tip it (μ h / w ≪ 1)
 BLOCK_MASS_KG = 0.5
 MU_TABLE = 0.3
 
-SLAB_EXTENTS_M = (0.03, 0.05, 0.05)    # 30 mm between the pads; pads centred on its centre of mass
+SLAB_EXTENTS_M = (0.03, 0.05, 0.05)  # 30 mm between the pads; pads centred on its centre of mass
 SLAB_MASS_KG = 0.2
-PAD_FORCE_N = 5.0                      # servo force limit of each finger = the normal force of each pad
+PAD_FORCE_N = 5.0  # servo force limit of each finger = the normal force of each pad
 
 
 def _block_scene(friction: str = "cone") -> DynamicScene:
-    obj = prepare_object(trimesh.creation.box(extents=BLOCK_EXTENTS_M), mass_kg=BLOCK_MASS_KG, mu_hand=0.5,
-                         mu_table=MU_TABLE, name="block")
+    obj = prepare_object(
+        trimesh.creation.box(extents=BLOCK_EXTENTS_M),
+        mass_kg=BLOCK_MASS_KG,
+        mu_hand=0.5,
+        mu_table=MU_TABLE,
+        name="block",
+    )
     hand = get_hand("parallel_jaw")
-    scene = DynamicScene(obj, hand, make_pose([0.0, 0.0, 1.0]), hand.initial_joint_positions({}), dt=DT,
-                         friction=friction)
-    scene.step(int(round(0.05 / DT)))   # settle on the table
+    scene = DynamicScene(
+        obj, hand, make_pose([0.0, 0.0, 1.0]), hand.initial_joint_positions({}), dt=DT, friction=friction
+    )
+    scene.step(int(round(0.05 / DT)))  # settle on the table
     return scene
 
 
@@ -102,18 +108,28 @@ def _pinch(mu: float, diagonal: bool, friction: str = "cone") -> tuple[float, li
     (gentle 0.25 m/s² ramp), then holds it 0.4 s — with, if ``diagonal``, a horizontal push m·g along the pads' plane
     (world +Y) from the hold's start, so the load on the pads is √2·m·g at 45°. Returns the slab's displacement in the
     pads' plane from before the lift to the end (m) and each pad's normal force (N) while squeezing on the table."""
-    obj = prepare_object(trimesh.creation.box(extents=SLAB_EXTENTS_M), mass_kg=SLAB_MASS_KG, mu_hand=mu,
-                         mu_table=MU_TABLE, name="slab")
+    obj = prepare_object(
+        trimesh.creation.box(extents=SLAB_EXTENTS_M), mass_kg=SLAB_MASS_KG, mu_hand=mu, mu_table=MU_TABLE, name="slab"
+    )
     hand = get_hand("parallel_jaw")
-    T_obj_hand = make_pose([0.0, 0.0, TCP_Z_M], Rotation.from_euler("x", math.pi))   # pads' centre on the COM
-    scene = DynamicScene(obj, hand, T_obj_hand, hand.initial_joint_positions({"opening": 0.05}), dt=DT,
-                         friction=friction)
+    T_obj_hand = make_pose([0.0, 0.0, TCP_Z_M], Rotation.from_euler("x", math.pi))  # pads' centre on the COM
+    scene = DynamicScene(
+        obj, hand, T_obj_hand, hand.initial_joint_positions({"opening": 0.05}), dt=DT, friction=friction
+    )
     n = len(scene.finger_joints)
-    scene.set_finger_servo(np.full(n, -0.05), np.full(n, PAD_FORCE_N))   # close at 5 cm/s, push with PAD_FORCE_N
+    scene.set_finger_servo(np.full(n, -0.05), np.full(n, PAD_FORCE_N))  # close at 5 cm/s, push with PAD_FORCE_N
     scene.step(int(round(0.4 / DT)))
     links, others, _, normals, forces, _, _ = scene.hand_contacts()
-    pad_forces = [float(sum(abs(f @ nrm) for link, other, f, nrm in zip(links, others, forces, normals)
-                            if link == pad and other == "object")) for pad in ("left_finger", "right_finger")]
+    pad_forces = [
+        float(
+            sum(
+                abs(f @ nrm)
+                for link, other, f, nrm in zip(links, others, forces, normals)
+                if link == pad and other == "object"
+            )
+        )
+        for pad in ("left_finger", "right_finger")
+    ]
     p0 = (np.linalg.inv(scene.hand_pose()) @ scene.object_pose())[:3, 3]
     ramp_s, accel = 0.2, 0.25
     for k in range(int(round(ramp_s / 0.005))):

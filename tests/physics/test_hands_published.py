@@ -19,17 +19,25 @@ from scipy.spatial.transform import Rotation
 
 from sim.engine import KinematicScene
 from sim.geometry import make_pose
-from sim.hands import get_hand
 from sim.hands import barrett as bh
+from sim.hands import get_hand
 from sim.hands import parallel_jaw as pj
 from sim.objects import prepare_object
 from tests.conftest import make_mug
 from tests.physics.known_grasps import barrett_side_grasp
 
 # Our link names for the HERB URDF's links.
-HERB_LINKS = {"hand_base": "palm", "finger0_0": "f1_knuckle", "finger0_1": "f1_proximal", "finger0_2": "f1_distal",
-              "finger1_0": "f2_knuckle", "finger1_1": "f2_proximal", "finger1_2": "f2_distal",
-              "finger2_1": "f3_proximal", "finger2_2": "f3_distal"}
+HERB_LINKS = {
+    "hand_base": "palm",
+    "finger0_0": "f1_knuckle",
+    "finger0_1": "f1_proximal",
+    "finger0_2": "f1_distal",
+    "finger1_0": "f2_knuckle",
+    "finger1_1": "f2_proximal",
+    "finger1_2": "f2_distal",
+    "finger2_1": "f3_proximal",
+    "finger2_2": "f3_distal",
+}
 
 
 def _origin(el) -> np.ndarray:
@@ -37,7 +45,7 @@ def _origin(el) -> np.ndarray:
     xyz = [float(v) for v in o.get("xyz").split()]
     rpy = [float(v) for v in o.get("rpy").split()]
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()   # URDF: fixed-axis roll, pitch, yaw
+    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF: fixed-axis roll, pitch, yaw
     T[:3, 3] = xyz
     return T
 
@@ -72,12 +80,13 @@ def herb_fk(spread: float, proximal: float) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("proximal", [0.0, 0.5, math.pi / 2, 2.44])
 def test_barrett_fk_matches_the_herb_urdf(spread, proximal):
     hand = get_hand("barrett")
-    ours = hand.forward_kinematics(hand.initial_joint_positions({"spread": spread, "f1": proximal, "f2": proximal,
-                                                                  "f3": proximal}))
+    ours = hand.forward_kinematics(
+        hand.initial_joint_positions({"spread": spread, "f1": proximal, "f2": proximal, "f3": proximal})
+    )
     herb = herb_fk(spread, proximal)
     T_base = bh.T_HAND_BASE
     for herb_name, link in HERB_LINKS.items():
-        if link == "palm":   # the palm's frame is the hand frame itself; hand_base sits at T_HAND_BASE in it
+        if link == "palm":  # the palm's frame is the hand frame itself; hand_base sits at T_HAND_BASE in it
             continue
         np.testing.assert_allclose(ours[link], T_base @ herb[herb_name], atol=1e-6, err_msg=link)
 
@@ -88,7 +97,7 @@ def test_barrett_joint_zero_is_flat_and_outward_ninety_along_approach():
     for angle, expect in ((0.0, "outward"), (math.pi / 2, "approach"), (math.radians(140), "past")):
         T = hand.forward_kinematics(hand.initial_joint_positions({"f1": angle, "f2": angle, "f3": angle}))
         for f, out in outward.items():
-            d = T[f"{f}_proximal"][:3, 0]   # the link's x axis points from its joint toward the distal joint
+            d = T[f"{f}_proximal"][:3, 0]  # the link's x axis points from its joint toward the distal joint
             if expect == "outward":
                 assert d @ out > 0.999
             elif expect == "approach":
@@ -152,8 +161,9 @@ def test_barrett_open_configurations_have_no_self_collision():
     scene = KinematicScene(mug, hand)
     for spread in np.linspace(0.0, math.pi, 7):
         for proximal in (0.0, 0.5, 1.0, math.pi / 2):
-            scene.set_hand(make_pose([0, 0, 0.6], np.eye(3)), {"spread": spread, "f1": proximal, "f2": proximal,
-                                                                 "f3": proximal})
+            scene.set_hand(
+                make_pose([0, 0, 0.6], np.eye(3)), {"spread": spread, "f1": proximal, "f2": proximal, "f3": proximal}
+            )
             assert scene.self_collisions() == [], (spread, proximal)
 
 
@@ -182,18 +192,20 @@ def test_franka_pads_stroke_and_body_match_franka_description():
                 box = trimesh.creation.box(extents=size)
                 T = np.eye(4)
                 T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
-                T[:3, 3] = xyz + np.array([0.0, sign * opening / 2, 0.0584])   # joint along ±y of panda_hand
+                T[:3, 3] = xyz + np.array([0.0, sign * opening / 2, 0.0584])  # joint along ±y of panda_hand
                 published.append(box.apply_transform(pj.T_HAND_PANDA @ T))
-            np.testing.assert_allclose(meshes[f"{side}_finger"].bounds,
-                                       trimesh.util.concatenate(published).bounds, atol=1e-3)
-            pad = published[-1].bounds   # the rubber tip: inner face at ±opening/2, TCP height in its middle
+            np.testing.assert_allclose(
+                meshes[f"{side}_finger"].bounds, trimesh.util.concatenate(published).bounds, atol=1e-3
+            )
+            pad = published[-1].bounds  # the rubber tip: inner face at ±opening/2, TCP height in its middle
             inner = pad[0][0] if sign > 0 else pad[1][0]
             assert inner == pytest.approx(sign * opening / 2, abs=1e-3)
             assert 0.5 * (pad[0][2] + pad[1][2]) == pytest.approx(pj.TCP_Z_M, abs=1e-3)
     assert hand.joint("left_finger_joint").upper == pytest.approx(0.04)
     body = trimesh.load_mesh(pj.DATA_DIR / "hand.stl").apply_transform(pj.T_HAND_PANDA)
-    np.testing.assert_allclose(dict(hand.link_meshes(hand.initial_joint_positions({})))["hand"].bounds,
-                               body.bounds, atol=1e-3)
+    np.testing.assert_allclose(
+        dict(hand.link_meshes(hand.initial_joint_positions({})))["hand"].bounds, body.bounds, atol=1e-3
+    )
     # ACRONYM's gripper marker: fingertips at x = ±0.041 m up to z = 0.112 m.
     tip = dict(hand.link_meshes(hand.initial_joint_positions({})))["left_finger"].bounds
     assert tip[0][0] == pytest.approx(0.041, abs=1.5e-3) and tip[1][2] == pytest.approx(0.112, abs=1.5e-3)
@@ -218,7 +230,8 @@ def test_few_perturbed_retreats_of_the_known_grasps_collide():
         rng = candidate_rng(0, g_index)
         for _ in range(50):
             d = perturbation_matrix(*sample_error(rng, 0.005, math.radians(5)), obj.com)
-            infeasible += sweep_approach(scene, d @ grasp.pose, joints, s.approach_distance_m,
-                                         s.approach_step_m).infeasible
+            infeasible += sweep_approach(
+                scene, d @ grasp.pose, joints, s.approach_distance_m, s.approach_step_m
+            ).infeasible
             total += 1
     assert infeasible / total <= 0.10, f"{infeasible}/{total} perturbed retreat poses collide"

@@ -41,8 +41,9 @@ def grasp():
 
 @pytest.fixture(scope="module")
 def scores(box, jaw, grasp):
-    return evaluate_candidate(box, jaw, grasp, settings=TrialSettings(), policy=POLICY,
-                              rng=np.random.default_rng(11), methods=ALL_METHODS)
+    return evaluate_candidate(
+        box, jaw, grasp, settings=TrialSettings(), policy=POLICY, rng=np.random.default_rng(11), methods=ALL_METHODS
+    )
 
 
 def test_all_eight_methods_and_counts(scores):
@@ -53,7 +54,7 @@ def test_all_eight_methods_and_counts(scores):
         assert j[k] is not None and j[k] >= 0
     assert j["trials_run"] == 4 and j["static_trials"] == 4 and j["stopped_early"] is None
     assert len(j["trials"]) == 3 and {"index", "b", "c", "a", "diverged"} <= set(j["trials"][0])
-    assert j["sa"] > 0.01            # a face-to-face jaw grasp of a fixed box is force closure
+    assert j["sa"] > 0.01  # a face-to-face jaw grasp of a fixed box is force closure
 
 
 def test_dynamic_scores_are_those_of_evaluate_grasp_with_the_same_generator(box, jaw, grasp, scores):
@@ -75,14 +76,32 @@ def test_sa_is_the_static_closing_and_sau_uses_the_dynamic_perturbations(box, ja
     assert scores.sa == pytest.approx(static_epsilon(box, close_static(scene, jaw, grasp, st)))
     from sim.uncertainty import perturbation_matrix
 
-    sau = [static_epsilon(box, close_static(scene, jaw, grasp, st, perturbation=perturbation_matrix(
-        np.array(t["translation_m"]), np.array(t["rotvec_rad"]), box.com))) for t in scores.trials]
+    sau = [
+        static_epsilon(
+            box,
+            close_static(
+                scene,
+                jaw,
+                grasp,
+                st,
+                perturbation=perturbation_matrix(np.array(t["translation_m"]), np.array(t["rotvec_rad"]), box.com),
+            ),
+        )
+        for t in scores.trials
+    ]
     assert scores.sau == pytest.approx(np.mean(sau))
 
 
 def test_static_only_runs_no_dynamic_trial(box, jaw, grasp):
-    s = evaluate_candidate(box, jaw, grasp, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=5),
-                           rng=np.random.default_rng(3), methods=frozenset({"sa", "sau"}))
+    s = evaluate_candidate(
+        box,
+        jaw,
+        grasp,
+        settings=TrialSettings(),
+        policy=EvaluationPolicy(n_samples=5),
+        rng=np.random.default_rng(3),
+        methods=frozenset({"sa", "sau"}),
+    )
     j = s.to_json()
     assert j["trials_run"] == 0 and j["static_trials"] == 6
     assert all(j[k] is None for k in ("da", "dau", "db", "dbu", "dc", "dcu"))
@@ -90,18 +109,24 @@ def test_static_only_runs_no_dynamic_trial(box, jaw, grasp):
 
 
 def test_a_missed_grasp_stops_after_the_nominal_trial(box, jaw):
-    miss = Grasp(make_pose([0.3, 0, 0.16], TOP), {})            # 30 cm beside the box
+    miss = Grasp(make_pose([0.3, 0, 0.16], TOP), {})  # 30 cm beside the box
     # By default the static pre-filter drops it before any dynamic trial: the jaw closes on air.
-    pre = evaluate_candidate(box, jaw, miss, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=10),
-                             rng=np.random.default_rng(5))
+    pre = evaluate_candidate(
+        box, jaw, miss, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=10), rng=np.random.default_rng(5)
+    )
     assert pre.stopped_early == "prefilter" and pre.trials_run == 0 and pre.db is None
     assert pre.prefilter["passed"] is False and pre.prefilter["reason"] == "closes on air"
-    s = evaluate_candidate(box, jaw, miss, settings=TrialSettings(), policy=EvaluationPolicy(n_samples=10,
-                                                                                               prefilter=False),
-                           rng=np.random.default_rng(5))
+    s = evaluate_candidate(
+        box,
+        jaw,
+        miss,
+        settings=TrialSettings(),
+        policy=EvaluationPolicy(n_samples=10, prefilter=False),
+        rng=np.random.default_rng(5),
+    )
     assert s.stopped_early == "nominal" and s.trials_run == 1
     assert s.db == 0.0 and s.da == 0.0 and s.sa == 0.0
-    assert s.dbu is None and s.dau is None and s.sau is None     # SaU is not in the default methods
+    assert s.dbu is None and s.dau is None and s.sau is None  # SaU is not in the default methods
     assert "sau" not in s.methods and DEFAULT_METHODS == ALL_METHODS - {"sau"}
 
 

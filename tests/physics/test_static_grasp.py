@@ -13,13 +13,13 @@ from sim.objects import prepare_object
 from sim.static_grasp import StaticSettings, close_static, static_epsilon
 from tests.conftest import make_box
 
-TOP_DOWN_X_CLOSING = np.diag([1.0, -1.0, -1.0])          # hand +Z = object −Z, hand X = object X
+TOP_DOWN_X_CLOSING = np.diag([1.0, -1.0, -1.0])  # hand +Z = object −Z, hand X = object X
 SIDE_ON_Y_CLOSING = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], float)  # hand +Z = object −X, hand Y = object Y
 
 
 @pytest.fixture(scope="module")
 def box():
-    return prepare_object(make_box(), mass_kg=0.3)      # 5 × 9 × 14 cm
+    return prepare_object(make_box(), mass_kg=0.3)  # 5 × 9 × 14 cm
 
 
 @pytest.fixture(scope="module")
@@ -35,9 +35,9 @@ def test_parallel_jaw_touches_both_x_faces_of_the_box(box):
     assert r.link_names == ["left_finger", "right_finger"]
     assert set(r.stop_reasons.values()) == {"contact"}
     pts = np.array([c.point for c in r.object_contacts])
-    assert np.allclose(np.abs(pts[:, 0]), 0.025, atol=2e-4)          # on the ±x faces
+    assert np.allclose(np.abs(pts[:, 0]), 0.025, atol=2e-4)  # on the ±x faces
     assert (pts[:, 0] > 0).any() and (pts[:, 0] < 0).any()
-    assert max(c.depth for c in r.object_contacts) < 1e-4            # just touching
+    assert max(c.depth for c in r.object_contacts) < 1e-4  # just touching
     # The jaws stopped at the 5 cm box: each finger moved in from 40 mm to about 25 mm.
     assert r.joints["left_finger_joint"] == pytest.approx(0.025, abs=5e-4)
     assert r.joints["right_finger_joint"] == pytest.approx(0.025, abs=5e-4)
@@ -55,7 +55,7 @@ def test_barrett_side_grasp_puts_f3_opposite_f1_f2(slab):
     assert set(by_link) == {"f1", "f2", "f3"}
     for finger, sign in (("f3", 1.0), ("f1", -1.0), ("f2", -1.0)):
         ys = np.array(by_link[finger])[:, 1]
-        assert np.allclose(ys, sign * 0.03, atol=2e-4), finger       # F3 on +y, F1/F2 on −y
+        assert np.allclose(ys, sign * 0.03, atol=2e-4), finger  # F3 on +y, F1/F2 on −y
     # Without break-away a touching proximal link stops its distal joint too (HERB mimic: 0.3214 × proximal).
     assert r.stop_reasons["f3_distal_joint"] == "coupled"
     assert r.joints["f3_distal_joint"] == pytest.approx(r.joints["f3_proximal_joint"] * 45 / 140, rel=1e-6)
@@ -85,12 +85,12 @@ def test_far_hand_closes_to_the_limits_without_contacts(box):
 
 def test_start_in_collision_scores_zero_unless_the_approach_starts_outside(box):
     """Hand body (its palm face, franka_description hand.stl's top at 66 mm, at z = 0.115 − 0.066 = 49 mm) planned
-    21 mm inside the box top (70 mm): without an approach it starts in collision; retreated 5 cm the kinematic
-    approach stops at the first contact, about 21 mm short (to within one 2 mm sweep step and the detector margin), and the jaws close on the sides; retreated
-    only 1 cm the retreat pose itself collides."""
+    21 mm inside the box top (70 mm): without an approach it starts in collision; retreated 5 cm the kinematic approach
+    stops at the first contact, about 21 mm short (to within one 2 mm sweep step and the detector margin), and the jaws
+    close on the sides; retreated only 1 cm the retreat pose itself collides."""
     hand = get_hand("parallel_jaw")
     scene = KinematicScene(box, hand)
-    g = Grasp(make_pose([0, 0, 0.115], TOP_DOWN_X_CLOSING), {})   # hand body inside the box top
+    g = Grasp(make_pose([0, 0, 0.115], TOP_DOWN_X_CLOSING), {})  # hand body inside the box top
     r = close_static(scene, hand, g)
     assert r.start_in_collision and r.contacts == [] and static_epsilon(box, r) == 0.0
     approached = close_static(scene, hand, g, StaticSettings(approach_distance_m=0.05))
@@ -104,7 +104,7 @@ def test_perturbation_moves_the_hand_relative_to_the_object(box):
     hand = get_hand("parallel_jaw")
     scene = KinematicScene(box, hand)
     g = Grasp(make_pose([0, 0, 0.16], TOP_DOWN_X_CLOSING), {})
-    delta = make_pose([0.0, 0.01, 0.0])                                 # 1 cm along object +y
+    delta = make_pose([0.0, 0.01, 0.0])  # 1 cm along object +y
     a = close_static(scene, hand, g)
     b = close_static(scene, hand, g, perturbation=delta)
     ya = np.mean([c.point[1] for c in a.object_contacts])

@@ -27,9 +27,17 @@ def test_untouched_object_rests(name):
     s = TrialSettings()
     obj = physics_object(name)
     hand = get_hand("barrett")
-    scene = DynamicScene(obj, hand, make_pose([0.0, 0.0, 1.0]), hand.initial_joint_positions({}), dt=s.dt,
-                         detector=s.detector, matrix_free=s.matrix_free, support_tol_m=s.support_tol_m,
-                         piece_tol_m=s.piece_tol_m)
+    scene = DynamicScene(
+        obj,
+        hand,
+        make_pose([0.0, 0.0, 1.0]),
+        hand.initial_joint_positions({}),
+        dt=s.dt,
+        detector=s.detector,
+        matrix_free=s.matrix_free,
+        support_tol_m=s.support_tol_m,
+        piece_tol_m=s.piece_tol_m,
+    )
     T0 = scene.object_pose()
     scene.step(int(round(2.0 / s.dt)))
     T1 = scene.object_pose()
@@ -61,7 +69,7 @@ def test_power_grasps_lift_and_drop_at_low_friction(name, grasp):
     assert r.diverged is None
     assert not r.lifted
     assert r.measure_b == 0.0
-    assert r.measure_c < 0.6   # slid out of the hand by several centimetres
+    assert r.measure_c < 0.6  # slid out of the hand by several centimetres
 
 
 def test_fingers_closing_on_air_score_zero():
@@ -143,9 +151,14 @@ def test_a_retreat_pose_that_collides_is_infeasible_not_simulated():
     g = BARRETT_GRASPS["cylinder"]
     T = g.pose.copy()
     T[:3, 3] += 0.03 * T[:3, 2]
-    r = run_trial(physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints),
-                  TrialSettings(approach_distance_m=0.01))
-    assert r.infeasible and r.infeasible_reason.startswith("retreat pose 10 mm back collides") and "palm" in r.infeasible_reason
+    r = run_trial(
+        physics_object("cylinder"), get_hand("barrett"), Grasp(T, g.joints), TrialSettings(approach_distance_m=0.01)
+    )
+    assert (
+        r.infeasible
+        and r.infeasible_reason.startswith("retreat pose 10 mm back collides")
+        and "palm" in r.infeasible_reason
+    )
     assert r.sim_time_s == 0.0 and r.measure_b == 0.0 and r.approach_stop == "none"
 
 
@@ -158,8 +171,8 @@ def _jaw_shifted_onto_the_box_top(dx_m: float) -> Grasp:
 def test_a_start_inside_the_object_approaches_from_outside_and_stops_on_contact():
     """The jaw's top pinch moved 2 cm along the closing axis puts the right finger (inner face x = −20 mm, 12 mm
     thick) 3 cm deep into the box's −X wall (x = −25 mm): without a retreat it is infeasible (as the old 2 cm back-off
-    was: the fingertip is 3 cm down). Retreated 5 cm it is clear; the guarded move lands the finger on the box top
-    and stops on the force threshold about 3 cm short of the pre-grasp (the fingertip was planned 3 cm below the top)."""
+    was: the fingertip is 3 cm down). Retreated 5 cm it is clear; the guarded move lands the finger on the box top and
+    stops on the force threshold about 3 cm short of the pre-grasp (the fingertip was planned 3 cm below the top)."""
     obj, hand = physics_object("box"), get_hand("parallel_jaw")
     g = _jaw_shifted_onto_the_box_top(0.02)
     assert run_trial(obj, hand, g, TrialSettings(approach_distance_m=0.0)).infeasible
@@ -172,14 +185,15 @@ def test_a_start_inside_the_object_approaches_from_outside_and_stops_on_contact(
 
 def test_the_approach_pushes_an_object_in_the_way():
     """Jaw approaching the box's 5 × 14 cm face horizontally with its body planned 1 cm inside the face: the swept
-    path stops 0–2.5 mm before contact (one sweep step plus the detector margin), and the guarded move pushes the 175 g box (friction ≈ 0.5 N, far below the
-    5 N threshold) about 1 cm along the approach to reach the pre-grasp."""
+    path stops 0–2.5 mm before contact (one sweep step plus the detector margin), and the guarded move pushes the 175 g
+    box (friction ≈ 0.5 N, far below the 5 N threshold) about 1 cm along the approach to reach the pre-grasp."""
     obj, hand = physics_object("box"), get_hand("parallel_jaw")
-    zh = np.array([0.0, -1.0, 0.0])       # approach toward the box's +Y face (y = +45 mm)
-    xh = np.array([1.0, 0.0, 0.0])        # fingers close along the 5 cm side
-    body_front = 0.066                    # hand body front face along hand +Z (franka_description hand.stl top)
-    g = Grasp(make_pose([0.0, 0.045 + body_front - 0.01, 0.0], np.column_stack([xh, np.cross(zh, xh), zh])),
-              {"opening": 0.08})
+    zh = np.array([0.0, -1.0, 0.0])  # approach toward the box's +Y face (y = +45 mm)
+    xh = np.array([1.0, 0.0, 0.0])  # fingers close along the 5 cm side
+    body_front = 0.066  # hand body front face along hand +Z (franka_description hand.stl top)
+    g = Grasp(
+        make_pose([0.0, 0.045 + body_front - 0.01, 0.0], np.column_stack([xh, np.cross(zh, xh), zh])), {"opening": 0.08}
+    )
     s = TrialSettings(lift_height_m=0.0, hold_s=0.0, close_timeout_s=0.05)
     r = run_trial(obj, hand, g, s)
     assert not r.infeasible and r.diverged is None
@@ -193,9 +207,14 @@ def test_the_approach_pushes_an_object_in_the_way():
 def test_coupling_and_target_joint_angles_in_free_closing():
     """In free air the distal follows 0.3214 × proximal (HERB mimic); a target angle stops the proximal there."""
     hand = get_hand("barrett")
-    r = run_trial(physics_object("box"), hand, BARRETT_IN_AIR,
-                  TrialSettings(target_joints=(("f3_proximal_joint", 0.5), ("f1_proximal_joint", 1.2)),
-                                lift_height_m=0.0, hold_s=0.0))
+    r = run_trial(
+        physics_object("box"),
+        hand,
+        BARRETT_IN_AIR,
+        TrialSettings(
+            target_joints=(("f3_proximal_joint", 0.5), ("f1_proximal_joint", 1.2)), lift_height_m=0.0, hold_s=0.0
+        ),
+    )
     q = r.final_joints
     assert q["f3_proximal_joint"] == pytest.approx(0.5, abs=0.01)
     assert q["f3_distal_joint"] == pytest.approx(0.5 * 45 / 140, abs=0.02)
@@ -210,14 +229,15 @@ def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
     hand = get_hand("barrett")
     on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings())
     off = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings(breakaway=False))
-    assert on.breakaway_fingers          # the proximal links meet the cylinder first
+    assert on.breakaway_fingers  # the proximal links meet the cylinder first
     # After break-away the distal closed further than its coupled 0.3214 × proximal.
     f = on.breakaway_fingers[0]
     ratio = 45 / 140
     assert on.final_joints[f"{f}_distal_joint"] > on.final_joints[f"{f}_proximal_joint"] * ratio + 0.05
     assert off.breakaway_fingers == []
-    assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(off.final_joints[f"{f}_proximal_joint"] * ratio,
-                                                                  abs=0.03)
+    assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(
+        off.final_joints[f"{f}_proximal_joint"] * ratio, abs=0.03
+    )
 
 
 def test_paper_profile_uses_each_grasps_targets_and_no_breakaway():
@@ -231,8 +251,7 @@ def test_paper_profile_uses_each_grasps_targets_and_no_breakaway():
     default = run_trial(physics_object("box"), hand, g, TrialSettings.profile("default", **quick))
     assert paper.final_joints["f3_proximal_joint"] == pytest.approx(0.5, abs=0.01)
     assert default.final_joints["f3_proximal_joint"] == pytest.approx(math.radians(140), abs=0.02)
-    cyl = run_trial(physics_object("cylinder"), hand, BARRETT_GRASPS["cylinder"],
-                    TrialSettings.profile("paper"))
+    cyl = run_trial(physics_object("cylinder"), hand, BARRETT_GRASPS["cylinder"], TrialSettings.profile("paper"))
     assert cyl.breakaway_fingers == []
 
 
@@ -250,12 +269,17 @@ def test_perturbed_starts_inside_the_object_become_feasible_approaches():
     scene, joints = KinematicScene(obj, hand), hand.resolve_joints(JAW_TOP_PINCH_BOX.joints)
     rng = candidate_rng(8, 0)
     deltas = [perturbation_matrix(*sample_error(rng, 0.005, math.radians(5)), obj.com) for _ in range(100)]
-    inside = [i + 1 for i, d in enumerate(deltas)
-              if sweep_approach(scene, d @ JAW_TOP_PINCH_BOX.pose, joints, 0.0, 0.002).infeasible]
+    inside = [
+        i + 1
+        for i, d in enumerate(deltas)
+        if sweep_approach(scene, d @ JAW_TOP_PINCH_BOX.pose, joints, 0.0, 0.002).infeasible
+    ]
     assert inside == [1, 51, 89]
     d = TrialSettings()
-    assert not any(sweep_approach(scene, x @ JAW_TOP_PINCH_BOX.pose, joints, d.approach_distance_m,
-                                  d.approach_step_m).infeasible for x in deltas)
+    assert not any(
+        sweep_approach(scene, x @ JAW_TOP_PINCH_BOX.pose, joints, d.approach_distance_m, d.approach_step_m).infeasible
+        for x in deltas
+    )
     a = run_trial(obj, hand, JAW_TOP_PINCH_BOX, perturbation=deltas[0])
     assert not a.infeasible and a.diverged is None and a.sim_time_s > 0 and a.approach_start_m > 0.02
     b = run_trial(obj, hand, JAW_TOP_PINCH_BOX, perturbation=deltas[0])
