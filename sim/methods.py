@@ -84,7 +84,7 @@ class MethodScores:
     dcu_se: float | None = None
     trials_run: int = 0                  # dynamic trials, including the nominal one
     static_trials: int = 0               # static closings (1 for Sa + the SaU ones)
-    stopped_early: str | None = None     # None | "prefilter" | "nominal" | "stage2" | "infeasible"
+    stopped_early: str | None = None     # None | "prefilter" | the GraspScore values (sim.evaluation STOP_*)
     prefilter: dict | None = None        # the static pre-filter's verdict (sim.static_grasp.PrefilterResult JSON)
     p_success: float | None = None       # share of counted perturbed dynamic trials that held (B > 0)
     p_success_ci95: tuple[float, float] | None = None   # its Wilson 95 % interval
