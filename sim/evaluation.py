@@ -45,8 +45,8 @@ STOP_STAGE2 = "stage2"  # mean B of the first stage2_samples perturbed trials < 
 STOP_PREFILTER = "prefilter"  # the static pre-filter found no two opposing fingers touching (sim.static_grasp.prefilter)
 STOP_INFEASIBLE = "infeasible"  # the nominal retreat pose (approach start) collides with the object or table
 # Sequential rules (policy.stopping "sprt" / "beta"): the decision "p ≥ p*" was made before n_samples trials.
-STOP_SPRT_REJECT = "sprt_reject"  # SPRT log-likelihood ratio ≤ log(β/(1−α)): p ≤ p* − δ accepted, candidate dropped
-STOP_SPRT_ACCEPT = "sprt_accept"  # SPRT log-likelihood ratio ≥ log((1−β)/α): p ≥ p* + δ accepted, enough trials
+STOP_SPRT_REJECT = "sprt_reject"  # SPRT log-likelihood ratio ≤ log(β/(1−α)): H0 (p ≤ p* − δ) accepted: dropped
+STOP_SPRT_ACCEPT = "sprt_accept"  # SPRT log-likelihood ratio ≥ log((1−β)/α): H1 (p ≥ p* + δ) accepted: kept
 STOP_BETA_REJECT = "beta_reject"  # P(p ≥ p* | data) ≤ β under the Beta prior: candidate dropped
 STOP_BETA_ACCEPT = "beta_accept"  # P(p ≥ p* | data) ≥ 1 − α: enough trials
 #: The ``stopped_early`` values that mean "judged not good enough" (a drop); "prefilter" is set by sim.methods.
