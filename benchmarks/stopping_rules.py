@@ -4,6 +4,13 @@ against full N (issue 13, item 2).
     .venv/bin/python benchmarks/stopping_rules.py --json                                # 40 candidates x N = 30
     .venv/bin/python benchmarks/stopping_rules.py --json --candidates 80 --samples 50 --processes 2
     .venv/bin/python benchmarks/stopping_rules.py --json --replay benchmarks/results/stopping_rules_mug_sequences.json
+    .venv/bin/python benchmarks/stopping_rules.py --json --extend benchmarks/results/stopping_rules_mug_sequences.json \
+        --samples 100 --processes 2 --sequences benchmarks/results/stopping_rules_mug_n100_sequences.json --bootstrap 0
+
+Results kept: ``benchmarks/results/stopping_rules_mug.json`` (40 candidates x N = 30, seed 1, one process; with the
+N = 100 bootstrap estimate) from ``stopping_rules_mug_sequences.json``, and ``stopping_rules_mug_n100.json`` (the same
+candidates' 19 nominal passers extended to N = 100; ``job_*`` adds one trial per left-out nominal failure) from
+``stopping_rules_mug_n100_sequences.json``.
 
 **Recording** (the slow part, skipped with ``--replay``): the generated mug (``tests.conftest.make_mug``, 80 g,
 mu 0.47 / 0.19: ``tests.physics.known_grasps.physics_object("mug")``), the Barrett hand, ``--candidates`` candidates
@@ -186,8 +193,10 @@ def extend(source: dict, samples: int, processes: int, path: Path, log: bool) ->
     keep = [r for r in rows if r["prefilter_passed"] and not r["nominal"]["infeasible"] and r["nominal"]["b"] >= 0.5]
     t0 = time.perf_counter()
     data = {k: v for k, v in source.items() if k != "candidates"}
+    passers = [r for r in rows if r["prefilter_passed"]]
     data.update(samples=samples, extended_from_samples=n0, nominal_passers_only=True, processes=processes,
-                excluded_nominal_failures=len(rows) - len(keep), complete=False, candidates=[])
+                excluded_nominal_failures=len(passers) - len(keep), excluded_prefilter_rejects=len(rows) - len(passers),
+                complete=False, candidates=[])
 
     def done(row: dict) -> None:
         data["candidates"].append(row)
@@ -362,8 +371,21 @@ def replay(data: dict, top_ks: tuple[int, ...] = (30,), p_star: float = 0.9, boo
         "policies": {name: _policy_json(pol) for name, pol in policies.items()},
         "rules": out_rules,
     }
+    # With a recording extended for the nominal passers only, the left-out nominal failures cost every rule one
+    # trial each (full N: samples + 1): the whole job's trials.
+    excluded = int(data.get("excluded_nominal_failures", 0))
+    job_full = n_full_trials + excluded * (samples + 1)
+    for name, e in out_rules.items():
+        e["job_trials_run"] = e["trials_run"] + (excluded * (samples + 1) if name == "full" else excluded)
+        e["job_share_of_full"] = round(e["job_trials_run"] / job_full, 4) if job_full else None
+    result["per_candidate"] = {
+        str(r["index"]): {"p_full_n": p_full[j], "dbu_full_n": full[j].dbu,
+                          **{name: [scores[name][j].stopped_early, scores[name][j].perturbed_run]
+                             for name in policies if name != "full"}}
+        for j, r in enumerate(passers)}
     kmax = max(top_ks)
     result["summary"] = {name: {"trials_run": e["trials_run"], "share_of_full": e["share_of_full"],
+                                "job_trials_run": e["job_trials_run"], "job_share_of_full": e["job_share_of_full"],
                                 f"top{kmax}_overlap": e["selection"][f"top{kmax}"]["overlap_with_full"],
                                 f"top{kmax}_selected": e["selection"][f"top{kmax}"]["selected"],
                                 "top10_overlap": e["selection"]["top10"]["overlap_with_full"]
