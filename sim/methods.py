@@ -80,7 +80,7 @@ class MethodScores:
     dcu_se: float | None = None
     trials_run: int = 0  # dynamic trials, including the nominal one
     static_trials: int = 0  # static closings (1 for Sa + the SaU ones)
-    stopped_early: str | None = None  # None | "prefilter" | "nominal" | "stage2" | "infeasible"
+    stopped_early: str | None = None  # None | "prefilter" | the GraspScore values (sim.evaluation STOP_*)
     prefilter: dict | None = None  # the static pre-filter's verdict (sim.static_grasp.PrefilterResult JSON)
     p_success: float | None = None  # share of counted perturbed dynamic trials that held (B > 0)
     p_success_ci95: tuple[float, float] | None = None  # its Wilson 95 % interval
@@ -130,13 +130,10 @@ def evaluate_candidate(
 ) -> MethodScores:
     """Compute ``methods`` for one candidate (see the module docstring).
 
-    ``settings`` is a :class:`sim.trial_settings.TrialSettings`; ``scene`` a reusable
-    :class:`sim.engine.KinematicScene` for ``obj`` + ``hand`` (built when a static method is asked for and none is
-    given); ``static`` the kinematic closing settings (default: no break-away, the dynamic trial's approach distance
-    and step).
-    ``should_stop`` is passed to the dynamic evaluation (raises ``EvaluationCanceled``). ``trial_fn`` replaces
-    :func:`sim.trial.run_trial` (tests).
-    """
+    ``settings`` is a :class:`sim.trial_settings.TrialSettings`; ``scene`` a reusable :class:`sim.engine.KinematicScene`
+    for ``obj`` + ``hand`` (built when a static method is asked for and none is given); ``static`` the kinematic closing
+    settings (default: no break-away, the dynamic trial's approach distance and step). ``should_stop`` is passed to the
+    dynamic evaluation (raises ``EvaluationCanceled``). ``trial_fn`` replaces :func:`sim.trial.run_trial` (tests)."""
     t0 = time.perf_counter()
     methods = parse_methods(methods)
     scores = MethodScores(methods=methods)
