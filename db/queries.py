@@ -36,6 +36,12 @@ from .models import (
     utcnow,
 )
 
+#: ``stopped_early`` values (written by the workers; see sim.evaluation) that the job counters group: dropped after
+#: perturbed trials (the seed's stage 2, or a sequential rule's reject) count as ``stopped_stage2``; accepted early by
+#: a sequential rule count with the full runs as ``ran_full`` (kept).
+DROPPED_AFTER_PERTURBED_TRIALS = frozenset({"stage2", "sprt_reject", "beta_reject"})
+ACCEPTED_EARLY = frozenset({"sprt_accept", "beta_accept"})
+
 #: Columns the planner query may order or filter by (the eight methods, their SEs, the success probability and its
 #: Wilson 95 % bounds, trials run).
 ORDERABLE = SCORE_COLUMNS + (
@@ -441,6 +447,8 @@ def write_candidate_result(
             _insert(session, Trial).on_conflict_do_nothing(index_elements=["candidate_id", "trial_index"]), trial_rows
         )
     failed = status == CandidateStatus.failed or stopped_early == "infeasible"
+    dropped_perturbed = stopped_early in DROPPED_AFTER_PERTURBED_TRIALS
+    kept = stopped_early is None or stopped_early in ACCEPTED_EARLY
     session.execute(
         sa.update(Job)
         .where(Job.id == job_id)
@@ -450,8 +458,8 @@ def write_candidate_result(
             trials_infeasible=Job.trials_infeasible + int(n_infeasible),
             stopped_prefilter=Job.stopped_prefilter + int(stopped_early == "prefilter" and not failed),
             stopped_nominal=Job.stopped_nominal + int(stopped_early == "nominal" and not failed),
-            stopped_stage2=Job.stopped_stage2 + int(stopped_early == "stage2" and not failed),
-            ran_full=Job.ran_full + int(stopped_early is None and not failed),
+            stopped_stage2=Job.stopped_stage2 + int(dropped_perturbed and not failed),
+            ran_full=Job.ran_full + int(kept and not failed),
             candidates_failed=Job.candidates_failed + int(failed),
             progress=sa.case(
                 (Job.candidates_planned > 0, sa.cast(Job.candidates_done + 1, sa.Float) / Job.candidates_planned),

@@ -15,6 +15,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from db.models import Candidate, GraspSet, Job, JobStatus
+from db.queries import DROPPED_AFTER_PERTURBED_TRIALS
 from worker import defaults
 
 _FILTER_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(>=|<=|>|<)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
@@ -105,7 +106,7 @@ def _stages_and_best(rows: Sequence[Any], n_members: int) -> tuple[dict[str, int
             stages["infeasible"] += 1
         elif r.stopped_early == "nominal":
             stages["not_lifted_nominal"] += 1
-        elif r.stopped_early == "stage2":
+        elif r.stopped_early in DROPPED_AFTER_PERTURBED_TRIALS:
             stages["stopped_stage2"] += 1
         elif status == "done":
             stages["ran_full"] += 1

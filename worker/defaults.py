@@ -29,6 +29,16 @@ INFEASIBLE_AS_FAILURE = False
 EARLY_TERMINATION = True
 STAGE2_SAMPLES = 10
 STAGE2_THRESHOLD = 0.9
+#: How a candidate's perturbed trials stop (issue 13): "seed" (the heuristic above), "sprt" (Wald's test of
+#: p ≥ P_STAR ± SPRT_DELTA at error rates ALPHA, BETA) or "beta" (a uniform-prior Beta posterior). The seed's rule
+#: stays the default: on the measured mug candidates SPRT selected the same or a better set, with fewer trials at
+#: N = 100 but more at N = 30 (benchmarks/results/stopping_rules_mug*.json; one object so far).
+STOPPING: Literal["seed", "sprt", "beta"] = "seed"
+P_STAR = 0.9
+ALPHA = 0.05
+BETA = 0.05
+SPRT_DELTA = 0.05
+STOP_ON_ACCEPT = True
 #: Static pre-filter before the nominal trial (two opposing contacts needed).
 PREFILTER = True
 #: Selection rule (seed Section VI, "DcU+DbU": among candidates with DbU ≥ 0.9 the top by DcU) and set size.

@@ -69,6 +69,24 @@ class EarlyTermination(_Group):
     stage2_threshold: float = Field(
         defaults.STAGE2_THRESHOLD, ge=0, le=1, description="mean B required to continue past stage 2"
     )
+    stopping: Literal["seed", "sprt", "beta"] = Field(
+        defaults.STOPPING,
+        description="how the perturbed trials stop: 'seed' (nominal fail, then mean B of the first stage2_samples "
+        "below stage2_threshold), 'sprt' (Wald's sequential test of p >= p_star at error rates alpha, beta with an "
+        "indifference band of ±sprt_delta) or 'beta' (uniform-prior Beta posterior: stop when P(p >= p_star) >= "
+        "1 - alpha or <= beta); p = share of perturbed trials that hold the object",
+    )
+    p_star: float = Field(defaults.P_STAR, gt=0, lt=1, description="sequential rules: the success probability tested")
+    alpha: float = Field(defaults.ALPHA, gt=0, lt=0.5, description="sequential rules: accept-error rate / bound")
+    beta: float = Field(defaults.BETA, gt=0, lt=0.5, description="sequential rules: reject-error rate / bound")
+    sprt_delta: float = Field(
+        defaults.SPRT_DELTA, gt=0, lt=0.5, description="SPRT: half-width of the indifference band"
+    )
+    stop_on_accept: bool = Field(
+        defaults.STOP_ON_ACCEPT,
+        description="sequential rules: also stop early when the candidate is accepted (false: accepted candidates run "
+        "all samples, so their stored scores are full-N)",
+    )
     prefilter: bool = Field(
         defaults.PREFILTER,
         description="static pre-filter before the nominal trial: a kinematic closing must touch the object with two "
@@ -135,6 +153,12 @@ class JobSettings(_Group):
             stage2_samples=et.stage2_samples,
             stage2_threshold=et.stage2_threshold,
             prefilter=et.prefilter,
+            stopping=et.stopping,
+            p_star=et.p_star,
+            alpha=et.alpha,
+            beta=et.beta,
+            sprt_delta=et.sprt_delta,
+            stop_on_accept=et.stop_on_accept,
             keep_trials=keep_trials,
             infeasible_as_failure=unc.infeasible_as_failure,
         )

@@ -128,6 +128,14 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
     p.add_argument(
+        "--stopping",
+        choices=("seed", "sprt", "beta"),
+        default=defaults.STOPPING,
+        help="when a candidate's perturbed trials stop: seed (Kim et al. 2013, Section VI: mean B of the first 10 "
+        "below 0.9), sprt (Wald's sequential test of p >= 0.9 at 5 %% error rates) or beta (Beta posterior) "
+        f"(default {defaults.STOPPING})",
+    )
+    p.add_argument(
         "--profile",
         choices=TRIAL_PROFILES,
         default=defaults.PROFILE,
@@ -242,7 +250,7 @@ def _job_spec(args: argparse.Namespace, object_id: int):
             "n_samples": args.samples,
             "infeasible_as_failure": args.infeasible_as_failure,
         },
-        "early_termination": {"enabled": not args.no_early_termination},
+        "early_termination": {"enabled": not args.no_early_termination, "stopping": args.stopping},
         "selection": {"rule": args.rule, "top_n": args.top_n},
     }
     if args.chunk_size:

@@ -190,6 +190,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="stop a grasp whose first 10 perturbed trials average B below this (default 0.9)",
     )
     score.add_argument(
+        "--stopping",
+        choices=("seed", "sprt", "beta"),
+        default="seed",
+        help="when a grasp's perturbed trials stop: seed (--stage2-threshold), sprt (Wald's sequential test of "
+        "p >= 0.9 at 5 %% error rates) or beta (Beta posterior) (default seed)",
+    )
+    score.add_argument(
         "--infeasible-as-failure",
         action="store_true",
         help="count perturbed trials whose retreat pose collides as failures, B = C = 0 (default: "
@@ -420,6 +427,7 @@ def run_score_command(args: argparse.Namespace) -> int:
             e_r_rad=math.radians(args.e_r_deg),
             early_termination=not args.no_early_termination,
             stage2_threshold=args.stage2_threshold,
+            stopping=args.stopping,
             keep_trials=False,
             infeasible_as_failure=args.infeasible_as_failure,
             prefilter=args.prefilter,

@@ -29,7 +29,7 @@ class ScatterPoint:
     index: int
     dbu: float | None
     dcu: float | None
-    stopped_early: str | None = None  # None | "nominal" | "stage2" | "infeasible"
+    stopped_early: str | None = None  # None | "nominal" | "stage2" | "infeasible" | "sprt_…" | "beta_…"
     rank: int | None = None  # position in the selected grasp set (1-based), None if not selected
     sa_top: bool = False  # among the top-N by Sa (static, no uncertainty) — Fig. 13's blue circles
     sau_top: bool = False  # among the top-N by SaU — Fig. 13's green squares
@@ -77,6 +77,8 @@ def scatter_svg(
         None: COLOR_FULL,
         "nominal": COLOR_DROPPED_NOMINAL,
         "stage2": COLOR_DROPPED_STAGE2,
+        "sprt_reject": COLOR_DROPPED_STAGE2,
+        "beta_reject": COLOR_DROPPED_STAGE2,
         "infeasible": COLOR_INFEASIBLE,
     }
     for p in sorted((p for p in points if p.rank is None), key=lambda p: p.index):

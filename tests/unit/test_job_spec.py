@@ -48,6 +48,33 @@ def test_a_stored_body_builds_the_same_settings_as_the_submitted_one():
     assert JobSettings.from_stored(old) == JobSettings(sampling={"n_candidates": 5})
 
 
+def test_the_stopping_rule_reaches_the_evaluation_policy():
+    job = JobSettings.model_validate({"early_termination": {"stopping": "sprt", "alpha": 0.1, "p_star": 0.8}})
+    policy = job.evaluation_policy()
+    assert (policy.stopping, policy.alpha, policy.beta, policy.p_star) == ("sprt", 0.1, defaults.BETA, 0.8)
+    assert (defaults.P_STAR, defaults.ALPHA, defaults.BETA, defaults.SPRT_DELTA, defaults.STOP_ON_ACCEPT) == (
+        EvaluationPolicy().p_star,
+        EvaluationPolicy().alpha,
+        EvaluationPolicy().beta,
+        EvaluationPolicy().sprt_delta,
+        EvaluationPolicy().stop_on_accept,
+    )
+    with pytest.raises(ValueError):
+        JobSettings.model_validate({"early_termination": {"stopping": "wald"}})
+    with pytest.raises(ValueError):
+        JobSettings.model_validate({"early_termination": {"stopping": "sprt", "alpha": 0.7}})
+
+
+def test_job_counters_group_every_stop_the_evaluation_can_write():
+    """db cannot import sim: its groups of ``stopped_early`` values must cover sim's (dropped after perturbed
+    trials → stopped_stage2; accepted early by a sequential rule → ran_full)."""
+    from db.queries import ACCEPTED_EARLY, DROPPED_AFTER_PERTURBED_TRIALS
+    from sim import evaluation as ev
+
+    assert DROPPED_AFTER_PERTURBED_TRIALS == ev.DROP_REASONS - {ev.STOP_NOMINAL, ev.STOP_PREFILTER, ev.STOP_INFEASIBLE}
+    assert ACCEPTED_EARLY == {ev.STOP_SPRT_ACCEPT, ev.STOP_BETA_ACCEPT}
+
+
 def test_check_lists_every_problem_before_anything_is_stored():
     spec = JobSpec(object_id=1, hand="barrett", trial={"dt": 5.0}, sampler={"grid_spacing_m": 50.0})
     with pytest.raises(JobLimitError) as info:
