@@ -210,7 +210,18 @@ def test_job_defaults_location_and_status(env, box_mesh):
     assert s["sampling"] == {"n_candidates": 1000, "seed": 0}
     assert s["uncertainty"] == {"e_p_mm": 5.0, "e_r_deg": 5.0, "n_samples": 100, "infeasible_as_failure": False}
     assert s["profile"] == "default"
-    assert s["early_termination"] == {"enabled": True, "stage2_samples": 10, "stage2_threshold": 0.9, "prefilter": True}
+    assert s["early_termination"] == {
+        "enabled": True,
+        "stage2_samples": 10,
+        "stage2_threshold": 0.9,
+        "stopping": "seed",
+        "p_star": 0.9,
+        "alpha": 0.05,
+        "beta": 0.05,
+        "sprt_delta": 0.05,
+        "stop_on_accept": True,
+        "prefilter": True,
+    }
     assert s["selection"] == {"rule": "DcU|DbU>=0.9", "top_n": 30}
     assert job["counts"]["candidates_planned"] == 1000 and job["trials_planned"] == 1000 * 101
     assert executor.submitted == [job["id"]]
