@@ -20,6 +20,7 @@ import hashlib
 import os
 import threading
 from dataclasses import dataclass
+from typing import Any, cast
 
 import dartpy as dart
 import numpy as np
@@ -117,7 +118,7 @@ def _build_table(mu: float):
     return skel
 
 
-_reduced_cache: dict[tuple[int, int], tuple] = {}
+_reduced_cache: dict[tuple[Any, ...], tuple[Any, ...]] = {}
 
 
 def reduced_pieces(obj, tol_m: float | None) -> tuple[trimesh.Trimesh, ...]:
@@ -177,10 +178,12 @@ def _link_inertia(link) -> object:
 
 @dataclass
 class _HandModel:
-    skel: object
-    root_joint: object
-    bodies: dict[str, object]
-    joints: dict[str, object]
+    """The dartpy handles of a built hand (dartpy ships no type information, hence ``Any``)."""
+
+    skel: Any
+    root_joint: Any
+    bodies: dict[str, Any]
+    joints: dict[str, Any]
 
 
 def _build_hand(hand: HandSpec, mu: float, T_world_hand: np.ndarray, q: dict[str, float]) -> _HandModel:
@@ -418,7 +421,7 @@ class KinematicScene:
             parts = [g.mesh() for g in link.geoms]
             if not parts:
                 continue
-            m = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
+            m = cast(trimesh.Trimesh, trimesh.util.concatenate(parts)) if len(parts) > 1 else parts[0]
             m.apply_transform(T)
             out.append((link.name, m))
         return out
@@ -664,7 +667,8 @@ class DynamicScene:
         self._cone = friction == "cone"
         self._steps_since_friction = 0
         self._fr_index: dict[int, int] = {}
-        nodes, mus = [], []
+        nodes: list[Any] = []
+        mus: list[float] = []
         for skel, mu in ((self._table, mu_table), (self._hand.skel, mu_hand)):
             for i in range(skel.getNumBodyNodes()):
                 for sn in skel.getBodyNode(i).getShapeNodes():

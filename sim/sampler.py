@@ -141,7 +141,7 @@ class Candidate:
             "preshape": {k: float(v) for k, v in self.preshape.items()},
             "point": None if self.point is None else [float(v) for v in self.point],
         }
-        if self.sampler == "antipodal":
+        if self.sampler == "antipodal" and self.contact2 is not None and self.width_m is not None:
             out["contact2"] = [float(v) for v in self.contact2]
             out["width_m"] = float(self.width_m)
         return out
@@ -373,9 +373,10 @@ def _pool(
             key = (int(ri), int(oi), int(pi))
             if key not in contact_cache:
                 contact_cache[key] = _contact_distance(scene, R, ray, pre, start_m, settings)
-            h = contact_cache[key]
-            if h is None:
+            hit = contact_cache[key]
+            if hit is None:
                 continue
+            h = hit
         T = _pose(R, ray.point, h + standoff)
         if (T_world_obj @ T)[2, 3] < 0.0:  # hand origin below the table top
             continue

@@ -33,6 +33,7 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -411,9 +412,9 @@ def _simulate(
     t_lift_len = lift_duration(s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)
     all_stopped_since = None
     max_dp = max_dr = 0.0  # from the closing on: includes any push or shortfall of the approach
-    window = deque(maxlen=max(1, int(round(s.contact_window_s / s.control_dt))))
-    table_window = deque(maxlen=window.maxlen)
-    last_contacts = ([], [], [], [], [], [])
+    window: deque[set[str]] = deque(maxlen=max(1, int(round(s.contact_window_s / s.control_dt))))
+    table_window: deque[bool] = deque(maxlen=window.maxlen)
+    last_contacts: tuple[Any, ...] = ([], [], [], [], [], [])
     dt_c = s.control_dt
     vel = np.zeros(n)
     limits = np.zeros(n)
@@ -468,7 +469,7 @@ def _simulate(
             i0, r0 = active[0]
             for i, r in active:
                 vel[i] = r * cmd
-                if i != i0:
+                if i != i0 and m.q0 is not None:
                     # Rigid coupling: track q_i = q0_i + (r/r0)(q_i0 − q0_i0), never commanding an opening.
                     err = m.q0[i] + (r / r0) * (q[i0] - m.q0[i0]) - q[i]
                     vel[i] = r * max(0.0, min(cmd, qd[i0] / r0) + s.coupling_gain * err / r)
@@ -491,7 +492,7 @@ def _simulate(
             if settled or t - t_close0 >= s.close_timeout_s:
                 phase, t_lift0 = "lift", t
                 phases["lift"] = t
-        if phase == "lift":
+        if phase == "lift" and t_lift0 is not None:
             tl = t - t_lift0
             if tl >= t_lift_len:
                 phase, t_hold0 = "hold", t
@@ -503,7 +504,7 @@ def _simulate(
                         [0.0, 0.0, lift_velocity(tl + 0.5 * dt_c, s.lift_height_m, s.lift_speed_m_s, s.lift_accel_m_s2)]
                     )
                 )
-        if phase == "hold" and t - t_hold0 >= s.hold_s:
+        if phase == "hold" and t_hold0 is not None and t - t_hold0 >= s.hold_s:
             break
 
     T_wo = scene.object_pose()

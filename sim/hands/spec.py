@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -224,7 +225,7 @@ class HandSpec:
             parts = [g.mesh() for g in link.geoms]
             if not parts:
                 continue
-            m = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
+            m = cast(trimesh.Trimesh, trimesh.util.concatenate(parts)) if len(parts) > 1 else parts[0]
             m.apply_transform(T0 @ poses[link.name])
             out.append((link.name, m))
         return out
