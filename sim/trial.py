@@ -371,6 +371,22 @@ def _closing_bounds(hand: HandSpec, names: list[str], s: TrialSettings) -> tuple
     return lo, hi
 
 
+def _drop_decided(scene: DynamicScene, s: TrialSettings, dp: float, window: deque, table_window: deque) -> bool:
+    """The outcome of a dropped trial can no longer change: the hand has risen (or moved) at least the C position limit
+    away from the object, which rests on the table, still, with no hand contact over the whole contact window. From
+    here on B stays 0, C's position part stays 0 and its orientation part constant (the hand only translates), so
+    stopping now gives the same B and C as running the lift and hold to the end."""
+    if dp < s.c_limit_m or len(window) < (window.maxlen or 0) or any(window) or not all(table_window):
+        return False
+    v = scene.object_velocity()  # (angular rad/s, linear m/s), world frame
+    return bool(np.linalg.norm(v[3:]) < DECIDED_MAX_SPEED_M_S and np.linalg.norm(v[:3]) < DECIDED_MAX_SPIN_RAD_S)
+
+
+#: "Still" for :func:`_drop_decided`: slower than this (m/s, rad/s).
+DECIDED_MAX_SPEED_M_S = 0.01
+DECIDED_MAX_SPIN_RAD_S = 0.05
+
+
 def _simulate(
     scene: DynamicScene,
     obj,
@@ -505,6 +521,9 @@ def _simulate(
                     )
                 )
         if phase == "hold" and t_hold0 is not None and t - t_hold0 >= s.hold_s:
+            break
+        if s.end_when_decided and phase in ("lift", "hold") and _drop_decided(scene, s, dp, window, table_window):
+            phases["decided"] = t
             break
 
     T_wo = scene.object_pose()

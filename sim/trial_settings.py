@@ -45,6 +45,9 @@ class TrialSettings:
     stall_speed: float = 0.05         # motor speed (× v0) below which a motor counts as not moving
     stall_time_s: float = 0.05        # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
     settle_s: float = 0.05            # s every motor must stay stopped before the lift starts
+    end_when_decided: bool = True     # a dropped trial ends once its B and C can no longer change (sim.trial:
+                                      # the hand a C limit away, the object still on the table, untouched);
+                                      # False (the reference): every trial runs lift and hold to the end
     free_closing: str = "kinematic"   # "kinematic": the closing until a finger is one controller period from a
                                       # touch is swept, not simulated (nothing else moves then; the clock still
                                       # counts it); "simulated": every step of it is integrated (the reference)
@@ -159,7 +162,7 @@ class TrialSettings:
     @classmethod
     def reference(cls, **changes) -> TrialSettings:
         """The slow reference setting of the issue: dt 0.5 ms, controller every step (seed V-C used 0.2–0.5 ms), full
-        collision pieces, every step of the closing simulated."""
+        collision pieces, every step of the closing simulated, every trial run to the end of its hold."""
         return cls(
             **{
                 "dt": 0.0005,
@@ -168,6 +171,7 @@ class TrialSettings:
                 "support_tol_m": None,
                 "piece_tol_m": None,
                 "free_closing": "simulated",
+                "end_when_decided": False,
                 **changes,
             }
         )

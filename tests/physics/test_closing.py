@@ -57,8 +57,8 @@ def test_swept_free_closing_agrees_with_simulating_it_on_air():
     """Closing on air touches nothing but the hand itself: sweeping it gives the simulated phase times (to one
     controller period) and final joints (to 0.01 rad)."""
     obj, hand = physics_object("mug"), get_hand("barrett")
-    kin = run_trial(obj, hand, BARRETT_IN_AIR, TrialSettings(free_closing="kinematic"))
-    sim = run_trial(obj, hand, BARRETT_IN_AIR, TrialSettings(free_closing="simulated"))
+    kin = run_trial(obj, hand, BARRETT_IN_AIR, TrialSettings(free_closing="kinematic", end_when_decided=False))
+    sim = run_trial(obj, hand, BARRETT_IN_AIR, TrialSettings(free_closing="simulated", end_when_decided=False))
     period = TrialSettings().control_dt
     for phase in ("lift", "hold"):
         assert kin.phase_times_s[phase] == pytest.approx(sim.phase_times_s[phase], abs=period + 1e-9)
@@ -94,3 +94,19 @@ def test_closing_ends_once_every_motor_has_stopped():
     r = run_trial(physics_object("mug"), get_hand("barrett"), BARRETT_GRASPS["mug"], TrialSettings())
     assert r.measure_b == 1.0
     assert r.phase_times_s["lift"] < TrialSettings().close_timeout_s - 0.05
+
+
+@pytest.mark.parametrize("case", ["in-air", "box-slips-at-mu-0.01"])
+def test_a_decided_drop_ends_early_with_the_scores_of_the_full_run(case):
+    """A dropped trial stops once the hand is a C limit (5 cm) from the object, which rests still on the table and
+    untouched: B, C and C's maximum equal those of running lift and hold to the end (the hand only translates)."""
+    hand = get_hand("barrett")
+    obj, grasp, s = physics_object("mug"), BARRETT_IN_AIR, TrialSettings()
+    if case != "in-air":
+        obj, grasp, s = physics_object("box"), BARRETT_GRASPS["box"], TrialSettings(mu_hand=0.01)
+    early = run_trial(obj, hand, grasp, s)
+    full = run_trial(obj, hand, grasp, s.replace(end_when_decided=False))
+    assert early.measure_b == full.measure_b == 0.0
+    assert early.measure_c == pytest.approx(full.measure_c, abs=1e-4)
+    assert early.measure_c_max == pytest.approx(full.measure_c_max, abs=1e-4)
+    assert "decided" in early.phase_times_s and early.sim_time_s < full.sim_time_s - 0.05
