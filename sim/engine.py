@@ -614,7 +614,7 @@ class DynamicScene:
         the position is past the limit, so a joint at −2e-15 rad below a lower limit of 0 never follows a positive
         command (measured: a Barrett distal starting at 0 stayed there while its proximal closed 140°)."""
         for j, v, f in zip(self._finger, velocities, force_limits):
-            if v > 0.0 or v < 0.0:
+            if v != 0.0:
                 q = j.getPosition(0)
                 lo, hi = j.getPositionLowerLimit(0), j.getPositionUpperLimit(0)
                 if v > 0.0 and lo - _LIMIT_SNAP < q < lo:

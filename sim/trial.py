@@ -243,17 +243,18 @@ def run_trial(
         return _failed(None, sweep.reason, T0, 0.0, wall0, hand.initial_joint_positions(pre), start_m)
     if settings.use_grasp_targets and grasp.targets:
         settings = settings.replace(target_joints=tuple({**dict(settings.target_joints), **grasp.targets}.items()))
+    names = hand.finger_joint_names()
+    motors = _make_motors(hand, names, settings)
+    bounds = _closing_bounds(hand, names, settings)
     q_start = hand.initial_joint_positions(pre)
     t_skip = 0.0
     if start_m == 0.0 and settings.free_closing == "kinematic":
-        names = hand.finger_joint_names()
-        lo, hi = _closing_bounds(hand, names, settings)
-        motors = [(m.couplings, settings.v0 if settings.v0 is not None else m.v0) for m in hand.motors]
+        lo, hi = bounds
         t_skip, q_free = sweep_free_closing(
             _kinematic_scene(obj, hand, settings.detector),
             T_plan,
             q_start,
-            motors,
+            [(tuple((names[i], float(r)) for i, r in zip(m.idx, m.ratio)), m.v0) for m in motors],
             {n: (lo[i], hi[i]) for i, n in enumerate(names)},
             settings.control_dt,
             settings.close_timeout_s,
@@ -276,7 +277,7 @@ def run_trial(
     if t_skip > 0.0:
         scene.set_time(t_skip)
     try:
-        return _simulate(scene, obj, hand, settings, T0, start_m, wall0, T_world_obj, t_skip)
+        return _simulate(scene, obj, hand, settings, motors, bounds, T0, start_m, wall0, T_world_obj, t_skip)
     except SimulationDiverged as e:
         return _failed(e.reason, None, T0, scene.time, wall0, scene.joint_positions(), start_m)
 
@@ -371,6 +372,11 @@ def _closing_bounds(hand: HandSpec, names: list[str], s: TrialSettings) -> tuple
     return lo, hi
 
 
+#: "Still" for :func:`_drop_decided`: slower than this (m/s, rad/s).
+DECIDED_MAX_SPEED_M_S = 0.01
+DECIDED_MAX_SPIN_RAD_S = 0.05
+
+
 def _drop_decided(scene: DynamicScene, s: TrialSettings, dp: float, window: deque, table_window: deque) -> bool:
     """The outcome of a dropped trial can no longer change: the hand has risen (or moved) at least the C position limit
     away from the object, which rests on the table, still, with no hand contact over the whole contact window. From
@@ -382,28 +388,25 @@ def _drop_decided(scene: DynamicScene, s: TrialSettings, dp: float, window: dequ
     return bool(np.linalg.norm(v[3:]) < DECIDED_MAX_SPEED_M_S and np.linalg.norm(v[:3]) < DECIDED_MAX_SPIN_RAD_S)
 
 
-#: "Still" for :func:`_drop_decided`: slower than this (m/s, rad/s).
-DECIDED_MAX_SPEED_M_S = 0.01
-DECIDED_MAX_SPIN_RAD_S = 0.05
-
-
 def _simulate(
     scene: DynamicScene,
     obj,
     hand: HandSpec,
     s: TrialSettings,
+    motors: list[_Motor],
+    bounds: tuple[np.ndarray, np.ndarray],
     T_hand_obj0: np.ndarray,
     start_m: float,
     wall0: float,
     T_world_obj0: np.ndarray,
     t_skip: float = 0.0,
 ) -> TrialResult:
-    """The simulated trial from the scene's state on; ``t_skip`` (s): the closing already ran that long in free
-    space (swept kinematically, :func:`sim.approach.sweep_free_closing`), so its clock starts at 0."""
+    """The simulated trial from the scene's state on, with ``motors`` (:func:`_make_motors`) and the closing
+    ``bounds`` (:func:`_closing_bounds`) of the scene's finger joints; ``t_skip`` (s): the closing already ran that long
+    in free space (swept kinematically, :func:`sim.approach.sweep_free_closing`), so its clock starts at 0."""
     names = scene.finger_joints
     n = len(names)
-    motors = _make_motors(hand, names, s)
-    lo, hi = _closing_bounds(hand, names, s)
+    lo, hi = bounds
     for m in motors:
         m.q0 = scene.finger_positions()
     scene.set_finger_limits(lo, hi)

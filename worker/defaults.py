@@ -33,6 +33,7 @@ STAGE2_THRESHOLD = 0.9
 #: p ≥ P_STAR ± SPRT_DELTA at error rates ALPHA, BETA) or "beta" (a uniform-prior Beta posterior). The seed's rule
 #: stays the default: on the measured mug candidates SPRT selected the same or a better set, with fewer trials at
 #: N = 100 but more at N = 30 (benchmarks/results/stopping_rules_mug*.json; one object so far).
+STOPPING_RULES = ("seed", "sprt", "beta")
 STOPPING: Literal["seed", "sprt", "beta"] = "seed"
 P_STAR = 0.9
 ALPHA = 0.05

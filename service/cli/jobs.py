@@ -129,7 +129,7 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
     p.add_argument(
         "--stopping",
-        choices=("seed", "sprt", "beta"),
+        choices=defaults.STOPPING_RULES,
         default=defaults.STOPPING,
         help="when a candidate's perturbed trials stop: seed (Kim et al. 2013, Section VI: mean B of the first 10 "
         "below 0.9), sprt (Wald's sequential test of p >= 0.9 at 5 %% error rates) or beta (Beta posterior) "

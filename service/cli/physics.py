@@ -191,10 +191,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     score.add_argument(
         "--stopping",
-        choices=("seed", "sprt", "beta"),
-        default="seed",
+        choices=defaults.STOPPING_RULES,
+        default=defaults.STOPPING,
         help="when a grasp's perturbed trials stop: seed (--stage2-threshold), sprt (Wald's sequential test of "
-        "p >= 0.9 at 5 %% error rates) or beta (Beta posterior) (default seed)",
+        f"p >= 0.9 at 5 %% error rates) or beta (Beta posterior) (default {defaults.STOPPING})",
     )
     score.add_argument(
         "--infeasible-as-failure",

@@ -52,6 +52,9 @@ def test_the_stopping_rule_reaches_the_evaluation_policy():
     job = JobSettings.model_validate({"early_termination": {"stopping": "sprt", "alpha": 0.1, "p_star": 0.8}})
     policy = job.evaluation_policy()
     assert (policy.stopping, policy.alpha, policy.beta, policy.p_star) == ("sprt", 0.1, defaults.BETA, 0.8)
+    from sim.stopping import STOPPING_RULES
+
+    assert defaults.STOPPING_RULES == STOPPING_RULES and defaults.STOPPING == EvaluationPolicy().stopping
     assert (defaults.P_STAR, defaults.ALPHA, defaults.BETA, defaults.SPRT_DELTA, defaults.STOP_ON_ACCEPT) == (
         EvaluationPolicy().p_star,
         EvaluationPolicy().alpha,
