@@ -107,6 +107,20 @@ def _surface_points(mesh: trimesh.Trimesh, n: int = 20000) -> np.ndarray:
     return np.vstack([mesh.vertices, pts])
 
 
+#: The HERB mesh file (``sim/hands/data/bh280/<name>.stl``) of each link.
+LINK_MESH_FILES = {
+    "palm": "hand_base",
+    "f1_knuckle": "finger0_0",
+    "f1_proximal": "finger0_1",
+    "f1_distal": "finger0_2",
+    "f2_knuckle": "finger1_0",
+    "f2_proximal": "finger1_1",
+    "f2_distal": "finger1_2",
+    "f3_proximal": "finger2_1",
+    "f3_distal": "finger2_2",
+}
+
+
 @lru_cache(maxsize=1)
 def link_geometry() -> dict[str, tuple[MeshGeom, ...]]:
     """Collision geometry per link name, in that link's frame (the palm in the hand frame)."""
@@ -114,17 +128,9 @@ def link_geometry() -> dict[str, tuple[MeshGeom, ...]]:
     z = palm[:, 2]
     cells = (z < PALM_BODY_TOP_Z_M, (z >= PALM_BODY_TOP_Z_M) & (z <= PALM_POST_Z_M), z > PALM_POST_Z_M)
     geoms = {"palm": tuple(_hull_geom(palm[c], T_HAND_BASE) for c in cells)}
-    files = {
-        "f1_knuckle": "finger0_0",
-        "f1_proximal": "finger0_1",
-        "f1_distal": "finger0_2",
-        "f2_knuckle": "finger1_0",
-        "f2_proximal": "finger1_1",
-        "f2_distal": "finger1_2",
-        "f3_proximal": "finger2_1",
-        "f3_distal": "finger2_2",
-    }
-    for link, f in files.items():
+    for link, f in LINK_MESH_FILES.items():
+        if link == "palm":
+            continue
         geoms[link] = (_hull_geom(_load(f).vertices, np.eye(4)),)
     return geoms
 
@@ -132,17 +138,7 @@ def link_geometry() -> dict[str, tuple[MeshGeom, ...]]:
 def link_mesh(link: str) -> trimesh.Trimesh:
     """The published (fine, non-convex) mesh of a link in its frame (the palm in the hand frame), for drawings and
     for tests against the collision hulls."""
-    name = {
-        "palm": "hand_base",
-        "f1_knuckle": "finger0_0",
-        "f1_proximal": "finger0_1",
-        "f1_distal": "finger0_2",
-        "f2_knuckle": "finger1_0",
-        "f2_proximal": "finger1_1",
-        "f2_distal": "finger1_2",
-        "f3_proximal": "finger2_1",
-        "f3_distal": "finger2_2",
-    }[link]
+    name = LINK_MESH_FILES[link]
     m = _load(name)
     return m.apply_transform(T_HAND_BASE) if link == "palm" else m
 
