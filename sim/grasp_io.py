@@ -45,27 +45,25 @@ def is_hdf5(path: str | Path) -> bool:
         return fh.read(8) == HDF5_SIGNATURE
 
 
+def _finite_map(entry: dict, key: str, names: str, what: str, where: str) -> dict[str, float]:
+    """``entry[key]`` (optional) as a name → finite number mapping, or :class:`InvalidGrasp` naming the defect."""
+    raw = entry.get(key) or {}
+    if not isinstance(raw, dict):
+        raise InvalidGrasp(f"{where}: '{key}' must be an object mapping {names} names to numbers")
+    try:
+        values = {str(k): float(v) for k, v in raw.items()}
+    except (TypeError, ValueError) as exc:
+        raise InvalidGrasp(f"{where}: {what} values must be numbers ({exc})") from exc
+    if not all(math.isfinite(v) for v in values.values()):
+        raise InvalidGrasp(f"{where}: {what} values must be finite")
+    return values
+
+
 def _grasp_from_entry(entry: object, where: str) -> Grasp:
     if not isinstance(entry, dict) or "pose" not in entry:
         raise InvalidGrasp(f"{where}: expected an object with a 'pose' (4×4) and optional 'joints'")
-    joints = entry.get("joints") or {}
-    if not isinstance(joints, dict):
-        raise InvalidGrasp(f"{where}: 'joints' must be an object mapping preshape DOF names to numbers")
-    try:
-        values = {str(k): float(v) for k, v in joints.items()}
-    except (TypeError, ValueError) as exc:
-        raise InvalidGrasp(f"{where}: joint values must be numbers ({exc})") from exc
-    if not all(math.isfinite(v) for v in values.values()):
-        raise InvalidGrasp(f"{where}: joint values must be finite")
-    targets = entry.get("targets") or {}
-    if not isinstance(targets, dict):
-        raise InvalidGrasp(f"{where}: 'targets' must be an object mapping finger joint names to numbers")
-    try:
-        target_values = {str(k): float(v) for k, v in targets.items()}
-    except (TypeError, ValueError) as exc:
-        raise InvalidGrasp(f"{where}: target values must be numbers ({exc})") from exc
-    if not all(math.isfinite(v) for v in target_values.values()):
-        raise InvalidGrasp(f"{where}: target values must be finite")
+    values = _finite_map(entry, "joints", "preshape DOF", "joint", where)
+    target_values = _finite_map(entry, "targets", "finger joint", "target", where)
     try:
         pose = np.asarray(entry["pose"], dtype=float)
         return Grasp(pose=pose, joints=values, targets=target_values)
