@@ -119,13 +119,18 @@ class Object(Base):
 
     ``mesh_bytes`` holds the validated mesh scaled to metres in ``mesh_format`` (e.g. ``"ply"``), so any
     worker host can rebuild the ObjectModel without shared disk; ``sha256`` is the ObjectModel's hash of the
-    canonical mesh (the same mesh uploaded twice is one object).
+    canonical mesh. An object's identity is its mesh *and* its physical properties (:data:`OBJECT_IDENTITY`): the
+    same mesh uploaded twice with the same mass, frictions, units and resting rule is one object, with any of them
+    different another one (migration 0004).
     """
 
     __tablename__ = "objects"
+    __table_args__ = (
+        sa.UniqueConstraint("sha256", "mass_kg", "mu_hand", "mu_table", "units_in", "rest", name="uq_objects_identity"),
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    sha256: Mapped[str] = mapped_column(sa.String(64), unique=True)
+    sha256: Mapped[str] = mapped_column(sa.String(64), index=True)
     name: Mapped[str] = mapped_column(sa.String(200), default="object")
     units_in: Mapped[str] = mapped_column(sa.String(8), default="m")  # units of the uploaded file
     mesh_format: Mapped[str] = mapped_column(sa.String(16), default="ply")  # format of mesh_bytes
@@ -288,6 +293,10 @@ class Candidate(Base):
     result: Mapped[dict[str, Any] | None]  # extra per-method detail (trial counts …)
     provenance: Mapped[dict[str, Any] | None]  # sampler, ray / surface point, approach, roll, standoff, preshape,
     # and (once evaluated) the pre-filter's verdict
+    # What a planner executes (migration 0004; NULL for candidates evaluated before it): pre-grasp and grasp hand
+    # poses, approach, pre-grasp and final joints and the final object-in-hand pose of the nominal trial, contact
+    # links (sim.grasp_record.GraspRecord JSON).
+    record: Mapped[dict[str, Any] | None]
     wall_time_s: Mapped[float | None]
     worker: Mapped[str | None] = mapped_column(String(200))
     evaluated_at: Mapped[datetime | None]
@@ -311,6 +320,9 @@ class Trial(Base):
     a: Mapped[float | None]
     diverged: Mapped[str | None] = mapped_column(sa.Text)
     infeasible: Mapped[bool] = mapped_column(default=False)
+    # Optional (job setting ``records.per_trial``): this trial's hand pose, final joints, final object-in-hand pose
+    # and contact links (sim.grasp_record.trial_record JSON).
+    record: Mapped[dict[str, Any] | None]
 
 
 class GraspSet(Base):
@@ -343,6 +355,11 @@ class GraspSetMember(Base):
 
     candidate: Mapped[Candidate] = relationship(lazy="raise")
 
+
+#: The columns that make an object's identity (the unique key ``uq_objects_identity``).
+OBJECT_IDENTITY = ("sha256", "mass_kg", "mu_hand", "mu_table", "units_in", "rest")
+#: Their column defaults, for lookups by identity when a caller leaves one out.
+OBJECT_IDENTITY_DEFAULTS = {"mu_hand": 0.5, "mu_table": 0.3, "units_in": "m", "rest": "as-is"}
 
 # The per-method score columns, in the seed's order (Section V-A).
 SCORE_COLUMNS = ("sa", "sau", "da", "dau", "db", "dbu", "dc", "dcu")

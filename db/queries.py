@@ -20,6 +20,8 @@ from sqlalchemy.engine import CursorResult
 from sqlalchemy.orm import Session, selectinload
 
 from .models import (
+    OBJECT_IDENTITY,
+    OBJECT_IDENTITY_DEFAULTS,
     SCORE_COLUMNS,
     TERMINAL_STATUSES,
     Candidate,
@@ -75,11 +77,15 @@ def _rowcount(result: Any) -> int:
 def get_or_create_object(
     session: Session, *, sha256: str, mesh_bytes: bytes, mass_kg: float, mesh_format: str = "ply", **fields: Any
 ) -> tuple[Object, bool]:
-    """The object with this canonical-mesh ``sha256``, inserting it if new. Returns ``(object, created)``.
+    """The object with this identity — canonical-mesh ``sha256`` *and* ``mass_kg``, ``mu_hand``, ``mu_table``,
+    ``units_in``, ``rest`` (:data:`db.models.OBJECT_IDENTITY`; missing ones take the column defaults) — inserting it
+    if new. Returns ``(object, created)``. The same mesh with another mass, friction, units or resting rule is a new
+    object; other fields (``name`` …) of an existing object are left as they are.
 
     ``fields`` are other :class:`db.models.Object` columns (``name``, ``units_in``, ``mu_hand``, ``com_m`` …).
     """
     values = {
+        **OBJECT_IDENTITY_DEFAULTS,
         "sha256": sha256,
         "mesh_bytes": mesh_bytes,
         "mass_kg": float(mass_kg),
@@ -88,19 +94,24 @@ def get_or_create_object(
         **fields,
     }
     stmt = (
-        _insert(session, Object).values(**values).on_conflict_do_nothing(index_elements=["sha256"]).returning(Object.id)
+        _insert(session, Object)
+        .values(**values)
+        .on_conflict_do_nothing(index_elements=list(OBJECT_IDENTITY))
+        .returning(Object.id)
     )
     created = session.execute(stmt).scalar() is not None
-    obj = session.scalars(sa.select(Object).where(Object.sha256 == sha256)).one()
+    where = [getattr(Object, k) == values[k] for k in OBJECT_IDENTITY]
+    obj = session.scalars(sa.select(Object).where(*where)).one()
     return obj, created
+
+
+def objects_with_mesh(session: Session, sha256: str) -> list[Object]:
+    """Every object whose canonical mesh has this hash (one per set of physical properties), oldest first."""
+    return list(session.scalars(sa.select(Object).where(Object.sha256 == sha256).order_by(Object.id)))
 
 
 def get_object(session: Session, object_id: int) -> Object | None:
     return session.get(Object, object_id)
-
-
-def object_by_sha256(session: Session, sha256: str) -> Object | None:
-    return session.scalars(sa.select(Object).where(Object.sha256 == sha256)).one_or_none()
 
 
 # ------------------------------------------------------------------------------------------------------- hands
@@ -407,13 +418,16 @@ def write_candidate_result(
     worker: str | None = None,
     trials: Sequence[Mapping[str, Any]] = (),
     prefilter: Mapping[str, Any] | None = None,
+    record: Mapping[str, Any] | None = None,
 ) -> bool:
     """Record a candidate's evaluation once. Returns False (and changes nothing) if it was already recorded.
 
-    ``prefilter`` (the static pre-filter's verdict, JSON) is added to the candidate's ``provenance``.
+    ``prefilter`` (the static pre-filter's verdict, JSON) is added to the candidate's ``provenance``; ``record`` is
+    the executable grasp record (JSON: poses, approach, joints, the nominal trial's final state), stored as it is.
 
     ``scores`` maps method columns (``sa`` … ``dcu``, ``*_se``, ``p_success``, ``p_success_lo``/``_hi``) to values;
-    ``trials`` are optional per-trial rows (``trial_index, perturbation, b, c, c_max, a, diverged, infeasible``).
+    ``trials`` are optional per-trial rows (``trial_index, perturbation, b, c, c_max, a, diverged, infeasible`` and
+    optionally ``record``).
     The job's counters are bumped in the same transaction, so they stay exact under retries.
     """
     bad = set(scores) - set(ORDERABLE)
@@ -430,6 +444,7 @@ def write_candidate_result(
             n_infeasible=int(n_infeasible),
             failure_reason=failure_reason,
             result=dict(result) if result is not None else None,
+            record=dict(record) if record is not None else None,
             wall_time_s=wall_time_s,
             worker=worker,
             evaluated_at=utcnow(),

@@ -2,8 +2,9 @@
 
 The mesh is validated by :func:`sim.objects.load_mesh` (trimesh only, no dartpy) and its mass properties computed
 with the conventions of :func:`sim.objects.prepare_object`; the stored canonical mesh is a binary PLY in metres.
-An object is identified by the hash of its canonical mesh, so the same bytes (or the same mesh in another file
-format) give the same row.
+An object is identified by the hash of its canonical mesh *and* its physical properties (mass, the two frictions, the
+units of the file, the resting rule; :data:`db.models.OBJECT_IDENTITY`): the same bytes (or the same mesh in another
+file format) with the same properties give the same row, with another mass, friction or units a new object.
 Invalid meshes raise :class:`sim.errors.InvalidMesh` and nothing is stored.
 """
 
@@ -24,6 +25,8 @@ from sim.errors import InvalidMesh
 
 #: Canonical storage format of ``objects.mesh_bytes`` (binary PLY keeps float64 vertices exactly).
 CANONICAL_FORMAT = "ply"
+#: The resting rule of ingested objects (the mesh as given, +Z up; ``mass_properties``).
+REST = "as-is"
 
 
 @dataclass(frozen=True)
@@ -65,7 +68,7 @@ def mass_properties(mesh, mass_kg: float) -> MassProperties:
     com = np.asarray(mesh.center_mass, dtype=float).copy()
     inertia = np.asarray(mesh.moment_inertia, dtype=float) * (mass_kg / float(mesh.mass))
     inertia = 0.5 * (inertia + inertia.T)
-    return MassProperties(com=com, inertia=inertia, T_world_obj=resting_pose(mesh, com, "as-is"))
+    return MassProperties(com=com, inertia=inertia, T_world_obj=resting_pose(mesh, com, REST))
 
 
 def _check_property(name: str, value: float) -> float:
@@ -87,7 +90,8 @@ def ingest_object(
     allow_multiple_bodies: bool = False,
     parse=None,
 ) -> IngestResult:
-    """Validate ``data`` and store it as an object, or return the existing object with the same canonical mesh.
+    """Validate ``data`` and store it as an object, or return the existing object with the same canonical mesh and
+    the same mass, frictions and units (the same mesh with any of them different is stored as a new object).
 
     ``units`` is the unit of the file's coordinates (m, cm, mm, in); mass in kg; frictions are Coulomb coefficients.
     Touching or overlapping pieces are one rigid body; ``allow_multiple_bodies`` also accepts pieces farther apart.
@@ -101,15 +105,22 @@ def ingest_object(
     mu_hand = _check_property("mu_hand", mu_hand)
     mu_table = _check_property("mu_table", mu_table)
     source_sha = hashlib.sha256(data).hexdigest()
+    physical = (
+        Object.mass_kg == mass_kg,
+        Object.mu_hand == mu_hand,
+        Object.mu_table == mu_table,
+        Object.units_in == units,
+        Object.rest == REST,
+    )
     with db.session() as s:
-        known = s.scalars(sa.select(Object).where(Object.source_sha256 == source_sha, Object.units_in == units)).first()
+        known = s.scalars(sa.select(Object).where(Object.source_sha256 == source_sha, *physical)).first()
         if known is not None:
             return IngestResult(known, False)
 
     mesh = (parse or load_mesh)(data, file_type=file_type, units=units, allow_multiple_bodies=allow_multiple_bodies)
     sha = mesh_sha256(mesh)
     with db.session() as s:
-        known = s.scalars(sa.select(Object).where(Object.sha256 == sha)).first()
+        known = s.scalars(sa.select(Object).where(Object.sha256 == sha, *physical)).first()
         if known is not None:
             return IngestResult(known, False)
     props = mass_properties(mesh, mass_kg)
@@ -133,7 +144,7 @@ def ingest_object(
             mu_table=mu_table,
             com_m=props.com.tolist(),
             inertia_kgm2=props.inertia.tolist(),
-            rest="as-is",
+            rest=REST,
             T_world_obj=props.T_world_obj.tolist(),
             is_convex=bool(mesh.is_convex),
             info={"source_format": file_type},

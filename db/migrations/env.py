@@ -14,17 +14,39 @@ target_metadata = Base.metadata
 _PG_LOCK_KEY = 7_424_001
 
 
+def _sqlite_foreign_keys(connection, on: bool) -> None:
+    """``PRAGMA foreign_keys`` on the driver connection, outside any transaction (inside one it is a no-op). Alembic
+    commits each migration of a non-transactional-DDL dialect itself, so what is still open here is a read."""
+    if connection.in_transaction():
+        connection.rollback()
+    connection.connection.driver_connection.execute(f"PRAGMA foreign_keys={'ON' if on else 'OFF'}")
+
+
 def _run(connection) -> None:
-    context.configure(
-        connection=connection,
-        target_metadata=target_metadata,
-        render_as_batch=connection.dialect.name == "sqlite",
-        compare_type=True,
-    )
-    with context.begin_transaction():
-        if connection.dialect.name == "postgresql":
-            connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({_PG_LOCK_KEY})")
-        context.run_migrations()
+    # SQLite: a batch table rebuild drops the old table, which with foreign keys on fails for a table other rows
+    # refer to (jobs -> objects) or cascades (jobs -> candidates). Alembic's advice: foreign keys off while migrating,
+    # then a foreign_key_check before they go back on.
+    sqlite = connection.dialect.name == "sqlite"
+    if sqlite:
+        _sqlite_foreign_keys(connection, False)
+    try:
+        context.configure(
+            connection=connection,
+            target_metadata=target_metadata,
+            render_as_batch=sqlite,
+            compare_type=True,
+        )
+        with context.begin_transaction():
+            if connection.dialect.name == "postgresql":
+                connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({_PG_LOCK_KEY})")
+            context.run_migrations()
+        if sqlite:
+            broken = connection.exec_driver_sql("PRAGMA foreign_key_check").fetchall()
+            if broken:
+                raise RuntimeError(f"migration left rows whose foreign keys point nowhere: {broken[:5]}")
+    finally:
+        if sqlite:
+            _sqlite_foreign_keys(connection, True)
 
 
 def run_migrations_offline() -> None:

@@ -40,7 +40,11 @@ def _get_object(session, object_id: int) -> Object:
     response_model=ObjectPublic,
     dependencies=[SubmitAccess],
     responses={
-        200: {"description": "the same mesh was uploaded before: the existing object", "model": ObjectPublic},
+        200: {
+            "description": "the same mesh with the same mass, frictions and units was uploaded before: that object "
+            "(any of them different makes a new object, 201)",
+            "model": ObjectPublic,
+        },
         **problem_responses(401, 403, 413, 422),
     },
 )
@@ -79,7 +83,8 @@ def create_object(
         ),
     ] = False,
 ) -> ObjectPublic:
-    """Upload a mesh. 201 + ``Location`` for a new object, 200 with the existing object for a known mesh,
+    """Upload a mesh. 201 + ``Location`` for a new object, 200 with the existing object when the same mesh was
+    uploaded with the same mass, frictions and units (the same mesh with any of them different is a new object, 201),
     413 past the upload limit, 422 problem+json naming the defect for an invalid mesh (nothing is stored)."""
     file_type = file_type_from_name(file.filename, format)
     data = file.file.read()

@@ -94,14 +94,30 @@ def test_migrations_match_models_and_are_idempotent(database):
         assert [h.name for h in queries.list_hands(s)] == ["barrett", "parallel_jaw"]
 
 
-def test_same_mesh_is_one_object(database):
+def test_same_mesh_and_properties_is_one_object_other_properties_another(database):
+    """Identity = mesh + mass, frictions, units, resting rule: the same values give the first object back (its other
+    fields untouched), any one of them different a new object carrying the new value."""
     with database.write() as s:
         a = _object(s)
-        b, created = queries.get_or_create_object(s, sha256="ab" * 32, mesh_bytes=b"other", mass_kg=1.0)
-    assert a.id == b.id and not created
+        b, created = queries.get_or_create_object(s, sha256="ab" * 32, mesh_bytes=b"other", mass_kg=0.08, name="x")
+        assert a.id == b.id and not created and b.name == "mug" and b.mesh_bytes == b"ply-bytes"
+        made = {}
+        for field, value in (
+            ("mass_kg", 0.1),
+            ("mu_hand", 0.9),
+            ("mu_table", 0.1),
+            ("units_in", "mm"),
+            ("rest", "stable"),
+        ):
+            kwargs = {"mass_kg": 0.08, field: value}
+            obj, created = queries.get_or_create_object(s, sha256="ab" * 32, mesh_bytes=b"ply-bytes", **kwargs)
+            assert created and getattr(obj, field) == value and obj.id != a.id
+            made[field] = obj.id
+        again, created = queries.get_or_create_object(s, sha256="ab" * 32, mesh_bytes=b"ply-bytes", mass_kg=0.1)
+        assert not created and again.id == made["mass_kg"]
     with database.session() as s:
-        assert s.scalar(sa.select(sa.func.count()).select_from(queries.Object)) == 1
-        assert queries.object_by_sha256(s, "ab" * 32).mesh_bytes == b"ply-bytes"
+        assert s.scalar(sa.select(sa.func.count()).select_from(queries.Object)) == 6
+        assert [o.id for o in queries.objects_with_mesh(s, "ab" * 32)] == sorted([a.id, *made.values()])
 
 
 def test_idempotency_key_gives_one_job(database):
@@ -317,7 +333,7 @@ def test_migration_0003_adds_provenance_and_prefilter_counts_keeping_rows(databa
         assert "stopped_prefilter" not in {c["name"] for c in sa.inspect(conn).get_columns("jobs")}
         assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
     database.engine.dispose()
-    assert upgrade(database.url) == "0003" == head_revision()
+    assert upgrade(database.url) == head_revision()
     with database.write() as s:
         old = queries.list_candidates(s, job.id)
         assert [c.provenance for c in old] == [None, None]
@@ -337,3 +353,44 @@ def test_migration_0003_adds_provenance_and_prefilter_counts_keeping_rows(databa
         assert c.provenance == {"prefilter": {"passed": False, "reason": "closes on air"}}
         job = queries.get_job(s, job.id)
         assert job.stopped_prefilter == 1 and queries.job_counts(job)["stopped_prefilter"] == 1
+
+
+def test_migration_0004_keeps_objects_jobs_and_candidates_and_lets_a_mesh_have_two_objects(database):
+    """0004 ↔ 0003 with a job on the object (SQLite rebuilds ``objects`` with foreign keys off, then checks them):
+    every row survives both ways; after 0004 the same mesh with another mass is a second object and a record can be
+    stored; downgrading again refuses nothing while each mesh has one object."""
+    from db.migrate import downgrade
+
+    job, _, obj_id, hand_id = _job(database, n=2)
+    with database.write() as s:
+        queries.insert_candidates(s, job.id, _rows(obj_id, hand_id, 2))
+    downgrade(database.url, "0003")
+    with database.engine.connect() as conn:
+        assert "record" not in {c["name"] for c in sa.inspect(conn).get_columns("candidates")}
+        uniques = [u["column_names"] for u in sa.inspect(conn).get_unique_constraints("objects")]
+        assert ["sha256"] in uniques
+    database.engine.dispose()
+    assert upgrade(database.url) == head_revision()
+    with database.engine.connect() as conn:
+        assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
+        assert conn.execute(sa.text("SELECT count(*) FROM jobs WHERE object_id = :o"), {"o": obj_id}).scalar() == 1
+        if database.dialect == "sqlite":
+            assert conn.exec_driver_sql("PRAGMA foreign_key_check").fetchall() == []
+            assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+    with database.write() as s:
+        other, created = queries.get_or_create_object(s, sha256="ab" * 32, mesh_bytes=b"ply-bytes", mass_kg=0.5)
+        assert created and other.id != obj_id
+        cid = queries.list_candidates(s, job.id)[0].id
+        assert queries.write_candidate_result(
+            s,
+            cid,
+            job.id,
+            status=CandidateStatus.done,
+            scores={},
+            trials_run=1,
+            stopped_early="nominal",
+            record={"grasp": {"position_m": [0.0, 0.0, 0.1]}},
+        )
+    with database.session() as s:
+        assert queries.get_candidate(s, cid).record == {"grasp": {"position_m": [0.0, 0.0, 0.1]}}
+        assert s.get_one(Job, job.id).object_id == obj_id

@@ -96,14 +96,14 @@ def test_upload_creates_then_returns_existing(env, box_mesh):
     assert body["mass_kg"] == pytest.approx(0.08) and body["mu_hand"] == pytest.approx(0.6)
     assert body["extents_m"] == pytest.approx([0.05, 0.09, 0.14])
     assert body["is_convex"] is True
-    # Same bytes → the existing object, 200; the same mesh in centimetres → the same canonical mesh too.
-    again = _upload(client, data, name="box.stl")
+    # Same bytes and values → the existing object, 200 (object identity: tests/integration/test_object_identity.py).
+    again = _upload(client, data, name="box.stl", mu_hand="0.6")
     assert again.status_code == 200 and again.json()["id"] == body["id"]
     cm = box_mesh.copy()
     cm.apply_scale(100.0)
-    r_cm = _upload(client, _stl(cm), name="box-cm.stl", units="cm")
-    assert r_cm.status_code in (200, 201)
-    assert _n_objects(app) <= 2
+    r_cm = _upload(client, _stl(cm), name="box-cm.stl", units="cm", mu_hand="0.6")
+    assert r_cm.status_code == 201 and r_cm.json()["units_in"] == "cm"  # declared in other units: another object
+    assert _n_objects(app) == 2
     got = client.get(f"/v1/objects/{body['id']}").json()
     assert got["sha256"] == body["sha256"]
     assert client.get("/v1/objects").json()["count"] == _n_objects(app)
