@@ -49,3 +49,7 @@ TOP_N = 30
 #: one: the hand as built.
 TRIAL_PROFILES = ("default", "paper")
 PROFILE: Literal["default", "paper"] = "default"
+
+#: Store an executable record (hand pose, final joints, object-in-hand pose, contact links) for every trial, not only
+#: the candidate's nominal one (``records.per_trial``; off: a few hundred bytes per trial row).
+RECORDS_PER_TRIAL = False

@@ -34,6 +34,7 @@ from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
 from .errors import JobLimitError, job_problem
+from .records import executable_records
 from .retry import is_transient, retry_transient
 from .runtime import get_database
 from .settings import Settings, get_settings
@@ -330,11 +331,12 @@ def _evaluate_pending(
         if watch():
             break
         t0 = time.perf_counter()
+        grasp = Grasp(pose=np.asarray(pose), joints=joints)
         try:
             scores = evaluate_candidate(
                 obj,
                 hand,
-                Grasp(pose=np.asarray(pose), joints=joints),
+                grasp,
                 settings=trial_settings,
                 policy=policy,
                 rng=candidate_rng(work.seed, index),
@@ -350,7 +352,19 @@ def _evaluate_pending(
             log.exception("candidate %s/%d failed", job_id, index)
             values, what = _failure_record(exc), f"store failed candidate {job_id}/{index}"
         else:
-            values = {"status": CandidateStatus.done, **candidate_record(scores, keep_trials=settings.keep_trials)}
+            try:
+                record, trial_records = executable_records(
+                    obj, hand, grasp, trial_settings, scores, per_trial=work.spec.records.per_trial
+                )
+            except Exception:  # the scores stand without a record (the 3-D view then re-simulates)
+                log.exception("grasp record of candidate %s/%d failed", job_id, index)
+                record, trial_records = None, {}
+            values = {
+                "status": CandidateStatus.done,
+                **candidate_record(
+                    scores, keep_trials=settings.keep_trials, record=record, trial_records=trial_records
+                ),
+            }
             what = f"store candidate {job_id}/{index}"
         wall = time.perf_counter() - t0
 
@@ -399,8 +413,15 @@ def _finish_chunk(db: Database, settings: Settings, job_id: str, chunk_index: in
     return _write_retrying(db, settings, f"finish chunk {job_id}/{chunk_index}", finish)
 
 
-def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
-    """``db.queries.write_candidate_result`` keyword arguments from a ``sim.methods.MethodScores``."""
+def candidate_record(
+    scores: Any,
+    keep_trials: bool = True,
+    record: dict[str, Any] | None = None,
+    trial_records: dict[int, dict[str, Any]] | None = None,
+) -> dict[str, Any]:
+    """``db.queries.write_candidate_result`` keyword arguments from a ``sim.methods.MethodScores``; ``record`` and
+    ``trial_records`` (by trial index) are the executable records of :func:`worker.records.executable_records`."""
+    trial_records = trial_records or {}
     data = scores.to_json()
     score_cols = {k: data.get(k) for k in queries.ORDERABLE if k != "trials_run" and k in data}
     ci = data.get("p_success_ci95")
@@ -428,6 +449,7 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
                 "a": data.get("da"),
                 "diverged": getattr(nominal, "diverged", None),
                 "infeasible": bool(getattr(nominal, "infeasible", False)),
+                "record": trial_records.get(0),
             }
         )
         for t in gs.trials:
@@ -443,6 +465,7 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
                     "a": a_by_index.get(int(t.index)),
                     "diverged": t.diverged,
                     "infeasible": bool(t.infeasible),
+                    "record": trial_records.get(int(t.index)),
                 }
             )
     extra = {
@@ -462,6 +485,7 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
         "failure_reason": failure_reason,
         "result": extra,
         "trials": trials if keep_trials else [],
+        "record": record,
     }
 
 

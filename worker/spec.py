@@ -94,6 +94,14 @@ class EarlyTermination(_Group):
     )
 
 
+class Records(_Group):
+    per_trial: bool = Field(
+        defaults.RECORDS_PER_TRIAL,
+        description="also store each trial's executable record (its hand pose, final joints, final object-in-hand "
+        "pose, contact links) on its trial row; every candidate's record of its nominal trial is always stored",
+    )
+
+
 class Selection(_Group):
     rule: str = Field(defaults.SELECTION_RULE, description="order-by method | filters, e.g. 'DcU|DbU>=0.9'")
     top_n: int = Field(defaults.TOP_N, ge=1, le=100_000)
@@ -113,6 +121,7 @@ class JobSettings(_Group):
     uncertainty: Uncertainty = Field(default_factory=Uncertainty)
     early_termination: EarlyTermination = Field(default_factory=EarlyTermination)
     selection: Selection = Field(default_factory=Selection)
+    records: Records = Field(default_factory=Records)
     trial: dict[str, Any] = Field(
         default_factory=dict, description="overrides of sim.trial_settings.TrialSettings fields (SI units)"
     )

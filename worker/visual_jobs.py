@@ -2,9 +2,10 @@
 
 For every member (up to ``max_members``) it writes a GLB — the object at rest on the table with the hand at the
 pre-grasp and at the final configuration of the nominal (unperturbed) trial — and a PNG thumbnail, under the shared
-data dir (:mod:`worker.artefacts`). The final configuration is re-simulated: the nominal trial has no random input,
-so ``sim.trial.run_trial`` with the job's trial settings reproduces it (the DB stores scores, not final poses).
-Re-simulation stops after ``resim_budget_s`` of wall time; later members then show the pre-grasp only.
+data dir (:mod:`worker.artefacts`). The final configuration comes from the candidate's stored grasp record
+(:mod:`sim.grasp_record`, written at evaluation time). Only candidates evaluated before records existed are
+re-simulated: the nominal trial has no random input, so ``sim.trial.run_trial`` with the job's trial settings
+reproduces it. Re-simulation stops after ``resim_budget_s`` of wall time; later members then show the pre-grasp only.
 """
 
 from __future__ import annotations
@@ -38,6 +39,20 @@ def final_configuration(obj, hand, grasp, job_settings: dict[str, Any]) -> tuple
     return invert(np.asarray(result.object_pose_in_hand_final, float)), dict(result.final_joints)
 
 
+def recorded_final_configuration(
+    record: dict[str, Any] | None,
+) -> tuple[bool, tuple[np.ndarray, dict[str, float]] | None]:
+    """``(found, final)`` from a stored grasp record: ``found`` is False when there is no record to read (re-simulate
+    instead); ``final`` is ``(T_obj_hand, joints)`` of the nominal trial's end, or None when the record says it has no
+    end state (infeasible, diverged, or no dynamic trial ran)."""
+    if not record or "nominal" not in record:
+        return False, None
+    nominal = record["nominal"]
+    if not nominal or nominal.get("hand_pose_final") is None:
+        return True, None
+    return True, (np.asarray(nominal["hand_pose_final"]["matrix"], float), dict(nominal["final_joints"] or {}))
+
+
 def render_grasp_set_artefacts(
     job_id: str,
     db: Database,
@@ -60,7 +75,9 @@ def render_grasp_set_artefacts(
         if job is None or gs is None:
             return 0
         obj_row, hand_row = s.get_one(Object, job.object_id), s.get_one(Hand, job.hand_id)
-        members = [(rank, c.pose, c.joints) for rank, c in queries.grasp_set_members(s, gs.id, limit=max_members)]
+        members = [
+            (rank, c.pose, c.joints, c.record) for rank, c in queries.grasp_set_members(s, gs.id, limit=max_members)
+        ]
         job_settings = dict(job.settings or {})
     if not members:
         return 0
@@ -70,10 +87,10 @@ def render_grasp_set_artefacts(
     data_dir = data_dir_of(settings)
     t0 = time.monotonic()
     n = 0
-    for rank, pose, joints in members:
+    for rank, pose, joints, record in members:
         grasp = Grasp(pose=np.asarray(pose, float), joints=joints or {})
-        final = None
-        if resimulate and time.monotonic() - t0 < resim_budget_s:
+        found, final = recorded_final_configuration(record)
+        if not found and resimulate and time.monotonic() - t0 < resim_budget_s:
             try:
                 final = final_configuration(obj, hand, grasp, job_settings)
             except Exception:  # noqa: BLE001 - a picture without the final pose is still useful

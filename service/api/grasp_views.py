@@ -64,6 +64,7 @@ def grasp_public(c: Candidate, rank: int | None = None) -> GraspPublic:
         trials_run=c.trials_run,
         stopped_early=c.stopped_early,
         provenance=c.provenance,
+        record=c.record,
     )
 
 

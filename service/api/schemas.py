@@ -183,6 +183,17 @@ class GraspPublic(BaseModel):
         "contact2 / width_m (antipodal), and prefilter {passed, fingers, links, reason} once "
         "evaluated",
     )
+    record: dict[str, Any] | None = Field(
+        None,
+        description="what a planner executes, stored at evaluation time (null for grasps evaluated before records "
+        "existed): poses in the object mesh frame (m) as {matrix (4x4), position_m, quaternion_xyzw (x, y, z, w)}: "
+        "pre_grasp and grasp (T_obj_hand; pre_grasp = grasp moved approach_distance_m back along -approach), "
+        "approach_direction (unit), approach_distance_m, standoff_m (palm face to the object along the approach), "
+        "lift {direction, distance_m}, preshape, pre_grasp_joints (rad / m by joint name), pre_grasp_width_m "
+        "(parallel jaw), and nominal: the unperturbed trial's final_joints, final_width_m (jaw), "
+        "object_pose_in_hand_final (T_hand_obj), hand_pose_final (T_obj_hand), contact_links, lifted, measure_b, "
+        "measure_c, approach_stop, failure (null unless infeasible/diverged)",
+    )
 
 
 class GraspsPublic(BaseModel):

@@ -163,3 +163,92 @@ def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
             assert Image.open(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "png"))).size == (200, 200)
     finally:
         db.dispose()
+
+
+def test_render_reads_the_stored_record_instead_of_re_simulating(tmp_path, monkeypatch):
+    """A member with a grasp record: its final hand comes from the record (re-simulation would raise here), posed
+    where the record says; a member without one falls back to re-simulating."""
+    pytest.importorskip("dartpy")
+    from db.migrate import upgrade
+    from db.models import Candidate, CandidateStatus, GraspSet, GraspSetMember, Hand, Job, JobStatus, Object
+    from db.session import Database
+    from sim.grasp_record import grasp_record
+    from sim.hands import get_hand
+    from sim.objects import prepare_object
+    from sim.sampler import sample_candidates
+    from sim.trial import run_trial
+    from worker import visual_jobs
+    from worker.artefacts import read_artefact
+    from worker.settings import Settings
+
+    url = f"sqlite:///{tmp_path}/r.db"
+    upgrade(url)
+    db = Database(url)
+    settings = Settings(database_url=url, data_dir=tmp_path / "data", cache_dir=tmp_path / "cache")
+    box = make_box()
+    model = prepare_object(box, mass_kg=0.2)
+    hand = get_hand("barrett")
+    (g,) = sample_candidates(model, hand, 1, np.random.default_rng(3))
+    nominal = run_trial(model, hand, g)
+    assert not (nominal.infeasible or nominal.diverged)
+    record = grasp_record(model, hand, g, approach_distance_m=0.05, lift_height_m=0.1, nominal=nominal)
+    with db.write() as s:
+        obj = Object(sha256=model.sha256, name="box", mesh_bytes=box.export(file_type="ply"), mass_kg=0.2)
+        h = s.query(Hand).filter_by(name="barrett").one()
+        s.add(obj)
+        s.flush()
+        job = Job(object_id=obj.id, hand_id=h.id, status=JobStatus.succeeded, settings={})
+        s.add(job)
+        s.flush()
+        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=h.id, rule={"rule": "DcU"}, n_members=1)
+        s.add(gs)
+        s.flush()
+        c = Candidate(
+            job_id=job.id,
+            index=0,
+            chunk_index=0,
+            object_id=obj.id,
+            hand_id=h.id,
+            status=CandidateStatus.done,
+            px=0,
+            py=0,
+            pz=0,
+            qw=1,
+            qx=0,
+            qy=0,
+            qz=0,
+            pose=g.pose.tolist(),
+            joints=g.joints,
+            record=record,
+        )
+        s.add(c)
+        s.flush()
+        s.add(GraspSetMember(grasp_set_id=gs.id, rank=1, candidate_id=c.id))
+        job_id = job.id
+
+    def no_resimulation(*args, **kwargs):
+        raise AssertionError("re-simulated although the record has the final configuration")
+
+    monkeypatch.setattr(visual_jobs, "final_configuration", no_resimulation)
+    try:
+        assert visual_jobs.render_grasp_set_artefacts(job_id, db, settings) == 1
+        scene = trimesh.load(io.BytesIO(read_artefact(settings.data_dir, job_id, 1, "glb")), file_type="glb")
+        assert "final__palm" in set(scene.graph.nodes_geometry)
+
+        def palm_vertices(node: str) -> np.ndarray:
+            T_node, geom = scene.graph.get(node)
+            return trimesh.transform_points(scene.geometry[geom].vertices, T_node)
+
+        # The final palm is the pre-grasp palm moved from the grasp pose to the record's final hand pose.
+        T_final = np.asarray(record["nominal"]["hand_pose_final"]["matrix"])
+        W = model.T_world_obj
+        move = W @ T_final @ np.linalg.inv(g.pose) @ np.linalg.inv(W)
+        expected = trimesh.transform_points(palm_vertices("pregrasp__palm"), move)
+        assert palm_vertices("final__palm") == pytest.approx(expected, abs=1e-5)
+        found, final = visual_jobs.recorded_final_configuration(record)
+        assert found and final[1] == record["nominal"]["final_joints"]
+        assert visual_jobs.recorded_final_configuration(None) == (False, None)
+        failed = {**record, "nominal": {**record["nominal"], "hand_pose_final": None, "final_joints": None}}
+        assert visual_jobs.recorded_final_configuration(failed) == (True, None)
+    finally:
+        db.dispose()
