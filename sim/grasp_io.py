@@ -9,7 +9,10 @@ holding one such object (not in a list) is one grasp.
 **ACRONYM HDF5** — ``grasps/transforms`` (N,4,4) float64: the Franka gripper base frame in the *scaled* object mesh
 frame (+Z approach, fingers close along ±X — the same as our parallel-jaw hand frame); ``object/scale`` multiplies
 the raw mesh vertices; ``gripper/configuration`` (1,) is the opening of *each* finger in m (0.04 = fully open), so
-our ``opening`` is twice it. ``grasps/qualities/flex/object_in_gripper`` (N,) holds 0/1 success flags.
+our ``opening`` is twice it. ``grasps/qualities/flex/object_in_gripper`` (N,) holds 0/1 success flags. Files
+graspset exports (:mod:`sim.grasp_export`) add ``grasps/qualities/graspset/…`` and per-grasp ``grasps/preshape/<dof>``;
+a ``gripper/type`` of ``barrett`` means the poses are of the HERB ``hand_base`` frame, and they are read back into our
+Barrett hand frame.
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ class AcronymGrasps:
     object_file: str | None = None
     gripper_type: str | None = None
     success: np.ndarray | None = field(default=None, repr=False)  # (N,) 0/1 from object_in_gripper, if present
+    # every dataset under grasps/qualities by its path below it ("flex/object_in_gripper", "graspset/DbU", …)
+    qualities: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
 
 def is_hdf5(path: str | Path) -> bool:
@@ -118,15 +123,45 @@ def read_acronym(path: str | Path) -> AcronymGrasps:
                 joints["opening"] = 2.0 * float(cfg[0])
         key = "grasps/qualities/flex/object_in_gripper"
         success = np.asarray(fh[key][()]).astype(int) if key in fh else None
+        qualities: dict[str, np.ndarray] = {}
+        if "grasps/qualities" in fh:
+            fh["grasps/qualities"].visititems(
+                lambda name, item: (
+                    qualities.__setitem__(name, np.asarray(item[()])) if isinstance(item, h5py.Dataset) else None
+                )
+            )
+        preshape = (
+            {dof: np.asarray(fh[f"grasps/preshape/{dof}"][()], float) for dof in fh["grasps/preshape"]}
+            if "grasps/preshape" in fh
+            else {}
+        )
+    T_gripper_hand = _gripper_to_hand(gripper_type)
     grasps = []
     for i, T in enumerate(transforms):
+        per_grasp = {dof: float(v[i]) for dof, v in preshape.items() if i < len(v) and math.isfinite(v[i])}
         try:
-            grasps.append(Grasp(pose=T, joints=joints))
+            grasps.append(Grasp(pose=T @ T_gripper_hand, joints={**joints, **per_grasp}))
         except ValueError as exc:
             raise InvalidGrasp(f"{path}: grasps/transforms[{i}]: {exc}") from exc
     return AcronymGrasps(
-        grasps=grasps, object_scale=scale, object_file=object_file, gripper_type=gripper_type, success=success
+        grasps=grasps,
+        object_scale=scale,
+        object_file=object_file,
+        gripper_type=gripper_type,
+        success=success,
+        qualities=qualities,
     )
+
+
+def _gripper_to_hand(gripper_type: str | None) -> np.ndarray:
+    """Our hand frame in the frame of an ACRONYM file's ``gripper/type``: the identity for ``panda`` (ACRONYM's
+    gripper frame is our parallel-jaw hand frame) and unknown types; HERB ``hand_base`` → our Barrett hand frame."""
+    if gripper_type == "barrett":
+        from .geometry import invert
+        from .hands.barrett import T_HAND_BASE
+
+        return invert(T_HAND_BASE)
+    return np.eye(4)
 
 
 def read_grasps(path: str | Path) -> list[Grasp]:

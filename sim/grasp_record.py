@@ -66,9 +66,11 @@ def gripper_width(hand: HandSpec, joints: dict[str, float]) -> float | None:
     return float(sum(float(joints.get(j.name, 0.0)) for j in fingers))
 
 
-def palm_standoff(mesh: trimesh.Trimesh, hand: HandSpec, T_obj_hand: np.ndarray) -> float | None:
+def palm_standoff(mesh: trimesh.Trimesh | None, hand: HandSpec, T_obj_hand: np.ndarray) -> float | None:
     """Distance (m) from the palm face centre along the approach (+Z) to the first hit on ``mesh`` (object frame),
-    or None when the ray misses it."""
+    or None when the ray misses it (or there is no mesh)."""
+    if mesh is None:
+        return None
     T = np.asarray(T_obj_hand, float)
     z = T[:3, 2]
     origin = T[:3, 3] + hand.palm_z_m * z
@@ -115,19 +117,21 @@ def trial_outcome(hand: HandSpec, result: Any) -> dict[str, Any]:
 
 
 def grasp_record(
-    obj: Any,
     hand: HandSpec,
     grasp: Grasp,
     *,
+    mesh: trimesh.Trimesh | None,
+    T_world_obj: np.ndarray,
     approach_distance_m: float,
     lift_height_m: float,
     nominal: Any | None = None,
 ) -> dict[str, Any]:
-    """The executable record of one candidate (module docstring): ``obj`` is an :class:`sim.objects.ObjectModel`
-    (its ``mesh`` and ``T_world_obj``), ``nominal`` the nominal trial's result or None if none ran."""
+    """The executable record of one candidate (module docstring). ``mesh`` is the object's mesh (object frame, m;
+    None: no standoff), ``T_world_obj`` its resting pose, ``nominal`` the nominal trial's result or None if none
+    ran (then ``nominal`` is null)."""
     T = np.asarray(grasp.pose, float)
     pre_joints = {k: float(v) for k, v in hand.initial_joint_positions(grasp.joints).items()}
-    up_obj = np.asarray(obj.T_world_obj, float)[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+    up_obj = np.asarray(T_world_obj, float)[:3, :3].T @ np.array([0.0, 0.0, 1.0])
     return {
         "version": RECORD_VERSION,
         "frame": FRAME_NOTE,
@@ -136,7 +140,7 @@ def grasp_record(
         "grasp": pose_json(T),
         "approach_direction": [float(v) for v in T[:3, 2]],
         "approach_distance_m": float(approach_distance_m),
-        "standoff_m": palm_standoff(obj.mesh, hand, T),
+        "standoff_m": palm_standoff(mesh, hand, T),
         "lift": {"direction": [float(v) for v in up_obj], "distance_m": float(lift_height_m)},
         "preshape": {k: float(v) for k, v in hand.resolve_joints(grasp.joints).items()},
         "pre_grasp_joints": pre_joints,

@@ -53,3 +53,7 @@ PROFILE: Literal["default", "paper"] = "default"
 #: Store an executable record (hand pose, final joints, object-in-hand pose, contact links) for every trial, not only
 #: the candidate's nominal one (``records.per_trial``; off: a few hundred bytes per trial row).
 RECORDS_PER_TRIAL = False
+
+#: The formats a scored grasp set exports to (``GET /v1/grasp-sets/{id}?format=…``, ``graspset export``; written by
+#: ``service.exports``), the first the default.
+EXPORT_FORMATS = ("json", "csv", "acronym", "graspgen", "moveit")

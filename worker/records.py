@@ -22,9 +22,10 @@ def executable_records(
     gs = getattr(scores, "grasp_score", None)
     nominal = None if gs is None else gs.nominal
     record = grasp_record(
-        obj,
         hand,
         grasp,
+        mesh=obj.mesh,
+        T_world_obj=obj.T_world_obj,
         approach_distance_m=trial_settings.approach_distance_m,
         lift_height_m=trial_settings.lift_height_m,
         nominal=nominal,

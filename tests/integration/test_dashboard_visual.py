@@ -191,7 +191,15 @@ def test_render_reads_the_stored_record_instead_of_re_simulating(tmp_path, monke
     (g,) = sample_candidates(model, hand, 1, np.random.default_rng(3))
     nominal = run_trial(model, hand, g)
     assert not (nominal.infeasible or nominal.diverged)
-    record = grasp_record(model, hand, g, approach_distance_m=0.05, lift_height_m=0.1, nominal=nominal)
+    record = grasp_record(
+        hand,
+        g,
+        mesh=model.mesh,
+        T_world_obj=model.T_world_obj,
+        approach_distance_m=0.05,
+        lift_height_m=0.1,
+        nominal=nominal,
+    )
     with db.write() as s:
         obj = Object(sha256=model.sha256, name="box", mesh_bytes=box.export(file_type="ply"), mass_kg=0.2)
         h = s.query(Hand).filter_by(name="barrett").one()

@@ -85,10 +85,10 @@ def test_grasp_record_geometry_without_a_trial():
     from sim.grasp_record import grasp_record
 
     box = make_box((0.05, 0.09, 0.14))
-    obj = SimpleNamespace(mesh=box, T_world_obj=make_pose([0, 0, 0.07], Rotation.from_rotvec([math.pi / 2, 0, 0])))
+    T_world_obj = make_pose([0, 0, 0.07], Rotation.from_rotvec([math.pi / 2, 0, 0]))
     hand = get_hand("barrett")
     g = Grasp(make_pose([0.0, 0.0, 0.10], DOWN), {"spread": 0.5})
-    rec = grasp_record(obj, hand, g, approach_distance_m=0.05, lift_height_m=0.1, nominal=None)
+    rec = grasp_record(hand, g, mesh=box, T_world_obj=T_world_obj, approach_distance_m=0.05, lift_height_m=0.1)
     assert rec["grasp"]["matrix"] == g.pose.tolist()
     assert rec["pre_grasp"]["position_m"] == pytest.approx([0.0, 0.0, 0.15])  # 5 cm back along −approach
     assert rec["approach_direction"] == pytest.approx([0.0, 0.0, -1.0])
