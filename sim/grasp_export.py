@@ -287,7 +287,8 @@ def moveit_grasps(export: ExportSet, pre_grasp_joints: list[dict[str, float]]) -
     - ``pre_grasp_approach``: +Z of that link over the record's ``approach_distance_m`` (min = desired: the distance
       the trials approached over); ``post_grasp_retreat``: the trials' lift (world +Z, in the object frame);
       ``post_place_retreat``: back out along −Z;
-    - ``pre_grasp_posture``: every hand joint at the pre-grasp (``pre_grasp_joints[i]``, the hand's joint names);
+    - ``pre_grasp_posture``: every hand joint at the pre-grasp (``pre_grasp_joints[i]``, the hand's joint names in
+      the record's ``joint_names`` order);
       ``grasp_posture``: the nominal trial's final joints in the same order (no points when it has none);
     - ``grasp_quality``: the success probability p (DbU when p is missing); ``max_contact_force`` 0 (not limited);
       ``allowed_touch_objects``: the object.
@@ -296,7 +297,7 @@ def moveit_grasps(export: ExportSet, pre_grasp_joints: list[dict[str, float]]) -
     out = []
     for g, pre in zip(export.grasps, pre_grasp_joints, strict=True):
         rec = g.record or {}
-        names = list(pre)
+        names = [n for n in rec.get("joint_names") or sorted(pre) if n in pre]
         nominal = rec.get("nominal") or {}
         final = nominal.get("final_joints")
         approach = float(rec.get("approach_distance_m") or 0.0)

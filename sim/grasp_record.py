@@ -14,7 +14,8 @@ A grasp record (:func:`grasp_record`, one per candidate):
   ``standoff_m``: distance from the palm face centre (``HandSpec.palm_z_m`` along +Z) along the approach to the
   object surface at ``grasp`` (null when that ray misses the object);
 - ``lift``: the direction (object frame) and distance the trials lift the hand after closing (world +Z);
-- ``preshape`` (the preshape DOFs) and ``pre_grasp_joints`` (every joint by name at the start: rad / m), with
+- ``joint_names`` (the hand description's joint order: JSON objects may come back reordered, e.g. from JSONB),
+  ``preshape`` (the preshape DOFs) and ``pre_grasp_joints`` (every joint by name at the start: rad / m), with
   ``pre_grasp_width_m`` for a parallel jaw (:func:`gripper_width`);
 - ``nominal``: the nominal (unperturbed) trial's outcome (:func:`trial_outcome`): ``final_joints`` after lift and
   hold, ``final_width_m`` (jaw), ``object_pose_in_hand_final`` (``T_hand_obj``) and ``hand_pose_final``
@@ -142,6 +143,7 @@ def grasp_record(
         "approach_distance_m": float(approach_distance_m),
         "standoff_m": palm_standoff(mesh, hand, T),
         "lift": {"direction": [float(v) for v in up_obj], "distance_m": float(lift_height_m)},
+        "joint_names": list(hand.joint_names),
         "preshape": {k: float(v) for k, v in hand.resolve_joints(grasp.joints).items()},
         "pre_grasp_joints": pre_joints,
         "pre_grasp_width_m": gripper_width(hand, pre_joints),

@@ -41,6 +41,14 @@ CSV_COLUMNS = (
     "standoff_m",
     "prefilter_passed",
     "provenance",
+    "pre_grasp_px",
+    "pre_grasp_py",
+    "pre_grasp_pz",
+    "approach_distance_m",
+    "final_width_m",
+    "final_joints",
+    "contact_links",
+    "record",
 )
 
 
@@ -85,8 +93,28 @@ def _provenance_cells(prov: dict | None) -> list:
     ]
 
 
+def _record_cells(rec: dict | None) -> list:
+    """The record columns of a CSV row: the pre-grasp position (m; its orientation is the grasp's), the approach
+    distance, the nominal trial's final width (jaw), final joints and contact links, and the whole record (JSON)."""
+    if not rec:
+        return [""] * 8
+    nominal = rec.get("nominal") or {}
+    pre = (rec.get("pre_grasp") or {}).get("position_m") or ["", "", ""]
+    width = nominal.get("final_width_m")
+    final = nominal.get("final_joints")
+    return [
+        *pre,
+        rec.get("approach_distance_m", ""),
+        "" if width is None else width,
+        "" if final is None else json.dumps(final, sort_keys=True),
+        " ".join(nominal.get("contact_links") or []),
+        json.dumps(rec, sort_keys=True),
+    ]
+
+
 def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
-    """One row per grasp; position in m, quaternion (w, x, y, z), joints as a JSON object."""
+    """One row per grasp; position in m, quaternion (w, x, y, z), joints as a JSON object; the executable record's
+    main fields in their own columns and whole as JSON."""
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(CSV_COLUMNS)
@@ -111,6 +139,7 @@ def grasps_csv(grasps: Iterable[GraspPublic]) -> str:
                 g.stopped_early or "",
                 json.dumps(g.joints, sort_keys=True),
                 *_provenance_cells(g.provenance),
+                *_record_cells(g.record),
             ]
         )
     return out.getvalue()

@@ -17,8 +17,8 @@ from sim.grasp_export import (
     ExportGrasp,
     ExportSet,
     acronym_bytes,
-    gripper_frame,
     graspgen_dict,
+    gripper_frame,
     moveit_grasps,
     qualities,
     read_graspgen,
@@ -90,6 +90,7 @@ def _export(hand: str, n: int = 4) -> ExportSet:
             "trials_run": 11,
         }
         record = {
+            "joint_names": list(spec.joint_names),
             "approach_distance_m": 0.05,
             "lift": {"direction": [0.0, 0.0, 1.0], "distance_m": 0.1},
             "pre_grasp_joints": pre,
@@ -181,7 +182,7 @@ def test_moveit_round_trip(hand):
     back = read_moveit(msgs, hand)
     np.testing.assert_allclose([T for T, _ in back], _poses(export), atol=1e-12)
     assert [q for _, q in back] == [0.85, 0.85, 0.85, None]  # p where known (the fourth has neither p nor DbU)
-    names = list(get_hand(hand).initial_joint_positions({}))
+    names = list(get_hand(hand).joint_names)
     m = msgs[0]
     assert set(m) == {
         "id",
