@@ -2,7 +2,8 @@
 
 Units are SI (metres, kilograms, radians, seconds) unless a column name says otherwise. Poses are in the
 object *mesh* frame (see docs/CONTRACTS.md, "Frames"): ``T_obj_hand`` = pose of the hand frame in the object
-mesh frame. Quaternions are (w, x, y, z) with w ≥ 0.
+mesh frame. Quaternions are (w, x, y, z) with w ≥ 0 in columns; the JSON grasp records (``Candidate.record``) name
+theirs ``quaternion_xyzw`` (scalar last).
 
 Idempotency: every row a worker writes has a natural unique key (job + candidate index, candidate + trial
 index, job for a grasp set, set + rank for members), so a retried chunk can never duplicate rows.
