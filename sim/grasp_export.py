@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import io
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, BinaryIO
 
 import numpy as np
@@ -104,7 +104,6 @@ class ExportSet:
     object_com_m: list[float] | None = None
     object_inertia_kgm2: list[list[float]] | None = None
     object_volume_m3: float | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def frame_id(self) -> str:

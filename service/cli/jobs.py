@@ -128,6 +128,12 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-early-termination", action="store_true", help="run every trial of every candidate")
     p.add_argument(
+        "--records-per-trial",
+        action="store_true",
+        help="store every trial's executable record (hand pose, final joints, object-in-hand pose, contact links), "
+        "not only each candidate's nominal one (the job's records.per_trial)",
+    )
+    p.add_argument(
         "--stopping",
         choices=defaults.STOPPING_RULES,
         default=defaults.STOPPING,
@@ -252,6 +258,7 @@ def _job_spec(args: argparse.Namespace, object_id: int):
         },
         "early_termination": {"enabled": not args.no_early_termination, "stopping": args.stopping},
         "selection": {"rule": args.rule, "top_n": args.top_n},
+        "records": {"per_trial": args.records_per_trial},
     }
     if args.chunk_size:
         request["chunk_size"] = args.chunk_size

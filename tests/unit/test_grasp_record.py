@@ -97,3 +97,15 @@ def test_grasp_record_geometry_without_a_trial():
     assert rec["lift"] == {"direction": pytest.approx([0.0, 1.0, 0.0]), "distance_m": 0.1}
     assert rec["preshape"]["spread"] == 0.5 and rec["pre_grasp_joints"]["f1_spread_joint"] == pytest.approx(0.5)
     assert rec["nominal"] is None and rec["pre_grasp_width_m"] is None
+
+
+def test_generate_flag_and_job_default_for_per_trial_records():
+    from service.cli import build_parser
+    from service.cli.jobs import _job_spec
+    from worker.spec import JobSettings
+
+    parser = build_parser()
+    base = ["generate", "mug.stl", "--mass", "0.08", "--hand", "barrett"]
+    assert _job_spec(parser.parse_args(base), 1).records.per_trial is False
+    assert _job_spec(parser.parse_args([*base, "--records-per-trial"]), 1).records.per_trial is True
+    assert JobSettings.from_stored({}).records.per_trial is False  # bodies stored before the setting: off
