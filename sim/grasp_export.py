@@ -234,8 +234,9 @@ def read_graspgen(data: dict[str, Any], hand: str) -> tuple[np.ndarray, np.ndarr
         flags = np.asarray(grasps["object_in_gripper"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InvalidGrasp(f"not a GraspGen grasp file: {exc}") from exc
-    if flags.dtype != bool:
+    if flags.size and flags.dtype != bool:
         raise InvalidGrasp("GraspGen object_in_gripper must be booleans (0/1 integers would index rows)")
+    flags = flags.astype(bool)
 
     def nan(x: Any) -> Any:
         return [nan(y) for y in x] if isinstance(x, list) else (np.nan if x is None else x)
@@ -289,7 +290,8 @@ def moveit_grasps(export: ExportSet, pre_grasp_joints: list[dict[str, float]]) -
     - ``pre_grasp_posture``: every hand joint at the pre-grasp (``pre_grasp_joints[i]``, the hand's joint names in
       the record's ``joint_names`` order);
       ``grasp_posture``: the nominal trial's final joints in the same order (no points when it has none);
-    - ``grasp_quality``: the success probability p (DbU when p is missing); ``max_contact_force`` 0 (not limited);
+    - ``grasp_quality``: the success probability p (DbU when p is missing, 0 when both are); ``max_contact_force`` 0
+      (not limited);
       ``allowed_touch_objects``: the object.
     """
     frame = gripper_frame(export.hand, "moveit")
@@ -314,7 +316,7 @@ def moveit_grasps(export: ExportSet, pre_grasp_joints: list[dict[str, float]]) -
                     "header": {"frame_id": export.frame_id},
                     "pose": _pose_msg(np.asarray(g.pose, float) @ frame.T_hand_frame),
                 },
-                "grasp_quality": None if quality is None else float(quality),
+                "grasp_quality": 0.0 if quality is None else float(quality),  # a float64 field: no null
                 "pre_grasp_approach": {
                     "direction": _vector(frame.name, (0.0, 0.0, 1.0)),
                     "desired_distance": approach,

@@ -181,7 +181,7 @@ def test_moveit_round_trip(hand):
     msgs = json.loads(json.dumps(moveit_grasps(export, pre)))
     back = read_moveit(msgs, hand)
     np.testing.assert_allclose([T for T, _ in back], _poses(export), atol=1e-12)
-    assert [q for _, q in back] == [0.85, 0.85, 0.85, None]  # p where known (the fourth has neither p nor DbU)
+    assert [q for _, q in back] == [0.85, 0.85, 0.85, 0.0]  # p where known (the fourth has neither p nor DbU)
     names = list(get_hand(hand).joint_names)
     m = msgs[0]
     assert set(m) == {
@@ -213,3 +213,13 @@ def test_in_memory_hdf5_is_a_file():
     buf = io.BytesIO(acronym_bytes(_export("parallel_jaw", 2)))
     with h5py.File(buf, "r") as fh:
         assert fh["grasps/transforms"].shape == (2, 4, 4)
+
+
+def test_an_empty_grasp_set_exports_in_every_layout(tmp_path):
+    empty = ExportSet(7, "j", "barrett", "mug", "mug.ply", 0.08, [])
+    write_acronym(tmp_path / "e.h5", empty)
+    back = read_acronym(tmp_path / "e.h5")
+    assert back.grasps == [] and back.qualities["graspset/DbU_ci95"].shape == (0, 2)
+    poses, flags, _ = read_graspgen(json.loads(json.dumps(graspgen_dict(empty))), "barrett")
+    assert poses.shape == (0, 4, 4) and flags.size == 0
+    assert moveit_grasps(empty, []) == []
