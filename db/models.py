@@ -16,7 +16,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import sqlalchemy as sa
-from sqlalchemy import String, Text
+from sqlalchemy import String, Text, false
 from sqlalchemy.dialects import postgresql
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -196,6 +196,9 @@ class Job(Base):
     error: Mapped[dict[str, Any] | None]  # problem-style {"type", "title", "detail", ...}
     software_versions: Mapped[dict[str, Any] | None]
     executor: Mapped[str | None] = mapped_column(sa.String(16))  # "rq" | "local"
+    # db.keys.settings_hash / profile_of of ``settings`` (migration 0005): the planner query filters by them.
+    settings_hash: Mapped[str | None] = mapped_column(sa.String(64), index=True)
+    profile: Mapped[str | None] = mapped_column(sa.String(16))
     cancel_requested: Mapped[bool] = mapped_column(default=False)
     created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
     started_at: Mapped[datetime | None]
@@ -242,6 +245,20 @@ class Candidate(Base):
         sa.Index("ix_candidates_topn_dbu", "object_id", "hand_id", "dbu"),
         sa.Index("ix_candidates_topn_dcu", "object_id", "hand_id", "dcu"),
         sa.Index("ix_candidates_job_status", "job_id", "status"),
+        # The planner query (migration 0005): one grasp's scores across jobs, and the top-N of the newest scores.
+        sa.Index("ix_candidates_grasp_key", "object_id", "hand_id", "grasp_key", "evaluated_at"),
+        *(
+            sa.Index(
+                f"ix_candidates_latest_{col}",
+                "object_id",
+                "hand_id",
+                col,
+                "id",
+                sqlite_where=sa.text("is_latest = 1"),
+                postgresql_where=sa.text("is_latest"),
+            )
+            for col in ("dcu", "dbu", "p_success", "p_success_lo")
+        ),
     )
 
     id: Mapped[int] = mapped_column(BigId, primary_key=True)
@@ -291,6 +308,10 @@ class Candidate(Base):
     wall_time_s: Mapped[float | None]
     worker: Mapped[str | None] = mapped_column(String(200))
     evaluated_at: Mapped[datetime | None]
+    # db.keys.grasp_key of pose + joints: the same grasp in every job (migration 0005).
+    grasp_key: Mapped[str | None] = mapped_column(String(32))
+    # True on the newest evaluated ("done") row of each (object, hand, grasp_key): the planner's distinct grasps.
+    is_latest: Mapped[bool] = mapped_column(default=False, server_default=false())
 
 
 class Trial(Base):
@@ -342,6 +363,55 @@ class GraspSetMember(Base):
     candidate_id: Mapped[int] = mapped_column(BigId, sa.ForeignKey("candidates.id", ondelete="CASCADE"))
 
     candidate: Mapped[Candidate] = relationship(lazy="raise")
+
+
+class GraspFile(Base):
+    """An uploaded grasp file (our JSON or ACRONYM HDF5) whose grasps a refinement job scores as its candidates.
+
+    ``grasps`` holds the parsed grasps in file order, ``[{"pose": 4×4 T_obj_hand (m), "joints": {...},
+    "targets": {...}}]``; ``sha256`` is the hash of the uploaded bytes (the same file uploaded twice is one row).
+    ``object_scale`` is an ACRONYM file's ``object/scale`` (the poses are in the mesh frame scaled by it).
+    """
+
+    __tablename__ = "grasp_files"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    sha256: Mapped[str] = mapped_column(sa.String(64), unique=True)
+    name: Mapped[str] = mapped_column(sa.String(200), default="grasps")
+    format: Mapped[str] = mapped_column(sa.String(16))  # "json" | "acronym"
+    n_grasps: Mapped[int]
+    size_bytes: Mapped[int]
+    object_scale: Mapped[float] = mapped_column(default=1.0)
+    object_file: Mapped[str | None] = mapped_column(sa.Text)
+    gripper_type: Mapped[str | None] = mapped_column(sa.String(100))
+    grasps: Mapped[list[Any]]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class CallbackState(str, enum.Enum):
+    """A job-completion callback: ``pending`` until POSTed with a 2xx answer (``delivered``) or given up."""
+
+    pending = "pending"
+    delivered = "delivered"
+    failed = "failed"
+
+
+class JobCallback(Base):
+    """The completion callback of a job (``callback_url`` of the job body): POSTed once the job is terminal, with
+    retries and backoff (``next_attempt_at``) until a 2xx answer or ``callback_max_attempts``."""
+
+    __tablename__ = "job_callbacks"
+    __table_args__ = (sa.Index("ix_job_callbacks_due", "state", "next_attempt_at"),)
+
+    job_id: Mapped[str] = mapped_column(sa.ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    url: Mapped[str] = mapped_column(sa.Text)
+    state: Mapped[CallbackState] = mapped_column(_enum(CallbackState, "callback_state"), default=CallbackState.pending)
+    attempts: Mapped[int] = mapped_column(default=0)
+    next_attempt_at: Mapped[datetime] = mapped_column(default=utcnow)
+    last_status: Mapped[int | None]  # HTTP status of the last attempt (None: no answer)
+    last_error: Mapped[str | None] = mapped_column(sa.Text)
+    delivered_at: Mapped[datetime | None]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
 # The per-method score columns, in the seed's order (Section V-A).

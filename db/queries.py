@@ -11,25 +11,30 @@ Functions take a ``Session`` and never commit, except where the name says so; ca
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from datetime import datetime
 from typing import Any, cast
 
 import sqlalchemy as sa
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.engine import CursorResult
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import Session, aliased, selectinload
 
+from .keys import grasp_key, profile_of, settings_hash
 from .models import (
     SCORE_COLUMNS,
     TERMINAL_STATUSES,
+    CallbackState,
     Candidate,
     CandidateStatus,
     Chunk,
     ChunkStatus,
+    GraspFile,
     GraspSet,
     GraspSetMember,
     Hand,
     Job,
+    JobCallback,
     JobStatus,
     Object,
     Trial,
@@ -140,6 +145,8 @@ def create_job(
         "object_id": object_id,
         "hand_id": hand_id,
         "settings": dict(settings),
+        "settings_hash": settings_hash(settings),
+        "profile": profile_of(settings),
         "seed": int(seed),
         "chunk_size": int(chunk_size),
         "status": JobStatus.queued.value,
@@ -354,10 +361,12 @@ def chunk_status_counts(session: Session, job_id: str) -> dict[str, int]:
 def insert_candidates(session: Session, job_id: str, rows: Iterable[Mapping[str, Any]]) -> int:
     """Insert planned candidates (idempotent on ``(job_id, index)``); returns how many rows were new.
 
-    Each row: ``index, chunk_index, object_id, hand_id, px…qz, pose (4×4 list), joints (dict)``.
+    Each row: ``index, chunk_index, object_id, hand_id, px…qz, pose (4×4 list), joints (dict)``; ``grasp_key``
+    (:func:`db.keys.grasp_key`) is filled in from pose and joints.
     """
     rows = [
         {
+            "grasp_key": grasp_key(r["pose"], r.get("joints")),
             **r,
             "job_id": job_id,
             "status": CandidateStatus.pending.value,
@@ -446,6 +455,8 @@ def write_candidate_result(
         session.execute(
             _insert(session, Trial).on_conflict_do_nothing(index_elements=["candidate_id", "trial_index"]), trial_rows
         )
+    if status == CandidateStatus.done:
+        mark_latest_score(session, candidate_id)
     failed = status == CandidateStatus.failed or stopped_early == "infeasible"
     dropped_perturbed = stopped_early in DROPPED_AFTER_PERTURBED_TRIALS
     kept = stopped_early is None or stopped_early in ACCEPTED_EARLY
@@ -469,6 +480,36 @@ def write_candidate_result(
         )
     )
     return True
+
+
+def mark_latest_score(session: Session, candidate_id: int) -> None:
+    """Make ``is_latest`` true on the newest evaluated row of this candidate's grasp (object, hand, ``grasp_key``)
+    and false on the others. On PostgreSQL a transaction-scoped advisory lock on the key serialises two jobs that
+    finish the same grasp at once (SQLite has one writer anyway), so a grasp never has two newest rows."""
+    c = session.get_one(Candidate, candidate_id)
+    if c.grasp_key is None:
+        return
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(sa.text("SELECT pg_advisory_xact_lock(:k)"), {"k": int(c.grasp_key[:15], 16)})
+    same = (Candidate.object_id == c.object_id, Candidate.hand_id == c.hand_id, Candidate.grasp_key == c.grasp_key)
+    head = session.scalar(
+        sa.select(Candidate.id)
+        .where(*same, Candidate.status == CandidateStatus.done)
+        .order_by(Candidate.evaluated_at.desc(), Candidate.id.desc())
+        .limit(1)
+    )
+    session.execute(
+        sa.update(Candidate)
+        .where(*same, Candidate.is_latest == sa.true(), Candidate.id != head)
+        .values(is_latest=False)
+        .execution_options(synchronize_session=False)
+    )
+    session.execute(
+        sa.update(Candidate)
+        .where(Candidate.id == head)
+        .values(is_latest=True)
+        .execution_options(synchronize_session=False)
+    )
 
 
 def get_candidate(session: Session, candidate_id: int) -> Candidate | None:
@@ -578,6 +619,108 @@ def mark_job_succeeded(session: Session, job_id: str) -> bool:
 
 
 # ----------------------------------------------------------------------------------------------- planner query
+@dataclass(frozen=True)
+class PlannerPage:
+    """One page of the planner query: ``rows`` (best first), the ``total`` matching over all pages, and the jobs
+    the rows come from (by id, for their provenance: seed, settings hash, profile, software versions)."""
+
+    rows: list[Candidate]
+    total: int
+    jobs: dict[str, Job]
+
+
+def planner_query(
+    session: Session,
+    object_id: int,
+    hand_id: int,
+    *,
+    order_by: str = "dcu",
+    min_scores: Mapping[str, float] | None = None,
+    job_id: str | None = None,
+    profile: str | None = None,
+    settings_hash: str | None = None,
+    distinct: bool = True,
+    limit: int = 30,
+    offset: int = 0,
+    after: tuple[float, int] | None = None,
+    with_total: bool = True,
+) -> PlannerPage:
+    """The best evaluated grasps of an object for a hand, ``order_by`` descending (ties: newer row first).
+
+    * ``min_scores``: keep rows with ``column >= value`` for each entry (e.g. ``{"dbu": 0.9, "p_success_lo": 0.8}``).
+    * Which scores count: ``job_id`` takes that job's rows only (every row of it); otherwise, with ``distinct``
+      (the default), one row per distinct grasp (``grasp_key``): its newest score — over all jobs, or over the jobs
+      of ``profile`` / ``settings_hash`` when given. The thresholds apply to that newest score.
+    * Pages: ``limit`` rows after ``offset`` rows, or after the keyset ``after = (order value, candidate id)`` of
+      the last row of the previous page (a cursor: stable while rows are added). ``total`` counts every match.
+
+    Without a job filter the newest scores come from the ``is_latest`` flags and the partial indexes
+    ``ix_candidates_latest_<col>`` (dcu, dbu, p_success, p_success_lo), so a top-N reads N index entries; with
+    ``profile`` / ``settings_hash`` each row is checked for a newer one in scope (``ix_candidates_grasp_key``).
+    Rows whose ordering score is NULL are left out.
+    """
+    if order_by not in ORDERABLE:
+        raise ValueError(f"order_by must be one of {ORDERABLE}")
+    col = getattr(Candidate, order_by)
+    conds: list[Any] = [
+        Candidate.object_id == object_id,
+        Candidate.hand_id == hand_id,
+        Candidate.status == CandidateStatus.done,
+        col.is_not(None),
+    ]
+    for name, value in (min_scores or {}).items():
+        if name not in ORDERABLE:
+            raise ValueError(f"filter column must be one of {ORDERABLE}")
+        conds.append(getattr(Candidate, name) >= float(value))
+    scoped = job_id is None and (profile is not None or settings_hash is not None)
+    if job_id is not None:
+        conds.append(Candidate.job_id == job_id)
+    elif scoped:
+        conds += _job_scope(Job, profile, settings_hash)
+        if distinct:
+            newer, newer_job = aliased(Candidate), aliased(Job)
+            conds.append(
+                ~sa.exists()
+                .where(
+                    newer.object_id == Candidate.object_id,
+                    newer.hand_id == Candidate.hand_id,
+                    newer.grasp_key == Candidate.grasp_key,
+                    newer.status == CandidateStatus.done,
+                    sa.tuple_(newer.evaluated_at, newer.id) > sa.tuple_(Candidate.evaluated_at, Candidate.id),
+                    newer_job.id == newer.job_id,
+                    *_job_scope(newer_job, profile, settings_hash),
+                )
+                .correlate(Candidate)
+            )
+    elif distinct:
+        conds.append(Candidate.is_latest == sa.true())
+
+    def base(stmt):
+        stmt = stmt.where(*conds)
+        return stmt.join(Job, Job.id == Candidate.job_id) if scoped else stmt
+
+    page = base(sa.select(Candidate))
+    if after is not None:
+        page = page.where(
+            sa.tuple_(col, Candidate.id) < sa.tuple_(sa.literal(float(after[0])), sa.literal(int(after[1])))
+        )
+    page = page.order_by(col.desc(), Candidate.id.desc()).limit(int(limit)).offset(int(offset))
+    rows = list(session.scalars(page))
+    total = int(session.scalar(base(sa.select(sa.func.count()).select_from(Candidate))) or 0) if with_total else -1
+    ids = {c.job_id for c in rows}
+    jobs = {j.id: j for j in session.scalars(sa.select(Job).where(Job.id.in_(ids)))} if ids else {}
+    return PlannerPage(rows=rows, total=total, jobs=jobs)
+
+
+def _job_scope(job: Any, profile: str | None, settings_hash_: str | None) -> list[Any]:
+    out = []
+    if profile is not None:
+        out.append(job.profile == profile)
+    if settings_hash_ is not None:
+        out.append(job.settings_hash == settings_hash_)
+    return out
+
+
 def top_grasps(
     session: Session,
     object_id: int,
@@ -587,31 +730,105 @@ def top_grasps(
     min_scores: Mapping[str, float] | None = None,
     limit: int = 30,
     job_id: str | None = None,
-    descending: bool = True,
 ) -> list[Candidate]:
-    """The best evaluated grasps of an object for a hand: filter ``column >= value`` for each of ``min_scores``
-    (e.g. ``{"dbu": 0.9}``), order by ``order_by`` (a method column such as ``"dcu"``), at most ``limit`` rows.
-
-    Backed by the ``(object_id, hand_id, dbu|dcu)`` indexes. ``hand`` is a hand id or name; ``job_id`` restricts
-    the search to one job. Candidates whose ordering score is NULL are left out.
-    """
-    if order_by not in ORDERABLE:
-        raise ValueError(f"order_by must be one of {ORDERABLE}")
+    """The rows of the first page of :func:`planner_query`; ``hand`` is a hand id or name ([] for an unknown
+    hand)."""
     hand_id = hand if isinstance(hand, int) else session.scalar(sa.select(Hand.id).where(Hand.name == hand))
     if hand_id is None:
         return []
-    col = getattr(Candidate, order_by)
-    stmt = sa.select(Candidate).where(
-        Candidate.object_id == object_id,
-        Candidate.hand_id == hand_id,
-        Candidate.status == CandidateStatus.done,
-        col.is_not(None),
+    return planner_query(
+        session,
+        object_id,
+        hand_id,
+        order_by=order_by,
+        min_scores=min_scores,
+        limit=limit,
+        job_id=job_id,
+        with_total=False,
+    ).rows
+
+
+# ------------------------------------------------------------------------------------------------- grasp files
+def get_or_create_grasp_file(session: Session, *, sha256: str, **fields: Any) -> tuple[GraspFile, bool]:
+    """The grasp file with these uploaded bytes' ``sha256``, inserting it if new. Returns ``(row, created)``."""
+    stmt = (
+        _insert(session, GraspFile)
+        .values(sha256=sha256, created_at=utcnow(), **fields)
+        .on_conflict_do_nothing(index_elements=["sha256"])
+        .returning(GraspFile.id)
     )
-    for name, value in (min_scores or {}).items():
-        if name not in ORDERABLE:
-            raise ValueError(f"filter column must be one of {ORDERABLE}")
-        stmt = stmt.where(getattr(Candidate, name) >= float(value))
-    if job_id is not None:
-        stmt = stmt.where(Candidate.job_id == job_id)
-    stmt = stmt.order_by(col.desc() if descending else col.asc(), Candidate.id).limit(int(limit))
+    created = session.execute(stmt).scalar() is not None
+    return session.scalars(sa.select(GraspFile).where(GraspFile.sha256 == sha256)).one(), created
+
+
+def get_grasp_file(session: Session, grasp_file_id: int) -> GraspFile | None:
+    return session.get(GraspFile, grasp_file_id)
+
+
+# --------------------------------------------------------------------------------------------------- callbacks
+def create_callback(session: Session, job_id: str, url: str) -> None:
+    """Register the job's completion callback (idempotent)."""
+    session.execute(
+        _insert(session, JobCallback)
+        .values(
+            job_id=job_id,
+            url=url,
+            state=CallbackState.pending.value,
+            attempts=0,
+            next_attempt_at=utcnow(),
+            created_at=utcnow(),
+        )
+        .on_conflict_do_nothing(index_elements=["job_id"])
+    )
+
+
+def get_callback(session: Session, job_id: str) -> JobCallback | None:
+    return session.get(JobCallback, job_id)
+
+
+def due_callbacks(session: Session, now: datetime, limit: int = 20) -> list[JobCallback]:
+    """Pending callbacks of terminal jobs whose next attempt is due, oldest first."""
+    stmt = (
+        sa.select(JobCallback)
+        .join(Job, Job.id == JobCallback.job_id)
+        .where(
+            JobCallback.state == CallbackState.pending,
+            JobCallback.next_attempt_at <= now,
+            Job.status.in_(TERMINAL_STATUSES),
+        )
+        .order_by(JobCallback.next_attempt_at)
+        .limit(limit)
+    )
     return list(session.scalars(stmt))
+
+
+def claim_callback(session: Session, job_id: str, attempts: int, lease_until: datetime) -> bool:
+    """Take attempt ``attempts + 1`` of a pending callback (a guarded UPDATE: one dispatcher wins), pushing its next
+    attempt to ``lease_until`` in case this one dies. True if this caller has it."""
+    res = session.execute(
+        sa.update(JobCallback)
+        .where(
+            JobCallback.job_id == job_id,
+            JobCallback.state == CallbackState.pending,
+            JobCallback.attempts == attempts,
+        )
+        .values(attempts=attempts + 1, next_attempt_at=lease_until)
+    )
+    return _rowcount(res) == 1
+
+
+def record_callback_attempt(
+    session: Session,
+    job_id: str,
+    *,
+    state: CallbackState,
+    status: int | None,
+    error: str | None,
+    next_attempt_at: datetime | None = None,
+) -> None:
+    values: dict[str, Any] = {"state": state, "last_status": status, "last_error": error}
+    if next_attempt_at is not None:
+        values["next_attempt_at"] = next_attempt_at
+    if state == CallbackState.delivered:
+        values["delivered_at"] = utcnow()
+    session.execute(sa.update(JobCallback).where(JobCallback.job_id == job_id).values(**values))

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import base64
+import binascii
 import functools
+import hashlib
 import io
+import json
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -16,7 +20,7 @@ from service.api.deps import DatabaseDep, IdPath, OffsetQuery, SessionDep
 from service.api.grasp_views import grasp_public
 from service.api.mesh_parse import parse_bounded
 from service.api.problems import ProblemError, problem_responses
-from service.api.schemas import GraspsPublic, ObjectPublic, ObjectsPublic
+from service.api.schemas import GraspsPublic, ObjectPublic, ObjectsPublic, PlannerGraspPublic
 from service.api.security import ReadAccess, SubmitAccess
 from service.ingest import file_type_from_name, ingest_object
 from service.views import object_public
@@ -161,9 +165,27 @@ def planner_query(
         float | None, Query(ge=0, le=1, description="keep grasps whose p_success 95 % interval starts at or above this")
     ] = None,
     order_by: Annotated[Literal[ORDERABLE], Query(description="score to order by, best first")] = "dcu",  # type: ignore[valid-type]
+    job_id: Annotated[
+        str | None,
+        Query(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$", description="only this job's scores"),
+    ] = None,
+    profile: Annotated[
+        Literal["default", "paper"] | None, Query(description="only scores of jobs with this trial-settings profile")
+    ] = None,
+    settings_hash: Annotated[
+        str | None,
+        Query(pattern=r"^[0-9a-f]{64}$", description="only scores of jobs with these scoring settings (settings_hash)"),
+    ] = None,
+    distinct: Annotated[
+        bool, Query(description="one row per distinct grasp (its newest score); false: every evaluation")
+    ] = True,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 30,
+    offset: OffsetQuery = 0,
+    cursor: Annotated[str | None, Query(max_length=500, description="next_cursor of the previous page")] = None,
 ) -> GraspsPublic:
-    """The planner query: the best evaluated grasps of an object for a hand over all its jobs, best first."""
+    """The planner query: the best evaluated grasps of an object for a hand, best first, one row per distinct grasp
+    (its newest score over all jobs, or over the jobs of ``profile`` / ``settings_hash``; ``job_id`` takes one
+    job's scores), with the provenance of each score. Pages: ``offset`` + ``limit``, or ``cursor``."""
     _get_object(session, object_id)
     hand_row = session.scalars(sa.select(Hand).where(Hand.name == hand)).first()
     if hand_row is None:
@@ -173,5 +195,59 @@ def planner_query(
         for k, v in (("dbu", min_dbu), ("dcu", min_dcu), ("p_success", min_success), ("p_success_lo", min_success_lo))
         if v is not None
     }
-    rows = queries.top_grasps(session, object_id, hand_row.id, order_by=order_by, min_scores=mins, limit=limit)
-    return GraspsPublic(data=[grasp_public(c) for c in rows], count=len(rows))
+    scope = [object_id, hand, order_by, sorted(mins.items()), job_id, profile, settings_hash, distinct]
+    fingerprint = hashlib.sha256(json.dumps(scope).encode()).hexdigest()[:16]
+    after = _decode_cursor(cursor, fingerprint) if cursor else None
+    if after is not None and offset:
+        raise ProblemError(422, "bad-cursor", "give either cursor or offset, not both")
+    page = queries.planner_query(
+        session,
+        object_id,
+        hand_row.id,
+        order_by=order_by,
+        min_scores=mins,
+        job_id=job_id,
+        profile=profile,
+        settings_hash=settings_hash,
+        distinct=distinct,
+        limit=limit,
+        offset=offset,
+        after=after,
+    )
+    data = [_planner_row(c, page.jobs[c.job_id], hand) for c in page.rows]
+    next_cursor = None
+    if len(page.rows) == limit:
+        last = page.rows[-1]
+        next_cursor = _encode_cursor(getattr(last, order_by), last.id, fingerprint)
+    return GraspsPublic(data=data, count=page.total, limit=limit, offset=offset, next_cursor=next_cursor)
+
+
+def _planner_row(c, job, hand: str) -> PlannerGraspPublic:
+    return PlannerGraspPublic(
+        **grasp_public(c).model_dump(),
+        object_id=c.object_id,
+        hand=hand,
+        grasp_key=c.grasp_key,
+        evaluated_at=c.evaluated_at,
+        seed=job.seed,
+        settings_hash=job.settings_hash,
+        profile=job.profile,
+        software_versions=job.software_versions,
+    )
+
+
+def _encode_cursor(value: float, candidate_id: int, fingerprint: str) -> str:
+    raw = json.dumps({"v": value, "i": candidate_id, "f": fingerprint}, separators=(",", ":")).encode()
+    return base64.urlsafe_b64encode(raw).decode().rstrip("=")
+
+
+def _decode_cursor(cursor: str, fingerprint: str) -> tuple[float, int]:
+    """``(order value, candidate id)`` of a cursor made for the same query; 422 ``bad-cursor`` otherwise."""
+    try:
+        data = json.loads(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)))
+        value, cid, fp = float(data["v"]), int(data["i"]), str(data["f"])
+    except (ValueError, TypeError, KeyError, binascii.Error) as exc:
+        raise ProblemError(422, "bad-cursor", "the cursor is not one this API returned") from exc
+    if fp != fingerprint:
+        raise ProblemError(422, "bad-cursor", "the cursor belongs to a query with other parameters")
+    return value, cid

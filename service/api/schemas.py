@@ -185,9 +185,33 @@ class GraspPublic(BaseModel):
     )
 
 
+class PlannerGraspPublic(GraspPublic):
+    """A planner-query row: the grasp with its newest score and where that score comes from."""
+
+    object_id: int
+    hand: str
+    grasp_key: str | None = Field(
+        None, description="identity of the grasp across jobs: pose and joints rounded to 1e-6, hashed"
+    )
+    evaluated_at: datetime | None = Field(None, description="when this score was written")
+    seed: int = Field(description="the job seed; candidate i's trials use numpy default_rng([seed, i])")
+    settings_hash: str | None = Field(
+        None, description="sha256 of the job's scoring settings (profile, trial, uncertainty, early_termination)"
+    )
+    profile: str | None = Field(None, description="the job's trial-settings profile")
+    software_versions: dict[str, Any] | None = Field(
+        None, description="versions of graspset and its physics stack that submitted and ran the job"
+    )
+
+
 class GraspsPublic(BaseModel):
-    data: list[GraspPublic]
-    count: int
+    """A page of the planner query."""
+
+    data: list[PlannerGraspPublic]
+    count: int = Field(description="rows matching the query over all pages")
+    limit: int
+    offset: int
+    next_cursor: str | None = Field(None, description="pass as cursor= for the next page; null on the last page")
 
 
 class GraspSetPublic(BaseModel):

@@ -317,7 +317,7 @@ def test_migration_0003_adds_provenance_and_prefilter_counts_keeping_rows(databa
         assert "stopped_prefilter" not in {c["name"] for c in sa.inspect(conn).get_columns("jobs")}
         assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
     database.engine.dispose()
-    assert upgrade(database.url) == "0003" == head_revision()
+    assert upgrade(database.url) == head_revision()
     with database.write() as s:
         old = queries.list_candidates(s, job.id)
         assert [c.provenance for c in old] == [None, None]
