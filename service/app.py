@@ -19,7 +19,7 @@ from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html, get_swagge
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from service.api import grasp_sets, hands, health, jobs, objects
+from service.api import grasp_files, grasp_sets, hands, health, jobs, objects
 from service.api.problems import install_problem_handlers
 from service.api.security import ApiKeys
 from service.api.upload_limit import UploadLimitMiddleware
@@ -78,9 +78,13 @@ def create_app(
         app.state.db = db
         app.state.executor = _make_executor(settings) if own_executor else executor
         reaper = _start_reaper(settings, app.state.executor)
+        from service.callbacks import CallbackDispatcher
+
+        callbacks = CallbackDispatcher(db, settings).start()
         try:
             yield
         finally:
+            callbacks.stop()
             if reaper is not None:
                 reaper.stop()
             if own_executor:
@@ -106,7 +110,7 @@ def create_app(
     app.add_middleware(
         UploadLimitMiddleware,
         max_bytes=settings.max_upload_bytes,
-        prefixes=("/v1/objects",),
+        prefixes=("/v1/objects", "/v1/grasp-files"),
         max_other_bytes=getattr(settings, "max_json_bytes", None),
     )
     trusted = tuple(getattr(settings, "trusted_proxies", ()) or ())
@@ -122,7 +126,7 @@ def create_app(
         secret=secret.get_secret_value() if secret is not None and hasattr(secret, "get_secret_value") else secret,
         ttl_s=getattr(settings, "session_ttl_s", 12 * 3600),
     )
-    for module in (health, objects, jobs, grasp_sets, hands):
+    for module in (health, objects, grasp_files, jobs, grasp_sets, hands):
         app.include_router(module.router)
     _install_docs(app)
     if dashboard:

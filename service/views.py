@@ -170,6 +170,16 @@ def job_detail(session: Session, job_id: str) -> JobPublic:
             for rank, c in queries.grasp_set_members(session, row.grasp_set_id, limit=MAX_SELECTED)
         ]
     out.explanation = explain_job(session, row.job)
+    cb = queries.get_callback(session, job_id)
+    if cb is not None:
+        out.callback = {
+            "url": cb.url,
+            "state": getattr(cb.state, "value", cb.state),
+            "attempts": cb.attempts,
+            "last_status": cb.last_status,
+            "last_error": cb.last_error,
+            "delivered_at": cb.delivered_at.isoformat() if cb.delivered_at else None,
+        }
     return out
 
 

@@ -20,10 +20,18 @@ from db import queries
 from db.models import Job, JobStatus
 from db.session import Database
 
-from .errors import IdempotencyKeyReused, JobFinished, JobLimitError, JobNotFound, UnknownHand, UnknownObject
+from .errors import (
+    IdempotencyKeyReused,
+    JobFinished,
+    JobLimitError,
+    JobNotFound,
+    UnknownGraspFile,
+    UnknownHand,
+    UnknownObject,
+)
 from .executors import Executor, LocalExecutor, RQExecutor
 from .settings import Settings, get_settings
-from .spec import JobSpec, submitted_settings
+from .spec import JobSpec, check_callback_url, check_grasps_for_hand, submitted_settings
 from .versions import software_versions
 
 __all__ = [
@@ -63,11 +71,23 @@ def create_job(
 
     With an ``idempotency_key`` seen before and the same body, the existing job is returned and ``created`` is False
     (also when a concurrent request with that key committed first); with another body it is
-    :class:`IdempotencyKeyReused`. Raises ``pydantic.ValidationError`` for a malformed body, :class:`JobLimitError`,
-    :class:`UnknownObject`, :class:`UnknownHand`.
+    :class:`IdempotencyKeyReused`. A refinement job (``grasp_file``) gets ``sampling.n_candidates`` = the grasps it
+    takes from the file. Raises ``pydantic.ValidationError`` for a malformed body, :class:`JobLimitError` (and its
+    :class:`GraspsDoNotFitHand`), :class:`UnknownObject`, :class:`UnknownHand`, :class:`UnknownGraspFile`,
+    :class:`CallbackNotAllowed`.
     """
     settings = settings or get_settings()
     spec = request if isinstance(request, JobSpec) else JobSpec.model_validate(dict(request))
+    if spec.callback_url is not None:
+        check_callback_url(spec.callback_url, list(settings.callback_allowed_hosts))
+    if spec.grasp_file is not None:
+        with database.session() as s:
+            grasp_file = queries.get_grasp_file(s, spec.grasp_file.id)
+            if grasp_file is None:
+                raise UnknownGraspFile(f"no grasp file with id {spec.grasp_file.id}")
+            grasps = grasp_file.grasps[: spec.grasp_file.limit]
+            check_grasps_for_hand(spec.hand, grasp_file.format, grasps)
+        spec = spec.with_candidates(len(grasps))
     spec.check(settings)  # JobLimitError before anything is stored
     try:
         job, created = _insert_job(database, spec, idempotency_key, settings, executor_kind)
@@ -91,7 +111,7 @@ def _insert_job(
         hand = queries.get_hand(s, spec.hand)
         if hand is None:
             raise UnknownHand(f"unknown hand {spec.hand!r}")
-        return queries.create_job(
+        job, created = queries.create_job(
             s,
             object_id=spec.object_id,
             hand_id=hand.id,
@@ -104,6 +124,9 @@ def _insert_job(
             software_versions=software_versions(),
             executor=executor_kind,
         )
+        if created and spec.callback_url is not None:
+            queries.create_callback(s, job.id, spec.callback_url)
+        return job, created
 
 
 def submit(

@@ -90,6 +90,24 @@ class JobLimitError(AppError, ValueError):
         return {"errors": self.errors}
 
 
+class UnknownGraspFile(AppError, LookupError):
+    """The refinement job names a grasp file id that is not in the database."""
+
+    status, slug, hint = 422, "unknown-grasp-file", "upload it with POST /v1/grasp-files"
+
+
+class GraspsDoNotFitHand(JobLimitError):
+    """The grasps of a refinement job's file cannot be run with its hand (``errors`` lists each grasp)."""
+
+    status, slug, title = 422, "grasps-do-not-fit-hand", "The grasp file does not fit the hand"
+
+
+class CallbackNotAllowed(AppError, ValueError):
+    """The job's ``callback_url`` is malformed or its host is not in the configured allow-list."""
+
+    status, slug, title = 422, "callback-url-not-allowed", "Callback URL not allowed"
+
+
 def job_problem(title: str, status: int, detail: str) -> dict[str, Any]:
     """The problem-shaped ``jobs.error`` the worker stores when it fails a job (``type`` is ``about:blank``: the
     title says what happened; ``status`` is the HTTP status the failure would have had at submit time)."""

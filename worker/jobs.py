@@ -159,12 +159,15 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         hand_name = hand_row.name
         obj = load_object_model(obj_row, settings)
     hand = get_hand(hand_name)
-    rng = np.random.default_rng(int(seed))
     summary: dict[str, Any] = {}
-    pool = sample_candidate_pool(obj, hand, n, rng, spec.sampler_settings(), summary=summary)
+    if spec.grasp_file is not None:  # a refinement job: the file's grasps in file order
+        items = _grasp_file_items(db, spec, summary)
+    else:
+        rng = np.random.default_rng(int(seed))
+        pool = sample_candidate_pool(obj, hand, n, rng, spec.sampler_settings(), summary=summary)
+        items = [(c.grasp, c.provenance()) for c in pool]
     rows = []
-    for i, c in enumerate(pool):
-        g = c.grasp
+    for i, (g, provenance) in enumerate(items):
         p, q = pose_to_pos_quat(g.pose)
         rows.append(
             {
@@ -181,7 +184,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
                 "qz": float(q[3]),
                 "pose": g.pose.tolist(),
                 "joints": dict(g.joints),
-                "provenance": c.provenance(),
+                "provenance": provenance,
             }
         )
     n_samples = spec.uncertainty.n_samples
@@ -204,6 +207,37 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         hand_row = s.get_one(Hand, hand_id)
         if not hand_row.joint_names:
             hand_row.joint_names = list(hand.preshape_dofs)
+
+
+def _grasp_file_items(db: Database, spec: JobSettings, summary: dict[str, Any]) -> list[tuple[Any, dict[str, Any]]]:
+    """``(Grasp, provenance)`` of a refinement job's grasp file, in file order (the first ``limit``); per-grasp
+    ``targets`` travel in the provenance."""
+    from sim.grasp import Grasp
+
+    ref = spec.grasp_file
+    assert ref is not None
+    with db.session() as s:
+        row = queries.get_grasp_file(s, ref.id)
+        if row is None:
+            raise LookupError(f"grasp file {ref.id} is gone")
+        entries, name, fmt = row.grasps[: ref.limit], row.name, row.format
+    summary.update(
+        {"method": "grasp_file", "grasp_file_id": ref.id, "requested": len(entries), "returned": len(entries)}
+    )
+    items = []
+    for i, e in enumerate(entries):
+        g = Grasp.from_json(e)
+        prov: dict[str, Any] = {
+            "sampler": "grasp_file",
+            "grasp_file_id": ref.id,
+            "file": name,
+            "format": fmt,
+            "file_index": i,
+        }
+        if g.targets:
+            prov["targets"] = dict(g.targets)
+        items.append((g, prov))
+    return items
 
 
 # -------------------------------------------------------------------------------------------------------- chunk
@@ -235,7 +269,8 @@ class _ChunkWork:
 
     start: int
     stop: int
-    pending: list[tuple[int, int, Any, dict[str, Any]]]  # (candidate id, index, pose T_obj_hand (4×4, m), joints)
+    # (candidate id, index, pose T_obj_hand (4×4, m), joints, targets (a grasp file's; else empty))
+    pending: list[tuple[int, int, Any, dict[str, Any], dict[str, Any]]]
     object_row: Object
     hand_name: str
     spec: JobSettings
@@ -286,7 +321,7 @@ def _claim_chunk(db: Database, job_id: str, chunk_index: int, worker: str) -> _C
         if chunk is None:
             return "already-done"
         pending = [
-            (c.id, c.index, c.pose, c.joints)
+            (c.id, c.index, c.pose, c.joints, (c.provenance or {}).get("targets") or {})
             for c in queries.chunk_candidates(s, job_id, chunk.start, chunk.stop)
             if CandidateStatus(c.status) == CandidateStatus.pending
         ]
@@ -326,7 +361,7 @@ def _evaluate_pending(
         *_timeout_exceptions(),
     )
     evaluated = 0
-    for cand_id, index, pose, joints in work.pending:
+    for cand_id, index, pose, joints, targets in work.pending:
         if watch():
             break
         t0 = time.perf_counter()
@@ -334,7 +369,7 @@ def _evaluate_pending(
             scores = evaluate_candidate(
                 obj,
                 hand,
-                Grasp(pose=np.asarray(pose), joints=joints),
+                Grasp(pose=np.asarray(pose), joints=joints, targets=targets),
                 settings=trial_settings,
                 policy=policy,
                 rng=candidate_rng(work.seed, index),

@@ -156,6 +156,24 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = 8000
 
+    # --- job-completion callbacks (callback_url of a job body; delivered by the API process)
+    callback_allowed_hosts: list[str] = Field(
+        default_factory=list,
+        description="hosts a job's callback_url may name (exact, or '*.example.org' for its subdomains); empty = "
+        "callbacks refused at submit",
+    )
+    callback_max_attempts: int = Field(8, ge=1, description="POST attempts of a callback before it is given up")
+    callback_backoff_base_s: float = Field(
+        1.0, ge=0, description="wait before the second attempt (s); doubles per attempt, full jitter"
+    )
+    callback_backoff_cap_s: float = Field(300.0, ge=0, description="largest wait between callback attempts (s)")
+    callback_timeout_s: float = Field(10.0, gt=0, description="HTTP timeout of one callback POST (s)")
+    callback_poll_interval_s: float = Field(1.0, gt=0, description="how often the API looks for callbacks due (s)")
+    callback_secret: SecretStr | None = Field(
+        None,
+        description="if set, each callback carries X-Graspset-Signature: sha256=<HMAC-SHA256 of the body, hex>",
+    )
+
     @model_validator(mode="after")
     def _fill_defaults(self) -> Settings:
         if not self.database_url:

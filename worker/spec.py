@@ -99,6 +99,14 @@ class Selection(_Group):
     top_n: int = Field(defaults.TOP_N, ge=1, le=100_000)
 
 
+class GraspFileRef(_Group):
+    """A refinement job's candidates: the grasps of an uploaded grasp file (POST /v1/grasp-files), in file order
+    (candidate i = grasp i of the file)."""
+
+    id: int = Field(ge=1, le=2**63 - 1, description="id of an uploaded grasp file (POST /v1/grasp-files)")
+    limit: int | None = Field(None, ge=1, le=100_000, description="score only the first K grasps of the file")
+
+
 class JobSettings(_Group):
     """The settings groups of a job; ``object_id`` and ``hand`` live beside them in the request body."""
 
@@ -120,12 +128,17 @@ class JobSettings(_Group):
         default_factory=dict, description="overrides of sim.sampler.SamplerSettings fields (SI units)"
     )
     chunk_size: int | None = Field(None, ge=1, le=10_000, description="candidates per queue entry")
+    grasp_file: GraspFileRef | None = Field(
+        None,
+        description="a refinement job: score the grasps of this grasp file instead of sampling candidates "
+        "(sampling.n_candidates and sampler are then left out; sampling.seed still seeds the trials)",
+    )
 
     @classmethod
     def from_stored(cls, stored: Mapping[str, Any]) -> JobSettings:
         """The settings of a stored job body (``jobs.settings``: the request plus :data:`EFFECTIVE_KEY`); groups
         missing from bodies stored by older versions take today's defaults. Raises ``pydantic.ValidationError``."""
-        body = {k: v for k, v in stored.items() if k not in ("object_id", "hand", EFFECTIVE_KEY)}
+        body = {k: v for k, v in stored.items() if k not in ("object_id", "hand", "callback_url", EFFECTIVE_KEY)}
         return cls.model_validate({k: v for k, v in body.items() if v is not None or k == "chunk_size"})
 
     # --- the sim settings objects (imported lazily: pure-Python modules, no dartpy)
@@ -196,6 +209,25 @@ class JobSpec(JobSettings):
 
     object_id: int = Field(ge=1, le=2**63 - 1, description="id of an uploaded object (POST /v1/objects)")
     hand: str = Field(min_length=1, max_length=200, description="hand name (GET /v1/hands)")
+    callback_url: str | None = Field(
+        None,
+        min_length=1,
+        max_length=2000,
+        description="POSTed the job's final JSON (GET /v1/jobs/{id}) when the job ends, with retries and backoff; its "
+        "host must be in the server's GRASPSET_CALLBACK_ALLOWED_HOSTS",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _refinement_has_no_sampling(cls, data: Any) -> Any:
+        if isinstance(data, Mapping) and data.get("grasp_file") is not None:
+            sampling = data.get("sampling") or {}
+            if (isinstance(sampling, Mapping) and "n_candidates" in sampling) or data.get("sampler"):
+                raise ValueError(
+                    "a refinement job (grasp_file) takes its candidates from the file: leave out "
+                    "sampling.n_candidates and sampler (grasp_file.limit scores only the first K grasps)"
+                )
+        return data
 
     @model_validator(mode="after")
     def _check_rule(self) -> JobSpec:
@@ -206,11 +238,81 @@ class JobSpec(JobSettings):
         return self
 
     def settings(self) -> JobSettings:
-        return JobSettings.model_validate(self.model_dump(exclude={"object_id", "hand"}))
+        return JobSettings.model_validate(self.model_dump(exclude={"object_id", "hand", "callback_url"}))
 
     def stored_settings(self) -> dict[str, Any]:
         """What ``jobs.settings`` holds for this body (:func:`worker.commands.create_job`)."""
-        return {"object_id": self.object_id, "hand": self.hand, **self.settings().model_dump(mode="json")}
+        out = {"object_id": self.object_id, "hand": self.hand, **self.settings().model_dump(mode="json")}
+        if out.get("grasp_file") is None:
+            out.pop("grasp_file", None)  # bodies of sampled jobs stay as they were before refinement jobs
+        if self.callback_url is not None:
+            out["callback_url"] = self.callback_url
+        return out
+
+    def with_candidates(self, n: int) -> JobSpec:
+        """This body with ``sampling.n_candidates = n`` (a refinement job: the grasps it takes from its file)."""
+        return self.model_copy(update={"sampling": self.sampling.model_copy(update={"n_candidates": int(n)})})
+
+
+def check_callback_url(url: str, allowed_hosts: list[str]) -> None:
+    """Raise :class:`worker.errors.CallbackNotAllowed` unless ``url`` is an http(s) URL whose host is in
+    ``allowed_hosts`` (exact names, case-insensitive; ``*.example.org`` allows its subdomains)."""
+    from urllib.parse import urlsplit
+
+    from .errors import CallbackNotAllowed
+
+    try:
+        parts = urlsplit(url)
+        host = (parts.hostname or "").lower()
+        parts.port  # noqa: B018 - raises ValueError for a malformed port
+    except ValueError as exc:
+        raise CallbackNotAllowed(f"callback_url is not a valid URL: {exc}") from exc
+    if parts.scheme not in ("http", "https") or not host:
+        raise CallbackNotAllowed("callback_url must be an http:// or https:// URL with a host")
+    if parts.username or parts.password:
+        raise CallbackNotAllowed("callback_url must not carry credentials")
+    for allowed in (h.lower() for h in allowed_hosts):
+        if host == allowed or (allowed.startswith("*.") and host.endswith(allowed[1:])):
+            return
+    raise CallbackNotAllowed(
+        f"callback host {host!r} is not allowed; the server accepts "
+        + (", ".join(allowed_hosts) if allowed_hosts else "no callback hosts")
+        + " (GRASPSET_CALLBACK_ALLOWED_HOSTS)"
+    )
+
+
+def check_grasps_for_hand(hand: str, file_format: str, grasps: list[dict[str, Any]]) -> None:
+    """Raise :class:`worker.errors.GraspsDoNotFitHand` when a grasp file's grasps cannot be run with ``hand``: an
+    ACRONYM file holds Franka gripper base frames (the ``parallel_jaw`` hand only), and every grasp's joints must
+    be the hand's preshape DOFs within their limits. Hands ``sim.hands`` does not build here are not checked."""
+    from sim.errors import SimError
+    from sim.hands import get_hand
+
+    from .errors import GraspsDoNotFitHand
+
+    if file_format == "acronym" and hand != "parallel_jaw":
+        raise GraspsDoNotFitHand(
+            [
+                {
+                    "loc": ["grasp_file"],
+                    "msg": "an ACRONYM file's poses are Franka gripper base frames: use hand 'parallel_jaw'",
+                }
+            ]
+        )
+    try:
+        spec = get_hand(hand)
+    except (SimError, KeyError, ValueError):
+        return
+    errors: list[dict[str, Any]] = []
+    for i, g in enumerate(grasps):
+        try:
+            spec.resolve_joints(g.get("joints") or {})
+        except SimError as exc:
+            errors.append({"loc": ["grasp_file", "grasps", i], "msg": str(exc)})
+            if len(errors) >= 20:
+                break
+    if errors:
+        raise GraspsDoNotFitHand(errors)
 
 
 def submitted_settings(stored: Mapping[str, Any]) -> dict[str, Any]:

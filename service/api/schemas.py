@@ -128,6 +128,11 @@ class JobPublic(BaseModel):
         "summary, stages (candidates per step), best (highest Db/Dc/DbU/DcU seen), hints",
     )
     executor: str | None
+    callback: dict[str, Any] | None = Field(
+        None,
+        description="GET one job with a callback_url: its delivery — url, state (pending | delivered | failed), "
+        "attempts, last_status (HTTP), last_error, delivered_at",
+    )
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
@@ -224,6 +229,29 @@ class GraspSetPublic(BaseModel):
     created_at: datetime
     grasps: list[GraspPublic]
     links: Links
+
+
+class GraspFilePublic(BaseModel):
+    """An uploaded grasp file; its grasps become a refinement job's candidates (in file order)."""
+
+    id: int
+    name: str
+    format: Literal["json", "acronym"]
+    n_grasps: int
+    size_bytes: int
+    sha256: str = Field(description="hash of the uploaded bytes")
+    object_scale: float = Field(
+        description="an ACRONYM file's object/scale: its poses are in the mesh frame scaled by this (1 for JSON)"
+    )
+    object_file: str | None
+    gripper_type: str | None
+    created_at: datetime
+    links: Links
+
+
+class GraspFilesPublic(BaseModel):
+    data: list[GraspFilePublic]
+    count: int
 
 
 class HandPublic(BaseModel):
