@@ -108,7 +108,7 @@ def ingest_grasp_file(
     sha = hashlib.sha256(data).hexdigest()
     with db.session() as s:
         known = s.scalars(sa.select(GraspFile).where(GraspFile.sha256 == sha)).first()
-        if known is not None:
+        if known is not None and format in (None, known.format):
             return known, False
     parsed = parse_grasp_file(data, name, format)
     with db.write() as s:

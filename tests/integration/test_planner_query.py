@@ -127,7 +127,9 @@ def test_pages_by_offset_and_cursor_cover_every_row_once(database):
     with database.session() as s:
         full = [c.id for c in queries.planner_query(s, oid, hid, limit=100).rows]
         assert len(full) == 23
-        by_offset = [c.id for off in range(0, 23, 5) for c in queries.planner_query(s, oid, hid, limit=5, offset=off).rows]
+        by_offset = [
+            c.id for off in range(0, 23, 5) for c in queries.planner_query(s, oid, hid, limit=5, offset=off).rows
+        ]
         assert by_offset == full
         got, after = [], None
         while True:
