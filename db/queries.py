@@ -621,12 +621,13 @@ def mark_job_succeeded(session: Session, job_id: str) -> bool:
 # ----------------------------------------------------------------------------------------------- planner query
 @dataclass(frozen=True)
 class PlannerPage:
-    """One page of the planner query: ``rows`` (best first), the ``total`` matching over all pages, and the jobs
-    the rows come from (by id, for their provenance: seed, settings hash, profile, software versions)."""
+    """One page of the planner query: ``rows`` (best first), the ``total`` matching over all pages (-1 when not
+    counted), and the provenance of the jobs the rows come from (by job id: rows with ``id``, ``seed``,
+    ``settings_hash``, ``profile``, ``software_versions``)."""
 
     rows: list[Candidate]
     total: int
-    jobs: dict[str, Job]
+    jobs: dict[str, Any]
 
 
 def planner_query(
@@ -686,7 +687,8 @@ def planner_query(
                     newer.hand_id == Candidate.hand_id,
                     newer.grasp_key == Candidate.grasp_key,
                     newer.status == CandidateStatus.done,
-                    sa.tuple_(newer.evaluated_at, newer.id) > sa.tuple_(Candidate.evaluated_at, Candidate.id),
+                    newer.evaluated_at >= Candidate.evaluated_at,  # a range on ix_candidates_grasp_key
+                    sa.or_(newer.evaluated_at > Candidate.evaluated_at, newer.id > Candidate.id),
                     newer_job.id == newer.job_id,
                     *_job_scope(newer_job, profile, settings_hash),
                 )
@@ -708,7 +710,8 @@ def planner_query(
     rows = list(session.scalars(page))
     total = int(session.scalar(base(sa.select(sa.func.count()).select_from(Candidate))) or 0) if with_total else -1
     ids = {c.job_id for c in rows}
-    jobs = {j.id: j for j in session.scalars(sa.select(Job).where(Job.id.in_(ids)))} if ids else {}
+    cols = (Job.id, Job.seed, Job.settings_hash, Job.profile, Job.software_versions)
+    jobs = {j.id: j for j in session.execute(sa.select(*cols).where(Job.id.in_(ids)))} if ids else {}
     return PlannerPage(rows=rows, total=total, jobs=jobs)
 
 

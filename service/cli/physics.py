@@ -36,6 +36,13 @@ def _nonneg_float(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 1, not {text}")
+    return value
+
+
 def _nonneg_int(text: str) -> int:
     value = int(text)
     if value < 0:
@@ -201,6 +208,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="count perturbed trials whose retreat pose collides as failures, B = C = 0 (default: "
         "leave them out of the means and report their count and share)",
+    )
+    score.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="score on N local worker processes as a refinement job (stored in --db like `graspset generate`; "
+        "the same numbers); default: in this process",
+    )
+    score.add_argument(
+        "--db",
+        metavar="URL",
+        help="with --workers: the database the job is stored in (default: GRASPSET_DATABASE_URL or "
+        "sqlite:///<GRASPSET_DATA_DIR>/graspset.db)",
     )
     score.set_defaults(handler=run_score_command)
 
@@ -421,6 +442,8 @@ def run_score_command(args: argparse.Namespace) -> int:
 
     try:
         grasps, scale, hand = _read_grasp_file(args, acronym_hand="parallel_jaw")
+        if args.workers is not None:
+            return _score_on_workers(args, len(grasps), scale)
         policy = EvaluationPolicy(
             n_samples=args.samples,
             e_p_m=args.e_p_mm / 1000.0,
@@ -437,28 +460,151 @@ def run_score_command(args: argparse.Namespace) -> int:
     except (SimError, ValueError) as exc:
         return _fail("score", exc)
 
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     from sim.evaluation import candidate_rng, evaluate_grasp
 
+    console = Console(stderr=True)
+    progress = Progress(
+        TextColumn("[bold]score[/]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("grasps · {task.fields[trials]} trials"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=args.json or not console.is_terminal,
+    )
     rows = []
-    for i, grasp in enumerate(grasps):
-        score = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=candidate_rng(args.seed, i))
-        row: dict[str, Any] = {"index": i}
-        row.update({k: getattr(score, k) for k in SCORE_KEYS})
-        if row["p_success_ci95"] is not None:
-            row["p_success_ci95"] = list(row["p_success_ci95"])
-        rows.append(row)
-        if not args.json:
-            print(
-                f"grasp {i + 1}/{len(grasps)}: DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
-                f"p {_fmt_p(row['p_success'], row['p_success_ci95'])} "
-                f"({row['trials_run']} trials)",
-                file=sys.stderr,
-            )
+    with progress:
+        task = progress.add_task("score", total=len(grasps), trials=0)
+        for i, grasp in enumerate(grasps):
+            score = evaluate_grasp(obj, hand, grasp, settings=settings, policy=policy, rng=candidate_rng(args.seed, i))
+            row: dict[str, Any] = {"index": i}
+            row.update({k: getattr(score, k) for k in SCORE_KEYS})
+            if row["p_success_ci95"] is not None:
+                row["p_success_ci95"] = list(row["p_success_ci95"])
+            rows.append(row)
+            progress.update(task, advance=1, trials=sum(r["trials_run"] for r in rows))
+            if not args.json and not console.is_terminal:
+                print(
+                    f"grasp {i + 1}/{len(grasps)}: DbU {_fmt(row['dbu'])} DcU {_fmt(row['dcu'])} "
+                    f"p {_fmt_p(row['p_success'], row['p_success_ci95'])} "
+                    f"({row['trials_run']} trials)",
+                    file=sys.stderr,
+                )
+    _print_score_rows(args, rows)
+    return 0
+
+
+def _print_score_rows(args: argparse.Namespace, rows: list[dict]) -> None:
     if args.json:
         _print_json(rows)
     else:
         _print_score_table(rows)
-    return 0
+
+
+def _score_on_workers(args: argparse.Namespace, n_grasps: int, scale: float) -> int:
+    """``score --workers N``: the grasp file as a refinement job on N local worker processes (RQ when a Redis URL
+    is configured), with ``generate``'s progress bar; prints the same rows as the in-process path (candidate i =
+    grasp i, evaluated with ``default_rng([seed, i])``)."""
+    from service.cli.jobs import _safe_url, _settings, _wait_with_progress
+    from service.grasp_files import InvalidGraspFile, ingest_grasp_file
+    from service.ingest import file_type_from_name, ingest_object
+    from sim.errors import InvalidGrasp
+    from worker import commands
+    from worker.errors import AppError
+    from worker.runtime import get_database
+    from worker.spec import JobSpec
+
+    if args.rest != "as-is":
+        raise ValueError("--rest stable is not available with --workers (jobs use the mesh as uploaded, +Z up)")
+    settings = _settings(args, local_workers=args.workers)
+    db = get_database(settings.database_url, migrate=settings.auto_migrate)
+    if scale != 1.0:  # store the scaled mesh (an ACRONYM file's object/scale, or --mesh-scale)
+        import io
+
+        from sim.objects import load_mesh
+
+        buf = io.BytesIO()
+        load_mesh(args.mesh, units=args.units, scale=scale, allow_multiple_bodies=args.allow_multiple_bodies).export(
+            buf, file_type="ply"
+        )
+        data, file_type, units = buf.getvalue(), "ply", "m"
+    else:
+        data, file_type, units = args.mesh.read_bytes(), file_type_from_name(args.mesh.name), args.units
+    obj = ingest_object(
+        db,
+        data,
+        file_type=file_type,
+        units=units,
+        mass_kg=args.mass,
+        mu_hand=args.mu_hand,
+        mu_table=args.mu_table,
+        name=args.mesh.stem,
+        allow_multiple_bodies=args.allow_multiple_bodies,
+    ).object
+    try:
+        grasp_file, _ = ingest_grasp_file(db, args.grasps.read_bytes(), name=args.grasps.name)
+    except InvalidGraspFile as exc:
+        raise InvalidGrasp(str(exc)) from exc
+    body: dict[str, Any] = {
+        "object_id": obj.id,
+        "hand": args.hand,
+        "profile": args.profile,
+        "grasp_file": {"id": grasp_file.id, "limit": args.limit or None},
+        "sampling": {"seed": args.seed},
+        "uncertainty": {
+            "e_p_mm": args.e_p_mm,
+            "e_r_deg": args.e_r_deg,
+            "n_samples": args.samples,
+            "infeasible_as_failure": args.infeasible_as_failure,
+        },
+        "early_termination": {
+            "enabled": not args.no_early_termination,
+            "stage2_threshold": args.stage2_threshold,
+            "stopping": args.stopping,
+            "prefilter": args.prefilter,
+        },
+        "selection": {"rule": "DbU", "top_n": max(1, n_grasps)},
+        "chunk_size": max(1, min(settings.chunk_size, math.ceil(n_grasps / args.workers))),
+    }
+    if getattr(args, "approach_mm", None) is not None:
+        body["trial"] = {"approach_distance_m": args.approach_mm / 1000.0}
+    spec = JobSpec.model_validate(body)
+    executor = commands.make_executor(settings, database_url=settings.database_url, n_workers=args.workers)
+    try:
+        try:
+            job, _ = commands.submit(db, executor, spec, settings=settings)
+        except AppError as exc:
+            raise InvalidGrasp(str(exc)) from exc
+        job = _wait_with_progress(db, executor, job.id, quiet=args.json, timeout_s=None)
+    finally:
+        executor.close()
+    rows = _job_score_rows(db, job.id)
+    _print_score_rows(args, rows)
+    status = getattr(job.status, "value", job.status)
+    print(f"graspset score: job {job.id} {status}, stored in {_safe_url(settings.database_url)}", file=sys.stderr)
+    return 0 if status == "succeeded" else 1
+
+
+def _job_score_rows(db, job_id: str) -> list[dict]:
+    """``score --json`` rows (SCORE_KEYS) of a refinement job's candidates, in file order."""
+    from db import queries
+
+    with db.session() as s:
+        cands = queries.list_candidates(s, job_id)
+    rows = []
+    for c in cands:
+        extra = c.result or {}
+        ci = None if c.p_success_lo is None else [c.p_success_lo, c.p_success_hi]
+        row: dict[str, Any] = {"index": c.index, "dbu": c.dbu, "dcu": c.dcu, "dbu_se": c.dbu_se, "dcu_se": c.dcu_se}
+        row |= {"trials_run": c.trials_run, "stopped_early": c.stopped_early, "db": c.db, "dc": c.dc}
+        row |= {"dcu_max": extra.get("dcu_max"), "n_infeasible": c.n_infeasible}
+        row |= {"infeasible_share": extra.get("infeasible_share"), "n_diverged": c.n_diverged}
+        row |= {"p_success": c.p_success, "p_success_ci95": ci}
+        rows.append(row)
+    return rows
 
 
 def _print_score_table(rows: list[dict]) -> None:
