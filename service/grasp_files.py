@@ -72,7 +72,7 @@ def parse_grasp_file(data: bytes, name: str | None = None, format: str | None = 
     if kind == "json":
         try:
             json.loads(data)
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
             raise InvalidGraspFile("unreadable", f"not a JSON document: {exc}") from exc
     with tempfile.TemporaryDirectory(prefix="graspset-grasps-") as tmp:
         path = Path(tmp) / _safe_name(name)

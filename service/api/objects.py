@@ -8,6 +8,7 @@ import functools
 import hashlib
 import io
 import json
+import math
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -16,7 +17,7 @@ from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
 
 from db import queries
 from db.models import Hand, Object
-from service.api.deps import DatabaseDep, IdPath, OffsetQuery, SessionDep
+from service.api.deps import MAX_DB_INT, DatabaseDep, IdPath, OffsetQuery, SessionDep
 from service.api.grasp_views import grasp_public
 from service.api.mesh_parse import parse_bounded
 from service.api.problems import ProblemError, problem_responses
@@ -248,6 +249,8 @@ def _decode_cursor(cursor: str, fingerprint: str) -> tuple[float, int]:
         value, cid, fp = float(data["v"]), int(data["i"]), str(data["f"])
     except (ValueError, TypeError, KeyError, binascii.Error) as exc:
         raise ProblemError(422, "bad-cursor", "the cursor is not one this API returned") from exc
+    if not (math.isfinite(value) and 0 < cid <= MAX_DB_INT):
+        raise ProblemError(422, "bad-cursor", "the cursor is not one this API returned")
     if fp != fingerprint:
         raise ProblemError(422, "bad-cursor", "the cursor belongs to a query with other parameters")
     return value, cid

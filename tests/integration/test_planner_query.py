@@ -170,3 +170,42 @@ def test_view_lists_the_newest_scores_with_provenance_and_top_n_uses_the_partial
     for plan in plans:  # a newest-score partial index (which one: the planner picks by cost), never a table scan
         assert "ix_candidates_latest_" in plan, plan
         assert "SCAN candidates" not in plan and "Seq Scan on candidates" not in plan, plan
+
+
+def test_the_rest_planner_query_pages_with_cursors_and_carries_provenance(tmp_path, box_mesh):
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from tests.unit.test_api_surface import RecordingExecutor, _finished_job, _object_id
+    from worker.settings import Settings
+
+    settings = Settings(database_url=f"sqlite:///{tmp_path}/api.db", redis_url=None, cache_dir=tmp_path / "cache")
+    app = create_app(settings, executor=RecordingExecutor(), dashboard=False)
+    with TestClient(app) as client:
+        oid = _object_id(client, box_mesh)
+        job_id, _ = _finished_job(app, oid)
+        url = f"/v1/objects/{oid}/grasps"
+        first = client.get(url, params={"hand": "barrett", "order_by": "dbu", "limit": 2}).json()
+        assert first["count"] == 5 and [g["candidate_index"] for g in first["data"]] == [4, 3]
+        row = first["data"][0]
+        assert row["job_id"] == job_id and row["seed"] == 1 and row["hand"] == "barrett" and row["object_id"] == oid
+        assert len(row["settings_hash"]) == 64 and row["profile"] == "default" and row["grasp_key"]
+        assert row["evaluated_at"] and "software_versions" in row
+        pages, cursor = [first], first["next_cursor"]
+        while cursor:
+            page = client.get(url, params={"hand": "barrett", "order_by": "dbu", "limit": 2, "cursor": cursor}).json()
+            pages.append(page)
+            cursor = page["next_cursor"]
+        assert [g["candidate_index"] for p in pages for g in p["data"]] == [4, 3, 2, 1, 0]
+        off = client.get(url, params={"hand": "barrett", "order_by": "dbu", "limit": 2, "offset": 2}).json()
+        assert [g["candidate_index"] for g in off["data"]] == [2, 1]
+        for params in (
+            {"cursor": "not-a-cursor"},
+            {"cursor": first["next_cursor"], "order_by": "dcu"},  # a cursor of another query
+            {"cursor": first["next_cursor"], "offset": 2},
+        ):
+            r = client.get(url, params={"hand": "barrett", "order_by": "dbu", "limit": 2, **params})
+            assert r.status_code == 422 and r.json()["type"] == "urn:graspset:problem:bad-cursor", r.text
+        assert client.get(url, params={"hand": "barrett", "job_id": "f" * 32}).json()["count"] == 0
+        assert client.get(url, params={"hand": "barrett", "profile": "paper"}).json()["count"] == 0
+        assert client.get(url, params={"hand": "barrett", "settings_hash": "x"}).status_code == 422
