@@ -43,7 +43,9 @@ def test_score_on_workers_matches_the_in_process_score(tmp_path):
     url = f"sqlite:///{tmp_path}/score.db"
     pooled = _score([*base, "--workers", "2", "--db", url], tmp_path)
     assert [{k: r[k] for k in COMPARED} for r in pooled] == [{k: r[k] for k in COMPARED} for r in here]
-    assert [r["p_success_ci95"] for r in pooled] == pytest.approx([r["p_success_ci95"] for r in here])
+    for a, b in zip(pooled, here):
+        assert (a["p_success_ci95"] is None) == (b["p_success_ci95"] is None)
+        assert a["p_success_ci95"] is None or a["p_success_ci95"] == pytest.approx(b["p_success_ci95"])
     with get_database(url).session() as s:
         (job,) = queries.list_jobs(s)
         assert job.status.value == "succeeded" and job.settings["grasp_file"]["limit"] is None
