@@ -39,16 +39,16 @@ JOB_SIZE = 1000
 
 
 def _layout(rows: int, objects: int, rescored: float, seed: int):
-    """Yield ``(job, candidate rows)`` in time order; candidate ids are dense from 1."""
-    from db.keys import grasp_key
-
+    """Yield ``(job, candidate tuples)`` in time order; candidate ids are dense from 1. A candidate tuple is
+    ``(id, index, grasp key, px, py, pz, pose JSON, joints JSON, dbu, dcu, p, p_lo, p_hi, evaluated_at)``. Grasp
+    keys are synthetic (a counter in hex: only their identity matters to the query)."""
     rng = random.Random(seed)
     n_jobs = max(1, rows // JOB_SIZE)
     pairs = [(o, h) for o in range(1, objects + 1) for h in (1, 2)]
     hot = pairs[0]
-    pools: dict[tuple[int, int], list[tuple[str, list, dict]]] = {p: [] for p in pairs}
+    pools: dict[tuple[int, int], list[tuple]] = {p: [] for p in pairs}
     t0 = datetime(2026, 1, 1, tzinfo=UTC)
-    cid = 0
+    cid = n_keys = 0
     for j in range(n_jobs):
         pair = hot if j % 2 == 0 else pairs[1 + (j // 2) % (len(pairs) - 1)]
         job = {
@@ -64,29 +64,18 @@ def _layout(rows: int, objects: int, rescored: float, seed: int):
         for i in range(JOB_SIZE):
             cid += 1
             if pool and rng.random() < rescored:
-                key, pose, joints = pool[rng.randrange(len(pool))]
+                grasp = pool[rng.randrange(len(pool))]
             else:
-                pose = [[1.0, 0.0, 0.0, rng.uniform(-0.1, 0.1)], [0.0, 1.0, 0.0, rng.uniform(-0.1, 0.1)],
-                        [0.0, 0.0, 1.0, rng.uniform(0.05, 0.2)], [0.0, 0.0, 0.0, 1.0]]  # fmt: skip
-                joints = {"spread": round(rng.uniform(0, 3), 6)}
-                key = grasp_key(pose, joints)
-                pool.append((key, pose, joints))
-            dbu, dcu, p = rng.random(), rng.random(), rng.random()
+                n_keys += 1
+                x, y, z = rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.05, 0.2)
+                pose = f"[[1.0,0.0,0.0,{x!r}],[0.0,1.0,0.0,{y!r}],[0.0,0.0,1.0,{z!r}],[0.0,0.0,0.0,1.0]]"
+                grasp = (f"{n_keys:032x}", x, y, z, pose, f'{{"spread":{rng.uniform(0, 3)!r}}}')
+                pool.append(grasp)
+            p = rng.random()
             cands.append(
-                {
-                    "id": cid,
-                    "index": i,
-                    "key": key,
-                    "pose": pose,
-                    "joints": joints,
-                    "dbu": dbu,
-                    "dcu": dcu,
-                    "p": p,
-                    "lo": max(0.0, p - 0.2),
-                    "hi": min(1.0, p + 0.2),
-                    "at": job["created_at"] + timedelta(seconds=i),
-                }
-            )
+                (cid, i, *grasp, rng.random(), rng.random(), p, max(0.0, p - 0.2), min(1.0, p + 0.2),
+                 job["created_at"] + timedelta(seconds=i))
+            )  # fmt: skip
         yield job, cands
 
 
@@ -110,9 +99,22 @@ def _build(url: str, dialect: str, args) -> dict:
                 ),
                 {"id": o, "sha": f"{o:064x}", "name": f"obj{o}", "b": b"x", "t": datetime.now(UTC)},
             )
+    # The candidates' secondary indexes are dropped for the bulk insert and created again after it (the same DDL).
+    with engine.begin() as conn:
+        if dialect == "sqlite":
+            ddl = conn.execute(sa.text("SELECT name, sql FROM sqlite_master WHERE type = 'index' AND "
+                                       "tbl_name = 'candidates' AND name LIKE 'ix_candidates_%'")).all()  # fmt: skip
+        else:
+            ddl = conn.execute(sa.text("SELECT indexname, indexdef FROM pg_indexes WHERE tablename = 'candidates' "
+                                       "AND indexname LIKE 'ix_candidates_%'")).all()  # fmt: skip
+        for name, _ in ddl:
+            conn.execute(sa.text(f"DROP INDEX {name}"))
     raw = engine.raw_connection()
     try:
         cur = raw.cursor()
+        if dialect == "sqlite":  # a throwaway file: no journal, no fsync
+            cur.execute("PRAGMA journal_mode = OFF")
+            cur.execute("PRAGMA synchronous = OFF")
         job_rows, cand_rows = [], []
         for job, cands in _layout(args.rows, args.objects, args.rescored, args.seed):
             stored = {"profile": job["profile"], "uncertainty": {"n_samples": 100}}
@@ -121,12 +123,13 @@ def _build(url: str, dialect: str, args) -> dict:
                  settings_hash(stored), job["profile"], json.dumps({"graspset": "bench"}), job["created_at"])
             )  # fmt: skip
             for c in cands:
-                latest[(job["object_id"], job["hand_id"], c["key"])] = c["id"]
+                latest[(job["object_id"], job["hand_id"], c[2])] = c[0]
+                # id, job, index, chunk, object, hand, status, px..qz, pose, joints, dbu, dcu, p, lo, hi,
+                # trials_run, n_diverged, n_infeasible, evaluated_at, grasp_key
                 cand_rows.append(
-                    (c["id"], job["id"], c["index"], c["index"] // 10, job["object_id"], job["hand_id"], "done",
-                     c["pose"][0][3], c["pose"][1][3], c["pose"][2][3], 1.0, 0.0, 0.0, 0.0,
-                     json.dumps(c["pose"]), json.dumps(c["joints"]), c["dbu"], c["dcu"], c["p"], c["lo"], c["hi"],
-                     11, 0, 0, c["at"], c["key"])
+                    (c[0], job["id"], c[1], c[1] // 10, job["object_id"], job["hand_id"], "done",
+                     c[3], c[4], c[5], 1.0, 0.0, 0.0, 0.0, c[6], c[7], c[8], c[9], c[10], c[11], c[12],
+                     11, 0, 0, c[13], c[2])
                 )  # fmt: skip
         latest_ids = set(latest.values())
         job_cols = (
@@ -156,6 +159,11 @@ def _build(url: str, dialect: str, args) -> dict:
                      for r in cand_rows[k : k + 50_000]],
                 )  # fmt: skip
             raw.commit()
+            t_index = time.perf_counter()
+            for _, sql in ddl:
+                cur.execute(sql)
+            raw.commit()
+            index_s = time.perf_counter() - t_index
             cur.execute("ANALYZE")
             raw.commit()
         else:
@@ -169,11 +177,21 @@ def _build(url: str, dialect: str, args) -> dict:
                 for r in cand_rows:
                     cp.write_row((*r, r[0] in latest_ids))
             raw.commit()
+            t_index = time.perf_counter()
+            for _, sql in ddl:
+                cur.execute(sql)
+            raw.commit()
+            index_s = time.perf_counter() - t_index
             cur.execute("ANALYZE")
             raw.commit()
     finally:
         raw.close()
-    built = {"insert_s": round(time.perf_counter() - t_insert, 1), "distinct_grasps": len(latest)}
+    built = {
+        "insert_s": round(time.perf_counter() - t_insert, 1),
+        "index_build_s": round(index_s, 1),
+        "indexes": sorted(name for name, _ in ddl),
+        "distinct_grasps": len(latest),
+    }
     engine.dispose()
     return built
 
@@ -247,7 +265,7 @@ def _queries(url: str, dialect: str, args) -> dict:
         view_plan = [
             " ".join(str(x) for x in row) for row in s.execute(sa.text(explain + view_text.format(o=1, t=0.9)))
         ]
-        counts = tuple(
+        counts = list(
             s.execute(
                 sa.text(
                     "SELECT (SELECT count(*) FROM candidates), (SELECT count(*) FROM candidates WHERE is_latest = "
@@ -255,9 +273,7 @@ def _queries(url: str, dialect: str, args) -> dict:
                     + "), (SELECT count(*) FROM candidates "
                     "WHERE object_id = 1 AND hand_id = 1)"
                 )
-            )
-            .one()
-            ._mapping  # fmt: skip
+            ).one()
         )
     db.dispose()
     return {
