@@ -209,3 +209,31 @@ def test_the_rest_planner_query_pages_with_cursors_and_carries_provenance(tmp_pa
         assert client.get(url, params={"hand": "barrett", "job_id": "f" * 32}).json()["count"] == 0
         assert client.get(url, params={"hand": "barrett", "profile": "paper"}).json()["count"] == 0
         assert client.get(url, params={"hand": "barrett", "settings_hash": "x"}).status_code == 422
+
+
+def test_migration_0005_backfills_keys_flags_and_hashes_of_existing_rows(database):
+    from db.migrate import downgrade, head_revision
+
+    old, oid, hid = _job_with_scores(database, {0: (1.0, 0.9), 1: (0.95, 0.8)})
+    new, *_ = _job_with_scores(database, {1: (0.2, 0.1)}, obj_id=oid)
+    downgrade(database.url, "0003")
+    with database.engine.connect() as conn:
+        assert "grasp_key" not in {c["name"] for c in sa.inspect(conn).get_columns("candidates")}
+        assert "planner_grasps" not in sa.inspect(conn).get_view_names()
+    database.engine.dispose()
+    assert upgrade(database.url) == head_revision()
+    with database.session() as s:
+        rows = s.execute(
+            sa.select(Candidate.job_id, Candidate.grasp_key, Candidate.is_latest).order_by(Candidate.id)
+        ).all()
+        keys = [grasp_key(_pose(i), {"spread": 0.0}) for i in (0, 1, 1)]
+        assert [(r.job_id, r.grasp_key, r.is_latest) for r in rows] == [
+            (old, keys[0], True),
+            (old, keys[1], False),
+            (new, keys[2], True),
+        ]
+        stored = {"profile": "default", "uncertainty": {"n_samples": 4}}
+        assert queries.get_job(s, old).settings_hash == settings_hash(stored)
+        assert queries.get_job(s, old).profile == "default"
+        view = s.execute(sa.text(f"SELECT job_id, dcu FROM planner_grasps WHERE object_id = {oid} ORDER BY dcu")).all()
+        assert [(r.job_id, r.dcu) for r in view] == [(new, 0.1), (old, 0.9)]
