@@ -196,18 +196,23 @@ def _build(url: str, dialect: str, args) -> dict:
     return built
 
 
-def _time(fn, repeats: int) -> dict:
+def _time(fn, repeats: int, budget_s: float) -> dict:
+    """``repeats`` timed runs of ``fn(r)`` (after one warm-up), fewer (at least 5) once ``budget_s`` is spent."""
     out, n = [], None
     fn(0)  # warm the caches once
+    start = time.perf_counter()
     for r in range(repeats):
         t = time.perf_counter()
         n = fn(r)
         out.append((time.perf_counter() - t) * 1000.0)
+        if r >= 4 and time.perf_counter() - start > budget_s:
+            break
     out.sort()
     return {
         "p50_ms": round(statistics.median(out), 3),
         "p99_ms": round(out[min(len(out) - 1, int(round(0.99 * (len(out) - 1))))], 3),
         "mean_ms": round(statistics.fmean(out), 3),
+        "runs": len(out),
         "rows": n,
     }
 
@@ -254,7 +259,7 @@ def _queries(url: str, dialect: str, args) -> dict:
             "top30_one_job_with_total": pq(hot, True, job_id=lambda r: job_ids[r % len(job_ids)]),
             "view_top30_hot": lambda r: len(s.execute(view_sql, {"o": 1, "t": thresholds[r]}).all()),
         }
-        results = {name: _time(fn, args.repeats) for name, fn in shapes.items()}
+        results = {name: _time(fn, args.repeats, args.budget_s) for name, fn in shapes.items()}
         explain = "EXPLAIN QUERY PLAN " if dialect == "sqlite" else "EXPLAIN "
         stmt = (
             "SELECT id FROM candidates WHERE object_id = 1 AND hand_id = 1 AND "
@@ -321,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rows", type=int, default=1_000_000, help="candidate rows (default 10^6)")
     p.add_argument("--objects", type=int, default=20)
     p.add_argument("--rescored", type=float, default=0.3, help="share of a job's candidates re-scoring a grasp")
-    p.add_argument("--repeats", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=200, help="timed runs per query shape")
+    p.add_argument("--budget-s", type=float, default=20.0, help="a shape stops after this many seconds (≥ 5 runs)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dialects", default="sqlite,postgresql")
     p.add_argument(
@@ -338,6 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         "hands": 2,
         "rescored": args.rescored,
         "repeats": args.repeats,
+        "budget_s": args.budget_s,
         "sqlite_version": sqlite3.sqlite_version,
         "load_avg": list(os.getloadavg()),
         "cpus": os.cpu_count(),
