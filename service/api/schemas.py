@@ -128,6 +128,11 @@ class JobPublic(BaseModel):
         "summary, stages (candidates per step), best (highest Db/Dc/DbU/DcU seen), hints",
     )
     executor: str | None
+    callback: dict[str, Any] | None = Field(
+        None,
+        description="GET one job with a callback_url: its delivery — url, state (pending | delivered | failed), "
+        "attempts, last_status (HTTP), last_error, delivered_at",
+    )
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
@@ -196,9 +201,33 @@ class GraspPublic(BaseModel):
     )
 
 
+class PlannerGraspPublic(GraspPublic):
+    """A planner-query row: the grasp with its newest score and where that score comes from."""
+
+    object_id: int
+    hand: str
+    grasp_key: str | None = Field(
+        None, description="identity of the grasp across jobs: pose and joints rounded to 1e-6, hashed"
+    )
+    evaluated_at: datetime | None = Field(None, description="when this score was written")
+    seed: int = Field(description="the job seed; candidate i's trials use numpy default_rng([seed, i])")
+    settings_hash: str | None = Field(
+        None, description="sha256 of the job's scoring settings (profile, trial, uncertainty, early_termination)"
+    )
+    profile: str | None = Field(None, description="the job's trial-settings profile")
+    software_versions: dict[str, Any] | None = Field(
+        None, description="versions of graspset and its physics stack that submitted and ran the job"
+    )
+
+
 class GraspsPublic(BaseModel):
-    data: list[GraspPublic]
-    count: int
+    """A page of the planner query."""
+
+    data: list[PlannerGraspPublic]
+    count: int = Field(description="rows matching the query over all pages")
+    limit: int
+    offset: int
+    next_cursor: str | None = Field(None, description="pass as cursor= for the next page; null on the last page")
 
 
 class GraspSetPublic(BaseModel):
@@ -211,6 +240,29 @@ class GraspSetPublic(BaseModel):
     created_at: datetime
     grasps: list[GraspPublic]
     links: Links
+
+
+class GraspFilePublic(BaseModel):
+    """An uploaded grasp file; its grasps become a refinement job's candidates (in file order)."""
+
+    id: int
+    name: str
+    format: Literal["json", "acronym"]
+    n_grasps: int
+    size_bytes: int
+    sha256: str = Field(description="hash of the uploaded bytes")
+    object_scale: float = Field(
+        description="an ACRONYM file's object/scale: its poses are in the mesh frame scaled by this (1 for JSON)"
+    )
+    object_file: str | None
+    gripper_type: str | None
+    created_at: datetime
+    links: Links
+
+
+class GraspFilesPublic(BaseModel):
+    data: list[GraspFilePublic]
+    count: int
 
 
 class HandPublic(BaseModel):
