@@ -343,6 +343,34 @@ def touch_chunk(session: Session, job_id: str, index: int) -> None:
     session.execute(sa.update(Chunk).where(Chunk.job_id == job_id, Chunk.index == index).values(heartbeat_at=utcnow()))
 
 
+def lock_chunk(session: Session, job_id: str, index: int) -> Chunk | None:
+    """The chunk row, locked for this transaction (``SELECT … FOR UPDATE`` on PostgreSQL; SQLite's write
+    transactions are serial anyway): its ``stop`` is current, a concurrent :func:`split_chunk` waits or went first."""
+    stmt = sa.select(Chunk).where(Chunk.job_id == job_id, Chunk.index == index).with_for_update()
+    return session.scalars(stmt.execution_options(populate_existing=True)).one_or_none()
+
+
+def split_chunk(session: Session, job_id: str, index: int, at: int) -> Chunk | None:
+    """Move the candidates ``[at, stop)`` of chunk ``index`` into a new queued chunk (index = the job's
+    ``n_chunks``, which grows by one); the old chunk ends at ``at``. None (nothing changed) unless
+    ``start < at < stop``. The caller holds the job and chunk rows (:func:`lock_chunk`)."""
+    chunk = lock_chunk(session, job_id, index)
+    if chunk is None or not (chunk.start < at < chunk.stop):
+        return None
+    job = session.get_one(Job, job_id)
+    new_index, stop = int(job.n_chunks), int(chunk.stop)
+    session.add(Chunk(job_id=job_id, index=new_index, start=at, stop=stop, status=ChunkStatus.queued, attempts=0))
+    chunk.stop = at
+    session.execute(
+        sa.update(Candidate)
+        .where(Candidate.job_id == job_id, Candidate.index >= at, Candidate.index < stop)
+        .values(chunk_index=new_index)
+    )
+    job.n_chunks = new_index + 1
+    session.flush()
+    return get_chunk(session, job_id, new_index)
+
+
 def chunk_status_counts(session: Session, job_id: str) -> dict[str, int]:
     rows = session.execute(
         sa.select(Chunk.status, sa.func.count()).where(Chunk.job_id == job_id).group_by(Chunk.status)

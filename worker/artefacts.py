@@ -6,8 +6,10 @@ module imports only :mod:`sim.cache` (standard library) of ours, so the API proc
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
+from typing import Any
 
 from sim.cache import write_atomic
 
@@ -60,6 +62,27 @@ def available_ranks(data_dir: str | Path, job_id: str, kind: str) -> set[int]:
         except ValueError:
             continue
     return out
+
+
+def render_record_path(data_dir: str | Path, job_id: str) -> Path:
+    """``<job's artefact dir>/render.json``: the outcome of the job's render step (see :func:`write_render_record`)."""
+    return artefact_dir(data_dir, job_id) / "render.json"
+
+
+def write_render_record(data_dir: str | Path, job_id: str, record: dict[str, Any]) -> Path:
+    """Record how the render step of ``job_id`` ended: ``{"status": "succeeded"|"failed", "rendered": n,
+    "seconds": s, "error": str|None}`` (JSON, written atomically)."""
+    data = json.dumps(record, sort_keys=True).encode()
+    return write_atomic(render_record_path(data_dir, job_id), lambda f: f.write(data), mode=0o644)
+
+
+def read_render_record(data_dir: str | Path, job_id: str) -> dict[str, Any] | None:
+    """The job's render record, or None if its render step has not ended (or the record is unreadable)."""
+    try:
+        out = json.loads(render_record_path(data_dir, job_id).read_bytes())
+    except (OSError, ValueError):
+        return None
+    return out if isinstance(out, dict) else None
 
 
 def data_dir_of(settings) -> Path:

@@ -1,8 +1,11 @@
 """Two executors behind one interface: RQ on Redis (distributed) and a local process pool (embedded, no Redis).
 
 Both run the same job functions of :mod:`worker.jobs` (``plan_job`` → ``run_chunk`` × n; the last chunk
-finalizes). This module never imports ``sim``: job functions are referenced by dotted path and imported in
-the process that runs them, so the API can enqueue without dartpy.
+finalizes, and the job is ``succeeded``) and then the job's pictures as their own queued step
+(``worker.visual_jobs.render_job``; a render failure is recorded and never fails the job). When a chunk finishes
+and none of its job is left in the queue, the job's tail is split for the idle worker (:mod:`worker.chunking`).
+This module never imports ``sim``: job functions are referenced by dotted path and imported in the process that
+runs them, so the API can enqueue without dartpy.
 
 The SQL database is the source of truth; an executor only carries work. Cancel = the DB flag (set by
 ``db.queries.request_cancel``) plus dropping queued entries here; running chunks see the flag between
@@ -29,6 +32,9 @@ log = logging.getLogger(__name__)
 PLAN = "worker.jobs.plan_job"
 CHUNK = "worker.jobs.run_chunk"
 FINALIZE = "worker.jobs.finalize_job"
+RENDER = "worker.visual_jobs.render_job"
+#: How long :meth:`LocalExecutor.close` waits for the queued follow-up steps (the pictures) of finished jobs (s).
+DRAIN_TIMEOUT_S = 600.0
 
 
 def call_by_path(path: str, *args: Any, **kwargs: Any) -> Any:
@@ -118,6 +124,11 @@ class RQExecutor(Executor):
     def enqueue_finalize(self, job_id: str) -> None:
         self.queue.enqueue("worker.rq_tasks.finalize", job_id, **self._options(rq_job_id(job_id, "final")))
 
+    def enqueue_render(self, job_id: str) -> None:
+        """The job's pictures, after finalize; never retried (a failed render is recorded, the job stays
+        succeeded)."""
+        self.queue.enqueue("worker.rq_tasks.render", job_id, **self._options(rq_job_id(job_id, "render"), retry=False))
+
     def fetch(self, rq_id: str):
         from rq.exceptions import NoSuchJobError
         from rq.job import Job as RQJob
@@ -186,7 +197,11 @@ class _Task:
 class LocalExecutor(Executor):
     """A local process pool (embedded mode). Pool processes are started by a fork server (safe with threads in
     the parent) and recycled after ``local_max_tasks_per_child`` tasks; a crashed process (e.g. SIGKILL) breaks
-    the pool, which is rebuilt and the lost tasks resubmitted (chunks skip candidates already written)."""
+    the pool, which is rebuilt and the lost tasks resubmitted (chunks skip candidates already written).
+
+    :meth:`close` lets the running steps end and runs the follow-up steps they queue (a finished job's pictures)
+    before the pool shuts down; plans and chunks not started yet are dropped (the database keeps them for
+    :func:`worker.commands.resume_jobs`)."""
 
     kind = "local"
 
@@ -203,6 +218,8 @@ class LocalExecutor(Executor):
         self._canceled: set[str] = set()
         self._lock = threading.Lock()
         self._closed = False
+        self._closing = threading.Event()  # close() was called: run follow-ups only, then report idle
+        self._idle = threading.Event()
         self._driver = threading.Thread(target=self._drive, name="graspset-local-executor", daemon=True)
         self._driver.start()
 
@@ -221,7 +238,7 @@ class LocalExecutor(Executor):
     def submit_job(self, job_id: str) -> None:
         with self._lock:
             self._canceled.discard(job_id)
-        self._inbox.put(_Task(job_id, PLAN, (job_id, self.database_url)))
+        self._inbox.put(_Task(job_id, PLAN, (job_id, self.database_url, self.n_workers)))
 
     def cancel_job(self, job_id: str) -> None:
         with self._lock:
@@ -235,10 +252,18 @@ class LocalExecutor(Executor):
         with self._lock:
             return len(self._tasks) + self._inbox.qsize()
 
-    def close(self, wait: bool = True) -> None:
+    def close(self, wait: bool = True, drain_timeout_s: float = DRAIN_TIMEOUT_S) -> None:
+        """Shut the pool down. With ``wait``, first let the running steps end and run the follow-up steps they queue
+        (a finished job's render step), up to ``drain_timeout_s``; queued plans and chunks are dropped."""
         if self._closed:
             return
         self._closed = True
+        if wait:
+            self._closing.set()
+            if not self._idle.wait(drain_timeout_s):
+                log.warning(
+                    "local executor: follow-up steps still running after %.0f s; shutting down", drain_timeout_s
+                )
         self._inbox.put(None)
         self._driver.join(timeout=10)
         self._pool.shutdown(wait=wait, cancel_futures=True)
@@ -263,6 +288,19 @@ class LocalExecutor(Executor):
                 log.exception("local executor driver step failed")
                 time.sleep(0.5)
 
+    def _accept(self, task: _Task) -> bool:
+        """Whether a task taken from the inbox runs: not for a canceled job, and only follow-ups once closing."""
+        if task.job_id in self._canceled:
+            return False
+        return not self._closing.is_set() or task.path == RENDER
+
+    def _drop_unstarted(self) -> None:
+        """Closing: cancel the plan/chunk futures that have not started (follow-ups and running steps go on)."""
+        with self._lock:
+            for t in self._tasks:
+                if t.path != RENDER and t.future is not None:
+                    t.future.cancel()
+
     def _step(self) -> bool:
         """One round of the driver; True when the executor is closing."""
         try:
@@ -270,20 +308,24 @@ class LocalExecutor(Executor):
                 item = self._inbox.get_nowait()
                 if item is None:
                     return True
-                if item.job_id not in self._canceled:
+                if self._accept(item):
                     self._submit(item)
         except queue_mod.Empty:
             pass
+        if self._closing.is_set():
+            self._drop_unstarted()
         with self._lock:
             futures = [t.future for t in self._tasks if t.future is not None]
         if not futures:
+            if self._closing.is_set() and self._inbox.empty():
+                self._idle.set()
             try:
                 item = self._inbox.get(timeout=0.2)
             except queue_mod.Empty:
                 return False
             if item is None:
                 return True
-            if item.job_id not in self._canceled:
+            if self._accept(item):
                 self._submit(item)
             return False
         cf.wait(futures, timeout=0.2, return_when=cf.FIRST_COMPLETED)
@@ -310,6 +352,9 @@ class LocalExecutor(Executor):
         broken = isinstance(exc, cf.process.BrokenProcessPool)
         if task.job_id in self._canceled:
             return broken
+        if task.path == RENDER:  # pictures are optional: never retried, never fail the (succeeded) job
+            log.error("render step of job %s failed: %s: %s", task.job_id, type(exc).__name__, exc)
+            return broken
         from .retry import backoff_delay, is_transient
 
         if is_transient(exc):  # the database was away: not the task's fault, retry later without spending a try
@@ -334,10 +379,29 @@ class LocalExecutor(Executor):
         return broken
 
     def _on_success(self, task: _Task, result: Any) -> None:
-        if task.path == PLAN and task.job_id not in self._canceled:
-            for index in (result or {}).get("chunks", []):
-                self._inbox.put(_Task(task.job_id, CHUNK, (task.job_id, int(index), self.database_url)))
-        # run_chunk finalizes the job itself when it is the last chunk.
+        if task.job_id in self._canceled:
+            return
+        if task.path == PLAN:
+            self._enqueue_chunks(task.job_id, (result or {}).get("chunks", []))
+        elif task.path == CHUNK and (result or {}).get("finalized"):  # run_chunk finalized the job: pictures next
+            self._inbox.put(_Task(task.job_id, RENDER, (task.job_id, self.database_url)))
+        elif task.path == CHUNK and (result or {}).get("status") == "succeeded" and not self._closing.is_set():
+            self._enqueue_chunks(task.job_id, self._split_tail(task.job_id))
+
+    def _enqueue_chunks(self, job_id: str, indices: list[int]) -> None:
+        for index in indices:
+            self._inbox.put(_Task(job_id, CHUNK, (job_id, int(index), self.database_url)))
+
+    def _split_tail(self, job_id: str) -> list[int]:
+        """New chunks split off the job's tail for the worker that just finished (:mod:`worker.chunking`)."""
+        from .chunking import split_tail
+        from .runtime import get_database
+
+        try:
+            return split_tail(get_database(self.database_url), self.settings, job_id)
+        except Exception:  # the job still finishes unsplit
+            log.exception("tail split of job %s failed", job_id)
+            return []
 
     def _fail_job(self, task: _Task, exc: BaseException) -> None:
         from db.queries import mark_job_failed

@@ -8,9 +8,11 @@ execution (RQ is at-least-once) never duplicates or loses rows:
 * ``run_chunk`` evaluates each still-pending candidate of its slice with ``sim.methods.evaluate_candidate`` and
   candidate i's generator ``sim.evaluation.candidate_rng(seed, i)``, writing its scores, trials and the job's
   counters in one transaction per candidate (a guarded UPDATE: only the first writer counts). It checks the cancel
-  flag between trials. The last chunk to finish finalizes the job.
+  flag between trials and re-reads its slice's end after each candidate (a tail split, :mod:`worker.chunking`,
+  may have given the rest to an idle worker). The last chunk to finish finalizes the job.
 * ``finalize_job`` applies the job's selection rule (``sim.selection``) and writes the grasp set (``job_id``
-  UNIQUE) and the ``succeeded`` status in one transaction.
+  UNIQUE) and the ``succeeded`` status in one transaction. The pictures follow as their own queued step
+  (``worker.visual_jobs.render_job``, enqueued by the executor when a step reports ``finalized``).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from db.models import Candidate, CandidateStatus, ChunkStatus, Hand, Job, JobSta
 from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
+from .chunking import planned_chunk_size
 from .errors import JobLimitError, job_problem
 from .retry import is_transient, retry_transient
 from .runtime import get_database
@@ -102,8 +105,9 @@ def _write_retrying(db: Database, settings: Settings, what: str, fn: Callable[[S
 
 
 # --------------------------------------------------------------------------------------------------------- plan
-def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
-    """Sample and store the job's candidates and chunks (once). Returns ``{"chunks": [indices still to run]}``."""
+def plan_job(job_id: str, database_url: str | None = None, workers: int | None = None) -> dict[str, Any]:
+    """Sample and store the job's candidates and chunks (once; at least one chunk per worker when ``workers`` is
+    given, :func:`worker.chunking.planned_chunk_size`). Returns ``{"chunks": [indices still to run]}``."""
     db, settings = _db(database_url)
     with db.write() as s:
         job = queries.get_job(s, job_id)
@@ -117,7 +121,7 @@ def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
             with db.write() as s:
                 queries.mark_job_failed(s, job_id, job_problem("invalid job settings", 422, problem))
             return {"chunks": []}
-        _sample_and_store(db, settings, job_id)
+        _sample_and_store(db, settings, job_id, workers)
     with db.session() as s:
         chunks = [
             c.index
@@ -145,7 +149,7 @@ def _settings_problem(stored: dict[str, Any], settings: Settings) -> str | None:
     return None
 
 
-def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
+def _sample_and_store(db: Database, settings: Settings, job_id: str, workers: int | None) -> None:
     from sim.hands import get_hand
     from sim.sampler import sample_candidate_pool
 
@@ -162,6 +166,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
     rng = np.random.default_rng(int(seed))
     summary: dict[str, Any] = {}
     pool = sample_candidate_pool(obj, hand, n, rng, spec.sampler_settings(), summary=summary)
+    chunk_size = planned_chunk_size(len(pool), chunk_size, workers)
     rows = []
     for i, c in enumerate(pool):
         g = c.grasp
@@ -189,6 +194,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         queries.insert_candidates(s, job_id, rows)
         queries.create_chunks(s, job_id, len(rows), chunk_size)
         job = s.get_one(Job, job_id)
+        job.chunk_size = chunk_size
         job.candidates_planned = len(rows)
         job.trials_planned = len(rows) * (1 + n_samples)
         job.software_versions = {**(job.software_versions or {}), "worker": software_versions()}
@@ -326,7 +332,10 @@ def _evaluate_pending(
         *_timeout_exceptions(),
     )
     evaluated = 0
+    stop = work.stop
     for cand_id, index, pose, joints in work.pending:
+        if index >= stop:  # a tail split gave the rest of this chunk to another worker
+            break
         if watch():
             break
         t0 = time.perf_counter()
@@ -351,16 +360,31 @@ def _evaluate_pending(
             values, what = _failure_record(exc), f"store failed candidate {job_id}/{index}"
         else:
             values = {"status": CandidateStatus.done, **candidate_record(scores, keep_trials=settings.keep_trials)}
+            values["result"] = {**(values.get("result") or {}), "trial_wall_s": _trial_wall_s(scores)}
             what = f"store candidate {job_id}/{index}"
         wall = time.perf_counter() - t0
 
-        def store(s: Session, v: dict[str, Any] = values, w: float = wall, cid: int = cand_id) -> None:
+        def store(s: Session, v: dict[str, Any] = values, w: float = wall, cid: int = cand_id, end: int = stop) -> int:
             queries.write_candidate_result(s, cid, job_id, wall_time_s=w, worker=worker, **v)
             queries.touch_chunk(s, job_id, chunk_index)
+            chunk = queries.lock_chunk(s, job_id, chunk_index)
+            return int(chunk.stop) if chunk is not None else end
 
-        _write_retrying(db, settings, what, store)
+        stop = _write_retrying(db, settings, what, store)
         evaluated += 1
     return evaluated
+
+
+def _trial_wall_s(scores: Any) -> float:
+    """Wall time of the candidate's dynamic trials (s; nominal + perturbed), without the pre-filter and the
+    candidate's set-up: what the benchmarks call time inside trials."""
+    gs = getattr(scores, "grasp_score", None)
+    if gs is None:
+        return 0.0
+    total = float(getattr(gs.nominal, "wall_time_s", 0.0) or 0.0)
+    for t in gs.trials:
+        total += float(getattr(t.result, "wall_time_s", 0.0) or 0.0)
+    return round(total, 6)
 
 
 def _failure_record(exc: BaseException) -> dict[str, Any]:
@@ -380,13 +404,15 @@ def _finish_chunk(db: Database, settings: Settings, job_id: str, chunk_index: in
     has now succeeded (this one finalizes it)."""
 
     def finish(s: Session) -> bool:
+        chunk = queries.lock_chunk(s, job_id, chunk_index)  # its current slice: a tail split may have shortened it
+        start, stop = (chunk.start, chunk.stop) if chunk is not None else (work.start, work.stop)
         left = s.scalar(
             sa.select(sa.func.count())
             .select_from(Candidate)
             .where(
                 Candidate.job_id == job_id,
-                Candidate.index >= work.start,
-                Candidate.index < work.stop,
+                Candidate.index >= start,
+                Candidate.index < stop,
                 Candidate.status == CandidateStatus.pending,
             )
         )
@@ -467,13 +493,14 @@ def candidate_record(scores: Any, keep_trials: bool = True) -> dict[str, Any]:
 
 # ----------------------------------------------------------------------------------------------------- finalize
 def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
-    """Apply the selection rule, write the grasp set and mark the job succeeded (idempotent).
+    """Apply the selection rule, write the grasp set and mark the job succeeded (idempotent). The job is
+    ``succeeded`` from here on; its pictures are the executor's next step (``worker.visual_jobs.render_job``).
 
     Returns the grasp set id, or None if the job is canceled/failed/missing or still has unfinished chunks.
     """
     from sim.errors import SimError
 
-    db, settings = _db(database_url)
+    db, _ = _db(database_url)
     with db.write() as s:
         job = queries.get_job(s, job_id)
         if job is None:
@@ -501,19 +528,7 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
             s, job_id, {"rule": spec.selection.rule, "top_n": spec.selection.top_n}, [rows[i].id for i in chosen]
         )
         queries.mark_job_succeeded(s, job_id)
-        grasp_set_id = gs.id
-    _render_artefacts(job_id, db, settings)
-    return grasp_set_id
-
-
-def _render_artefacts(job_id: str, db: Database, settings: Settings) -> None:
-    """The dashboard's per-grasp pictures (GLB + PNG); a rendering failure never fails the job."""
-    from .visual_jobs import render_grasp_set_artefacts
-
-    try:
-        render_grasp_set_artefacts(job_id, db, settings)
-    except Exception:  # pictures are optional
-        log.exception("rendering artefacts of job %s failed", job_id)
+        return gs.id
 
 
 def fail_job(job_id: str, detail: str, database_url: str | None = None) -> bool:

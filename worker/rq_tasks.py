@@ -1,5 +1,7 @@
 """The functions RQ workers run (referenced by dotted path, JSON arguments): thin wrappers of :mod:`worker.jobs`
-that fan out chunks on the current queue and mark the job failed when the last retry of a step fails.
+that fan out chunks on the current queue, enqueue the render step once a chunk (or a lost finalizer's entry)
+finalized the job, split the job's tail when a chunk finished with nothing of its job left in the queue
+(:mod:`worker.chunking`), and mark the job failed when the last retry of a step fails.
 
 Failure policy (see :mod:`worker.retry`):
 
@@ -88,12 +90,49 @@ def _run(step: str, job_id: str, fn) -> Any:
         raise
 
 
+def _workers_on_queue(job) -> int | None:
+    """How many RQ workers listen on this entry's queue now (None if unknown): the plan gives each one a chunk."""
+    if job is None:
+        return None
+    try:
+        from rq import Queue, Worker
+
+        return Worker.count(queue=Queue(job.origin, connection=job.connection)) or None
+    except Exception:  # noqa: BLE001 - only a sizing hint
+        log.warning("could not count the workers of queue %s", getattr(job, "origin", "?"), exc_info=True)
+        return None
+
+
+def _executor(current) -> RQExecutor:
+    return RQExecutor(get_settings(), connection=current.connection)
+
+
+def _follow_up(job_id: str, out: dict[str, Any], current) -> None:
+    """After a chunk: the render step if it finalized the job, else a tail split for this now idle worker. Best
+    effort: the chunk's result is already stored, and a lost follow-up costs pictures or balance, not data."""
+    if current is None or out.get("status") != "succeeded":
+        return
+    try:
+        if out.get("finalized"):
+            _executor(current).enqueue_render(job_id)
+            return
+        from .chunking import split_tail
+        from .runtime import get_database
+
+        settings = get_settings()
+        new = split_tail(get_database(settings.database_url), settings, job_id)
+        if new:
+            _executor(current).enqueue_chunks(job_id, new)
+    except Exception:  # noqa: BLE001 - the reconciler enqueues a split-off chunk whose entry got lost
+        log.exception("follow-up of a chunk of job %s failed", job_id)
+
+
 def plan(job_id: str) -> dict[str, Any]:
     """Plan the job and enqueue its chunks (deterministic RQ ids, so a retried plan re-enqueues the same ids)."""
     current = _current()
 
     def step():
-        out = jobs.plan_job(job_id)
+        out = jobs.plan_job(job_id, workers=_workers_on_queue(current))
         if out["chunks"]:
             RQExecutor(get_settings(), connection=current.connection).enqueue_chunks(job_id, out["chunks"])
         return out
@@ -102,15 +141,28 @@ def plan(job_id: str) -> dict[str, Any]:
 
 
 def chunk(job_id: str, chunk_index: int) -> dict[str, Any]:
-    """Evaluate one chunk (the last one to finish finalizes the job)."""
+    """Evaluate one chunk (the last one to finish finalizes the job; then the render step is enqueued)."""
     current = _current()
-    return _run(
+    out = _run(
         f"chunk {chunk_index}",
         job_id,
         lambda: jobs.run_chunk(job_id, int(chunk_index), worker=getattr(current, "worker_name", None)),
     )
+    _follow_up(job_id, out, current)
+    return out
 
 
 def finalize(job_id: str) -> int | None:
-    """Finalize a job whose chunks all succeeded (enqueued by the reconciler when a finalizer was lost)."""
-    return _run("finalize", job_id, lambda: jobs.finalize_job(job_id))
+    """Finalize a job whose chunks all succeeded (enqueued by the reconciler when a finalizer was lost), then
+    enqueue its render step."""
+    out = _run("finalize", job_id, lambda: jobs.finalize_job(job_id))
+    if out is not None:
+        _follow_up(job_id, {"status": "succeeded", "finalized": True}, _current())
+    return out
+
+
+def render(job_id: str) -> dict[str, Any]:
+    """The job's pictures (:func:`worker.visual_jobs.render_job`; records a failure, never raises one)."""
+    from .visual_jobs import render_job
+
+    return render_job(job_id)

@@ -19,6 +19,15 @@ def _default_cache_dir() -> Path:
     return Path(base) / "graspset"
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, which a container's cpuset limits; ``os.cpu_count()``
+    counts the host's), at least 1: the default number of embedded worker processes."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 class Settings(BaseSettings):
     """Configuration; each field is read from ``GRASPSET_<FIELD>`` (e.g. ``GRASPSET_DATABASE_URL``)."""
 
@@ -106,9 +115,19 @@ class Settings(BaseSettings):
     )
     keep_trials: bool = Field(True, description="store per-trial rows")
     cancel_check_interval_s: float = Field(1.0, ge=0, description="how often a running chunk polls the cancel flag")
+    tail_split_min_s: float = Field(
+        5.0,
+        ge=0,
+        description="when a chunk finishes and no chunk of its job is left in the queue, the largest running chunk "
+        "gives the later half of its pending candidates to a new chunk if that half is expected (mean measured "
+        "candidate time) to take at least this long (s); 0 splits whenever a candidate can move",
+    )
+    tail_split: bool = Field(True, description="split the tail of a job across idle workers (tail_split_min_s)")
 
     # --- embedded mode
-    local_workers: int = Field(default_factory=lambda: max(1, os.cpu_count() or 1), ge=1)
+    local_workers: int = Field(
+        default_factory=usable_cores, ge=1, description="embedded worker processes (one per core)"
+    )
     local_max_tasks_per_child: int = Field(50, ge=1, description="local pool processes are recycled after this")
 
     # --- sim caches

@@ -92,3 +92,30 @@ def render_grasp_set_artefacts(
         n += 1
     log.info("rendered %d grasp pictures of job %s in %.1f s", n, job_id, time.monotonic() - t0)
     return n
+
+
+def render_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
+    """The job's render step, queued by the executor after finalize (the job is already ``succeeded``): the pictures
+    of :func:`render_grasp_set_artefacts`. Never raises: a failure is logged and recorded with the count in
+    ``render.json`` beside the pictures (:func:`worker.artefacts.read_render_record`), so it never fails the job.
+    Returns that record."""
+    from .artefacts import write_render_record
+    from .runtime import get_database
+    from .settings import get_settings
+
+    settings = get_settings()
+    t0 = time.monotonic()
+    record: dict[str, Any] = {"status": "succeeded", "rendered": 0, "error": None}
+    try:
+        record["rendered"] = render_grasp_set_artefacts(
+            job_id, get_database(database_url or settings.database_url), settings
+        )
+    except Exception as exc:  # noqa: BLE001 - pictures are optional; the job keeps its status
+        log.exception("rendering the pictures of job %s failed", job_id)
+        record.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:500])
+    record["seconds"] = round(time.monotonic() - t0, 3)
+    try:
+        write_render_record(data_dir_of(settings), job_id, record)
+    except (OSError, ValueError):
+        log.exception("could not record the render outcome of job %s", job_id)
+    return record

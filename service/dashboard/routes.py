@@ -26,7 +26,7 @@ from service.api.deps import IdPath, JobIdPath, RankPath
 from service.explain import explain_job
 from service.views import job_rows
 from worker import commands
-from worker.artefacts import available_ranks, data_dir_of, read_artefact
+from worker.artefacts import available_ranks, data_dir_of, read_artefact, read_render_record
 from worker.errors import NotFound
 from worker.status import ExecutorStatus, executor_status
 
@@ -215,6 +215,7 @@ def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
     data_dir = _data_dir(request)
     glb_ranks = available_ranks(data_dir, job_id, "glb") if data_dir and members else set()
     png_ranks = available_ranks(data_dir, job_id, "png") if data_dir and members else set()
+    render = read_render_record(data_dir, job_id) if data_dir and members and not glb_ranks else None
     error = job.error if isinstance(job.error, dict) else ({"title": str(job.error)} if job.error else None)
     extra = {k: v for k, v in (error or {}).items() if k not in ("title", "detail", "type", "status")}
     ctx = {
@@ -233,8 +234,10 @@ def job_page(request: Request, job_id: JobIdPath) -> HTMLResponse:
         "glb_ranks": glb_ranks,
         "png_ranks": png_ranks,
         "first_glb_rank": min(glb_ranks) if glb_ranks else None,
+        "render_error": (render or {}).get("error") if (render or {}).get("status") == "failed" else None,
         "artefacts_pending": bool(members)
         and not glb_ranks
+        and render is None
         and summary["status"] == "succeeded"
         and job.finished_at is not None
         and views.seconds_since(job.finished_at) < ARTEFACT_WAIT_S,

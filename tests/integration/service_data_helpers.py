@@ -66,6 +66,15 @@ def job_body(
     }
 
 
+def pictured_job_body(object_id: int, **kw) -> dict:
+    """:func:`job_body` for a job whose grasp set has members to draw: no pre-filter, no early termination, every
+    scored candidate qualifies (rule ``DcU``, top 3)."""
+    body = job_body(object_id, early=False, **kw)
+    body["early_termination"]["prefilter"] = False
+    body["selection"] = {"rule": "DcU", "top_n": 3}
+    return body
+
+
 def assert_exact_rows(db: Database, job_id: str) -> dict:
     """Every planned candidate has exactly one evaluated row; trials and grasp-set members are unique and match
     the counters. Returns the counts."""
