@@ -77,6 +77,18 @@ def _evaluate(job: tuple[int, dict]) -> dict:
     return out
 
 
+def funnel_counts(stopped: list[str | None]) -> dict[str, int]:
+    """The funnel of a job from its candidates' ``stopped_early`` values (None = ran all N perturbed trials)."""
+    return {
+        "candidates": len(stopped),
+        "prefilter_rejects": stopped.count("prefilter"),
+        "nominal_infeasible": stopped.count("infeasible"),
+        "nominal_failures": stopped.count("nominal"),
+        "stage2_drops": stopped.count("stage2"),
+        "full_runs": stopped.count(None),
+    }
+
+
 def run_hand(hand_name: str, n: int, samples: int, workers: int, prefilter: bool, seed: int) -> dict:
     import numpy as np
 
@@ -109,12 +121,7 @@ def run_hand(hand_name: str, n: int, samples: int, workers: int, prefilter: bool
         "hand": hand_name,
         "sampler": summary,
         "sample_s": round(t_sample, 2),
-        "candidates": len(rows),
-        "prefilter_rejects": stopped.count("prefilter"),
-        "nominal_infeasible": stopped.count("infeasible"),
-        "nominal_failures": stopped.count("nominal"),
-        "stage2_drops": stopped.count("stage2"),
-        "full_runs": stopped.count(None),
+        **funnel_counts(stopped),
         "trials_run": int(sum(r["trials_run"] for r in rows)),
         "nominal_held_share_of_passers": (len(nominal_held) / len(passers)) if passers else None,
         "selected": len(selected),

@@ -79,6 +79,78 @@ def _wait_workers(redis_url: str, queue: str, n: int, timeout_s: float = 120) ->
     conn.close()
 
 
+def start_rq_workers(
+    redis_url: str,
+    database_url: str,
+    queue: str,
+    cache_dir: str,
+    n: int,
+    *,
+    command: tuple[str, ...] | None = None,
+    extra_env: dict[str, str] | None = None,
+) -> list[subprocess.Popen]:
+    """``n`` RQ worker processes on ``queue`` (``python -m worker.rq_worker`` unless ``command`` says otherwise, e.g.
+    ``("-m", "service", "worker")`` = ``graspset worker``), registered before this returns."""
+    env = {
+        **os.environ,
+        "GRASPSET_REDIS_URL": redis_url,
+        "GRASPSET_DATABASE_URL": database_url,
+        "GRASPSET_QUEUE_NAME": queue,
+        "GRASPSET_CACHE_DIR": cache_dir,
+        "PYTHONPATH": str(ROOT),
+        **(extra_env or {}),
+    }
+    procs = [
+        subprocess.Popen(
+            [sys.executable, *(command or ("-m", "worker.rq_worker")), "--name", f"{queue}-{k}"],
+            env=env,
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        for k in range(n)
+    ]
+    _wait_workers(redis_url, queue, n)
+    return procs
+
+
+def stop_rq_workers(
+    procs: list[subprocess.Popen], redis_url: str | None, queue: str, job_ids: list[str] | tuple[str, ...] = ()
+) -> None:
+    """Stop the workers (warm shutdown, then kill) and delete only this queue's Redis keys and those of ``job_ids``'
+    entries (``rq:job:gs-<job>-…``)."""
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+    if redis_url:
+        from redis import Redis
+
+        r = Redis.from_url(redis_url)
+        for pattern in [f"rq:*{queue}*", *(f"rq:*gs-{j}-*" for j in job_ids)]:
+            for key in r.scan_iter(match=pattern):
+                r.delete(key)
+        r.close()
+
+
+def accounting(wall: float, n_workers: int, trials_done: int, chunks, cands) -> dict:
+    """Where the workers' time went: candidate evaluations against the chunks and the job's wall time."""
+    chunk_s = sum((c.finished_at - c.started_at).total_seconds() for c in chunks if c.finished_at and c.started_at)
+    eval_s = sum(c.wall_time_s or 0.0 for c in cands)
+    return {
+        "sum_candidate_eval_s": round(eval_s, 2),
+        "sum_chunk_s": round(chunk_s, 2),
+        # Job wall time not covered by candidate evaluations, per worker: sampling, queue hops, DB, forks.
+        "non_eval_share_pct": round(100 * (wall - eval_s / n_workers) / wall, 2),
+        # Inside the work-horses: chunk time not spent evaluating candidates (fork, object rebuild, DB writes).
+        "in_chunk_overhead_s": round(chunk_s - eval_s, 2),
+        "in_chunk_overhead_per_trial_ms": round(1000 * (chunk_s - eval_s) / max(trials_done, 1), 2),
+    }
+
+
 def service_run(
     db,
     database_url: str,
@@ -103,28 +175,11 @@ def service_run(
         local_workers=n_workers,
         cache_dir=Path(cache_dir),
     )
-    procs = []
+    procs: list[subprocess.Popen] = []
     try:
         if executor == "rq":
-            env = {
-                **os.environ,
-                "GRASPSET_REDIS_URL": redis_url,
-                "GRASPSET_DATABASE_URL": database_url,
-                "GRASPSET_QUEUE_NAME": queue,
-                "GRASPSET_CACHE_DIR": cache_dir,
-                "PYTHONPATH": str(ROOT),
-            }
-            for k in range(n_workers):
-                procs.append(
-                    subprocess.Popen(
-                        [sys.executable, "-m", "worker.rq_worker", "--name", f"{queue}-{k}"],
-                        env=env,
-                        cwd=ROOT,
-                        stdout=subprocess.DEVNULL,
-                        stderr=subprocess.DEVNULL,
-                    )
-                )
-            _wait_workers(redis_url, queue, n_workers)
+            assert redis_url
+            procs = start_rq_workers(redis_url, database_url, queue, cache_dir, n_workers)
             ex = RQExecutor(settings)
         else:
             os.environ["GRASPSET_CACHE_DIR"] = cache_dir
@@ -138,17 +193,6 @@ def service_run(
             job = queries.get_job(s, job.id)
             chunks = queries.list_chunks(s, job.id)
             cands = queries.list_candidates(s, job.id)
-        chunk_s = sum((c.finished_at - c.started_at).total_seconds() for c in chunks if c.finished_at and c.started_at)
-        eval_s = sum(c.wall_time_s or 0.0 for c in cands)
-        # Inside the work-horses: chunk time not spent evaluating candidates (fork, object rebuild, DB writes).
-        accounting = {
-            "sum_candidate_eval_s": round(eval_s, 2),
-            "sum_chunk_s": round(chunk_s, 2),
-            # Job wall time not covered by candidate evaluations, per worker: sampling, queue hops, DB, forks.
-            "non_eval_share_pct": round(100 * (wall - eval_s / n_workers) / wall, 2),
-            "in_chunk_overhead_s": round(chunk_s - eval_s, 2),
-            "in_chunk_overhead_per_trial_ms": round(1000 * (chunk_s - eval_s) / max(job.trials_done, 1), 2),
-        }
         return {
             "wall_s": wall,
             "status": job.status.value,
@@ -156,23 +200,10 @@ def service_run(
             "candidates": job.candidates_done,
             "counts": queries.job_counts(job),
             "job_id": job.id,
-            "accounting": accounting,
+            "accounting": accounting(wall, n_workers, job.trials_done, chunks, cands),
         }
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        if executor == "rq":
-            from redis import Redis
-
-            r = Redis.from_url(redis_url)
-            for key in r.scan_iter(match=f"rq:*{queue}*"):
-                r.delete(key)
-            r.close()
+        stop_rq_workers(procs, redis_url if executor == "rq" else None, queue)
 
 
 def main(argv: list[str] | None = None) -> int:
