@@ -64,9 +64,8 @@ def preload() -> None:
     import sim.objects
     import sim.sampler
     import sim.selection
-    import sim.trial_settings  # noqa: F401
-
-    from . import visual_jobs  # noqa: F401
+    import sim.trial_settings
+    import sim.visual  # noqa: F401 - the render step's pictures
 
 
 def _db(database_url: str | None) -> tuple[Database, Settings]:
