@@ -29,7 +29,7 @@ from db import queries
 from db.models import Candidate, CandidateStatus, Chunk, ChunkStatus, Job, JobStatus
 from db.session import Database
 
-from .retry import retry_transient
+from .retry import write_retrying
 from .settings import Settings
 
 log = logging.getLogger(__name__)
@@ -106,14 +106,6 @@ def split_tail(db: Database, settings: Settings, job_id: str) -> list[int]:
     if not settings.tail_split:
         return []
 
-    def attempt() -> list[int]:
-        with db.write() as s:
-            return _split(s, job_id, settings.tail_split_min_s)
-
-    return retry_transient(
-        attempt,
-        what=f"tail split of job {job_id}",
-        window_s=settings.transient_retry_window_s,
-        base_s=settings.retry_backoff_base_s,
-        cap_s=settings.retry_backoff_cap_s,
+    return write_retrying(
+        db, settings, f"tail split of job {job_id}", lambda s: _split(s, job_id, settings.tail_split_min_s)
     )

@@ -22,9 +22,8 @@ import os
 import socket
 import time
 import traceback
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sqlalchemy as sa
@@ -37,7 +36,8 @@ from sim.geometry import pose_to_pos_quat
 
 from .chunking import planned_chunk_size
 from .errors import JobLimitError, job_problem
-from .retry import is_transient, retry_transient
+from .retry import is_transient
+from .retry import write_retrying as _write_retrying
 from .runtime import get_database
 from .settings import Settings, get_settings
 from .sim_inputs import load_object_model
@@ -47,8 +47,6 @@ from .versions import software_versions
 if TYPE_CHECKING:
     from sim.hands.spec import HandSpec
     from sim.objects import ObjectModel
-
-T = TypeVar("T")
 
 __all__ = ["candidate_record", "fail_job", "finalize_job", "load_object_model", "plan_job", "preload", "run_chunk"]
 
@@ -85,22 +83,6 @@ def _timeout_exceptions() -> tuple[type[BaseException], ...]:
     except ImportError:  # embedded mode without rq installed
         return ()
     return (BaseTimeoutException,)
-
-
-def _write_retrying(db: Database, settings: Settings, what: str, fn: Callable[[Session], T]) -> T:
-    """``fn(session)`` in one write transaction, retried with backoff while the database is unreachable."""
-
-    def attempt():
-        with db.write() as s:
-            return fn(s)
-
-    return retry_transient(
-        attempt,
-        what=what,
-        window_s=settings.transient_retry_window_s,
-        base_s=settings.retry_backoff_base_s,
-        cap_s=settings.retry_backoff_cap_s,
-    )
 
 
 # --------------------------------------------------------------------------------------------------------- plan

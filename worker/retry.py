@@ -17,7 +17,12 @@ import logging
 import random
 import time
 from collections.abc import Callable
-from typing import TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+    from db.session import Database
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -110,3 +115,24 @@ def retry_transient(
                 on_retry(exc, attempt, delay)
             sleep(delay)
             attempt += 1
+
+
+def retry_per_settings(fn: Callable[[], T], what: str, settings: Any) -> T:
+    """:func:`retry_transient` with the window and backoff of ``settings`` (a :class:`worker.settings.Settings`)."""
+    return retry_transient(
+        fn,
+        what=what,
+        window_s=settings.transient_retry_window_s,
+        base_s=settings.retry_backoff_base_s,
+        cap_s=settings.retry_backoff_cap_s,
+    )
+
+
+def write_retrying(db: Database, settings: Any, what: str, fn: Callable[[Session], T]) -> T:
+    """``fn(session)`` in one write transaction of ``db``, retried with backoff while the database is unreachable."""
+
+    def attempt() -> T:
+        with db.write() as s:
+            return fn(s)
+
+    return retry_per_settings(attempt, what, settings)

@@ -21,7 +21,7 @@ from typing import Any
 
 from . import jobs
 from .executors import RQExecutor
-from .retry import backoff_delay, is_transient, retry_transient
+from .retry import backoff_delay, is_transient, retry_per_settings
 from .settings import get_settings
 
 log = logging.getLogger(__name__)
@@ -69,13 +69,7 @@ def _run(step: str, job_id: str, fn) -> Any:
     current = _current()
     _crash_backoff(current, settings)
     try:
-        return retry_transient(
-            fn,
-            what=f"{step} of job {job_id}",
-            window_s=settings.transient_retry_window_s,
-            base_s=settings.retry_backoff_base_s,
-            cap_s=settings.retry_backoff_cap_s,
-        )
+        return retry_per_settings(fn, f"{step} of job {job_id}", settings)
     except Exception as exc:
         if is_transient(exc):
             _refund(current)

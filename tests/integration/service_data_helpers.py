@@ -195,6 +195,48 @@ def stop_workers(procs: list[subprocess.Popen]) -> None:
             p.wait(timeout=5)
 
 
+@contextlib.contextmanager
+def rq_context(redis_url: str, pg_url: str, log_dir: Path, mesh: trimesh.Trimesh, **env_extra: str):
+    """A fresh queue on the test Redis and the (migrated) PostgreSQL database ``pg_url`` with ``mesh`` stored (0.1 kg):
+    yields ``{"db", "ex" (an RQExecutor), "oid", "env" (for :func:`start_worker`), "procs", "job_ids", "logs",
+    "url"}``; afterwards stops ``procs``, cancels ``job_ids`` (no open job for other tests' reconcilers) and deletes
+    only this queue's and these jobs' Redis keys. Workers beat every 5 s, reap every 2 s, reconcile every 5 s."""
+    import uuid
+
+    from db.migrate import upgrade
+    from worker.executors import RQExecutor
+    from worker.runtime import get_database
+    from worker.settings import Settings
+
+    upgrade(pg_url)
+    queue = f"gs-test-{uuid.uuid4().hex[:8]}"
+    settings = Settings(
+        database_url=pg_url,
+        redis_url=redis_url,
+        queue_name=queue,
+        retry_max=3,
+        job_monitoring_interval_s=5,
+        reaper_interval_s=2,
+        reconcile_interval_s=5,
+    )
+    db = get_database(pg_url)
+    ex = RQExecutor(settings)
+    oid = store_object(db, mesh, mass_kg=0.1, name="box")
+    env = worker_env(redis_url, pg_url, queue, os.path.expanduser("~/.cache/graspset"), **env_extra)
+    procs: list[subprocess.Popen] = []
+    job_ids: list[str] = []
+    ctx = {"db": db, "ex": ex, "oid": oid, "env": env, "procs": procs, "job_ids": job_ids, "logs": log_dir}
+    try:
+        yield {**ctx, "url": pg_url}
+    finally:
+        stop_workers(procs)
+        for j in job_ids:
+            with db.write() as s:
+                queries.request_cancel(s, j)
+        delete_queue_keys(redis_url, queue, job_ids)
+        ex.close()
+
+
 def delete_queue_keys(redis_url: str, queue: str, job_ids: list[str]) -> None:
     """Delete only the Redis keys of our queue and jobs (never flush: the DB number may be shared)."""
     import redis

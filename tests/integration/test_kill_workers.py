@@ -15,23 +15,16 @@ import uuid
 import pytest
 
 from db import queries
-from db.migrate import upgrade
 from db.models import JobStatus
 from worker import commands as enqueue
-from worker.executors import RQExecutor
-from worker.runtime import get_database
-from worker.settings import Settings
 
 from .service_data_helpers import (
     assert_exact_rows,
-    delete_queue_keys,
     horse_pids,
     job_body,
+    rq_context,
     start_worker,
-    stop_workers,
-    store_object,
     wait_for,
-    worker_env,
 )
 
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
@@ -39,30 +32,8 @@ pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
 @pytest.fixture()
 def rq_setup(redis_url, pg_url, tmp_path, box_mesh):
-    upgrade(pg_url)
-    queue = f"gs-test-{uuid.uuid4().hex[:8]}"
-    settings = Settings(
-        database_url=pg_url,
-        redis_url=redis_url,
-        queue_name=queue,
-        retry_max=3,
-        job_monitoring_interval_s=5,
-        reaper_interval_s=2,
-        reconcile_interval_s=5,
-    )
-    db = get_database(pg_url)
-    ex = RQExecutor(settings)
-    oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
-    env = worker_env(redis_url, pg_url, queue, os.path.expanduser("~/.cache/graspset"))
-    procs: list = []
-    job_ids: list[str] = []
-    yield {"db": db, "ex": ex, "oid": oid, "env": env, "procs": procs, "job_ids": job_ids, "logs": tmp_path}
-    stop_workers(procs)
-    for j in job_ids:  # a failed test must not leave open jobs for other tests' reconcilers
-        with db.write() as s:
-            queries.request_cancel(s, j)
-    delete_queue_keys(redis_url, queue, job_ids)
-    ex.close()
+    with rq_context(redis_url, pg_url, tmp_path, box_mesh) as ctx:
+        yield ctx
 
 
 def _job(db, job_id):

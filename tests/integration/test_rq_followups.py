@@ -4,30 +4,24 @@ worker whose chunk finished with nothing of its job left in the queue splits the
 
 from __future__ import annotations
 
-import os
 import uuid
 
 import pytest
 
 from db import queries
-from db.migrate import upgrade
 from db.models import JobStatus
 from worker import commands as enqueue
 from worker.artefacts import available_ranks, read_render_record
-from worker.executors import RQExecutor, rq_job_id
+from worker.executors import rq_job_id
 from worker.jobs import plan_job
-from worker.runtime import get_database
-from worker.settings import Settings, get_settings
+from worker.settings import get_settings
 
 from .service_data_helpers import (
     assert_exact_rows,
-    delete_queue_keys,
     pictured_job_body,
+    rq_context,
     start_worker,
-    stop_workers,
-    store_object,
     wait_for,
-    worker_env,
 )
 
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
@@ -35,22 +29,9 @@ pytestmark = [pytest.mark.redis, pytest.mark.postgres]
 
 @pytest.fixture()
 def rq(redis_url, pg_url, tmp_path, box_mesh):
-    upgrade(pg_url)
-    queue = f"gs-test-{uuid.uuid4().hex[:8]}"
-    settings = Settings(database_url=pg_url, redis_url=redis_url, queue_name=queue, retry_max=2)
-    db = get_database(pg_url)
-    ex = RQExecutor(settings)
-    oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
     # The workers inherit this session's GRASPSET_DATA_DIR (tests/conftest.py): the pictures land there.
-    env = worker_env(redis_url, pg_url, queue, os.path.expanduser("~/.cache/graspset"), GRASPSET_TAIL_SPLIT_MIN_S="0")
-    ctx = {"db": db, "ex": ex, "oid": oid, "env": env, "procs": [], "job_ids": [], "logs": tmp_path, "url": pg_url}
-    yield ctx
-    stop_workers(ctx["procs"])
-    for j in ctx["job_ids"]:
-        with db.write() as s:
-            queries.request_cancel(s, j)
-    delete_queue_keys(redis_url, queue, ctx["job_ids"])
-    ex.close()
+    with rq_context(redis_url, pg_url, tmp_path, box_mesh, GRASPSET_TAIL_SPLIT_MIN_S="0") as ctx:
+        yield ctx
 
 
 def _start(ctx, n: int) -> list[str]:
