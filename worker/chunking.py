@@ -12,7 +12,10 @@ several hosts as for the embedded pool):
   ``settings.tail_split_min_s`` at the job's mean measured candidate time (``Candidate.wall_time_s``, which
   includes every trial the candidate ran). The chunk's own worker re-reads its ``stop`` after each candidate
   (:func:`worker.jobs.run_chunk`), so no candidate runs twice; the candidate it is running never moves. Each
-  finished chunk can split again, so the tail shrinks to about one candidate.
+  finished chunk can split again, so the tail shrinks to about one candidate. The local executor asks only when
+  fewer steps are outstanding than it has processes (its pool lines the next chunk up before the result of the last
+  one is read, so "nothing queued in the database" alone does not mean a process idles); an RQ work-horse asks after
+  each chunk it finished.
 
 Never imports ``sim``: the local executor's driver (the API process in ``graspset serve``) calls :func:`split_tail`.
 """

@@ -385,8 +385,15 @@ class LocalExecutor(Executor):
             self._enqueue_chunks(task.job_id, (result or {}).get("chunks", []))
         elif task.path == CHUNK and (result or {}).get("finalized"):  # run_chunk finalized the job: pictures next
             self._inbox.put(_Task(task.job_id, RENDER, (task.job_id, self.database_url)))
-        elif task.path == CHUNK and (result or {}).get("status") == "succeeded" and not self._closing.is_set():
+        elif task.path == CHUNK and (result or {}).get("status") == "succeeded" and self._will_idle():
             self._enqueue_chunks(task.job_id, self._split_tail(task.job_id))
+
+    def _will_idle(self) -> bool:
+        """Whether a pool process will soon have nothing to do: fewer steps submitted or waiting than processes (a
+        finished chunk's process may already run the next one the pool had lined up) and not closing."""
+        with self._lock:
+            outstanding = len(self._tasks)
+        return not self._closing.is_set() and outstanding + self._inbox.qsize() < self.n_workers
 
     def _enqueue_chunks(self, job_id: str, indices: list[int]) -> None:
         for index in indices:
