@@ -152,7 +152,7 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--top-n", type=int, default=defaults.TOP_N, help=f"grasp-set size (default {defaults.TOP_N})")
     p.add_argument("--chunk-size", type=int, metavar="N", help="candidates per work item (default: settings)")
-    p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: CPU count)")
+    p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per usable core)")
     _add_store_args(p)
     p.add_argument(
         "--json",
