@@ -187,7 +187,7 @@ def local_pool_rss(sampler: RssSampler) -> dict:
 
 def rq_worker_rss(sampler: RssSampler, procs: Sequence[subprocess.Popen]) -> dict:
     """RQ: per ``graspset worker`` process, its own peak and its work-horses' (forked children with its command
-    line; the spawned reaper process is listed apart)."""
+    line; its other children — the spawned reaper process, multiprocessing's resource tracker — apart)."""
     out = {}
     for k, proc in enumerate(procs):
         kids = sampler.children_of(proc.pid)
@@ -197,7 +197,7 @@ def rq_worker_rss(sampler: RssSampler, procs: Sequence[subprocess.Popen]) -> dic
             "worker_process_mb": _mb(sampler.peak_mb.get(proc.pid)),
             "work_horse_peak_mb": _mb(max((sampler.peak_mb[p] for p in horses), default=None)),
             "work_horses_seen": len(horses),
-            "reaper_process_mb": _mb(max((sampler.peak_mb[p] for p in others), default=None)),
+            "other_children_mb": _mb(max((sampler.peak_mb[p] for p in others), default=None)),
         }
     return out
 
