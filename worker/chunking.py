@@ -12,7 +12,8 @@ several hosts as for the embedded pool):
   ``settings.tail_split_min_s`` at the job's mean measured candidate time (``Candidate.wall_time_s``, which
   includes every trial the candidate ran). The chunk's own worker re-reads its ``stop`` after each candidate
   (:func:`worker.jobs.run_chunk`), so no candidate runs twice; the candidate it is running never moves. Each
-  finished chunk can split again, so the tail shrinks to about one candidate. The local executor asks only when
+  finished chunk can split again, so the tail shrinks to about two candidates' time (a chunk with only its running
+  candidate and one more is left alone). The local executor asks only when
   fewer steps are outstanding than it has processes (its pool lines the next chunk up before the result of the last
   one is read, so "nothing queued in the database" alone does not mean a process idles); an RQ work-horse asks after
   each chunk it finished.
@@ -50,10 +51,12 @@ def planned_chunk_size(n_candidates: int, chunk_size: int, workers: int | None) 
 def split_point(pending: list[int], mean_candidate_s: float | None, min_split_s: float) -> int | None:
     """Where to cut a running chunk whose still-pending candidate indices are ``pending`` (ascending; the first
     may be running now and always stays): the index from which the later half moves, or None when nothing should
-    move (fewer than two pending, or the moved half expected under ``min_split_s`` at ``mean_candidate_s``)."""
-    move = len(pending) // 2
-    if move < 1:
+    move — fewer than three pending (the running one and one more: moving that one saves at most one candidate's
+    time, so small chunks keep their slices), or the moved half expected under ``min_split_s`` at
+    ``mean_candidate_s``."""
+    if len(pending) < 3:
         return None
+    move = len(pending) // 2
     if mean_candidate_s is not None and move * mean_candidate_s < min_split_s:
         return None
     return pending[len(pending) - move]

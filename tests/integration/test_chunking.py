@@ -26,7 +26,9 @@ def test_planned_chunk_size_gives_every_worker_a_chunk():
 
 def test_split_point_keeps_the_running_candidate_and_weighs_measured_time():
     assert split_point([3], 10.0, 0.0) is None  # only the running one is left
-    assert split_point([3, 4], None, 5.0) == 4  # nothing measured yet: split
+    assert split_point([3, 4], None, 0.0) is None  # the running one and one more: left alone
+    assert split_point([3, 4, 5], None, 5.0) == 5  # nothing measured yet: split
+    assert split_point([3, 4, 5, 6], 1.0, 0.0) == 5
     assert split_point([3, 4, 5, 6, 7], 1.0, 0.0) == 6  # the later half (2 of the 4 behind the running one)
     assert split_point([3, 4, 5, 6, 7], 2.0, 5.0) is None  # 2 candidates × 2 s < 5 s: not worth a queue hop
     assert split_point([3, 4, 5, 6, 7], 3.0, 5.0) == 6
