@@ -8,9 +8,11 @@ execution (RQ is at-least-once) never duplicates or loses rows:
 * ``run_chunk`` evaluates each still-pending candidate of its slice with ``sim.methods.evaluate_candidate`` and
   candidate i's generator ``sim.evaluation.candidate_rng(seed, i)``, writing its scores, trials and the job's
   counters in one transaction per candidate (a guarded UPDATE: only the first writer counts). It checks the cancel
-  flag between trials. The last chunk to finish finalizes the job.
+  flag between trials and re-reads its slice's end after each candidate (a tail split, :mod:`worker.chunking`,
+  may have given the rest to an idle worker). The last chunk to finish finalizes the job.
 * ``finalize_job`` applies the job's selection rule (``sim.selection``) and writes the grasp set (``job_id``
-  UNIQUE) and the ``succeeded`` status in one transaction.
+  UNIQUE) and the ``succeeded`` status in one transaction. The pictures follow as their own queued step
+  (``worker.visual_jobs.render_job``, enqueued by the executor when a step reports ``finalized``).
 """
 
 from __future__ import annotations
@@ -20,9 +22,8 @@ import os
 import socket
 import time
 import traceback
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sqlalchemy as sa
@@ -33,9 +34,11 @@ from db.models import Candidate, CandidateStatus, ChunkStatus, Hand, Job, JobSta
 from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
+from .chunking import planned_chunk_size
 from .errors import JobLimitError, job_problem
 from .records import executable_records
-from .retry import is_transient, retry_transient
+from .retry import is_transient
+from .retry import write_retrying as _write_retrying
 from .runtime import get_database
 from .settings import Settings, get_settings
 from .sim_inputs import load_object_model
@@ -45,8 +48,6 @@ from .versions import software_versions
 if TYPE_CHECKING:
     from sim.hands.spec import HandSpec
     from sim.objects import ObjectModel
-
-T = TypeVar("T")
 
 __all__ = ["candidate_record", "fail_job", "finalize_job", "load_object_model", "plan_job", "preload", "run_chunk"]
 
@@ -62,9 +63,8 @@ def preload() -> None:
     import sim.objects
     import sim.sampler
     import sim.selection
-    import sim.trial_settings  # noqa: F401
-
-    from . import visual_jobs  # noqa: F401
+    import sim.trial_settings
+    import sim.visual  # noqa: F401 - the render step's pictures
 
 
 def _db(database_url: str | None) -> tuple[Database, Settings]:
@@ -86,25 +86,10 @@ def _timeout_exceptions() -> tuple[type[BaseException], ...]:
     return (BaseTimeoutException,)
 
 
-def _write_retrying(db: Database, settings: Settings, what: str, fn: Callable[[Session], T]) -> T:
-    """``fn(session)`` in one write transaction, retried with backoff while the database is unreachable."""
-
-    def attempt():
-        with db.write() as s:
-            return fn(s)
-
-    return retry_transient(
-        attempt,
-        what=what,
-        window_s=settings.transient_retry_window_s,
-        base_s=settings.retry_backoff_base_s,
-        cap_s=settings.retry_backoff_cap_s,
-    )
-
-
 # --------------------------------------------------------------------------------------------------------- plan
-def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
-    """Sample and store the job's candidates and chunks (once). Returns ``{"chunks": [indices still to run]}``."""
+def plan_job(job_id: str, database_url: str | None = None, workers: int | None = None) -> dict[str, Any]:
+    """Sample and store the job's candidates and chunks (once; at least one chunk per worker when ``workers`` is
+    given, :func:`worker.chunking.planned_chunk_size`). Returns ``{"chunks": [indices still to run]}``."""
     db, settings = _db(database_url)
     with db.write() as s:
         job = queries.get_job(s, job_id)
@@ -118,7 +103,7 @@ def plan_job(job_id: str, database_url: str | None = None) -> dict[str, Any]:
             with db.write() as s:
                 queries.mark_job_failed(s, job_id, job_problem("invalid job settings", 422, problem))
             return {"chunks": []}
-        _sample_and_store(db, settings, job_id)
+        _sample_and_store(db, settings, job_id, workers)
     with db.session() as s:
         chunks = [
             c.index
@@ -146,7 +131,7 @@ def _settings_problem(stored: dict[str, Any], settings: Settings) -> str | None:
     return None
 
 
-def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
+def _sample_and_store(db: Database, settings: Settings, job_id: str, workers: int | None) -> None:
     from sim.hands import get_hand
     from sim.sampler import sample_candidate_pool
 
@@ -167,6 +152,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         rng = np.random.default_rng(int(seed))
         pool = sample_candidate_pool(obj, hand, n, rng, spec.sampler_settings(), summary=summary)
         items = [(c.grasp, c.provenance()) for c in pool]
+    chunk_size = planned_chunk_size(len(items), chunk_size, workers)
     rows = []
     for i, (g, provenance) in enumerate(items):
         p, q = pose_to_pos_quat(g.pose)
@@ -193,6 +179,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         queries.insert_candidates(s, job_id, rows)
         queries.create_chunks(s, job_id, len(rows), chunk_size)
         job = s.get_one(Job, job_id)
+        job.chunk_size = chunk_size
         job.candidates_planned = len(rows)
         job.trials_planned = len(rows) * (1 + n_samples)
         job.software_versions = {**(job.software_versions or {}), "worker": software_versions()}
@@ -362,7 +349,10 @@ def _evaluate_pending(
         *_timeout_exceptions(),
     )
     evaluated = 0
+    stop = work.stop
     for cand_id, index, pose, joints, targets in work.pending:
+        if index >= stop:  # a tail split gave the rest of this chunk to another worker
+            break
         if watch():
             break
         t0 = time.perf_counter()
@@ -400,16 +390,31 @@ def _evaluate_pending(
                     scores, keep_trials=settings.keep_trials, record=record, trial_records=trial_records
                 ),
             }
+            values["result"] = {**(values.get("result") or {}), "trial_wall_s": _trial_wall_s(scores)}
             what = f"store candidate {job_id}/{index}"
         wall = time.perf_counter() - t0
 
-        def store(s: Session, v: dict[str, Any] = values, w: float = wall, cid: int = cand_id) -> None:
+        def store(s: Session, v: dict[str, Any] = values, w: float = wall, cid: int = cand_id, end: int = stop) -> int:
             queries.write_candidate_result(s, cid, job_id, wall_time_s=w, worker=worker, **v)
             queries.touch_chunk(s, job_id, chunk_index)
+            chunk = queries.lock_chunk(s, job_id, chunk_index)
+            return int(chunk.stop) if chunk is not None else end
 
-        _write_retrying(db, settings, what, store)
+        stop = _write_retrying(db, settings, what, store)
         evaluated += 1
     return evaluated
+
+
+def _trial_wall_s(scores: Any) -> float:
+    """Wall time of the candidate's dynamic trials (s; nominal + perturbed), without the pre-filter and the
+    candidate's set-up: what the benchmarks call time inside trials."""
+    gs = getattr(scores, "grasp_score", None)
+    if gs is None:
+        return 0.0
+    total = float(getattr(gs.nominal, "wall_time_s", 0.0) or 0.0)
+    for t in gs.trials:
+        total += float(getattr(t.result, "wall_time_s", 0.0) or 0.0)
+    return round(total, 6)
 
 
 def _failure_record(exc: BaseException) -> dict[str, Any]:
@@ -429,13 +434,15 @@ def _finish_chunk(db: Database, settings: Settings, job_id: str, chunk_index: in
     has now succeeded (this one finalizes it)."""
 
     def finish(s: Session) -> bool:
+        chunk = queries.lock_chunk(s, job_id, chunk_index)  # its current slice: a tail split may have shortened it
+        start, stop = (chunk.start, chunk.stop) if chunk is not None else (work.start, work.stop)
         left = s.scalar(
             sa.select(sa.func.count())
             .select_from(Candidate)
             .where(
                 Candidate.job_id == job_id,
-                Candidate.index >= work.start,
-                Candidate.index < work.stop,
+                Candidate.index >= start,
+                Candidate.index < stop,
                 Candidate.status == CandidateStatus.pending,
             )
         )
@@ -526,13 +533,14 @@ def candidate_record(
 
 # ----------------------------------------------------------------------------------------------------- finalize
 def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
-    """Apply the selection rule, write the grasp set and mark the job succeeded (idempotent).
+    """Apply the selection rule, write the grasp set and mark the job succeeded (idempotent). The job is
+    ``succeeded`` from here on; its pictures are the executor's next step (``worker.visual_jobs.render_job``).
 
     Returns the grasp set id, or None if the job is canceled/failed/missing or still has unfinished chunks.
     """
     from sim.errors import SimError
 
-    db, settings = _db(database_url)
+    db, _ = _db(database_url)
     with db.write() as s:
         job = queries.get_job(s, job_id)
         if job is None:
@@ -560,19 +568,7 @@ def finalize_job(job_id: str, database_url: str | None = None) -> int | None:
             s, job_id, {"rule": spec.selection.rule, "top_n": spec.selection.top_n}, [rows[i].id for i in chosen]
         )
         queries.mark_job_succeeded(s, job_id)
-        grasp_set_id = gs.id
-    _render_artefacts(job_id, db, settings)
-    return grasp_set_id
-
-
-def _render_artefacts(job_id: str, db: Database, settings: Settings) -> None:
-    """The dashboard's per-grasp pictures (GLB + PNG); a rendering failure never fails the job."""
-    from .visual_jobs import render_grasp_set_artefacts
-
-    try:
-        render_grasp_set_artefacts(job_id, db, settings)
-    except Exception:  # pictures are optional
-        log.exception("rendering artefacts of job %s failed", job_id)
+        return gs.id
 
 
 def fail_job(job_id: str, detail: str, database_url: str | None = None) -> bool:
