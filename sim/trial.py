@@ -145,7 +145,7 @@ _scene_cache: dict[tuple, KinematicScene] = {}
 
 
 def _kinematic_scene(obj, hand: HandSpec, detector: str) -> KinematicScene:
-    key = (obj.sha256, tuple(np.round(np.asarray(obj.T_world_obj).ravel(), 12)), hand.name, detector, id(obj))
+    key = (obj.sha256, tuple(np.round(np.asarray(obj.T_world_obj).ravel(), 12)), hand.name, id(hand), detector, id(obj))
     scene = _scene_cache.get(key)
     if scene is None:
         if len(_scene_cache) > 8:

@@ -223,3 +223,12 @@ def side_view(approach_world: np.ndarray, elev_deg: float = 25.0) -> tuple[float
     toward_hand = -horizontal / np.linalg.norm(horizontal)
     d = perp + 0.5 * toward_hand
     return elev_deg, float(np.degrees(np.arctan2(d[1], d[0])))
+
+
+def hand_png(hand, q: dict[str, float], *, visual: bool = True, size_px: int = 400, azim_deg: float = -60.0) -> bytes:
+    """A PNG of ``hand`` alone at joint values ``q`` (hand frame as the world, +Z = approach pointing up): its visual
+    meshes where it has them (``visual``), else its collision geometry. For checking a hand description by eye."""
+    scene = trimesh.Scene()
+    for name, mesh in hand.link_meshes(q, visual=visual):
+        scene.add_geometry(_material_visual(mesh, FINAL_HAND_RGBA), node_name=name, geom_name=name)
+    return render_thumbnail(scene, size_px=size_px, elev_deg=15.0, azim_deg=azim_deg)

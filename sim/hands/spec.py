@@ -47,7 +47,33 @@ class MeshGeom:
         return m.apply_transform(self.T_link_geom)
 
 
-Geom = BoxGeom | MeshGeom
+@dataclass(frozen=True)
+class CylinderGeom:
+    """A cylinder of ``radius`` and ``length`` (m) along its own z, centred at ``T_link_geom`` (URDF ``<cylinder>``)."""
+
+    radius: float
+    length: float
+    T_link_geom: np.ndarray
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The cylinder as a 32-sided trimesh in the link frame (drawings and inertia; the engine collides the
+        primitive)."""
+        return trimesh.creation.cylinder(radius=self.radius, height=self.length, sections=32, transform=self.T_link_geom)
+
+
+@dataclass(frozen=True)
+class SphereGeom:
+    """A sphere of ``radius`` (m) centred at ``T_link_geom`` (URDF ``<sphere>``)."""
+
+    radius: float
+    T_link_geom: np.ndarray
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The sphere as an icosphere in the link frame (drawings and inertia; the engine collides the primitive)."""
+        return trimesh.creation.icosphere(subdivisions=2, radius=self.radius).apply_transform(self.T_link_geom)
+
+
+Geom = BoxGeom | MeshGeom | CylinderGeom | SphereGeom
 
 
 @dataclass(frozen=True)
@@ -78,6 +104,7 @@ class LinkSpec:
     name: str
     mass_kg: float
     geoms: tuple[Geom, ...]
+    visuals: tuple[MeshGeom, ...] = ()  # the published visual meshes (the 3-D view); empty: draw ``geoms``
 
 
 @dataclass(frozen=True)
@@ -134,6 +161,7 @@ class HandSpec:
     tcp_z_m: float = 0.0  # height (m, along hand +Z) of the grasp centre between the fingertips (parallel jaws)
     default_preshapes: tuple[dict[str, float], ...] = ()  # the sampler's preshapes (empty: the default joints)
     hold_rule: HoldRule = SEED_HOLD_RULE  # which contact links make a secure hold (Measure B, sim.measures)
+    source: str = ""  # where the hand came from: "built-in", or the content hash of its URDF + hand file + meshes
 
     @property
     def link_names(self) -> tuple[str, ...]:
@@ -215,14 +243,15 @@ class HandSpec:
         return T
 
     def link_meshes(
-        self, q: dict[str, float], T_frame_hand: np.ndarray | None = None
+        self, q: dict[str, float], T_frame_hand: np.ndarray | None = None, visual: bool = False
     ) -> list[tuple[str, trimesh.Trimesh]]:
-        """Each link's geometry posed in the frame of ``T_frame_hand`` (the hand frame if None)."""
+        """Each link's geometry posed in the frame of ``T_frame_hand`` (the hand frame if None); with ``visual`` its
+        visual meshes where it has any."""
         T0 = np.eye(4) if T_frame_hand is None else np.asarray(T_frame_hand, float)
         poses = self.forward_kinematics(q)
         out = []
         for link in self.links:
-            parts = [g.mesh() for g in link.geoms]
+            parts = [g.mesh() for g in (link.visuals if visual and link.visuals else link.geoms)]
             if not parts:
                 continue
             m = cast(trimesh.Trimesh, trimesh.util.concatenate(parts)) if len(parts) > 1 else parts[0]

@@ -31,7 +31,6 @@ from scipy.spatial.transform import Rotation
 from sim.engine import GRAVITY_M_S2, DynamicScene
 from sim.geometry import make_pose
 from sim.hands import get_hand
-from sim.hands.parallel_jaw import TCP_Z_M
 from sim.objects import prepare_object
 from sim.trial_settings import TrialSettings
 
@@ -112,7 +111,7 @@ def _pinch(mu: float, diagonal: bool, friction: str = "cone") -> tuple[float, li
         trimesh.creation.box(extents=SLAB_EXTENTS_M), mass_kg=SLAB_MASS_KG, mu_hand=mu, mu_table=MU_TABLE, name="slab"
     )
     hand = get_hand("parallel_jaw")
-    T_obj_hand = make_pose([0.0, 0.0, TCP_Z_M], Rotation.from_euler("x", math.pi))  # pads' centre on the COM
+    T_obj_hand = make_pose([0.0, 0.0, hand.tcp_z_m], Rotation.from_euler("x", math.pi))  # pads' centre on the COM
     scene = DynamicScene(
         obj, hand, T_obj_hand, hand.initial_joint_positions({"opening": 0.05}), dt=DT, friction=friction
     )

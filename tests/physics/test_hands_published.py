@@ -19,12 +19,34 @@ from scipy.spatial.transform import Rotation
 
 from sim.engine import KinematicScene
 from sim.geometry import make_pose
-from sim.hands import barrett as bh
-from sim.hands import get_hand
-from sim.hands import parallel_jaw as pj
+from sim.hands import BUILT_IN_HAND_FILES, get_hand
+from sim.hands.handfile import parse_hand_file
+from sim.hands.spec import translation
 from sim.objects import prepare_object
 from tests.conftest import make_mug
 from tests.physics.known_grasps import barrett_side_grasp
+
+BH_DIR = BUILT_IN_HAND_FILES["barrett"].parent
+FRANKA_DIR = BUILT_IN_HAND_FILES["parallel_jaw"].parent
+# The hand frame in HERB hand_base coordinates, as the hand file declares it: hand_base sits at T_HAND_BASE in it.
+_BH_FRAME = parse_hand_file(BUILT_IN_HAND_FILES["barrett"].read_bytes()).frame
+T_HAND_BASE = translation(*(-np.asarray(_BH_FRAME.xyz)))
+assert _BH_FRAME.rpy == (0.0, 0.0, 0.0)
+# panda_hand in the hand frame: the hand frame is panda_hand turned by the hand file's rpy about z.
+_FR_FRAME = parse_hand_file(BUILT_IN_HAND_FILES["parallel_jaw"].read_bytes()).frame
+T_HAND_PANDA = np.eye(4)
+T_HAND_PANDA[:3, :3] = Rotation.from_euler("xyz", _FR_FRAME.rpy).as_matrix().T
+TCP_Z_M = 0.1034  # franka_hand.xacro tcp_xyz default
+HULL_TOL_M = 0.001  # the hand file's hull tolerance
+
+
+def link_mesh(link: str) -> trimesh.Trimesh:
+    """The published fine mesh of a Barrett link in its link frame (the palm in the hand frame): its visual mesh."""
+    hand = get_hand("barrett")
+    parts = [g.mesh() for g in hand.link(link).visuals]
+    assert len(parts) == 1
+    return parts[0]
+
 
 # Our link names for the HERB URDF's links.
 HERB_LINKS = {
@@ -53,7 +75,7 @@ def _origin(el) -> np.ndarray:
 def herb_fk(spread: float, proximal: float) -> dict[str, np.ndarray]:
     """Link frames in the HERB hand_base frame from the vendored URDF, all fingers at ``proximal`` (rad), the
     distal joints and F2's spread following their ``<mimic>`` elements."""
-    text = (bh.DATA_DIR / "bh280.urdf.xacro").read_text().replace("${prefix}/", "")
+    text = (BH_DIR / "bh280.urdf.xacro").read_text().replace("${prefix}/", "")
     root = ET.fromstring(text).find("{http://www.ros.org/wiki/xacro}macro")
     joints = {j.get("name"): j for j in root.findall("joint")}
     value = {"j00": spread, "j01": proximal, "j11": proximal, "j21": proximal}
@@ -84,7 +106,7 @@ def test_barrett_fk_matches_the_herb_urdf(spread, proximal):
         hand.initial_joint_positions({"spread": spread, "f1": proximal, "f2": proximal, "f3": proximal})
     )
     herb = herb_fk(spread, proximal)
-    T_base = bh.T_HAND_BASE
+    T_base = T_HAND_BASE
     for herb_name, link in HERB_LINKS.items():
         if link == "palm":  # the palm's frame is the hand frame itself; hand_base sits at T_HAND_BASE in it
             continue
@@ -112,7 +134,7 @@ def test_barrett_fingertip_span_of_the_published_meshes(proximal, span_mm):
     """hand-geometry-facts (HERB meshes): fingertip span ≈ 335 mm fully open, ≈ 251 mm at 0.5 rad (±10 mm)."""
     hand = get_hand("barrett")
     T = hand.forward_kinematics(hand.initial_joint_positions({"f1": proximal, "f2": proximal, "f3": proximal}))
-    pts = np.vstack([bh.link_mesh(f"{f}_distal").apply_transform(T[f"{f}_distal"]).vertices for f in ("f1", "f3")])
+    pts = np.vstack([link_mesh(f"{f}_distal").apply_transform(T[f"{f}_distal"]).vertices for f in ("f1", "f3")])
     assert (pts[:, 1].max() - pts[:, 1].min()) * 1e3 == pytest.approx(span_mm, abs=10.0)
 
 
@@ -120,10 +142,10 @@ def test_barrett_collision_hulls_cover_the_published_meshes():
     """Every published mesh vertex lies inside its link's collision hulls or within 1 mm (HULL_TOL_M) of them."""
     hand = get_hand("barrett")
     for link in hand.links:
-        verts = bh.link_mesh(link.name).vertices
+        verts = link_mesh(link.name).vertices
         # signed_distance is positive inside a hull; a vertex's best hull is the one it is deepest in.
         d = np.max([trimesh.proximity.signed_distance(g.mesh(), verts) for g in link.geoms], axis=0)
-        assert np.max([0.0, -d.min()]) <= bh.HULL_TOL_M + 1e-4, link.name
+        assert np.max([0.0, -d.min()]) <= HULL_TOL_M + 1e-4, link.name
 
 
 def test_barrett_limits_and_coupling_from_the_published_description():
@@ -168,7 +190,7 @@ def test_barrett_open_configurations_have_no_self_collision():
 
 
 def _xacro_boxes(side: str) -> list[tuple[np.ndarray, np.ndarray]]:
-    root = ET.fromstring((pj.DATA_DIR / "franka_hand.xacro").read_text())
+    root = ET.fromstring((FRANKA_DIR / "franka_hand.xacro").read_text())
     macro = root.find("{http://www.ros.org/wiki/xacro}macro")
     link = next(el for el in macro.findall("link") if el.get("name") == "${arm_id}_" + side + "finger")
     out = []
@@ -193,16 +215,16 @@ def test_franka_pads_stroke_and_body_match_franka_description():
                 T = np.eye(4)
                 T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
                 T[:3, 3] = xyz + np.array([0.0, sign * opening / 2, 0.0584])  # joint along ±y of panda_hand
-                published.append(box.apply_transform(pj.T_HAND_PANDA @ T))
+                published.append(box.apply_transform(T_HAND_PANDA @ T))
             np.testing.assert_allclose(
                 meshes[f"{side}_finger"].bounds, trimesh.util.concatenate(published).bounds, atol=1e-3
             )
             pad = published[-1].bounds  # the rubber tip: inner face at ±opening/2, TCP height in its middle
             inner = pad[0][0] if sign > 0 else pad[1][0]
             assert inner == pytest.approx(sign * opening / 2, abs=1e-3)
-            assert 0.5 * (pad[0][2] + pad[1][2]) == pytest.approx(pj.TCP_Z_M, abs=1e-3)
+            assert 0.5 * (pad[0][2] + pad[1][2]) == pytest.approx(TCP_Z_M, abs=1e-3)
     assert hand.joint("left_finger_joint").upper == pytest.approx(0.04)
-    body = trimesh.load_mesh(pj.DATA_DIR / "hand.stl").apply_transform(pj.T_HAND_PANDA)
+    body = trimesh.load_mesh(FRANKA_DIR / "hand.stl").apply_transform(T_HAND_PANDA)
     np.testing.assert_allclose(
         dict(hand.link_meshes(hand.initial_joint_positions({})))["hand"].bounds, body.bounds, atol=1e-3
     )

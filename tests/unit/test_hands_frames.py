@@ -19,7 +19,7 @@ def _centre(hand, q, link):
 
 
 def test_hand_names_and_unknown_hand():
-    assert set(HAND_NAMES) == {"barrett", "parallel_jaw"}
+    assert set(HAND_NAMES) == {"barrett", "parallel_jaw", "robotiq_2f85"}
     with pytest.raises(InvalidHand):
         get_hand("no-such-hand")
 
@@ -101,7 +101,7 @@ def test_kinematic_scene_matches_numpy_kinematics(box_mesh):
         h = get_hand(name)
         scene = KinematicScene(obj, h)
         T_obj_hand = make_pose([0.01, -0.02, 0.4], Rotation.from_euler("xyz", [2.9, 0.2, 0.4]))
-        pre = {"spread": 0.7} if name == "barrett" else {"opening": 0.05}
+        pre = {"barrett": {"spread": 0.7}, "parallel_jaw": {"opening": 0.05}}.get(name, {"open_angle": 0.3})
         scene.set_hand(T_obj_hand, pre)
         q = h.initial_joint_positions(pre)
         q[h.finger_joint_names()[0]] = 0.02

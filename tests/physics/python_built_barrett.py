@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from ..hulls import reduce_hull
-from .spec import HandSpec, JointSpec, LinkSpec, MeshGeom, MotorSpec, PreshapeDof, translation, urdf_origin
+from sim.hulls import reduce_hull
+from sim.hands.spec import HandSpec, JointSpec, LinkSpec, MeshGeom, MotorSpec, PreshapeDof, translation, urdf_origin
 
-DATA_DIR = Path(__file__).parent / "data" / "bh280"
+DATA_DIR = Path(__file__).resolve().parents[2] / "sim" / "hands" / "data" / "bh280"
 
 # [HERB] the palm face at the palm centre lies 79.3 mm above hand_base (read off hand_base.STL by a ray along −Z
 # at x = y = 0; the F3 post rises to 90.4 mm, recesses beside the centre drop to 71.3 mm).

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from ..measures import HoldRule
-from .spec import BoxGeom, HandSpec, JointSpec, LinkSpec, MeshGeom, MotorSpec, PreshapeDof, urdf_origin
+from sim.measures import HoldRule
+from sim.hands.spec import BoxGeom, HandSpec, JointSpec, LinkSpec, MeshGeom, MotorSpec, PreshapeDof, urdf_origin
 
-DATA_DIR = Path(__file__).parent / "data" / "franka"
+DATA_DIR = Path(__file__).resolve().parents[2] / "sim" / "hands" / "data" / "franka"
 
 T_PANDA_HAND = urdf_origin((0.0, 0.0, 0.0), (0.0, 0.0, math.pi / 2))  # hand frame in panda_hand coordinates
 T_HAND_PANDA = np.linalg.inv(T_PANDA_HAND)  # panda_hand in the hand frame
