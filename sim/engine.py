@@ -79,6 +79,30 @@ def mesh_shapes(pieces: tuple[trimesh.Trimesh, ...]) -> list:
         return shapes
 
 
+def dart_urdf_link_poses(
+    urdf_path: str, q: dict[str, float], package_dirs: dict[str, str] | None = None
+) -> dict[str, np.ndarray]:
+    """``T_root_link`` (4×4, m) of every link of the URDF at ``urdf_path`` with joints at ``q`` (rad or m; missing
+    joints 0), as DART's own URDF loader (urdfdom) builds the model: an independent check of the URDF reader
+    :mod:`sim.hands.urdf`, which the hands are built from. ``package_dirs`` maps ``package://`` names to folders."""
+    loader = dart.utils.DartLoader()
+    for name, folder in (package_dirs or {}).items():
+        loader.addPackageDirectory(name, os.path.abspath(folder))
+    skel = loader.parseSkeleton(dart.common.Uri.createFromPath(os.path.abspath(urdf_path)))
+    if skel is None:
+        raise InvalidSettings(f"DART could not load {urdf_path}")
+    for i in range(skel.getNumJoints()):
+        joint = skel.getJoint(i)
+        if joint.getNumDofs() == 1:
+            joint.setPosition(0, float(q.get(joint.getName(), 0.0)))
+    root = skel.getRootBodyNode().getWorldTransform().matrix()
+    T_root_world = invert(root)
+    return {
+        skel.getBodyNode(i).getName(): T_root_world @ skel.getBodyNode(i).getWorldTransform().matrix()
+        for i in range(skel.getNumBodyNodes())
+    }
+
+
 def _detector(name: str):
     if name == "ode":
         return dart.collision.OdeCollisionDetector()

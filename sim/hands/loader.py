@@ -21,7 +21,7 @@ import hashlib
 import itertools
 import threading
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path, PurePosixPath
 
 import numpy as np
@@ -44,7 +44,7 @@ from .spec import (
     SphereGeom,
     urdf_origin,
 )
-from .urdf import UrdfGeometry, UrdfModel, parse_urdf, resolve_mesh_path
+from .urdf import UrdfGeometry, UrdfJoint, UrdfModel, parse_urdf, resolve_mesh_path
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".dae", ".off", ".glb", ".gltf")
 #: Surface points sampled (evenly, seed 0) besides the vertices of a mesh cut by ``split`` planes, so cells keep
@@ -87,7 +87,7 @@ def _load_mesh(path: Path, file: str, element: str) -> trimesh.Trimesh:
         raise InvalidHand(f"{file}: {element}: mesh {path.name!r} is not one of {', '.join(MESH_SUFFIXES)}")
     try:
         if path.suffix.lower() == ".stl":
-            m = trimesh.load_mesh(path, file_type="stl")
+            m: object = trimesh.load_mesh(path, file_type="stl")
         else:
             m = trimesh.load(path, force="mesh")
     except Exception as e:  # trimesh raises many kinds for a bad file
@@ -186,32 +186,17 @@ def _closure(followers: dict[str, list[tuple[str, float, float]]], start: Iterab
     return out
 
 
-def build_hand(hf: HandFile, model: UrdfModel, base_dir: Path, hand_file: str, urdf_file: str, source: str) -> HandSpec:
-    """The :class:`HandSpec` of hand file ``hf`` over URDF ``model`` whose meshes lie under ``base_dir``."""
-    bodies, where = _lump(model)
-    movable = {j.name: j for j in model.joints if j.kind != "fixed"}
+Followers = dict[str, list[tuple[str, float, float]]]  # leader joint -> [(follower, multiplier, offset)]
 
-    def bad(element: str, defect: str) -> InvalidHand:
-        return InvalidHand(f"{hand_file}: {element}: {defect}")
 
-    # The hand frame.
-    if hf.frame.link not in where:
-        raise bad("frame.link", f"{hf.frame.link!r} is no link of {urdf_file}")
-    frame_body, T_root_link = where[hf.frame.link]
-    if frame_body != model.root:
-        raise bad("frame.link", f"{hf.frame.link!r} moves with joint {frame_body!r}; it must be fixed to the root link")
-    T_root_hand = T_root_link @ urdf_origin(hf.frame.xyz, hf.frame.rpy)
-    T_hand_root = np.linalg.inv(T_root_hand)
-
-    # Mimic relations: URDF <mimic>, overridden or extended by the hand file's [mimic].
+def _mimics(hf: HandFile, movable: dict[str, UrdfJoint], bad) -> tuple[dict[str, tuple[str, float, float]], Followers]:
+    """Mimic relations: URDF ``<mimic>``, overridden or extended by the hand file's ``[mimic]``; checked for loops."""
     mimic = {j.name: (j.mimic.joint, j.mimic.multiplier, j.mimic.offset) for j in movable.values() if j.mimic}
-    for name, m in hf.mimic.items():
+    for name, ms in hf.mimic.items():
         if name not in movable:
-            raise bad(f"mimic.{name}", f"names no movable joint of {urdf_file}")
-        if m.joint not in movable:
-            raise bad(f"mimic.{name}.joint", f"{m.joint!r} names no movable joint of {urdf_file}")
-        mimic[name] = (m.joint, m.multiplier, m.offset)
-    followers: dict[str, list[tuple[str, float, float]]] = {}
+            raise bad(f"mimic.{name}", "names no movable joint of the URDF")
+        mimic[name] = (ms.joint, ms.multiplier, ms.offset)
+    followers: Followers = {}
     for name in movable:  # URDF order
         if name in mimic:
             leader, mult, off = mimic[name]
@@ -219,20 +204,24 @@ def build_hand(hf: HandFile, model: UrdfModel, base_dir: Path, hand_file: str, u
                 raise bad(f"mimic.{name}", f"mimics {leader!r}, which is not a movable joint")
             followers.setdefault(leader, []).append((name, mult, off))
     for name in mimic:
-        seen, j = {name}, mimic[name][0]
-        while j in mimic:
-            if j in seen:
+        seen, leader = {name}, mimic[name][0]
+        while leader in mimic:
+            if leader in seen:
                 raise bad(f"mimic.{name}", "mimic joints form a loop")
-            seen.add(j)
-            j = mimic[j][0]
+            seen.add(leader)
+            leader = mimic[leader][0]
+    return mimic, followers
 
-    # Motors: the driven joints and, through their followers, the ratios of the mimic joints.
-    motors, finger_joints = [], []
-    for i, m in enumerate(hf.motors):
+
+def _motors(hf: HandFile, movable, mimic, followers: Followers, bad) -> list[MotorSpec]:
+    """The closing motors: each driven joint and, through their followers, the ratios of the mimic joints."""
+    motors: list[MotorSpec] = []
+    driven: set[str] = set()
+    for i, mf in enumerate(hf.motors):
         couplings: list[tuple[str, float]] = []
-        for jn, r in m.joints.items():
+        for jn, r in mf.joints.items():
             if jn not in movable:
-                raise bad(f"motors[{i}].joints.{jn}", f"names no movable joint of {urdf_file}")
+                raise bad(f"motors[{i}].joints.{jn}", "names no movable joint of the URDF")
             if jn in mimic:
                 raise bad(f"motors[{i}].joints.{jn}", f"mimics {mimic[jn][0]!r}; drive that joint instead")
             ratio = {jn: float(r)}
@@ -242,69 +231,54 @@ def build_hand(hf: HandFile, model: UrdfModel, base_dir: Path, hand_file: str, u
                 ratio[f] = ratio[leader] * mult
                 couplings.append((f, ratio[f]))
         for jn, _ in couplings:
-            if jn in finger_joints:
+            if jn in driven:
                 raise bad(f"motors[{i}]", f"joint {jn!r} is driven by two motors")
-            finger_joints.append(jn)
-        if m.breakaway_joint is not None and m.breakaway_joint not in dict(couplings):
-            raise bad(f"motors[{i}].breakaway_joint", f"{m.breakaway_joint!r} is not driven by this motor")
+            driven.add(jn)
+        if mf.breakaway_joint is not None and mf.breakaway_joint not in dict(couplings):
+            raise bad(f"motors[{i}].breakaway_joint", f"{mf.breakaway_joint!r} is not driven by this motor")
         motors.append(
             MotorSpec(
-                m.name,
-                m.finger,
+                mf.name,
+                mf.finger,
                 tuple(couplings),
-                v0=m.v0,
-                tau_m=m.tau_m,
-                breakaway_joint=m.breakaway_joint,
-                breakaway_torque=m.breakaway_torque,
-                breakaway_speedup=m.breakaway_speedup,
+                v0=mf.v0,
+                tau_m=mf.tau_m,
+                breakaway_joint=mf.breakaway_joint,
+                breakaway_torque=mf.breakaway_torque,
+                breakaway_speedup=mf.breakaway_speedup,
             )
         )
+    return motors
 
-    # Preshape DOFs: the joints they set (and their followers) that no motor drives are held.
-    preshape_joints: list[str] = []
+
+def _check_preshapes(hf: HandFile, movable, mimic, followers: Followers, finger_joints: set[str], bad) -> None:
+    """Preshape DOFs set movable, non-mimic joints; every movable joint is driven or set by a preshape (or mimics)."""
+    preshaped: set[str] = set()
     for dof, p in hf.preshape.items():
         for jn in p.joints:
             if jn not in movable:
-                raise bad(f"preshape.{dof}.joints.{jn}", f"names no movable joint of {urdf_file}")
+                raise bad(f"preshape.{dof}.joints.{jn}", "names no movable joint of the URDF")
             if jn in mimic:
                 raise bad(f"preshape.{dof}.joints.{jn}", f"mimics {mimic[jn][0]!r}; set that joint instead")
-        for jn in [*p.joints, *_closure(followers, p.joints)]:
-            if jn not in finger_joints and jn not in preshape_joints:
-                preshape_joints.append(jn)
-    loose = [n for n in movable if n not in finger_joints and n not in preshape_joints]
+        preshaped |= {*p.joints, *_closure(followers, p.joints)}
+    loose = [n for n in movable if n not in finger_joints and n not in preshaped]
     if loose:
         raise bad("motors", f"joint {loose[0]!r} is neither driven by a motor nor set by a preshape DOF")
 
-    joints = []
-    for j in model.joints:
-        if j.kind == "fixed":
-            continue
-        parent, T_pb_link = where[j.parent]
-        T = T_pb_link @ j.T_parent_joint
-        if parent == model.root:
-            T = T_hand_root @ T
-        joints.append(
-            JointSpec(
-                j.name,
-                j.kind,
-                parent,
-                j.child,
-                T,
-                j.axis,
-                j.lower,
-                j.upper,
-                "finger" if j.name in finger_joints else "preshape",
-            )
-        )
 
-    # Links: geometry and masses of the merged URDF links.
+def _links(hf: HandFile, model: UrdfModel, bodies: dict[str, _Body], T_hand_root: np.ndarray, base_dir: Path,
+           urdf_file: str, bad) -> list[LinkSpec]:  # fmt: skip
+    """Each hand link's collision geometry (convexified), visual meshes and mass, from its merged URDF links."""
     names = list(bodies)
+    for key, table in (("collision.links", hf.collision.links), ("masses_kg", hf.masses_kg)):
+        for body in table:
+            if body not in bodies:
+                raise bad(f"{key}.{body}", f"is no hand link (links: {names})")
     links = []
     for body in names:
         geoms: list[Geom] = []
         visuals: list[MeshGeom] = []
-        mass = 0.0
-        has_mass = False
+        masses = []
         how = hf.collision.links.get(body, LinkCollisionSpec())
         tol = how.tolerance_m if how.tolerance_m is not None else hf.collision.hull_tolerance_m
         for link_name, T_body_link in bodies[body].members:
@@ -316,88 +290,95 @@ def build_hand(hf: HandFile, model: UrdfModel, base_dir: Path, hand_file: str, u
             for k, g in enumerate(link.visuals):
                 visuals += _visuals(g, T_frame @ g.T_link_geom, base_dir, urdf_file, f"{element} <visual> {k}")
             if link.mass_kg is not None:
-                mass += link.mass_kg
-                has_mass = True
-        if body in hf.masses_kg:
-            mass, has_mass = hf.masses_kg[body], True
-        links.append(LinkSpec(body, mass if has_mass else DEFAULT_LINK_MASS_KG, tuple(geoms), tuple(visuals)))
-    for body in hf.collision.links:
-        if body not in bodies:
-            raise bad(f"collision.links.{body}", f"is no hand link (links: {names})")
-    for body in hf.masses_kg:
-        if body not in bodies:
-            raise bad(f"masses_kg.{body}", f"is no hand link (links: {names})")
+                masses.append(link.mass_kg)
+        mass = hf.masses_kg.get(body, sum(masses) if masses else DEFAULT_LINK_MASS_KG)
+        links.append(LinkSpec(body, mass, tuple(geoms), tuple(visuals)))
     if not any(link.geoms for link in links):
-        raise bad(urdf_file, "no link has collision geometry")
+        raise bad("urdf", f"no link of {urdf_file} has collision geometry")
+    return links
 
-    ignore = []
-    for a, b in hf.collision.ignore_pairs:
-        pair = []
-        for x in (a, b):
-            if x not in where:
-                raise bad("collision.ignore_pairs", f"{x!r} is no link of {urdf_file}")
-            pair.append(where[x][0])
-        ignore.append((pair[0], pair[1]))
+
+def build_hand(hf: HandFile, model: UrdfModel, base_dir: Path, hand_file: str, urdf_file: str, source: str) -> HandSpec:
+    """The :class:`HandSpec` of hand file ``hf`` over URDF ``model`` whose meshes lie under ``base_dir``."""
+    bodies, where = _lump(model)
+    movable = {j.name: j for j in model.joints if j.kind != "fixed"}
+
+    def bad(element: str, defect: str) -> InvalidHand:
+        return InvalidHand(f"{hand_file}: {element}: {defect.replace('the URDF', urdf_file)}")
+
+    def body_of(key: str, link: str) -> str:
+        if link not in where:
+            raise bad(key, f"{link!r} is no link of {urdf_file}")
+        return where[link][0]
+
+    # The hand frame, fixed to the root link.
+    if body_of("frame.link", hf.frame.link) != model.root:
+        raise bad("frame.link", f"{hf.frame.link!r} moves with joint {where[hf.frame.link][0]!r}; it must be fixed "
+                  "to the root link")  # fmt: skip
+    T_hand_root = np.linalg.inv(where[hf.frame.link][1] @ urdf_origin(hf.frame.xyz, hf.frame.rpy))
+
+    mimic, followers = _mimics(hf, movable, bad)
+    motors = _motors(hf, movable, mimic, followers, bad)
+    finger_joints = {jn for m in motors for jn, _ in m.couplings}
+    _check_preshapes(hf, movable, mimic, followers, finger_joints, bad)
+    joints = []
+    for j in model.joints:
+        if j.kind == "fixed":
+            continue
+        parent, T_pb_link = where[j.parent]
+        T = T_pb_link @ j.T_parent_joint
+        if parent == model.root:
+            T = T_hand_root @ T
+        role = "finger" if j.name in finger_joints else "preshape"
+        joints.append(JointSpec(j.name, j.kind, parent, j.child, T, j.axis, j.lower, j.upper, role))
+    links = _links(hf, model, bodies, T_hand_root, base_dir, urdf_file, bad)
+    ignore = tuple(
+        (body_of("collision.ignore_pairs", a), body_of("collision.ignore_pairs", b))
+        for a, b in hf.collision.ignore_pairs
+    )
+    requires = tuple(body_of("hold_rule.full_requires", x) for x in hf.hold_rule.full_requires)
 
     limits = {j.name: (j.lower, j.upper) for j in joints}
-    opening = {jn: (lo if r > 0 else hi) for m in motors for jn, r in m.couplings for lo, hi in [limits[jn]]}
+    opening = {jn: (limits[jn][0] if r > 0 else limits[jn][1]) for m in motors for jn, r in m.couplings}
     dof_joints = {dof: dict(p.joints) for dof, p in hf.preshape.items()}
+    leaders = [*(jn for js in dof_joints.values() for jn in js), *(jn for m in hf.motors for jn in m.joints)]
+    follow_order = _closure(followers, leaders)
 
     def preshape_to_joints(pre: dict[str, float]) -> dict[str, float]:
         q = dict(opening)  # finger joints open unless a preshape DOF sets them
         for dof, js in dof_joints.items():
             for jn, r in js.items():
                 q[jn] = r * pre[dof]
-        for jn in _closure(followers, [*dof_joints_all, *driven]):
+        for jn in follow_order:
             leader, mult, off = mimic[jn]
             lo, hi = limits[jn]
             q[jn] = min(max(mult * q[leader] + off, lo), hi)
         return q
 
-    dof_joints_all = [jn for js in dof_joints.values() for jn in js]
-    driven = [jn for m in hf.motors for jn in m.joints]
-
-    spec_kwargs = dict(
+    hand = HandSpec(
         name=hf.name,
         links=tuple(links),
         joints=tuple(joints),
         motors=tuple(motors),
-        preshape_dofs={
-            k: PreshapeDof(p.lower, p.upper, p.default, p.unit) for k, p in hf.preshape.items()
-        },
+        preshape_dofs={k: PreshapeDof(p.lower, p.upper, p.default, p.unit) for k, p in hf.preshape.items()},
         finger_names=tuple(hf.fingers),
         approach_depth_m=hf.approach_depth_m or 1.0,
         preshape_to_joints=preshape_to_joints,
         description=hf.description,
-        self_collision_ignore=tuple(ignore),
+        self_collision_ignore=ignore,
         palm_z_m=hf.palm_z_m,
-        tcp_z_m=0.0,
         default_preshapes=tuple(dict(p) for p in hf.default_preshapes),
-        hold_rule=HoldRule(
-            full_links=hf.hold_rule.full_links,
-            half_links=hf.hold_rule.half_links,
-            full_requires=tuple(where[x][0] if x in where else x for x in hf.hold_rule.full_requires),
-            description=hf.hold_rule.description,
-        ),
+        hold_rule=HoldRule(hf.hold_rule.full_links, hf.hold_rule.half_links, requires, hf.hold_rule.description),
         source=source,
     )
-    hand = HandSpec(**spec_kwargs)  # type: ignore[arg-type]
-    unknown_req = [x for x in hf.hold_rule.full_requires if x not in where]
-    if unknown_req:
-        raise bad("hold_rule.full_requires", f"{unknown_req[0]!r} is no link of {urdf_file}")
     tcp_z = 0.0
-    if hf.tcp is not None:
-        if hf.tcp.z_m is not None:
-            tcp_z = hf.tcp.z_m
-        else:
-            if hf.tcp.link not in where:
-                raise bad("tcp.link", f"{hf.tcp.link!r} is no link of {urdf_file}")
-            body, T_b = where[str(hf.tcp.link)]
-            T_hand_body = hand.forward_kinematics(hand.initial_joint_positions({}))[body]
-            tcp_z = float((T_hand_body @ T_b)[2, 3])
+    if hf.tcp is not None and hf.tcp.z_m is not None:
+        tcp_z = hf.tcp.z_m
+    elif hf.tcp is not None and hf.tcp.link is not None:
+        body = body_of("tcp.link", hf.tcp.link)
+        T_hand_body = hand.forward_kinematics(hand.initial_joint_positions({}))[body]
+        tcp_z = float((T_hand_body @ where[hf.tcp.link][1])[2, 3])
     depth = hf.approach_depth_m if hf.approach_depth_m is not None else _reach(hand)
-    from dataclasses import replace
-
     return replace(hand, tcp_z_m=tcp_z, approach_depth_m=depth)
 
 

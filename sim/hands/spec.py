@@ -58,7 +58,9 @@ class CylinderGeom:
     def mesh(self) -> trimesh.Trimesh:
         """The cylinder as a 32-sided trimesh in the link frame (drawings and inertia; the engine collides the
         primitive)."""
-        return trimesh.creation.cylinder(radius=self.radius, height=self.length, sections=32, transform=self.T_link_geom)
+        return trimesh.creation.cylinder(
+            radius=self.radius, height=self.length, sections=32, transform=self.T_link_geom
+        )
 
 
 @dataclass(frozen=True)

@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from sim.hulls import reduce_hull
 from sim.hands.spec import HandSpec, JointSpec, LinkSpec, MeshGeom, MotorSpec, PreshapeDof, translation, urdf_origin
+from sim.hulls import reduce_hull
 
 DATA_DIR = Path(__file__).resolve().parents[2] / "sim" / "hands" / "data" / "bh280"
 

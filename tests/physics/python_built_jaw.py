@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from sim.measures import HoldRule
 from sim.hands.spec import BoxGeom, HandSpec, JointSpec, LinkSpec, MeshGeom, MotorSpec, PreshapeDof, urdf_origin
+from sim.measures import HoldRule
 
 DATA_DIR = Path(__file__).resolve().parents[2] / "sim" / "hands" / "data" / "franka"
 

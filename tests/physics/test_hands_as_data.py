@@ -23,7 +23,14 @@ def test_data_built_hand_is_the_python_built_hand(name):
     assert sorted(data.link_names) == sorted(py.link_names)
     assert data.joint_names == py.joint_names
     for a, b in zip(py.joints, data.joints):
-        assert (a.kind, a.parent, a.child, a.role, a.lower, a.upper) == (b.kind, b.parent, b.child, b.role, b.lower, b.upper)
+        assert (a.kind, a.parent, a.child, a.role, a.lower, a.upper) == (
+            b.kind,
+            b.parent,
+            b.child,
+            b.role,
+            b.lower,
+            b.upper,
+        )
         assert np.array_equal(a.T_parent_joint, b.T_parent_joint), a.name
         assert tuple(a.axis) == tuple(b.axis), a.name
     for a in py.links:
