@@ -148,7 +148,8 @@ class Object(Base):
 
 
 class Hand(Base):
-    """A hand known to the service (built-in ``barrett`` / ``parallel_jaw``, or a URDF hand)."""
+    """A hand known to the service: built-in (``barrett``, ``parallel_jaw``, ``robotiq_2f85``; built from the files
+    in ``sim/hands/data``) or uploaded (URDF + hand file + meshes in :class:`HandPackage`)."""
 
     __tablename__ = "hands"
 
@@ -158,6 +159,21 @@ class Hand(Base):
     description: Mapped[str | None] = mapped_column(sa.Text)
     joint_names: Mapped[list[Any] | None]  # preshape DOF order
     spec: Mapped[dict[str, Any] | None]  # engine-neutral summary / URDF hash
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class HandPackage(Base):
+    """The files of an uploaded hand (URDF, hand file, meshes) as one zip archive, keyed by their content hash
+    (``sim.hands.loader.content_hash``). Workers on any host build the hand from this row, not from local disk."""
+
+    __tablename__ = "hand_packages"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    hand_id: Mapped[int] = mapped_column(sa.ForeignKey("hands.id", ondelete="CASCADE"), unique=True)
+    sha256: Mapped[str] = mapped_column(sa.String(64), unique=True)
+    archive: Mapped[bytes] = mapped_column(sa.LargeBinary)  # zip of the package files (relative paths)
+    n_files: Mapped[int]
+    size_bytes: Mapped[int]  # unpacked
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 

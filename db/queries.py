@@ -29,6 +29,7 @@ from .models import (
     GraspSet,
     GraspSetMember,
     Hand,
+    HandPackage,
     Job,
     JobStatus,
     Object,
@@ -110,6 +111,24 @@ def get_hand(session: Session, name: str) -> Hand | None:
 
 def list_hands(session: Session) -> list[Hand]:
     return list(session.scalars(sa.select(Hand).order_by(Hand.name)))
+
+
+def find_hand(session: Session, name_or_id: str) -> Hand | None:
+    """A hand by name, or an uploaded hand by its content hash (``sha256:<hex>``, or at least 12 leading hex digits)."""
+    hand = get_hand(session, name_or_id)
+    if hand is not None:
+        return hand
+    digest = name_or_id.removeprefix("sha256:").lower()
+    if len(digest) < 12 or len(digest) > 64 or any(c not in "0123456789abcdef" for c in digest):
+        return None
+    rows = session.scalars(
+        sa.select(Hand).join(HandPackage, HandPackage.hand_id == Hand.id).where(HandPackage.sha256.startswith(digest))
+    ).all()
+    return rows[0] if len(rows) == 1 else None
+
+
+def hand_package(session: Session, hand_id: int) -> HandPackage | None:
+    return session.scalars(sa.select(HandPackage).where(HandPackage.hand_id == hand_id)).one_or_none()
 
 
 # -------------------------------------------------------------------------------------------------------- jobs

@@ -106,8 +106,12 @@ def create_app(
     app.add_middleware(
         UploadLimitMiddleware,
         max_bytes=settings.max_upload_bytes,
-        prefixes=("/v1/objects",),
+        prefixes=("/v1/objects", "/v1/hands"),
         max_other_bytes=getattr(settings, "max_json_bytes", None),
+    )
+    # Hand packages: their own (smaller or equal) limit, counted while the body streams.
+    app.add_middleware(
+        UploadLimitMiddleware, max_bytes=getattr(settings, "max_hand_upload_bytes", 50 << 20), prefixes=("/v1/hands",)
     )
     trusted = tuple(getattr(settings, "trusted_proxies", ()) or ())
     app.add_middleware(

@@ -88,7 +88,7 @@ def _insert_job(
                 return existing, False
         if queries.get_object(s, spec.object_id) is None:
             raise UnknownObject(f"no object with id {spec.object_id}")
-        hand = queries.get_hand(s, spec.hand)
+        hand = queries.find_hand(s, spec.hand)  # a name, or an uploaded hand's sha256 id
         if hand is None:
             raise UnknownHand(f"unknown hand {spec.hand!r}")
         return queries.create_job(

@@ -34,6 +34,7 @@ from db.session import Database
 from sim.geometry import pose_to_pos_quat
 
 from .errors import JobLimitError, job_problem
+from .hands import job_hand
 from .retry import is_transient, retry_transient
 from .runtime import get_database
 from .settings import Settings, get_settings
@@ -146,7 +147,6 @@ def _settings_problem(stored: dict[str, Any], settings: Settings) -> str | None:
 
 
 def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
-    from sim.hands import get_hand
     from sim.sampler import sample_candidate_pool
 
     with db.session() as s:
@@ -158,7 +158,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str) -> None:
         object_id, hand_id = obj_row.id, hand_row.id
         hand_name = hand_row.name
         obj = load_object_model(obj_row, settings)
-    hand = get_hand(hand_name)
+    hand = job_hand(db, hand_name, settings.cache_dir)
     rng = np.random.default_rng(int(seed))
     summary: dict[str, Any] = {}
     pool = sample_candidate_pool(obj, hand, n, rng, spec.sampler_settings(), summary=summary)
@@ -246,14 +246,12 @@ def run_chunk(
     job_id: str, chunk_index: int, database_url: str | None = None, worker: str | None = None
 ) -> dict[str, Any]:
     """Evaluate the pending candidates of one chunk; returns ``{"status", "evaluated", "finalized"}``."""
-    from sim.hands import get_hand
-
     db, settings = _db(database_url)
     worker = _worker_name(worker)
     work = _claim_chunk(db, job_id, chunk_index, worker)
     if isinstance(work, str):
         return {"status": work, "evaluated": 0, "finalized": False}
-    obj, hand = load_object_model(work.object_row, settings), get_hand(work.hand_name)
+    obj, hand = load_object_model(work.object_row, settings), job_hand(db, work.hand_name, settings.cache_dir)
     watch = _CancelWatch(db, job_id, settings.cancel_check_interval_s)
     evaluated = _evaluate_pending(db, settings, job_id, chunk_index, worker, work, obj, hand, watch)
     if watch.canceled:

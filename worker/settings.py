@@ -129,6 +129,18 @@ class Settings(BaseSettings):
     upload_parse_timeout_s: float = Field(
         30.0, gt=0, description="wall-clock limit of an upload's parser child (422 parse-timeout above it)"
     )
+    max_hand_upload_bytes: int = Field(
+        50 * 1024 * 1024,
+        ge=1024,
+        description="hand package body limit (POST /v1/hands; 413 above; at most max_upload_bytes applies)",
+    )
+    max_hand_files: int = Field(200, ge=2, description="files in one hand package (413 above)")
+    max_hand_unpacked_bytes: int = Field(
+        200 * 1024 * 1024, ge=1024, description="a hand package's unpacked size (413 above, checked while unpacking)"
+    )
+    hand_build_timeout_s: float = Field(
+        120.0, gt=0, description="wall-clock limit of building an uploaded hand once (422 above)"
+    )
     max_json_bytes: int = Field(
         1024 * 1024, ge=1024, description="body limit of every other POST/PUT/PATCH (JSON job bodies, forms); 413 above"
     )

@@ -21,6 +21,7 @@ from db.models import GraspSet, Hand, Job, Object
 from db.session import Database
 
 from .artefacts import data_dir_of, write_artefact
+from .hands import job_hand
 from .settings import Settings
 from .sim_inputs import load_object_model, trial_settings
 
@@ -51,7 +52,6 @@ def render_grasp_set_artefacts(
     """Write GLB + PNG for the grasp set of ``job_id``; returns how many members were rendered (0 if no set)."""
     from sim.engine import KinematicScene
     from sim.grasp import Grasp
-    from sim.hands import get_hand
     from sim.visual import grasp_artefacts
 
     with db.session() as s:
@@ -65,7 +65,7 @@ def render_grasp_set_artefacts(
     if not members:
         return 0
     obj = load_object_model(obj_row, settings)
-    hand = get_hand(hand_row.name)
+    hand = job_hand(db, hand_row.name, settings.cache_dir)
     scene = KinematicScene(obj, hand)
     data_dir = data_dir_of(settings)
     t0 = time.monotonic()

@@ -206,7 +206,13 @@ class HandPublic(BaseModel):
     name: str
     version: str
     description: str | None
-    joint_names: list[str] | None
+    joint_names: list[str] | None = Field(description="the preshape DOF names, in order")
+    id: str | None = Field(None, description="the hand's name (built-in) or sha256:<content hash> (uploaded)")
+    source: Literal["built-in", "upload"] | None = None
+    preshape_dofs: dict[str, dict[str, Any]] | None = Field(
+        None, description="per preshape DOF: lower, upper, default (rad or m) and unit"
+    )
+    details: dict[str, Any] | None = Field(None, description="uploaded hands: links, finger joints, motors, TCP")
 
 
 class HandsPublic(BaseModel):
