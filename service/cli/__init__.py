@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import jobs, physics, science
+from . import hands, jobs, physics, science
 
 #: The modules that contribute sub-commands, in the order of ``graspset --help``.
-COMMAND_MODULES = (physics, science, jobs)
+COMMAND_MODULES = (physics, science, jobs, hands)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -18,8 +18,15 @@ import numpy as np
 
 from worker import defaults
 
-HANDS = ("barrett", "parallel_jaw")
+HANDS = ("barrett", "parallel_jaw", "robotiq_2f85")
 EXIT_INVALID_INPUT = 2
+
+
+def _hand_arg(text: str) -> str:
+    """A built-in hand's name or a ``*.hand.toml`` file (a hand of your own, see ``graspset hands check``)."""
+    if text in HANDS or (text.endswith(".hand.toml") and Path(text).is_file()):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r} is neither a built-in hand ({', '.join(HANDS)}) nor a *.hand.toml file")
 
 
 def _positive_float(text: str) -> float:
@@ -46,7 +53,9 @@ def _nonneg_int(text: str) -> int:
 def _add_object_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mesh", type=Path, help="object mesh file (STL, OBJ, PLY, OFF, GLB/GLTF, DAE)")
     p.add_argument("--mass", type=_positive_float, required=True, metavar="KG", help="object mass in kg")
-    p.add_argument("--hand", choices=HANDS, required=True, help="robot hand")
+    p.add_argument(
+        "--hand", type=_hand_arg, required=True, help=f"robot hand: {', '.join(HANDS)} or a *.hand.toml file"
+    )
     p.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m", help="unit of the mesh file (default m)")
     p.add_argument(
         "--mu-hand",
@@ -293,9 +302,9 @@ def run_trial_command(args: argparse.Namespace) -> int:
             from sim.errors import InvalidGrasp
 
             raise InvalidGrasp(f"{args.grasp}: expected exactly one grasp, found {len(grasps)}")
-        from sim.hands import get_hand
+        from .hands import resolve_hand
 
-        hand = get_hand(args.hand)
+        hand = resolve_hand(args.hand)
         hand.resolve_joints(grasps[0].joints)
         obj = _load_object(args)
     except (SimError, ValueError) as exc:
@@ -388,7 +397,8 @@ def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = Non
     """
     from sim.errors import InvalidGrasp, SimError
     from sim.grasp_io import is_hdf5, read_acronym, read_json_grasps
-    from sim.hands import get_hand
+
+    from .hands import resolve_hand
 
     if not args.grasps.exists():
         raise InvalidGrasp(f"grasp file {args.grasps} does not exist")
@@ -406,7 +416,7 @@ def _read_grasp_file(args: argparse.Namespace, *, acronym_hand: str | None = Non
         scale = args.mesh_scale
     if args.limit is not None:
         grasps = grasps[: args.limit]
-    hand = get_hand(args.hand)
+    hand = resolve_hand(args.hand)
     for i, g in enumerate(grasps):
         try:
             hand.resolve_joints(g.joints)

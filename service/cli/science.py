@@ -207,10 +207,11 @@ def run_candidates_command(args: argparse.Namespace) -> int:
     from sim.errors import InvalidSettings, SimError
 
     try:
-        from sim.hands import get_hand
         from sim.sampler import SamplerSettings
 
-        hand = get_hand(args.hand)
+        from .hands import resolve_hand
+
+        hand = resolve_hand(args.hand)
         preshapes = None
         if args.preshapes is not None:
             try:

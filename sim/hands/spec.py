@@ -230,6 +230,16 @@ class HandSpec:
         """The full joint vector (every joint by name) for a preshape: preshape joints set, finger joints open."""
         return self.preshape_to_joints(self.resolve_joints(joints))
 
+    def closed_joint_positions(self, joints: dict[str, float] | None = None) -> dict[str, float]:
+        """The joint vector with every motor run from the preshape to where its first driven joint reaches its
+        closing limit (no contacts): the fully closed hand, for drawings and checks."""
+        q = self.initial_joint_positions(joints)
+        for m in self.motors:
+            theta = min(((self.joint(j).upper if r > 0 else self.joint(j).lower) - q[j]) / r for j, r in m.couplings)
+            for j, r in m.couplings:
+                q[j] += r * max(theta, 0.0)
+        return q
+
     def forward_kinematics(self, q: dict[str, float]) -> dict[str, np.ndarray]:
         """``T_hand_link`` for every link at joint values ``q`` (missing joints at 0)."""
         T = {self.links[0].name: np.eye(4)}
