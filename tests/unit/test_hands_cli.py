@@ -55,3 +55,23 @@ def test_hand_option_takes_a_hand_file(tmp_path):
     assert _hand_arg("robotiq_2f85") == "robotiq_2f85"
     with pytest.raises(Exception, match="neither a built-in hand"):
         _hand_arg("my_robotiq")
+
+
+def test_readme_example_hand_is_the_shipped_one():
+    """The README's "Your own hand" URDF and hand file are examples/my_gripper's files, which build."""
+    import re
+    from pathlib import Path
+
+    from sim.hands.loader import load_hand_file
+
+    root = Path(__file__).resolve().parents[2]
+    text = (root / "README.md").read_text()
+    section = text[text.index("## Your own hand") :]
+    xml = re.search(r"```xml\n<!-- my_gripper/my_gripper.urdf -->\n(.*?)```", section, re.S)
+    toml = re.search(r"```toml\n# my_gripper/my_gripper.hand.toml[^\n]*\n(.*?)```", section, re.S)
+    assert xml and toml
+    folder = root / "examples" / "my_gripper"
+    assert (folder / "my_gripper.urdf").read_text() == xml.group(1)
+    assert (folder / "my_gripper.hand.toml").read_text() == toml.group(1)
+    hand = load_hand_file(folder / "my_gripper.hand.toml")
+    assert hand.name == "my_gripper" and hand.tcp_z_m == pytest.approx(0.09)
