@@ -436,13 +436,14 @@ class KinematicScene:
         """True if two hand links touch (parent–child pairs and :attr:`HandSpec.self_collision_ignore` excepted)."""
         return bool(self._hand_group.collide(self._self_option, dart.collision.CollisionResult()))
 
-    def link_meshes(self) -> list[tuple[str, trimesh.Trimesh]]:
-        """Each hand link's geometry posed in the object mesh frame at the current configuration."""
+    def link_meshes(self, visual: bool = False) -> list[tuple[str, trimesh.Trimesh]]:
+        """Each hand link's geometry posed in the object mesh frame at the current configuration; with ``visual``
+        its visual meshes where it has any (:attr:`LinkSpec.visuals`), else its collision geometry."""
         out = []
         for link in self.hand.links:
             bn = self._hand.bodies[link.name]
             T = self._T_obj_world @ bn.getWorldTransform().matrix()
-            parts = [g.mesh() for g in link.geoms]
+            parts = [g.mesh() for g in (link.visuals if visual and link.visuals else link.geoms)]
             if not parts:
                 continue
             m = cast(trimesh.Trimesh, trimesh.util.concatenate(parts)) if len(parts) > 1 else parts[0]

@@ -163,16 +163,17 @@ def render_thumbnail(
 
 
 def hand_link_meshes(
-    obj: ObjectModel, hand, T_obj_hand: np.ndarray, joints: dict[str, float], scene=None
+    obj: ObjectModel, hand, T_obj_hand: np.ndarray, joints: dict[str, float], scene=None, visual: bool = False
 ) -> LinkMeshes:
     """The hand's link meshes at ``T_obj_hand`` (object mesh frame) and ``joints`` (preshape DOFs or the full
-    joint vector), from the engine's kinematic scene. Pass ``scene`` to reuse one ``KinematicScene``."""
+    joint vector), from the engine's kinematic scene. Pass ``scene`` to reuse one ``KinematicScene``; ``visual``
+    draws the hand's visual meshes (finer, heavier) instead of its collision geometry."""
     if scene is None:
         from .engine import KinematicScene  # lazy: the only dartpy-backed import of this module
 
         scene = KinematicScene(obj, hand)
     scene.set_hand(np.asarray(T_obj_hand, float), dict(joints))
-    return [(name, mesh.copy()) for name, mesh in scene.link_meshes()]
+    return [(name, mesh.copy()) for name, mesh in scene.link_meshes(visual=visual)]
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ palm_z_m = 0.05
 
 [frame]
 link = "base"
+rpy = [0.0, 0.0, 1.5707963267948966]  # the pads slide along hand X
 
 [tcp]
 link = "tcp"

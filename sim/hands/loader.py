@@ -378,8 +378,25 @@ def build_hand(hf: HandFile, model: UrdfModel, base_dir: Path, hand_file: str, u
         body = body_of("tcp.link", hf.tcp.link)
         T_hand_body = hand.forward_kinematics(hand.initial_joint_positions({}))[body]
         tcp_z = float((T_hand_body @ where[hf.tcp.link][1])[2, 3])
+    if hand.is_parallel_jaw:
+        _check_jaw_closes_along_x(hand, bad)
     depth = hf.approach_depth_m if hf.approach_depth_m is not None else _reach(hand)
     return replace(hand, tcp_z_m=tcp_z, approach_depth_m=depth)
+
+
+def _check_jaw_closes_along_x(hand: HandSpec, bad) -> None:
+    """A parallel jaw's fingers must slide along ±X of the hand frame: the antipodal sampler puts the contact axis
+    there (ACRONYM's gripper convention, the Franka hand's frame)."""
+    T = hand.forward_kinematics(hand.initial_joint_positions({}))
+    for jn, _ in hand.motors[0].couplings:
+        j = hand.joint(jn)
+        axis = (T[j.parent] @ j.T_parent_joint)[:3, :3] @ np.asarray(j.axis, float)
+        if abs(axis[0]) < 0.999:
+            raise bad(
+                "frame",
+                f"the jaw joint {jn!r} slides along {np.round(axis, 3).tolist()} of the hand frame; parallel-jaw "
+                "fingers must move along ±X (turn the frame, e.g. rpy = [0, 0, 1.5707963267948966])",
+            )
 
 
 def _reach(hand: HandSpec) -> float:

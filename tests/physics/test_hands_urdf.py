@@ -48,11 +48,14 @@ def test_forward_kinematics_match_darts_urdf_loader(name):
 
 
 def _pad_faces(hand, angle):
-    """The pads' inner faces (y of the left pad's max and the right pad's min, m) and the pads' rotations."""
+    """The pads' inner faces (hand x of the left pad's max and the right pad's min, m; the pads close along ±X) and
+    the pads' rotations."""
     q = hand.initial_joint_positions({"open_angle": angle})
     T = hand.forward_kinematics(q)
     meshes = dict(hand.link_meshes(q))
-    return meshes["left_inner_finger"].bounds[1][1], meshes["right_inner_finger"].bounds[0][1], T
+    left, right = meshes["left_inner_finger"].bounds, meshes["right_inner_finger"].bounds
+    assert left[1][0] < right[0][0]  # the left finger on −X
+    return left[1][0], right[0][0], T
 
 
 def test_robotiq_stroke_is_85_mm_and_the_pads_stay_parallel():
@@ -84,15 +87,14 @@ def test_robotiq_motor_drives_the_linkage_through_its_mimic_joints():
 
 
 def _top_grasp(hand, top_z, depth):
-    """From above, the pads' centre ``depth`` below the top face, closing along mesh ±X."""
-    R = Rotation.from_euler("x", math.pi) * Rotation.from_euler("z", math.pi / 2)
-    return Grasp(make_pose([0.0, 0.0, top_z + hand.tcp_z_m - depth], R), {})
+    """From above, the pads' centre ``depth`` below the top face, closing along mesh ±X (hand X)."""
+    return Grasp(make_pose([0.0, 0.0, top_z + hand.tcp_z_m - depth], Rotation.from_euler("x", math.pi)), {})
 
 
 def _side_grasp(hand, radius, depth):
     """From the side (hand +Z = mesh −X), the pads' centre ``depth`` inside the surface, closing along mesh ±Y."""
-    zh, yh = np.array([-1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-    return Grasp(make_pose([radius + hand.tcp_z_m - depth, 0.0, 0.0], np.column_stack([np.cross(yh, zh), yh, zh])), {})
+    zh, xh = np.array([-1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    return Grasp(make_pose([radius + hand.tcp_z_m - depth, 0.0, 0.0], np.column_stack([xh, np.cross(zh, xh), zh])), {})
 
 
 @pytest.mark.parametrize(

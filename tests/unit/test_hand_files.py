@@ -21,7 +21,8 @@ def test_tiny_hand_builds_with_its_mimic_joint_and_tcp(tmp_path):
     q = hand.initial_joint_positions({"opening": 0.05})
     assert q == {"left_joint": 0.025, "right_joint": 0.025}
     T = hand.forward_kinematics(q)
-    assert T["left_pad"][1, 3] == pytest.approx(0.03) and T["right_pad"][1, 3] == pytest.approx(-0.03)
+    # The frame is turned 90° about z: the URDF's +Y (the left pad's slide) is the hand's +X.
+    assert T["left_pad"][0, 3] == pytest.approx(0.03) and T["right_pad"][0, 3] == pytest.approx(-0.03)
     # The palm mesh became its (reduced) convex hull: a box has 8 vertices.
     (palm,) = hand.link("base").geoms
     assert len(palm.vertices) == 8
@@ -102,7 +103,31 @@ def test_malformed_hand_file_names_key_and_defect(tmp_path, hand_file, message):
     assert str(e.value).startswith("tiny.hand.toml: ")
 
 
+def test_a_parallel_jaw_must_close_along_hand_x(tmp_path):
+    hand_file = TINY_HAND_FILE.replace("rpy = [0.0, 0.0, 1.5707963267948966]", "rpy = [0.0, 0.0, 0.0]")
+    with pytest.raises(InvalidHand, match=r"tiny.hand.toml: frame: the jaw joint 'left_joint' slides along \[0.0, 1.0"):
+        load_hand_file(write_tiny_hand(tmp_path, hand_file=hand_file))
+
+
 def test_a_joint_neither_driven_nor_preshaped_is_an_error(tmp_path):
     urdf = TINY_URDF.replace('    <mimic joint="left_joint" multiplier="1" offset="0"/>\n', "")
     with pytest.raises(InvalidHand, match="joint 'right_joint' is neither driven by a motor nor set by a preshape"):
         load_hand_file(write_tiny_hand(tmp_path, urdf=urdf))
+
+
+def test_visual_meshes_follow_the_links(tmp_path, box_mesh):
+    """URDF <visual> meshes are kept per link and posed like the collision geometry (HandSpec and engine agree)."""
+    from sim.engine import KinematicScene
+    from sim.geometry import make_pose
+    from sim.objects import prepare_object
+
+    hand = load_hand_file(write_tiny_hand(tmp_path))
+    (palm_visual,) = hand.link("base").visuals
+    assert len(palm_visual.faces) == 12  # the palm STL as published, not its hull
+    scene = KinematicScene(prepare_object(box_mesh, mass_kg=0.2), hand)
+    T = make_pose([0.0, 0.0, 0.5], np.eye(3))
+    scene.set_hand(T, {"opening": 0.06})
+    ours = dict(hand.link_meshes(hand.initial_joint_positions({"opening": 0.06}), T, visual=True))
+    for name, mesh in scene.link_meshes(visual=True):
+        np.testing.assert_allclose(mesh.vertices, ours[name].vertices, atol=1e-9)
+    assert set(ours) == {"base", "left_pad", "right_pad"}  # pads have no <visual>: their boxes are drawn

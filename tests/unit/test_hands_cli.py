@@ -35,7 +35,7 @@ def test_check_prints_kinematics_and_draws_open_and_closed(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "tiny_gripper: 3 links, 2 joints, 1 motor(s)" in out and "TCP z 90.0 mm" in out
     # Open: each pad 40 mm out (+ its 5 mm joint offset); closed: both joints at 0.
-    assert "left_pad                     xyz mm      0.0     45.0      0.0" in out
+    assert "left_pad                     xyz mm     45.0      0.0      0.0" in out
     assert "closed: left_joint=0.0000, right_joint=0.0000" in out
     for name in ("tiny_gripper_open.png", "tiny_gripper_closed.png"):
         assert (tmp_path / "png" / name).read_bytes()[:8] == PNG
