@@ -29,7 +29,7 @@ import trimesh
 from .contact import Contact
 from .errors import InvalidSettings
 from .geometry import invert
-from .hands.spec import BoxGeom, HandSpec
+from .hands.spec import BoxGeom, CylinderGeom, HandSpec, SphereGeom
 from .hulls import reduce_hull, shape_dir, support_hull
 
 TABLE_EXTENTS_M = (2.0, 2.0, 0.1)  # the fixed table box; its top face is the plane z = 0
@@ -243,6 +243,10 @@ def _build_hand(hand: HandSpec, mu: float, T_world_hand: np.ndarray, q: dict[str
         for i, g in enumerate(link.geoms):
             if isinstance(g, BoxGeom):
                 _add_shape(bn, dart.dynamics.BoxShape(np.asarray(g.extents, float)), f"{name}#{i}", mu, T=g.T_link_geom)
+            elif isinstance(g, CylinderGeom):  # DART's cylinder is along its z, like URDF's
+                _add_shape(bn, dart.dynamics.CylinderShape(g.radius, g.length), f"{name}#{i}", mu, T=g.T_link_geom)
+            elif isinstance(g, SphereGeom):
+                _add_shape(bn, dart.dynamics.SphereShape(g.radius), f"{name}#{i}", mu, T=g.T_link_geom)
             else:  # a convex mesh, already posed in the link frame
                 _add_shape(bn, mesh_shapes((g.mesh(),))[0], f"{name}#{i}", mu)
     # Finger–finger and finger–palm contacts are real (a finger stops at the palm or another finger); parent–child

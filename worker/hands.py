@@ -206,7 +206,7 @@ def hand_rows(database: Database) -> list[dict[str, Any]]:
 
     out = []
     with database.session() as s:
-        sha = dict(s.execute(sa.select(HandPackage.hand_id, HandPackage.sha256)).tuples().all())
+        sha = {hand_id: digest for hand_id, digest in s.execute(sa.select(HandPackage.hand_id, HandPackage.sha256))}
         for h in queries.list_hands(s):
             row: dict[str, Any] = {"name": h.name, "version": h.version, "description": h.description}
             if h.name in BUILT_IN_HAND_FILES:

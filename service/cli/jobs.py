@@ -78,7 +78,11 @@ def _register_generate(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("mesh", metavar="MESH", type=Path, help="mesh file (STL, OBJ, PLY, OFF, GLB, DAE)")
     p.add_argument("--mass", type=float, required=True, metavar="KG", help="object mass, kg")
-    p.add_argument("--hand", required=True, help="hand name (barrett, parallel_jaw)")
+    p.add_argument(
+        "--hand",
+        required=True,
+        help="hand: a name (barrett, parallel_jaw, robotiq_2f85, or an uploaded one) or an uploaded hand's sha256 id",
+    )
     p.add_argument("--units", default="m", choices=("m", "cm", "mm", "in"), help="unit of the mesh file (default m)")
     p.add_argument(
         "--mu-hand",

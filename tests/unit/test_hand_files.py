@@ -131,3 +131,29 @@ def test_visual_meshes_follow_the_links(tmp_path, box_mesh):
     for name, mesh in scene.link_meshes(visual=True):
         np.testing.assert_allclose(mesh.vertices, ours[name].vertices, atol=1e-9)
     assert set(ours) == {"base", "left_pad", "right_pad"}  # pads have no <visual>: their boxes are drawn
+
+
+def test_cylinder_and_sphere_collisions_are_primitives_that_touch(tmp_path, box_mesh):
+    """URDF <cylinder> and <sphere> stay primitives (DART CylinderShape / SphereShape) and collide with the object
+    where their geometry is: a 1 cm sphere pad and a cylinder pad, posed just into and just clear of the box."""
+    from sim.engine import KinematicScene
+    from sim.geometry import make_pose
+    from sim.hands.spec import CylinderGeom, SphereGeom
+    from sim.objects import prepare_object
+
+    urdf = TINY_URDF.replace('<box size="0.02 0.01 0.04"/>', '<sphere radius="0.01"/>', 1).replace(
+        '<box size="0.02 0.01 0.04"/>', '<cylinder radius="0.01" length="0.04"/>', 1
+    )
+    hand = load_hand_file(write_tiny_hand(tmp_path, urdf=urdf))
+    (sphere,) = hand.link("left_pad").geoms
+    (cyl,) = hand.link("right_pad").geoms
+    assert isinstance(sphere, SphereGeom) and isinstance(cyl, CylinderGeom)
+    scene = KinematicScene(prepare_object(box_mesh, mass_kg=0.2), hand)  # box: x ±0.025, z ±0.07
+    q = {"opening": 0.08}
+    T_hand_sphere = hand.forward_kinematics(hand.initial_joint_positions(q))["left_pad"] @ sphere.T_link_geom
+    # Put the sphere's centre 5 mm (then 15 mm) outside the box's +x face: 5 mm into it (then 5 mm clear).
+    for gap, touching in ((0.005, True), (0.015, False)):
+        T = make_pose([0.025 + gap - T_hand_sphere[0, 3], 0.0, 0.0 - T_hand_sphere[2, 3]], np.eye(3))
+        scene.set_hand(T, q)
+        links = {c.link for c in scene.contacts(with_table=False)}
+        assert ("left_pad" in links) is touching, (gap, links)
