@@ -14,6 +14,7 @@ Usage: ``.venv/bin/python scripts/expand_hand_xacros.py``
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -22,27 +23,9 @@ from lxml import etree
 DATA = Path(__file__).resolve().parents[1] / "sim" / "hands" / "data"
 XACRO = "{http://www.ros.org/wiki/xacro}"
 
-HERB_LINKS = {
-    "hand_base": "palm",
-    "finger0_0": "f1_knuckle",
-    "finger0_1": "f1_proximal",
-    "finger0_2": "f1_distal",
-    "finger1_0": "f2_knuckle",
-    "finger1_1": "f2_proximal",
-    "finger1_2": "f2_distal",
-    "finger2_1": "f3_proximal",
-    "finger2_2": "f3_distal",
-}
-HERB_JOINTS = {
-    "j00": "f1_spread_joint",
-    "j01": "f1_proximal_joint",
-    "j02": "f1_distal_joint",
-    "j10": "f2_spread_joint",
-    "j11": "f2_proximal_joint",
-    "j12": "f2_distal_joint",
-    "j21": "f3_proximal_joint",
-    "j22": "f3_distal_joint",
-}
+# HERB's link and joint names → graspset's (also read by tests/physics/test_hands_published.py).
+_NAMES = json.loads((DATA / "bh280" / "herb_names.json").read_text())
+HERB_LINKS, HERB_JOINTS = _NAMES["links"], _NAMES["joints"]
 
 
 def _mesh_element(tag: str, filename: str) -> etree._Element:

@@ -24,7 +24,7 @@ from typing import Any
 from sim.errors import InvalidMesh
 from worker.hands import InvalidHandPackage
 
-from .mesh_parse import _context, _vm_size_bytes, precheck
+from .mesh_parse import _context, limit_address_space, precheck
 
 MESH_TYPES = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".dae": "dae", ".off": "off", ".glb": "glb", ".gltf": "gltf"}
 ALLOWED_SUFFIXES = (".urdf", ".toml", ".md", ".txt", *MESH_TYPES)
@@ -151,13 +151,7 @@ def _checked(files: dict[str, bytes], limits: HandLimits) -> dict[str, bytes]:
 
 
 def _build_child(conn, files: dict[str, bytes], memory_bytes: int) -> None:
-    try:
-        import resource
-
-        limit = _vm_size_bytes() + int(memory_bytes)
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    except (ImportError, ValueError, OSError):
-        pass
+    limit_address_space(memory_bytes)
     try:
         from worker.hands import build_package
 

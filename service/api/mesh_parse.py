@@ -185,6 +185,17 @@ def _vm_size_bytes() -> int:
     return 0
 
 
+def limit_address_space(memory_bytes: int) -> None:
+    """In a parser child: let this process grow by at most ``memory_bytes`` of address space (``RLIMIT_AS``)."""
+    try:
+        import resource
+
+        limit = _vm_size_bytes() + int(memory_bytes)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    except (ImportError, ValueError, OSError):
+        pass
+
+
 def _child(
     conn,
     data: bytes,
@@ -194,13 +205,7 @@ def _child(
     memory_bytes: int,
     allow_multiple_bodies: bool = False,
 ) -> None:
-    try:
-        import resource
-
-        limit = _vm_size_bytes() + int(memory_bytes)
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    except (ImportError, ValueError, OSError):
-        pass
+    limit_address_space(memory_bytes)
     try:
         from sim.objects import load_mesh
 

@@ -159,6 +159,17 @@ def _geometry(el, file: str, element: str) -> UrdfGeometry:
     raise _bad(file, element, f"geometry <{tag}> is not supported (box, cylinder, sphere, mesh)")
 
 
+def _named(el, tag: str, seen, file: str) -> tuple[str, str]:
+    """An element's name and its description for messages (``<joint name="j1">``); unnamed or repeated: an error."""
+    name = el.get("name")
+    if not name:
+        raise _bad(file, f"<{tag}>", "has no name")
+    element = f'<{tag} name="{name}">'
+    if name in seen:
+        raise _bad(file, element, "is defined twice")
+    return str(name), element
+
+
 def parse_urdf(data: bytes, file: str = "hand.urdf") -> UrdfModel:
     """The links and joints of URDF text ``data`` (``file`` names it in errors)."""
     root = parse_xml(data, file)
@@ -166,12 +177,7 @@ def parse_urdf(data: bytes, file: str = "hand.urdf") -> UrdfModel:
         raise _bad(file, f"<{root.tag}>", "the root element must be <robot>")
     links: dict[str, UrdfLink] = {}
     for el in root.findall("link"):
-        name = el.get("name")
-        if not name:
-            raise _bad(file, "<link>", "has no name")
-        element = f'<link name="{name}">'
-        if name in links:
-            raise _bad(file, element, "is defined twice")
+        name, element = _named(el, "link", links, file)
         mass = None
         m = el.find("inertial/mass")
         if m is not None:
@@ -190,12 +196,7 @@ def parse_urdf(data: bytes, file: str = "hand.urdf") -> UrdfModel:
     names: set[str] = set()
     children: set[str] = set()
     for el in root.findall("joint"):
-        name = el.get("name")
-        if not name:
-            raise _bad(file, "<joint>", "has no name")
-        element = f'<joint name="{name}">'
-        if name in names:
-            raise _bad(file, element, "is defined twice")
+        name, element = _named(el, "joint", names, file)
         names.add(name)
         kind = el.get("type")
         if kind not in JOINT_TYPES:

@@ -9,6 +9,7 @@ Barrett's documentation (``fingertip span ≈ 335 mm at proximal 0 and ≈ 251 m
 
 from __future__ import annotations
 
+import json
 import math
 import xml.etree.ElementTree as ET
 
@@ -48,18 +49,8 @@ def link_mesh(link: str) -> trimesh.Trimesh:
     return parts[0]
 
 
-# Our link names for the HERB URDF's links.
-HERB_LINKS = {
-    "hand_base": "palm",
-    "finger0_0": "f1_knuckle",
-    "finger0_1": "f1_proximal",
-    "finger0_2": "f1_distal",
-    "finger1_0": "f2_knuckle",
-    "finger1_1": "f2_proximal",
-    "finger1_2": "f2_distal",
-    "finger2_1": "f3_proximal",
-    "finger2_2": "f3_distal",
-}
+# Our link names for the HERB URDF's links (the table the vendored bh280.urdf was written with).
+HERB_LINKS = json.loads((BH_DIR / "herb_names.json").read_text())["links"]
 
 
 def _origin(el) -> np.ndarray:

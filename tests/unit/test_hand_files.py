@@ -66,14 +66,6 @@ URDF_DEFECTS = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize("urdf, message", URDF_DEFECTS, ids=range(len(URDF_DEFECTS)))
-def test_malformed_urdf_names_file_element_and_defect(tmp_path, urdf, message):
-    with pytest.raises(InvalidHand) as e:
-        load_hand_file(write_tiny_hand(tmp_path, urdf=urdf))
-    assert message in str(e.value)
-    assert str(e.value).startswith("tiny.urdf: ")
-
-
 HAND_FILE_DEFECTS = [
     (TINY_HAND_FILE.replace('urdf = "tiny.urdf"', 'urdf = "../tiny.urdf"'), "urdf: '../tiny.urdf' must be a relative"),
     (TINY_HAND_FILE.replace('name = "tiny_gripper"', 'name = "tiny gripper!"'), "name: String should match pattern"),
@@ -95,12 +87,17 @@ HAND_FILE_DEFECTS = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize("hand_file, message", HAND_FILE_DEFECTS, ids=range(len(HAND_FILE_DEFECTS)))
-def test_malformed_hand_file_names_key_and_defect(tmp_path, hand_file, message):
+DEFECTS = [("urdf", text, message) for text, message in URDF_DEFECTS] + [
+    ("hand_file", text, message) for text, message in HAND_FILE_DEFECTS
+]
+
+
+@pytest.mark.parametrize("which, text, message", DEFECTS, ids=[f"{w}-{i}" for i, (w, _, _) in enumerate(DEFECTS)])
+def test_malformed_urdf_or_hand_file_names_file_element_and_defect(tmp_path, which, text, message):
     with pytest.raises(InvalidHand) as e:
-        load_hand_file(write_tiny_hand(tmp_path, hand_file=hand_file))
+        load_hand_file(write_tiny_hand(tmp_path, **{which: text}))
     assert message in str(e.value)
-    assert str(e.value).startswith("tiny.hand.toml: ")
+    assert str(e.value).startswith("tiny.urdf: " if which == "urdf" else "tiny.hand.toml: ")
 
 
 def test_a_parallel_jaw_must_close_along_hand_x(tmp_path):
