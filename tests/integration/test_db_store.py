@@ -91,7 +91,7 @@ def test_migrations_match_models_and_are_idempotent(database):
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     assert diff == []
     with database.session() as s:
-        assert [h.name for h in queries.list_hands(s)] == ["barrett", "parallel_jaw"]
+        assert [h.name for h in queries.list_hands(s)] == ["barrett", "parallel_jaw", "robotiq_2f85"]
 
 
 def test_same_mesh_is_one_object(database):
@@ -317,7 +317,7 @@ def test_migration_0003_adds_provenance_and_prefilter_counts_keeping_rows(databa
         assert "stopped_prefilter" not in {c["name"] for c in sa.inspect(conn).get_columns("jobs")}
         assert conn.execute(sa.text("SELECT count(*) FROM candidates")).scalar() == 2
     database.engine.dispose()
-    assert upgrade(database.url) == "0003" == head_revision()
+    assert upgrade(database.url) == head_revision()
     with database.write() as s:
         old = queries.list_candidates(s, job.id)
         assert [c.provenance for c in old] == [None, None]
@@ -337,3 +337,31 @@ def test_migration_0003_adds_provenance_and_prefilter_counts_keeping_rows(databa
         assert c.provenance == {"prefilter": {"passed": False, "reason": "closes on air"}}
         job = queries.get_job(s, job.id)
         assert job.stopped_prefilter == 1 and queries.job_counts(job)["stopped_prefilter"] == 1
+
+
+def test_migration_0006_adds_hand_packages_and_the_robotiq_row(database):
+    """0006 ↔ 0003: downgrading drops hand_packages (uploaded hands' archives) and the robotiq_2f85 row and keeps the
+    other hands and jobs; upgrading again brings both back, and a package row round-trips."""
+    from db.migrate import downgrade
+    from db.models import Hand, HandPackage
+
+    job, _, _, _ = _job(database, n=1)
+    downgrade(database.url, "0003")
+    with database.engine.connect() as conn:
+        assert "hand_packages" not in sa.inspect(conn).get_table_names()
+        names = conn.execute(sa.text("SELECT name FROM hands ORDER BY name")).scalars().all()
+        assert names == ["barrett", "parallel_jaw"]
+        assert conn.execute(sa.text("SELECT count(*) FROM jobs")).scalar() == 1
+    database.engine.dispose()
+    assert upgrade(database.url) == head_revision()
+    with database.write() as s:
+        hand = Hand(name="uploaded", version="abc", joint_names=["opening"], spec={"source": "upload"})
+        s.add(hand)
+        s.flush()
+        s.add(HandPackage(hand_id=hand.id, sha256="ab" * 32, archive=b"PK-bytes", n_files=3, size_bytes=10))
+    with database.session() as s:
+        assert queries.find_hand(s, "robotiq_2f85") is not None
+        found = queries.find_hand(s, "sha256:" + "ab" * 8)
+        assert found is not None and found.name == "uploaded"
+        assert queries.hand_package(s, found.id).archive == b"PK-bytes"
+        assert queries.find_hand(s, "abab") is None  # fewer than 12 hex digits: not an id
