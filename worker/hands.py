@@ -119,6 +119,13 @@ def pack(files: dict[str, bytes]) -> bytes:
 def store_package(database: Database, files: dict[str, bytes], summary: dict[str, Any]) -> tuple[Hand, bool]:
     """Store a built package (``summary`` from :func:`build_package`): ``(hand row, created)``. The same files again
     return the existing row; another hand of the same name is :class:`HandNameTaken`."""
+    try:
+        return _insert_package(database, files, summary)
+    except sa.exc.IntegrityError:  # the same package (or name) stored by a concurrent upload meanwhile
+        return _insert_package(database, files, summary)
+
+
+def _insert_package(database: Database, files: dict[str, bytes], summary: dict[str, Any]) -> tuple[Hand, bool]:
     sha = summary["sha256"]
     with database.write() as s:
         existing = s.scalars(sa.select(HandPackage).where(HandPackage.sha256 == sha)).one_or_none()

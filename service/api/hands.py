@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.formparsers import MultiPartException
 
 from service.api.deps import DatabaseDep
@@ -58,7 +59,7 @@ def get_hand(hand: str, db: DatabaseDep) -> HandPublic:
     openapi_extra={"requestBody": _UPLOAD_DOC},
     responses={
         200: {"description": "the same package was uploaded before: the existing hand", "model": HandPublic},
-        **problem_responses(401, 403, 409, 413, 415, 422),
+        **problem_responses(400, 401, 403, 409, 413, 415, 422),
     },
 )
 async def upload_hand(request: Request, response: Response, db: DatabaseDep) -> HandPublic:
@@ -75,18 +76,21 @@ async def upload_hand(request: Request, response: Response, db: DatabaseDep) -> 
     )
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if ctype in ("application/zip", "application/x-zip-compressed", "application/octet-stream"):
-        files = from_zip(await request.body(), limits)
+        files = await run_in_threadpool(from_zip, await request.body(), limits)
     elif ctype == "multipart/form-data":
-        try:
+        try:  # the parser stops at max_files parts while the body streams
             form = await request.form(max_files=limits.max_files, max_fields=20)
-        except MultiPartException as e:
-            raise ProblemError(413 if "many" in str(e).lower() else 400, "bad-multipart", str(e)) from None
+        except (MultiPartException, StarletteHTTPException) as e:
+            detail = str(getattr(e, "detail", None) or getattr(e, "message", e))
+            if "too many files" in detail.lower():
+                raise ProblemError(413, "hand-package-too-large", detail) from None
+            raise ProblemError(400, "bad-multipart", detail) from None
         parts = []
         for _, value in form.multi_items():
             if isinstance(value, UploadFile):
                 parts.append((value.filename or "", await value.read()))
         await form.close()
-        files = from_parts(parts, limits)
+        files = await run_in_threadpool(from_parts, parts, limits)
     else:
         raise ProblemError(415, "unsupported-media-type", f"send application/zip or multipart/form-data, not {ctype!r}")
     summary = await run_in_threadpool(build_bounded, files, limits)

@@ -175,3 +175,11 @@ def test_body_over_the_hand_limit_and_wrong_media_type(env):
     _assert_problem(_post_zip(client, b"PK\x03\x04" + b"\0" * 2_000_001), 413, "upload-too-large")
     _assert_problem(client.post("/v1/hands", json={"urdf": "x"}), 415, "unsupported-media-type")
     assert _n_uploaded(app) == 0
+
+
+def test_multipart_file_count_is_limited_while_parsing(env):
+    client, _, app = env
+    parts = [("files", (name, data)) for name, data in tiny_hand_files().items()]
+    parts += [("files", (f"notes/n{i}.txt", b"x")) for i in range(8)]  # 11 parts, the limit is 8
+    _assert_problem(client.post("/v1/hands", files=parts), 413, "hand-package-too-large")
+    assert _n_uploaded(app) == 0
