@@ -29,7 +29,7 @@ import trimesh
 from .contact import Contact
 from .errors import InvalidSettings
 from .geometry import invert
-from .hands.spec import BoxGeom, HandSpec
+from .hands.spec import BoxGeom, CylinderGeom, HandSpec, SphereGeom
 from .hulls import reduce_hull, shape_dir, support_hull
 
 TABLE_EXTENTS_M = (2.0, 2.0, 0.1)  # the fixed table box; its top face is the plane z = 0
@@ -77,6 +77,30 @@ def mesh_shapes(pieces: tuple[trimesh.Trimesh, ...]) -> list:
         shapes = [bn.getShapeNode(i).getShape() for i in range(bn.getNumShapeNodes())]
         _mesh_shape_cache[key] = shapes
         return shapes
+
+
+def dart_urdf_link_poses(
+    urdf_path: str, q: dict[str, float], package_dirs: dict[str, str] | None = None
+) -> dict[str, np.ndarray]:
+    """``T_root_link`` (4×4, m) of every link of the URDF at ``urdf_path`` with joints at ``q`` (rad or m; missing
+    joints 0), as DART's own URDF loader (urdfdom) builds the model: an independent check of the URDF reader
+    :mod:`sim.hands.urdf`, which the hands are built from. ``package_dirs`` maps ``package://`` names to folders."""
+    loader = dart.utils.DartLoader()
+    for name, folder in (package_dirs or {}).items():
+        loader.addPackageDirectory(name, os.path.abspath(folder))
+    skel = loader.parseSkeleton(dart.common.Uri.createFromPath(os.path.abspath(urdf_path)))
+    if skel is None:
+        raise InvalidSettings(f"DART could not load {urdf_path}")
+    for i in range(skel.getNumJoints()):
+        joint = skel.getJoint(i)
+        if joint.getNumDofs() == 1:
+            joint.setPosition(0, float(q.get(joint.getName(), 0.0)))
+    root = skel.getRootBodyNode().getWorldTransform().matrix()
+    T_root_world = invert(root)
+    return {
+        skel.getBodyNode(i).getName(): T_root_world @ skel.getBodyNode(i).getWorldTransform().matrix()
+        for i in range(skel.getNumBodyNodes())
+    }
 
 
 def _detector(name: str):
@@ -219,6 +243,10 @@ def _build_hand(hand: HandSpec, mu: float, T_world_hand: np.ndarray, q: dict[str
         for i, g in enumerate(link.geoms):
             if isinstance(g, BoxGeom):
                 _add_shape(bn, dart.dynamics.BoxShape(np.asarray(g.extents, float)), f"{name}#{i}", mu, T=g.T_link_geom)
+            elif isinstance(g, CylinderGeom):  # DART's cylinder is along its z, like URDF's
+                _add_shape(bn, dart.dynamics.CylinderShape(g.radius, g.length), f"{name}#{i}", mu, T=g.T_link_geom)
+            elif isinstance(g, SphereGeom):
+                _add_shape(bn, dart.dynamics.SphereShape(g.radius), f"{name}#{i}", mu, T=g.T_link_geom)
             else:  # a convex mesh, already posed in the link frame
                 _add_shape(bn, mesh_shapes((g.mesh(),))[0], f"{name}#{i}", mu)
     # Finger–finger and finger–palm contacts are real (a finger stops at the palm or another finger); parent–child
@@ -412,13 +440,14 @@ class KinematicScene:
         """True if two hand links touch (parent–child pairs and :attr:`HandSpec.self_collision_ignore` excepted)."""
         return bool(self._hand_group.collide(self._self_option, dart.collision.CollisionResult()))
 
-    def link_meshes(self) -> list[tuple[str, trimesh.Trimesh]]:
-        """Each hand link's geometry posed in the object mesh frame at the current configuration."""
+    def link_meshes(self, visual: bool = False) -> list[tuple[str, trimesh.Trimesh]]:
+        """Each hand link's geometry posed in the object mesh frame at the current configuration; with ``visual``
+        its visual meshes where it has any (:attr:`LinkSpec.visuals`), else its collision geometry."""
         out = []
         for link in self.hand.links:
             bn = self._hand.bodies[link.name]
             T = self._T_obj_world @ bn.getWorldTransform().matrix()
-            parts = [g.mesh() for g in link.geoms]
+            parts = [g.mesh() for g in (link.visuals if visual and link.visuals else link.geoms)]
             if not parts:
                 continue
             m = cast(trimesh.Trimesh, trimesh.util.concatenate(parts)) if len(parts) > 1 else parts[0]

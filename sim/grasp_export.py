@@ -53,17 +53,19 @@ def gripper_frame(hand: str, target: str) -> GripperFrame:
     if target not in ("acronym", "moveit"):
         raise ValueError(f"unknown export target {target!r} (acronym | moveit)")
     if hand == "parallel_jaw":
-        from .hands.parallel_jaw import T_HAND_PANDA
+        from .hands.frames import root_link_pose
+
+        T_HAND_PANDA = root_link_pose("parallel_jaw")
 
         if target == "acronym":
             return GripperFrame(
-                "panda", np.eye(4), "ACRONYM gripper frame = our jaw hand frame (sim.hands.parallel_jaw)"
+                "panda", np.eye(4), "ACRONYM gripper frame = our jaw hand frame (franka_hand.hand.toml)"
             )
-        return GripperFrame("panda_hand", T_HAND_PANDA, "franka_description panda_hand (sim.hands.parallel_jaw)")
+        return GripperFrame("panda_hand", T_HAND_PANDA, "franka_description panda_hand (franka_hand.hand.toml)")
     if hand == "barrett":
-        from .hands.barrett import T_HAND_BASE
+        from .hands.frames import root_link_pose
 
-        return GripperFrame("hand_base", T_HAND_BASE, "HERB bh280.urdf.xacro hand_base (sim.hands.barrett)")
+        return GripperFrame("hand_base", root_link_pose("barrett"), "HERB bh280.urdf.xacro hand_base (bh280.hand.toml)")
     return GripperFrame("hand", np.eye(4), "the hand's own frame (sim.hands.spec)")
 
 

@@ -158,9 +158,9 @@ def _gripper_to_hand(gripper_type: str | None) -> np.ndarray:
     gripper frame is our parallel-jaw hand frame) and unknown types; HERB ``hand_base`` → our Barrett hand frame."""
     if gripper_type == "barrett":
         from .geometry import invert
-        from .hands.barrett import T_HAND_BASE
+        from .hands.frames import root_link_pose
 
-        return invert(T_HAND_BASE)
+        return invert(root_link_pose("barrett"))
     return np.eye(4)
 
 

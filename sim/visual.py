@@ -163,16 +163,17 @@ def render_thumbnail(
 
 
 def hand_link_meshes(
-    obj: ObjectModel, hand, T_obj_hand: np.ndarray, joints: dict[str, float], scene=None
+    obj: ObjectModel, hand, T_obj_hand: np.ndarray, joints: dict[str, float], scene=None, visual: bool = False
 ) -> LinkMeshes:
     """The hand's link meshes at ``T_obj_hand`` (object mesh frame) and ``joints`` (preshape DOFs or the full
-    joint vector), from the engine's kinematic scene. Pass ``scene`` to reuse one ``KinematicScene``."""
+    joint vector), from the engine's kinematic scene. Pass ``scene`` to reuse one ``KinematicScene``; ``visual``
+    draws the hand's visual meshes (finer, heavier) instead of its collision geometry."""
     if scene is None:
         from .engine import KinematicScene  # lazy: the only dartpy-backed import of this module
 
         scene = KinematicScene(obj, hand)
     scene.set_hand(np.asarray(T_obj_hand, float), dict(joints))
-    return [(name, mesh.copy()) for name, mesh in scene.link_meshes()]
+    return [(name, mesh.copy()) for name, mesh in scene.link_meshes(visual=visual)]
 
 
 @dataclass(frozen=True)
@@ -223,3 +224,12 @@ def side_view(approach_world: np.ndarray, elev_deg: float = 25.0) -> tuple[float
     toward_hand = -horizontal / np.linalg.norm(horizontal)
     d = perp + 0.5 * toward_hand
     return elev_deg, float(np.degrees(np.arctan2(d[1], d[0])))
+
+
+def hand_png(hand, q: dict[str, float], *, visual: bool = True, size_px: int = 400, azim_deg: float = -60.0) -> bytes:
+    """A PNG of ``hand`` alone at joint values ``q`` (hand frame as the world, +Z = approach pointing up): its visual
+    meshes where it has them (``visual``), else its collision geometry. For checking a hand description by eye."""
+    scene = trimesh.Scene()
+    for name, mesh in hand.link_meshes(q, visual=visual):
+        scene.add_geometry(_material_visual(mesh, FINAL_HAND_RGBA), node_name=name, geom_name=name)
+    return render_thumbnail(scene, size_px=size_px, elev_deg=15.0, azim_deg=azim_deg)

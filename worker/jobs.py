@@ -36,6 +36,7 @@ from sim.geometry import pose_to_pos_quat
 
 from .chunking import planned_chunk_size
 from .errors import JobLimitError, job_problem
+from .hands import job_hand
 from .records import executable_records
 from .retry import is_transient
 from .retry import write_retrying as _write_retrying
@@ -132,7 +133,6 @@ def _settings_problem(stored: dict[str, Any], settings: Settings) -> str | None:
 
 
 def _sample_and_store(db: Database, settings: Settings, job_id: str, workers: int | None) -> None:
-    from sim.hands import get_hand
     from sim.sampler import sample_candidate_pool
 
     with db.session() as s:
@@ -144,7 +144,7 @@ def _sample_and_store(db: Database, settings: Settings, job_id: str, workers: in
         object_id, hand_id = obj_row.id, hand_row.id
         hand_name = hand_row.name
         obj = load_object_model(obj_row, settings)
-    hand = get_hand(hand_name)
+    hand = job_hand(db, hand_name, settings.cache_dir)
     summary: dict[str, Any] = {}
     if spec.grasp_file is not None:  # a refinement job: the file's grasps in file order
         items = _grasp_file_items(db, spec, summary)
@@ -269,14 +269,12 @@ def run_chunk(
     job_id: str, chunk_index: int, database_url: str | None = None, worker: str | None = None
 ) -> dict[str, Any]:
     """Evaluate the pending candidates of one chunk; returns ``{"status", "evaluated", "finalized"}``."""
-    from sim.hands import get_hand
-
     db, settings = _db(database_url)
     worker = _worker_name(worker)
     work = _claim_chunk(db, job_id, chunk_index, worker)
     if isinstance(work, str):
         return {"status": work, "evaluated": 0, "finalized": False}
-    obj, hand = load_object_model(work.object_row, settings), get_hand(work.hand_name)
+    obj, hand = load_object_model(work.object_row, settings), job_hand(db, work.hand_name, settings.cache_dir)
     watch = _CancelWatch(db, job_id, settings.cancel_check_interval_s)
     evaluated = _evaluate_pending(db, settings, job_id, chunk_index, worker, work, obj, hand, watch)
     if watch.canceled:

@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import export, jobs, physics, science
+from . import export, hands, jobs, physics, science
 
 #: The modules that contribute sub-commands, in the order of ``graspset --help``.
-COMMAND_MODULES = (physics, science, jobs, export)
+COMMAND_MODULES = (physics, science, jobs, export, hands)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -47,7 +47,35 @@ class MeshGeom:
         return m.apply_transform(self.T_link_geom)
 
 
-Geom = BoxGeom | MeshGeom
+@dataclass(frozen=True)
+class CylinderGeom:
+    """A cylinder of ``radius`` and ``length`` (m) along its own z, centred at ``T_link_geom`` (URDF ``<cylinder>``)."""
+
+    radius: float
+    length: float
+    T_link_geom: np.ndarray
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The cylinder as a 32-sided trimesh in the link frame (drawings and inertia; the engine collides the
+        primitive)."""
+        return trimesh.creation.cylinder(
+            radius=self.radius, height=self.length, sections=32, transform=self.T_link_geom
+        )
+
+
+@dataclass(frozen=True)
+class SphereGeom:
+    """A sphere of ``radius`` (m) centred at ``T_link_geom`` (URDF ``<sphere>``)."""
+
+    radius: float
+    T_link_geom: np.ndarray
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The sphere as an icosphere in the link frame (drawings and inertia; the engine collides the primitive)."""
+        return trimesh.creation.icosphere(subdivisions=2, radius=self.radius).apply_transform(self.T_link_geom)
+
+
+Geom = BoxGeom | MeshGeom | CylinderGeom | SphereGeom
 
 
 @dataclass(frozen=True)
@@ -78,6 +106,7 @@ class LinkSpec:
     name: str
     mass_kg: float
     geoms: tuple[Geom, ...]
+    visuals: tuple[MeshGeom, ...] = ()  # the published visual meshes (the 3-D view); empty: draw ``geoms``
 
 
 @dataclass(frozen=True)
@@ -134,6 +163,7 @@ class HandSpec:
     tcp_z_m: float = 0.0  # height (m, along hand +Z) of the grasp centre between the fingertips (parallel jaws)
     default_preshapes: tuple[dict[str, float], ...] = ()  # the sampler's preshapes (empty: the default joints)
     hold_rule: HoldRule = SEED_HOLD_RULE  # which contact links make a secure hold (Measure B, sim.measures)
+    source: str = ""  # where the hand came from: "built-in", or the content hash of its URDF + hand file + meshes
 
     @property
     def link_names(self) -> tuple[str, ...]:
@@ -200,6 +230,16 @@ class HandSpec:
         """The full joint vector (every joint by name) for a preshape: preshape joints set, finger joints open."""
         return self.preshape_to_joints(self.resolve_joints(joints))
 
+    def closed_joint_positions(self, joints: dict[str, float] | None = None) -> dict[str, float]:
+        """The joint vector with every motor run from the preshape to where its first driven joint reaches its
+        closing limit (no contacts): the fully closed hand, for drawings and checks."""
+        q = self.initial_joint_positions(joints)
+        for m in self.motors:
+            theta = min(((self.joint(j).upper if r > 0 else self.joint(j).lower) - q[j]) / r for j, r in m.couplings)
+            for j, r in m.couplings:
+                q[j] += r * max(theta, 0.0)
+        return q
+
     def forward_kinematics(self, q: dict[str, float]) -> dict[str, np.ndarray]:
         """``T_hand_link`` for every link at joint values ``q`` (missing joints at 0)."""
         T = {self.links[0].name: np.eye(4)}
@@ -215,14 +255,15 @@ class HandSpec:
         return T
 
     def link_meshes(
-        self, q: dict[str, float], T_frame_hand: np.ndarray | None = None
+        self, q: dict[str, float], T_frame_hand: np.ndarray | None = None, visual: bool = False
     ) -> list[tuple[str, trimesh.Trimesh]]:
-        """Each link's geometry posed in the frame of ``T_frame_hand`` (the hand frame if None)."""
+        """Each link's geometry posed in the frame of ``T_frame_hand`` (the hand frame if None); with ``visual`` its
+        visual meshes where it has any."""
         T0 = np.eye(4) if T_frame_hand is None else np.asarray(T_frame_hand, float)
         poses = self.forward_kinematics(q)
         out = []
         for link in self.links:
-            parts = [g.mesh() for g in link.geoms]
+            parts = [g.mesh() for g in (link.visuals if visual and link.visuals else link.geoms)]
             if not parts:
                 continue
             m = cast(trimesh.Trimesh, trimesh.util.concatenate(parts)) if len(parts) > 1 else parts[0]
