@@ -14,7 +14,6 @@ from sim.geometry import make_pose
 from sim.grasp import Grasp
 from sim.grasp_record import gripper_width, palm_standoff, pose_from_json, pose_json, trial_outcome
 from sim.hands import get_hand
-from sim.hands.parallel_jaw import BODY_TOP_Z_M
 from tests.conftest import make_box
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # hand +Z along the object's −Z: approaching a top face
@@ -37,7 +36,7 @@ def test_standoff_is_the_palm_face_distance_to_the_surface():
     barrett = get_hand("barrett")  # palm face at the hand origin
     assert palm_standoff(box, barrett, make_pose([0.0, 0.0, 0.10], DOWN)) == pytest.approx(0.03)
     jaw = get_hand("parallel_jaw")  # palm face 66 mm along +Z of the hand origin
-    T = make_pose([0.01, 0.0, 0.07 + BODY_TOP_Z_M + 0.012], DOWN)
+    T = make_pose([0.01, 0.0, 0.07 + get_hand("parallel_jaw").palm_z_m + 0.012], DOWN)
     assert palm_standoff(box, jaw, T) == pytest.approx(0.012)
     assert palm_standoff(box, barrett, make_pose([0.2, 0.0, 0.10], DOWN)) is None  # beside the box: the ray misses
     assert palm_standoff(box, barrett, make_pose([0.0, 0.0, 0.10], np.eye(3))) is None  # facing away
