@@ -16,6 +16,7 @@ micrometres) so it just touches, and the engine's contacts are read: those are w
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -26,6 +27,15 @@ from .contact import Contact
 from .errors import InvalidSettings
 from .grasp import Grasp
 from .wrench import DEFAULT_CONE_EDGES, characteristic_length, ferrari_canny
+
+#: The pre-filter's hook rule: a revolute finger that reaches the fixed object only with its fingertip link (links
+#: beyond its innermost one) after its innermost joint turned more than 100° from open (a Barrett proximal link past
+#: perpendicular to the palm, the tip pointing back at it) is hooking, not squeezing: the candidate fails.
+#: Measured on the generated mug (seed Table I/II: 80 g, μ 0.47/0.19), 4 × 200 Barrett candidates (default sampler and
+#: three standoff variants, 706 pre-filter passers): none of the 33 candidates with such a finger held the mug in its
+#: nominal dynamic trial; at 95° 12 of 64 did (docs/prefilter.md). A finger touching with its innermost link past
+#: that angle (wrapping an object close to the palm, a power grasp) still counts.
+PREFILTER_HOOK_RAD = math.radians(100.0)
 
 
 @dataclass(frozen=True)
@@ -39,7 +49,9 @@ class StaticSettings:
     the pre-grasp in these steps (:func:`sim.approach.sweep_approach`, as the dynamic trial's approach starts); with
     the object fixed the kinematic approach stops at the last collision-free step before the first contact. Only a
     colliding retreat pose (with 0: a colliding pre-grasp) is ``start_in_collision``. ``n_edges``: friction-cone
-    edges for Measure A.
+    edges for Measure A. ``prefilter_hook_rad``: the pre-filter does not count a revolute finger that touches only
+    with links beyond its innermost one after that joint turned more than this from open (None: it counts; see
+    :data:`PREFILTER_HOOK_RAD`).
     """
 
     coarse_step_rad: float = 0.05
@@ -49,12 +61,15 @@ class StaticSettings:
     approach_distance_m: float = 0.0
     approach_step_m: float = 0.002
     n_edges: int = DEFAULT_CONE_EDGES
+    prefilter_hook_rad: float | None = PREFILTER_HOOK_RAD
 
     def __post_init__(self) -> None:
         if not (self.coarse_step_rad > 0 and self.coarse_step_m > 0 and self.approach_step_m > 0):
             raise InvalidSettings("static closing steps must be positive")
         if self.fine_iterations < 0 or self.approach_distance_m < 0:
             raise InvalidSettings("fine_iterations and approach_distance_m must be >= 0")
+        if self.prefilter_hook_rad is not None and not self.prefilter_hook_rad > 0:
+            raise InvalidSettings("prefilter_hook_rad must be > 0 (rad) or None")
 
 
 @dataclass
@@ -260,14 +275,26 @@ OPPOSING_COS = 0.0
 def prefilter(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSettings()) -> PrefilterResult:
     """Close the hand kinematically (:func:`close_static`) and require two fingers (or a finger and the palm)
     touching the object with opposing contact normals; milliseconds, so hopeless candidates (closing on air, a
-    single finger brushing the object) never reach the dynamic trial."""
+    single finger brushing the object, fingertips hooking back at the palm) never reach the dynamic trial.
+
+    A finger that only hooks the object (:data:`PREFILTER_HOOK_RAD`, ``settings.prefilter_hook_rad``) fails the
+    candidate. ``fingers`` lists the touching fingers (innermost finger joint names, or ``"palm"``).
+    """
     r = close_static(scene, hand, grasp, settings)
     if r.start_in_collision:
         return PrefilterResult(False, [], [], "starts in collision", r.wall_time_s)
     by_finger: dict[str, list[np.ndarray]] = {}
+    links_of: dict[str, set[str]] = {}
     for c in r.object_contacts:
-        by_finger.setdefault(hand.finger_of(c.link), []).append(np.asarray(c.normal, float))
+        finger = hand.finger_of(c.link)
+        by_finger.setdefault(finger, []).append(np.asarray(c.normal, float))
+        links_of.setdefault(finger, set()).add(c.link)
+    hooks = sorted(f for f in by_finger if _hooks(hand, f, links_of[f], r.joints, settings.prefilter_hook_rad))
     fingers = sorted(by_finger)
+    if hooks:
+        limit = math.degrees(settings.prefilter_hook_rad or 0.0)
+        why = f"{', '.join(hooks)} only hook(s) the object with the fingertip, closed past {limit:.0f} degrees"
+        return PrefilterResult(False, fingers, r.link_names, why, r.wall_time_s)
     if len(fingers) < 2:
         why = "closes on air" if not fingers else f"only {fingers[0]} touches the object"
         return PrefilterResult(False, fingers, r.link_names, why, r.wall_time_s)
@@ -277,3 +304,16 @@ def prefilter(scene, hand, grasp: Grasp, settings: StaticSettings = StaticSettin
             if float((na @ nb.T).min()) < OPPOSING_COS:
                 return PrefilterResult(True, fingers, r.link_names, None, r.wall_time_s)
     return PrefilterResult(False, fingers, r.link_names, "no opposing contacts", r.wall_time_s)
+
+
+def _hooks(hand, finger: str, links: set[str], joints: dict[str, float], max_rad: float | None) -> bool:
+    """Whether ``finger`` (its innermost joint's name) is a revolute finger touching only with ``links`` beyond its
+    innermost link after that joint turned more than ``max_rad`` from its open limit (``joints``: closed values)."""
+    if max_rad is None or finger == "palm":
+        return False
+    spec = hand.joint(finger)
+    if spec.kind != "revolute" or spec.child in links:
+        return False
+    ratio = next((r for m in hand.motors for name, r in m.couplings if name == finger), 1.0)
+    open_limit = spec.lower if ratio > 0 else spec.upper  # the motor closes the joint away from this limit
+    return abs(float(joints[finger]) - open_limit) > max_rad

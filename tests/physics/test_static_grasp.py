@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from sim.engine import KinematicScene
+from sim.errors import InvalidSettings
 from sim.geometry import make_pose
 from sim.grasp import Grasp
 from sim.hands import get_hand
 from sim.objects import prepare_object
-from sim.static_grasp import StaticSettings, close_static, static_epsilon
+from sim.static_grasp import StaticSettings, close_static, prefilter, static_epsilon
+from sim.trial import run_trial
 from tests.conftest import make_box
+
+from .known_grasps import physics_object
 
 TOP_DOWN_X_CLOSING = np.diag([1.0, -1.0, -1.0])  # hand +Z = object −Z, hand X = object X
 SIDE_ON_Y_CLOSING = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], float)  # hand +Z = object −X, hand Y = object Y
@@ -110,3 +116,47 @@ def test_perturbation_moves_the_hand_relative_to_the_object(box):
     ya = np.mean([c.point[1] for c in a.object_contacts])
     yb = np.mean([c.point[1] for c in b.object_contacts])
     assert yb - ya == pytest.approx(0.01, abs=5e-4)
+
+
+# A default-sampler Barrett candidate on the generated mug (seed 1, OpenRAVE ray on the -y face, tripod preshape
+# (0.5, 0.5, 0.5, 60°), palm 25 mm off): F3 reaches the rim only with its fingertip after closing past 100°.
+MUG_HOOK = Grasp(
+    np.array(
+        [
+            [-0.83147, 0.0, -0.55557, 0.034889],
+            [-0.55557, 0.0, 0.83147, -0.05476],
+            [0.0, 1.0, 0.0, 0.0875],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    ),
+    {"spread": math.pi / 3, "f1": 0.5, "f2": 0.5, "f3": 0.5},
+)
+
+
+def test_prefilter_rejects_a_fingertip_hooking_back_at_the_palm():
+    mug, hand = physics_object("mug"), get_hand("barrett")
+    scene = KinematicScene(mug, hand)
+    closed = close_static(scene, hand, MUG_HOOK)
+    f3 = sorted(link for link in closed.link_names if link.startswith("f3_"))
+    assert f3 == ["f3_distal"] and closed.joints["f3_proximal_joint"] > math.radians(100)
+    verdict = prefilter(scene, hand, MUG_HOOK)
+    assert not verdict.passed and verdict.reason.startswith("f3_proximal_joint only hook(s) the object")
+    assert prefilter(scene, hand, MUG_HOOK, StaticSettings(prefilter_hook_rad=None)).passed
+    # ... and the dynamic trial agrees: the mug is not held.
+    assert run_trial(mug, hand, MUG_HOOK).measure_b == 0.0
+
+
+def test_prefilter_keeps_a_power_grasp_wrapping_past_90_degrees(slab):
+    """Fingers wrapping an object close to the palm touch it with their proximal links past 90°: not a hook."""
+    hand = get_hand("barrett")
+    scene = KinematicScene(slab, hand)
+    g = Grasp(make_pose([0.03, 0, 0], SIDE_ON_Y_CLOSING), {"spread": 0.0})
+    closed = close_static(scene, hand, g)
+    assert all(closed.joints[f"{f}_proximal_joint"] > math.radians(90) for f in ("f1", "f2", "f3"))
+    assert {link.split("_")[1] for link in closed.link_names} == {"proximal"}
+    assert prefilter(scene, hand, g, StaticSettings(prefilter_hook_rad=math.radians(1.0))).passed
+
+
+def test_hook_limit_must_be_positive():
+    with pytest.raises(InvalidSettings):
+        StaticSettings(prefilter_hook_rad=0.0)
