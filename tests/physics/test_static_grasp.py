@@ -13,7 +13,7 @@ from sim.geometry import make_pose
 from sim.grasp import Grasp
 from sim.hands import get_hand
 from sim.objects import prepare_object
-from sim.static_grasp import StaticSettings, close_static, prefilter, static_epsilon
+from sim.static_grasp import PREFILTER_HOOK_RAD, StaticSettings, close_static, prefilter, static_epsilon
 from sim.trial import run_trial
 from tests.conftest import make_box
 
@@ -139,7 +139,8 @@ def test_prefilter_rejects_a_fingertip_hooking_back_at_the_palm():
     closed = close_static(scene, hand, MUG_HOOK)
     f3 = sorted(link for link in closed.link_names if link.startswith("f3_"))
     assert f3 == ["f3_distal"] and closed.joints["f3_proximal_joint"] > math.radians(100)
-    verdict = prefilter(scene, hand, MUG_HOOK)
+    assert prefilter(scene, hand, MUG_HOOK).passed  # off by default
+    verdict = prefilter(scene, hand, MUG_HOOK, StaticSettings(prefilter_hook_rad=PREFILTER_HOOK_RAD))
     assert not verdict.passed and verdict.reason.startswith("f3_proximal_joint only hook(s) the object")
     assert prefilter(scene, hand, MUG_HOOK, StaticSettings(prefilter_hook_rad=None)).passed
     # ... and the dynamic trial agrees: the mug is not held.
