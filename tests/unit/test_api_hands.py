@@ -98,10 +98,12 @@ def test_jobs_name_an_uploaded_hand_by_name_or_id(env, box_mesh):
     assert len(executor.submitted) == 3
 
 
-def test_workers_build_an_uploaded_hand_from_the_database(env, tmp_path):
+def test_workers_build_an_uploaded_hand_from_the_database(env, tmp_path, monkeypatch):
     """A worker host with an empty cache gets the package from its database row (not the API's disk)."""
+    import worker.hands
     from worker.hands import job_hand
 
+    monkeypatch.setattr(worker.hands, "_uploaded", {})  # another host: no hand built in this process yet
     client, _, app = env
     sha = _post_zip(client, _zip(tiny_hand_files())).json()["id"].removeprefix("sha256:")
     fresh = tmp_path / "other-host-cache"
