@@ -2,8 +2,9 @@
 simulated configuration, and a headless PNG thumbnail (matplotlib mplot3d, Agg backend — no GL needed).
 
 Frames: meshes come in the object mesh frame (``obj``, metres); the scene is built in the world frame (table top at
-z = 0, +Z up) by applying ``T_world_obj`` so pictures show the object as it rests on the table. Hand link meshes come
-from :meth:`sim.engine.KinematicScene.link_meshes`, already posed in the object mesh frame.
+z = 0, +Z up) by applying ``T_world_obj`` so pictures show the object as it rests on the table. The hand is drawn
+with its visual meshes decimated to a face budget per link (:mod:`sim.visual_meshes`; collision geometry for links
+without visual meshes), posed in the object mesh frame by :meth:`sim.engine.KinematicScene.link_poses`.
 
 Only :func:`hand_link_meshes` / :func:`grasp_artefacts` touch the engine (imported lazily), so the renderers work in
 a process without dartpy.
@@ -14,10 +15,12 @@ from __future__ import annotations
 import io
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import trimesh
+
+from .visual_meshes import link_drawing_meshes, posed_link_meshes
 
 if TYPE_CHECKING:  # pragma: no cover
     from .grasp import Grasp
@@ -33,6 +36,9 @@ TABLE_RGBA = (150, 150, 150, 90)
 MAX_THUMBNAIL_FACES = 6000
 
 LinkMeshes = list[tuple[str, trimesh.Trimesh]]
+#: What a drawing shows of the hand: ``"drawing"`` its decimated visual meshes (collision geometry where a link has
+#: none, :func:`sim.visual_meshes.link_drawing_meshes`), ``"collision"`` the collision geometry the physics uses.
+HandGeometry = Literal["drawing", "collision"]
 
 
 def _material_visual(mesh: trimesh.Trimesh, rgba: tuple[int, int, int, int]) -> trimesh.Trimesh:
@@ -163,17 +169,24 @@ def render_thumbnail(
 
 
 def hand_link_meshes(
-    obj: ObjectModel, hand, T_obj_hand: np.ndarray, joints: dict[str, float], scene=None, visual: bool = False
+    obj: ObjectModel,
+    hand,
+    T_obj_hand: np.ndarray,
+    joints: dict[str, float],
+    scene=None,
+    geometry: HandGeometry = "drawing",
 ) -> LinkMeshes:
     """The hand's link meshes at ``T_obj_hand`` (object mesh frame) and ``joints`` (preshape DOFs or the full
-    joint vector), from the engine's kinematic scene. Pass ``scene`` to reuse one ``KinematicScene``; ``visual``
-    draws the hand's visual meshes (finer, heavier) instead of its collision geometry."""
+    joint vector), posed by the engine's kinematic scene. Pass ``scene`` to reuse one ``KinematicScene``;
+    ``geometry`` says which meshes (:data:`HandGeometry`)."""
     if scene is None:
         from .engine import KinematicScene  # lazy: the only dartpy-backed import of this module
 
         scene = KinematicScene(obj, hand)
     scene.set_hand(np.asarray(T_obj_hand, float), dict(joints))
-    return [(name, mesh.copy()) for name, mesh in scene.link_meshes(visual=visual)]
+    if geometry == "collision":
+        return [(name, mesh.copy()) for name, mesh in scene.link_meshes()]
+    return posed_link_meshes(link_drawing_meshes(hand), scene.link_poses())
 
 
 @dataclass(frozen=True)
@@ -193,16 +206,19 @@ def grasp_artefacts(
     final_joints: dict[str, float] | None = None,
     thumbnail_px: int = 200,
     kinematic_scene=None,
+    hand_geometry: HandGeometry = "drawing",
 ) -> GraspArtefacts:
     """GLB + PNG of ``grasp`` on ``obj``: the pre-grasp and, if given, the final simulated configuration.
 
     ``final_T_obj_hand`` is the hand pose relative to the object after lift and hold (the inverse of the nominal
-    trial's ``object_pose_in_hand_final``), ``final_joints`` its ``final_joints``. Call from the worker (needs dartpy).
+    trial's ``object_pose_in_hand_final``), ``final_joints`` its ``final_joints``. The hand is drawn with
+    ``hand_geometry`` (:data:`HandGeometry`). Call from the worker (needs dartpy).
     """
-    pre = hand_link_meshes(obj, hand, grasp.pose, grasp.joints, scene=kinematic_scene)
+    pre = hand_link_meshes(obj, hand, grasp.pose, grasp.joints, scene=kinematic_scene, geometry=hand_geometry)
     final = None
     if final_T_obj_hand is not None:
-        final = hand_link_meshes(obj, hand, final_T_obj_hand, final_joints or grasp.joints, scene=kinematic_scene)
+        final_q = final_joints or grasp.joints
+        final = hand_link_meshes(obj, hand, final_T_obj_hand, final_q, scene=kinematic_scene, geometry=hand_geometry)
     scene = grasp_scene(obj.mesh, pre, final, T_world_obj=obj.T_world_obj)
     approach_world = np.asarray(obj.T_world_obj, float)[:3, :3] @ np.asarray(grasp.pose, float)[:3, 2]
     elev, azim = side_view(approach_world)
@@ -226,10 +242,21 @@ def side_view(approach_world: np.ndarray, elev_deg: float = 25.0) -> tuple[float
     return elev_deg, float(np.degrees(np.arctan2(d[1], d[0])))
 
 
-def hand_png(hand, q: dict[str, float], *, visual: bool = True, size_px: int = 400, azim_deg: float = -60.0) -> bytes:
-    """A PNG of ``hand`` alone at joint values ``q`` (hand frame as the world, +Z = approach pointing up): its visual
-    meshes where it has them (``visual``), else its collision geometry. For checking a hand description by eye."""
+def hand_scene(hand, q: dict[str, float], geometry: HandGeometry = "drawing") -> trimesh.Scene:
+    """``hand`` alone at joint values ``q`` (hand frame as the world, +Z = approach), one node per link, drawn with
+    ``geometry`` (:data:`HandGeometry`: its decimated visual meshes by default)."""
     scene = trimesh.Scene()
-    for name, mesh in hand.link_meshes(q, visual=visual):
+    if geometry == "collision":
+        links = hand.link_meshes(q)
+    else:
+        links = posed_link_meshes(link_drawing_meshes(hand), hand.forward_kinematics(q))
+    for name, mesh in links:
         scene.add_geometry(_material_visual(mesh, FINAL_HAND_RGBA), node_name=name, geom_name=name)
-    return render_thumbnail(scene, size_px=size_px, elev_deg=15.0, azim_deg=azim_deg)
+    return scene
+
+
+def hand_png(
+    hand, q: dict[str, float], *, geometry: HandGeometry = "drawing", size_px: int = 400, azim_deg: float = -60.0
+) -> bytes:
+    """A PNG of :func:`hand_scene` (+Z = approach pointing up). For checking a hand description by eye."""
+    return render_thumbnail(hand_scene(hand, q, geometry), size_px=size_px, elev_deg=15.0, azim_deg=azim_deg)

@@ -6,6 +6,8 @@ data dir (:mod:`worker.artefacts`). The final configuration comes from the candi
 (:mod:`sim.grasp_record`, written at evaluation time). Only candidates evaluated before records existed are
 re-simulated: the nominal trial has no random input, so ``sim.trial.run_trial`` with the job's trial settings
 reproduces it. Re-simulation stops after ``resim_budget_s`` of wall time; later members then show the pre-grasp only.
+The hand is drawn with its visual meshes decimated per link (:mod:`sim.visual_meshes`, cached on disk by content, so
+only a host's first picture of a hand pays the ~0.2–0.3 s of decimation); physics keeps the collision geometry.
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
-"""sim.visual and the dashboard's SVG charts: the GLB holds the object, the table and every hand link at the
-pre-grasp and final poses (checked against the kinematic scene), the PNG is a real picture, the SVGs count right.
+"""sim.visual and the dashboard's SVG charts: the GLB holds the object, the table and every hand link (its decimated
+visual mesh) at the pre-grasp and final poses (checked against the kinematic scene), the PNG is a real picture, the
+SVGs count right.
 Needs dartpy (the hand geometry comes from sim.engine.KinematicScene); no services."""
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from service.dashboard.svg import FunnelStage, ScatterPoint, funnel_svg, scatter
 from sim.geometry import make_pose
 from sim.grasp import Grasp
 from sim.visual import grasp_artefacts, grasp_scene, render_thumbnail, scene_to_glb
+from sim.visual_meshes import link_drawing_meshes, posed_link_meshes
 from tests.conftest import make_box
 
 
@@ -60,7 +62,8 @@ def test_grasp_artefacts_match_kinematic_scene():
     names = set(glb.graph.nodes_geometry)
     ks = KinematicScene(obj, hand)
     ks.set_hand(pre, {})
-    links = dict(ks.link_meshes())
+    # The hand is drawn with its decimated visual meshes (sim.visual_meshes), posed by the kinematic scene.
+    links = dict(posed_link_meshes(link_drawing_meshes(hand), ks.link_poses()))
     assert {f"pregrasp__{n}" for n in links} | {f"final__{n}" for n in links} | {"object", "table"} == names
     # Every pre-grasp link lands where the kinematic scene puts it, moved into the world by T_world_obj.
     for name, mesh in links.items():
