@@ -161,6 +161,10 @@ def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
             scene = trimesh.load(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "glb")), file_type="glb")
             names = set(scene.graph.nodes_geometry)
             assert "object" in names and "pregrasp__palm" in names
+            # The dashboard's 3-D view shows the decimated visual meshes, not the hulls the physics collides.
+            for name, dm in link_drawing_meshes(hand).items():
+                geom = scene.geometry[scene.graph[f"pregrasp__{name}"][1]]
+                assert len(geom.faces) == len(dm.faces) and dm.source == "visual", name
             has_final = final_configuration(model, hand, g, {}) is not None
             assert ("final__palm" in names) == has_final
             assert Image.open(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "png"))).size == (200, 200)
