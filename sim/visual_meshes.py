@@ -105,9 +105,9 @@ def _frozen(vertices: np.ndarray, faces: np.ndarray, source: str) -> DrawingMesh
 
 
 def visual_key(link: LinkSpec, max_faces: int) -> str:
-    """The cache key of ``link``'s decimated visual meshes: SHA-256 of their vertices, faces, link-frame poses and
-    ``max_faces``."""
-    parts = [_FORMAT, np.array([max_faces], np.int64).tobytes()]
+    """The cache key of ``link``'s decimated visual meshes: SHA-256 of their vertices, faces, link-frame poses,
+    ``max_faces`` and the decimation's settings."""
+    parts = [_FORMAT, np.array([max_faces, *AGGRESSIONS, _WORK_SCALE], np.float64).tobytes()]
     for g in link.visuals:
         parts += [
             np.ascontiguousarray(g.vertices, np.float64).tobytes(),
