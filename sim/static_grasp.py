@@ -34,7 +34,8 @@ from .wrench import DEFAULT_CONE_EDGES, characteristic_length, ferrari_canny
 #: Measured on the generated mug (seed Table I/II: 80 g, μ 0.47/0.19), 4 × 200 Barrett candidates (default sampler and
 #: three standoff variants, 706 pre-filter passers): none of the 33 candidates with such a finger held the mug in its
 #: nominal dynamic trial; at 95° 12 of 64 did (docs/prefilter.md). A finger touching with its innermost link past
-#: that angle (wrapping an object close to the palm, a power grasp) still counts. Not yet the default (StaticSettings).
+#: that angle (wrapping an object close to the palm, a power grasp) still counts. Checked on the generated box and
+#: cylinder too (150 candidates each): it rejected no candidate that held either. The default (StaticSettings).
 PREFILTER_HOOK_RAD = math.radians(100.0)
 
 
@@ -61,7 +62,7 @@ class StaticSettings:
     approach_distance_m: float = 0.0
     approach_step_m: float = 0.002
     n_edges: int = DEFAULT_CONE_EDGES
-    prefilter_hook_rad: float | None = None  # PREFILTER_HOOK_RAD turns the hook rule on (off by default for now)
+    prefilter_hook_rad: float | None = PREFILTER_HOOK_RAD  # None turns the hook rule off
 
     def __post_init__(self) -> None:
         if not (self.coarse_step_rad > 0 and self.coarse_step_m > 0 and self.approach_step_m > 0):

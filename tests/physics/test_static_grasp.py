@@ -139,8 +139,8 @@ def test_prefilter_rejects_a_fingertip_hooking_back_at_the_palm():
     closed = close_static(scene, hand, MUG_HOOK)
     f3 = sorted(link for link in closed.link_names if link.startswith("f3_"))
     assert f3 == ["f3_distal"] and closed.joints["f3_proximal_joint"] > math.radians(100)
-    assert prefilter(scene, hand, MUG_HOOK).passed  # off by default
-    verdict = prefilter(scene, hand, MUG_HOOK, StaticSettings(prefilter_hook_rad=PREFILTER_HOOK_RAD))
+    assert StaticSettings().prefilter_hook_rad == PREFILTER_HOOK_RAD  # on by default
+    verdict = prefilter(scene, hand, MUG_HOOK)
     assert not verdict.passed and verdict.reason.startswith("f3_proximal_joint only hook(s) the object")
     assert prefilter(scene, hand, MUG_HOOK, StaticSettings(prefilter_hook_rad=None)).passed
     # ... and the dynamic trial agrees: the mug is not held.
