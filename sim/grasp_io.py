@@ -27,6 +27,11 @@ import numpy as np
 from .errors import InvalidGrasp
 from .grasp import Grasp
 
+
+class TooManyGrasps(InvalidGrasp):
+    """A grasp file that holds (or declares, for an HDF5 dataset) more grasps or values than the reader's limit."""
+
+
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf")
 
@@ -76,8 +81,9 @@ def _grasp_from_entry(entry: object, where: str) -> Grasp:
         raise InvalidGrasp(f"{where}: bad pose: {exc}") from exc
 
 
-def read_json_grasps(path: str | Path) -> list[Grasp]:
-    """Grasps from our JSON grasp file (a list of grasp objects, or one grasp object)."""
+def read_json_grasps(path: str | Path, *, max_grasps: int | None = None) -> list[Grasp]:
+    """Grasps from our JSON grasp file (a list of grasp objects, or one grasp object); a list longer than
+    ``max_grasps`` is :class:`TooManyGrasps` before any grasp is built."""
     try:
         data = json.loads(Path(path).read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -86,6 +92,8 @@ def read_json_grasps(path: str | Path) -> list[Grasp]:
         return [_grasp_from_entry(data, f"{path}")]
     if not isinstance(data, list):
         raise InvalidGrasp(f"{path}: expected a JSON list of grasps or one grasp object")
+    if max_grasps is not None and len(data) > max_grasps:
+        raise TooManyGrasps(f"{path}: {len(data)} grasps; at most {max_grasps} per file")
     return [_grasp_from_entry(entry, f"{path}[{i}]") for i, entry in enumerate(data)]
 
 
@@ -97,8 +105,29 @@ def _text(value: object) -> str:
     return str(value)
 
 
-def read_acronym(path: str | Path) -> AcronymGrasps:
-    """Read an ACRONYM-style HDF5 grasp file (``grasps/transforms``, ``object/scale``, ``gripper/configuration``)."""
+#: Largest element count of a per-file HDF5 dataset (``object/*``, ``gripper/*``): a few values in practice.
+MAX_SMALL_DATASET = 4096
+#: A per-grasp dataset (``grasps/qualities/…``, ``grasps/preshape/…``) may hold this many values per grasp.
+MAX_VALUES_PER_GRASP = 16
+
+
+def _declared(path: str | Path, fh, name: str, limit: int | None, what: str):
+    """The dataset ``name`` after checking its *declared* element count (from the file's metadata, before any data
+    is read or decompressed) against ``limit`` (None: no limit)."""
+    ds = fh[name]
+    size = int(getattr(ds, "size", 0) or 0)
+    if limit is not None and size > limit:
+        raise TooManyGrasps(f"{path}: {name} declares {size} values ({getattr(ds, 'shape', '?')}); {what}")
+    return ds
+
+
+def read_acronym(path: str | Path, *, max_grasps: int | None = None) -> AcronymGrasps:
+    """Read an ACRONYM-style HDF5 grasp file (``grasps/transforms``, ``object/scale``, ``gripper/configuration``).
+
+    With ``max_grasps``, every dataset's declared size is checked before it is read: ``grasps/transforms`` at most
+    ``max_grasps`` × 4 × 4, per-grasp datasets at most :data:`MAX_VALUES_PER_GRASP` values per grasp, the rest at
+    most :data:`MAX_SMALL_DATASET` values (:class:`TooManyGrasps` otherwise), so a file declaring an enormous
+    dataset costs nothing to refuse."""
     import h5py
 
     try:
@@ -108,9 +137,23 @@ def read_acronym(path: str | Path) -> AcronymGrasps:
     with fh:
         if "grasps/transforms" not in fh:
             raise InvalidGrasp(f"{path}: no 'grasps/transforms' dataset (not an ACRONYM-style grasp file)")
-        transforms = np.asarray(fh["grasps/transforms"][()], dtype=float)
+        bounded = max_grasps is not None
+        limit_t = 16 * max_grasps if max_grasps is not None else None
+        limit_g = MAX_VALUES_PER_GRASP * max_grasps if max_grasps is not None else None
+        per_file = MAX_SMALL_DATASET if bounded else None
+        small = f"at most {MAX_SMALL_DATASET} values"
+        many = f"at most {MAX_VALUES_PER_GRASP} values for each of at most {max_grasps} grasps"
+        ds_t = _declared(path, fh, "grasps/transforms", limit_t, f"at most {max_grasps} grasps (×4×4) per file")
+        if not isinstance(ds_t, h5py.Dataset):
+            raise InvalidGrasp(f"{path}: grasps/transforms is not a dataset")
+        transforms = np.asarray(ds_t[()], dtype=float)
         if transforms.ndim != 3 or transforms.shape[1:] != (4, 4):
             raise InvalidGrasp(f"{path}: grasps/transforms has shape {transforms.shape}, expected (N, 4, 4)")
+        for name in ("object/scale", "object/file", "gripper/type", "gripper/configuration"):
+            if name in fh:
+                if not isinstance(fh[name], h5py.Dataset):
+                    raise InvalidGrasp(f"{path}: {name} is not a dataset")
+                _declared(path, fh, name, per_file, small)
         scale = float(np.asarray(fh["object/scale"][()]).reshape(-1)[0]) if "object/scale" in fh else 1.0
         if not math.isfinite(scale) or scale <= 0:
             raise InvalidGrasp(f"{path}: object/scale must be a positive number, not {scale}")
@@ -121,20 +164,22 @@ def read_acronym(path: str | Path) -> AcronymGrasps:
             cfg = np.asarray(fh["gripper/configuration"][()], dtype=float).reshape(-1)
             if cfg.size:
                 joints["opening"] = 2.0 * float(cfg[0])
-        key = "grasps/qualities/flex/object_in_gripper"
-        success = np.asarray(fh[key][()]).astype(int) if key in fh else None
         qualities: dict[str, np.ndarray] = {}
         if "grasps/qualities" in fh:
+            names: list[str] = []
             fh["grasps/qualities"].visititems(
-                lambda name, item: (
-                    qualities.__setitem__(name, np.asarray(item[()])) if isinstance(item, h5py.Dataset) else None
-                )
+                lambda name, item: names.append(name) if isinstance(item, h5py.Dataset) else None
             )
-        preshape = (
-            {dof: np.asarray(fh[f"grasps/preshape/{dof}"][()], float) for dof in fh["grasps/preshape"]}
-            if "grasps/preshape" in fh
-            else {}
-        )
+            for name in names:
+                ds = _declared(path, fh, f"grasps/qualities/{name}", limit_g, many)
+                qualities[name] = np.asarray(ds[()])
+        key = "flex/object_in_gripper"
+        success = qualities[key].astype(int) if key in qualities else None
+        preshape = {}
+        if "grasps/preshape" in fh:
+            for dof in fh["grasps/preshape"]:
+                ds = _declared(path, fh, f"grasps/preshape/{dof}", limit_g, many)
+                preshape[dof] = np.asarray(ds[()], float)
     T_gripper_hand = _gripper_to_hand(gripper_type)
     grasps = []
     for i, T in enumerate(transforms):

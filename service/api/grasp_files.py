@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Annotated, Literal
 
 import sqlalchemy as sa
-from fastapi import APIRouter, File, Form, Query, Response, UploadFile
+from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
 
 from db.models import GraspFile
 from service.api.deps import DatabaseDep, IdPath, OffsetQuery, SessionDep
@@ -14,6 +15,7 @@ from service.api.problems import ProblemError, problem_responses
 from service.api.schemas import GraspFilePublic, GraspFilesPublic, Links
 from service.api.security import ReadAccess, SubmitAccess
 from service.grasp_files import ingest_grasp_file
+from service.grasp_parse import parse_grasp_file_bounded
 
 router = APIRouter(prefix="/v1/grasp-files", tags=["grasp files"])
 
@@ -45,6 +47,7 @@ def grasp_file_public(row: GraspFile) -> GraspFilePublic:
     },
 )
 def create_grasp_file(
+    request: Request,
     response: Response,
     db: DatabaseDep,
     file: Annotated[UploadFile, File(description="our JSON grasp file or an ACRONYM-style HDF5 file")],
@@ -53,8 +56,17 @@ def create_grasp_file(
     ] = None,
 ) -> GraspFilePublic:
     """Upload a grasp file → 201 + ``Location`` (200 with the stored file for the same bytes); a malformed file is a
-    422 ``invalid-grasp-file`` naming the defect (nothing is stored); past the upload limit 413."""
-    row, created = ingest_grasp_file(db, file.file.read(), name=file.filename, format=format)
+    422 ``invalid-grasp-file`` naming the defect (nothing is stored); past the upload limit 413. The file is parsed in
+    a child process with the upload parser's memory and time limits: a timeout is a 422 ``parse-timeout``, a parse
+    past the memory limit (or a parser that dies) a 413 ``invalid-grasp-file`` (``parse-memory-limit``,
+    ``parser-died``)."""
+    settings = request.app.state.settings
+    parse = functools.partial(
+        parse_grasp_file_bounded,
+        memory_bytes=getattr(settings, "upload_parse_memory_bytes", 1 << 30),
+        timeout_s=getattr(settings, "upload_parse_timeout_s", 30.0),
+    )
+    row, created = ingest_grasp_file(db, file.file.read(), name=file.filename, format=format, parse=parse)
     response.headers["Location"] = f"/v1/grasp-files/{row.id}"
     if not created:
         response.status_code = 200

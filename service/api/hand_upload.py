@@ -24,7 +24,8 @@ from typing import Any
 from sim.errors import InvalidMesh
 from worker.hands import InvalidHandPackage
 
-from .mesh_parse import _context, limit_address_space, precheck
+from .bounded_child import ChildDied, ChildOutOfMemory, ChildRaised, ChildTimeout, run_bounded
+from .mesh_parse import precheck
 
 MESH_TYPES = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".dae": "dae", ".off": "off", ".glb": "glb", ".gltf": "gltf"}
 ALLOWED_SUFFIXES = (".urdf", ".toml", ".md", ".txt", *MESH_TYPES)
@@ -150,47 +151,32 @@ def _checked(files: dict[str, bytes], limits: HandLimits) -> dict[str, bytes]:
     return files
 
 
-def _build_child(conn, files: dict[str, bytes], memory_bytes: int) -> None:
-    limit_address_space(memory_bytes)
-    try:
-        from worker.hands import build_package
+def _build(files: dict[str, bytes]) -> tuple[str, Any]:
+    """In the child: ``("ok", summary)`` of :func:`worker.hands.build_package`, or ``("invalid", message)``."""
+    from worker.hands import build_package
 
-        out: tuple[str, Any] = ("ok", build_package(files))
-    except MemoryError:
-        out = ("memory", "")
+    try:
+        return ("ok", build_package(files))
     except InvalidHandPackage as e:
-        out = ("invalid", str(e))
-    except BaseException as e:  # noqa: BLE001 - whatever the builder raised, the parent gets a defect
-        out = ("invalid", f"the hand could not be built: {type(e).__name__}: {str(e)[:300]}")
-    conn.send(out)
-    conn.close()
+        return ("invalid", str(e))
 
 
 def build_bounded(files: dict[str, bytes], limits: HandLimits) -> dict[str, Any]:
     """:func:`worker.hands.build_package` in a child process with ``limits``' memory and time; returns its summary."""
-    ctx = _context()
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_build_child, args=(child, files, limits.memory_bytes), name="graspset-hand-build")
-    proc.daemon = True
-    proc.start()
-    child.close()
     try:
-        if not parent.poll(limits.timeout_s):
-            raise InvalidHandPackage(f"building the hand took longer than {limits.timeout_s:g} s; simplify its meshes")
-        try:
-            kind, value = parent.recv()
-        except (EOFError, OSError):
-            proc.join(5)
-            raise HandPackageTooLarge(
-                f"the hand builder died (exit code {proc.exitcode}); simplify its meshes"
-            ) from None
-    finally:
-        if proc.is_alive():
-            proc.kill()
-        proc.join(5)
-        parent.close()
-    if kind == "memory":
-        raise HandPackageTooLarge(f"building the hand needs more than {limits.memory_bytes >> 20} MiB")
+        kind, value = run_bounded(
+            _build, (files,), memory_bytes=limits.memory_bytes, timeout_s=limits.timeout_s, name="graspset-hand-build"
+        )
+    except ChildTimeout:
+        raise InvalidHandPackage(
+            f"building the hand took longer than {limits.timeout_s:g} s; simplify its meshes"
+        ) from None
+    except ChildOutOfMemory:
+        raise HandPackageTooLarge(f"building the hand needs more than {limits.memory_bytes >> 20} MiB") from None
+    except ChildDied as e:
+        raise HandPackageTooLarge(f"the hand builder died (exit code {e.exitcode}); simplify its meshes") from None
+    except ChildRaised as e:
+        raise InvalidHandPackage(f"the hand could not be built: {e.message}") from None
     if kind == "invalid":
         raise InvalidHandPackage(value)
     return value

@@ -6,9 +6,9 @@ Two layers, both before trimesh builds any array in the API process:
    opens a ``.dae`` that is a ZIP, a zip bomb), refuse XML with a DTD or entities (XXE, billion laughs), and count
    the faces the file *declares* (binary STL header, PLY/OFF headers, OBJ ``f`` lines, ASCII STL facets, glTF/GLB
    accessors multiplied by how often the node graph instances each mesh) against the face limit.
-2. :func:`parse_bounded` — :func:`sim.objects.load_mesh` in a child process (forked from multiprocessing's fork
-   server, so the API's threads and locks are not inherited) with an address-space limit (``RLIMIT_AS``) and a
-   wall-clock limit; the child is killed on breach. Only the validated vertex and face arrays come back.
+2. :func:`parse_bounded` — :func:`sim.objects.load_mesh` in a bounded child process
+   (:func:`service.api.bounded_child.run_bounded`: an address-space limit (``RLIMIT_AS``) and a wall-clock limit;
+   the child is killed on breach). Only the validated vertex and face arrays come back.
 
 Errors are :class:`sim.errors.InvalidMesh` with a named defect (422 problem+json), except a parse that needs more
 memory than allowed, which is :class:`MeshTooComplex` (413, defect ``parse-memory-limit``).
@@ -17,7 +17,6 @@ memory than allowed, which is :class:`MeshTooComplex` (413, defect ``parse-memor
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import re
 import struct
 from typing import Any
@@ -25,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from sim.errors import InvalidMesh
+
+from .bounded_child import ChildDied, ChildOutOfMemory, ChildRaised, ChildTimeout, run_bounded
 
 #: Defaults (the API passes its settings): the child may grow by this much address space, and run this long.
 PARSE_MEMORY_BYTES = 1024 * 1024 * 1024
@@ -174,76 +175,23 @@ def precheck(data: bytes, file_type: str, *, max_faces: int = MAX_FACES) -> None
 
 
 # ------------------------------------------------------------------------------------------- bounded child
-def _vm_size_bytes() -> int:
+def _load_arrays(
+    data: bytes, file_type: str, units: str, max_faces: int, allow_multiple_bodies: bool
+) -> tuple[str, Any, Any]:
+    """In the child: ``("ok", vertices, faces)`` of the validated mesh, or ``("invalid", defect, message)``."""
+    from sim.objects import load_mesh
+
     try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmSize:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 0
-
-
-def limit_address_space(memory_bytes: int) -> None:
-    """In a parser child: let this process grow by at most ``memory_bytes`` of address space (``RLIMIT_AS``)."""
-    try:
-        import resource
-
-        limit = _vm_size_bytes() + int(memory_bytes)
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    except (ImportError, ValueError, OSError):
-        pass
-
-
-def _child(
-    conn,
-    data: bytes,
-    file_type: str,
-    units: str,
-    max_faces: int,
-    memory_bytes: int,
-    allow_multiple_bodies: bool = False,
-) -> None:
-    limit_address_space(memory_bytes)
-    try:
-        from sim.objects import load_mesh
-
         mesh = load_mesh(
             data, file_type=file_type, units=units, max_faces=max_faces, allow_multiple_bodies=allow_multiple_bodies
         )
-        out: tuple[str, Any, Any] = (
-            "ok",
-            np.ascontiguousarray(mesh.vertices, dtype=np.float64),
-            np.ascontiguousarray(mesh.faces, dtype=np.int64),
-        )
-    except MemoryError:
-        out = ("memory", "", "")
     except InvalidMesh as exc:
-        out = ("invalid", exc.defect, exc.message)
-    except BaseException as exc:  # noqa: BLE001 - whatever the parser raised, the parent gets a defect
-        out = (
-            "invalid",
-            "unreadable",
-            f"could not parse the {file_type.upper()} file: {type(exc).__name__}: {str(exc)[:300]}",
-        )
-    try:
-        conn.send(out)
-    except MemoryError:
-        conn.send(("memory", "", ""))
-    conn.close()
-
-
-_CTX = None
-
-
-def _context():
-    global _CTX
-    if _CTX is None:
-        _CTX = mp.get_context("forkserver")
-        # Warm children (trimesh imported once in the fork server). The embedded executor sets a superset.
-        _CTX.set_forkserver_preload(["sim.objects"])
-    return _CTX
+        return ("invalid", exc.defect, exc.message)
+    return (
+        "ok",
+        np.ascontiguousarray(mesh.vertices, dtype=np.float64),
+        np.ascontiguousarray(mesh.faces, dtype=np.int64),
+    )
 
 
 def parse_bounded(
@@ -260,51 +208,31 @@ def parse_bounded(
     import trimesh
 
     precheck(data, file_type, max_faces=max_faces)
-    ctx = _context()
-    parent_conn, child_conn = ctx.Pipe(duplex=False)
-    proc = ctx.Process(
-        target=_child,
-        args=(child_conn, data, file_type, units, max_faces, memory_bytes, allow_multiple_bodies),
-        name="graspset-mesh-parse",
-        daemon=True,
-    )
-    proc.start()
-    child_conn.close()
     try:
-        if not parent_conn.poll(timeout_s):
-            raise InvalidMesh("parse-timeout", f"parsing the mesh took longer than {timeout_s:g} s; simplify it")
-        try:
-            out = parent_conn.recv()
-        except (EOFError, OSError) as exc:
-            proc.join(5)
-            raise MeshTooComplex(
-                "parse-memory-limit",
-                "the mesh parser died (memory or resource limit, exit "
-                f"code {proc.exitcode}); upload a smaller or simpler mesh",
-            ) from exc
-    finally:
-        if proc.is_alive():
-            proc.kill()
-        proc.join(5)
-        parent_conn.close()
-    kind = out[0]
-    if kind == "memory":
+        out = run_bounded(
+            _load_arrays,
+            (data, file_type, units, max_faces, allow_multiple_bodies),
+            memory_bytes=memory_bytes,
+            timeout_s=timeout_s,
+            name="graspset-mesh-parse",
+        )
+    except ChildTimeout:
+        raise InvalidMesh("parse-timeout", f"parsing the mesh took longer than {timeout_s:g} s; simplify it") from None
+    except ChildOutOfMemory:
         raise MeshTooComplex(
             "parse-memory-limit",
             f"parsing the mesh needs more than {memory_bytes >> 20} MiB; upload a smaller or simpler mesh",
-        )
-    if kind == "invalid":
+        ) from None
+    except ChildDied as exc:
+        raise MeshTooComplex(
+            "parse-memory-limit",
+            "the mesh parser died (memory or resource limit, exit "
+            f"code {exc.exitcode}); upload a smaller or simpler mesh",
+        ) from None
+    except ChildRaised as exc:
+        raise InvalidMesh("unreadable", f"could not parse the {file_type.upper()} file: {exc.message}") from None
+    if out[0] == "invalid":
         raise InvalidMesh(out[1], out[2])
     mesh = trimesh.Trimesh(vertices=out[1], faces=out[2], process=False, validate=False)
     mesh.units = "m"
     return mesh
-
-
-def pid_of_parser_server() -> int | None:
-    """The fork server's pid (tests measure its memory apart from the API's)."""
-    try:
-        from multiprocessing import forkserver
-
-        return forkserver._forkserver._forkserver_pid  # type: ignore[attr-defined]  # a private attribute
-    except AttributeError:
-        return None
