@@ -12,7 +12,9 @@ the distinct-grasp rule has work to do; one job in four uses the ``paper`` profi
 as the workers set them (newest evaluation per grasp key). Scores are uniform in [0, 1].
 
 Each query shape runs ``--repeats`` times with varied thresholds, through :func:`db.queries.planner_query` (what
-``GET /v1/objects/{id}/grasps`` calls) or, for ``view_top30``, plain SQL on the view.
+``GET /v1/objects/{id}/grasps`` calls; ``*_with_total`` counts exactly, ``*_with_total_capped`` up to the API's
+default ``count_limit``) or, for ``view_top30*``, plain SQL on the view (by hand name; by hand id from a subquery).
+PostgreSQL gets ``VACUUM ANALYZE`` after the bulk load (what autovacuum does to an insert-only table).
 
     .venv/bin/python benchmarks/planner_query.py --json                      # 10^6 rows, both dialects
     .venv/bin/python benchmarks/planner_query.py --rows 100000 --dialects sqlite
@@ -36,6 +38,9 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 JOB_SIZE = 1000
+#: The API's default planner count limit (service.api.objects.PLANNER_COUNT_LIMIT; the benchmark does not import
+#: the service): the ``*_capped`` shapes count as ``GET /v1/objects/{id}/grasps`` does by default.
+API_COUNT_LIMIT = 1000
 
 
 def _layout(rows: int, objects: int, rescored: float, seed: int):
@@ -182,8 +187,12 @@ def _build(url: str, dialect: str, args) -> dict:
                 cur.execute(sql)
             raw.commit()
             index_s = time.perf_counter() - t_index
-            cur.execute("ANALYZE")
-            raw.commit()
+            # VACUUM as autovacuum would after a bulk insert (PostgreSQL >= 13 vacuums insert-only tables): it sets
+            # the visibility map that index-only scans (the planner count) need; ANALYZE alone leaves it empty.
+            pg = raw.driver_connection
+            pg.autocommit = True
+            pg.execute("VACUUM ANALYZE")
+            pg.autocommit = False
     finally:
         raw.close()
     built = {
@@ -230,10 +239,13 @@ def _queries(url: str, dialect: str, args) -> dict:
     with db.session() as s:
         job_ids = [j for (j,) in s.execute(sa.text("SELECT id FROM jobs WHERE object_id = 1 AND hand_id = 1"))]
 
-        def pq(pair, with_total=False, **kw):
+        def pq(pair, with_total=False, count_limit=None, **kw):
             def run(r):
                 given = {k: (v(r) if callable(v) else v) for k, v in kw.items()}
-                return len(queries.planner_query(s, pair[0], pair[1], with_total=with_total, **given).rows)
+                page = queries.planner_query(
+                    s, pair[0], pair[1], with_total=with_total, count_limit=count_limit, **given
+                )
+                return len(page.rows)
 
             return run
 
@@ -243,9 +255,16 @@ def _queries(url: str, dialect: str, args) -> dict:
             "ORDER BY dcu DESC LIMIT 30"
         )
         view_sql = sa.text(view_text.format(o=":o", t=":t"))
+        # The same by hand id from a scalar subquery: a constant to PostgreSQL's planner (an InitPlan), so it walks
+        # ix_candidates_latest_dcu in order and stops after 30 rows instead of sorting every match.
+        view_id_sql = sa.text(view_text.replace("hand = 'barrett'", "hand_id = (SELECT id FROM hands WHERE name = "
+                                                "'barrett')").format(o=":o", t=":t"))  # fmt: skip
         shapes = {
             "top30_dcu_min_dbu_hot": pq(hot, min_scores=lambda r: {"dbu": thresholds[r]}),
             "top30_dcu_min_dbu_hot_with_total": pq(hot, True, min_scores=lambda r: {"dbu": thresholds[r]}),
+            "top30_dcu_min_dbu_hot_with_total_capped": pq(
+                hot, True, API_COUNT_LIMIT, min_scores=lambda r: {"dbu": thresholds[r]}
+            ),
             "top30_dcu_min_dbu_cold_with_total": pq(cold, True, min_scores=lambda r: {"dbu": thresholds[r]}),
             "top30_p_lo_min_p_lo_hot": pq(
                 hot, order_by="p_success_lo", min_scores=lambda r: {"p_success_lo": thresholds[r] - 0.2}
@@ -256,8 +275,12 @@ def _queries(url: str, dialect: str, args) -> dict:
             "top30_profile_paper_hot_with_total": pq(
                 hot, True, profile="paper", min_scores=lambda r: {"dbu": thresholds[r]}
             ),
+            "top30_profile_paper_hot_with_total_capped": pq(
+                hot, True, API_COUNT_LIMIT, profile="paper", min_scores=lambda r: {"dbu": thresholds[r]}
+            ),
             "top30_one_job_with_total": pq(hot, True, job_id=lambda r: job_ids[r % len(job_ids)]),
             "view_top30_hot": lambda r: len(s.execute(view_sql, {"o": 1, "t": thresholds[r]}).all()),
+            "view_top30_hot_hand_subquery": lambda r: len(s.execute(view_id_sql, {"o": 1, "t": thresholds[r]}).all()),
         }
         results = {name: _time(fn, args.repeats, args.budget_s) for name, fn in shapes.items()}
         explain = "EXPLAIN QUERY PLAN " if dialect == "sqlite" else "EXPLAIN "
@@ -267,6 +290,10 @@ def _queries(url: str, dialect: str, args) -> dict:
             + " AND dbu >= 0.9 AND dcu IS NOT NULL ORDER BY dcu DESC, id DESC LIMIT 30"
         )
         plan = [" ".join(str(x) for x in row) for row in s.execute(sa.text(explain + stmt))]
+        view_id_plan = [
+            " ".join(str(x) for x in row)
+            for row in s.execute(sa.text(explain + str(view_id_sql).replace(":o", "1").replace(":t", "0.9")))
+        ]
         view_plan = [
             " ".join(str(x) for x in row) for row in s.execute(sa.text(explain + view_text.format(o=1, t=0.9)))
         ]
@@ -285,6 +312,7 @@ def _queries(url: str, dialect: str, args) -> dict:
         "queries": results,
         "plan_top30": plan,
         "plan_view_top30": view_plan,
+        "plan_view_top30_hand_subquery": view_id_plan,
         "counts": dict(zip(("rows", "latest_rows", "hot_rows"), counts)),
     }
 

@@ -253,6 +253,10 @@ class Chunk(Base):
     heartbeat_at: Mapped[datetime | None]
 
 
+#: The planner scores with a newest-score index ``ix_candidates_latest_<col>`` (the API's order and threshold columns).
+LATEST_INDEX_COLUMNS = ("dcu", "dbu", "p_success", "p_success_lo")
+
+
 class Candidate(Base):
     """One grasp candidate of a job and, once evaluated, its scores under the eight methods (seed V-A).
 
@@ -268,6 +272,8 @@ class Candidate(Base):
         sa.Index("ix_candidates_topn_dcu", "object_id", "hand_id", "dcu"),
         sa.Index("ix_candidates_job_status", "job_id", "status"),
         # The planner query (migration 0005): one grasp's scores across jobs, and the top-N of the newest scores.
+        # Each newest-score index also holds the other three planner scores (migration 0007), so the threshold
+        # filters are checked, and the total counted, from the index alone.
         sa.Index("ix_candidates_grasp_key", "object_id", "hand_id", "grasp_key", "evaluated_at"),
         *(
             sa.Index(
@@ -276,10 +282,11 @@ class Candidate(Base):
                 "hand_id",
                 col,
                 "id",
+                *(other for other in LATEST_INDEX_COLUMNS if other != col),
                 sqlite_where=sa.text("is_latest = 1"),
                 postgresql_where=sa.text("is_latest"),
             )
-            for col in ("dcu", "dbu", "p_success", "p_success_lo")
+            for col in LATEST_INDEX_COLUMNS
         ),
     )
 

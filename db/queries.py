@@ -685,11 +685,13 @@ def mark_job_succeeded(session: Session, job_id: str) -> bool:
 class PlannerPage:
     """One page of the planner query: ``rows`` (best first), the ``total`` matching over all pages (-1 when not
     counted), and the provenance of the jobs the rows come from (by job id: rows with ``id``, ``seed``,
-    ``settings_hash``, ``profile``, ``software_versions``)."""
+    ``settings_hash``, ``profile``, ``software_versions``). With a count limit, ``total_is_lower_bound`` is true when
+    more rows match than the limit: ``total`` is then the limit ("at least this many")."""
 
     rows: list[Candidate]
     total: int
     jobs: dict[str, Any]
+    total_is_lower_bound: bool = False
 
 
 def planner_query(
@@ -707,6 +709,7 @@ def planner_query(
     offset: int = 0,
     after: tuple[float, int] | None = None,
     with_total: bool = True,
+    count_limit: int | None = None,
 ) -> PlannerPage:
     """The best evaluated grasps of an object for a hand, ``order_by`` descending (ties: newer row first).
 
@@ -715,27 +718,29 @@ def planner_query(
       (the default), one row per distinct grasp (``grasp_key``): its newest score — over all jobs, or over the jobs
       of ``profile`` / ``settings_hash`` when given. The thresholds apply to that newest score.
     * Pages: ``limit`` rows after ``offset`` rows, or after the keyset ``after = (order value, candidate id)`` of
-      the last row of the previous page (a cursor: stable while rows are added). ``total`` counts every match.
+      the last row of the previous page (a cursor: stable while rows are added). ``total`` counts every match, or
+      with ``count_limit`` at most that many (then ``total_is_lower_bound`` says whether more match): the count
+      stops reading after ``count_limit + 1`` matches, so its cost is bounded whatever the filters.
 
     Without a job filter the newest scores come from the ``is_latest`` flags and the partial indexes
-    ``ix_candidates_latest_<col>`` (dcu, dbu, p_success, p_success_lo), so a top-N reads N index entries; with
-    ``profile`` / ``settings_hash`` each row is checked for a newer one in scope (``ix_candidates_grasp_key``).
+    ``ix_candidates_latest_<col>`` (dcu, dbu, p_success, p_success_lo; each also holds the other three, migration
+    0007), so a top-N reads N index entries and the total of any filter on those four columns is counted from one
+    index without reading the table; with ``profile`` / ``settings_hash`` each row is checked for a newer one in
+    scope (``ix_candidates_grasp_key``).
     Rows whose ordering score is NULL are left out.
     """
     if order_by not in ORDERABLE:
         raise ValueError(f"order_by must be one of {ORDERABLE}")
     col = getattr(Candidate, order_by)
-    conds: list[Any] = [
-        Candidate.object_id == object_id,
-        Candidate.hand_id == hand_id,
-        Candidate.status == CandidateStatus.done,
-        col.is_not(None),
-    ]
+    conds: list[Any] = [Candidate.object_id == object_id, Candidate.hand_id == hand_id, col.is_not(None)]
+    scoped = job_id is None and (profile is not None or settings_hash is not None)
+    latest_only = job_id is None and not scoped and distinct
+    if not latest_only:  # is_latest is only ever set on a done row (mark_latest_score): no status check needed there
+        conds.append(Candidate.status == CandidateStatus.done)
     for name, value in (min_scores or {}).items():
         if name not in ORDERABLE:
             raise ValueError(f"filter column must be one of {ORDERABLE}")
         conds.append(getattr(Candidate, name) >= float(value))
-    scoped = job_id is None and (profile is not None or settings_hash is not None)
     if job_id is not None:
         conds.append(Candidate.job_id == job_id)
     elif scoped:
@@ -756,7 +761,7 @@ def planner_query(
                 )
                 .correlate(Candidate)
             )
-    elif distinct:
+    elif latest_only:
         conds.append(Candidate.is_latest == sa.true())
 
     def base(stmt):
@@ -770,11 +775,19 @@ def planner_query(
         )
     page = page.order_by(col.desc(), Candidate.id.desc()).limit(int(limit)).offset(int(offset))
     rows = list(session.scalars(page))
-    total = int(session.scalar(base(sa.select(sa.func.count()).select_from(Candidate))) or 0) if with_total else -1
+    total, lower_bound = -1, False
+    if with_total and count_limit is None:
+        total = int(session.scalar(base(sa.select(sa.func.count()).select_from(Candidate))) or 0)
+    elif with_total:
+        limit_n = max(0, int(count_limit or 0))
+        matches = base(sa.select(Candidate.id)).limit(limit_n + 1).subquery()
+        total = int(session.scalar(sa.select(sa.func.count()).select_from(matches)) or 0)
+        lower_bound = total > limit_n
+        total = min(total, limit_n)
     ids = {c.job_id for c in rows}
     cols = (Job.id, Job.seed, Job.settings_hash, Job.profile, Job.software_versions)
     jobs = {j.id: j for j in session.execute(sa.select(*cols).where(Job.id.in_(ids)))} if ids else {}
-    return PlannerPage(rows=rows, total=total, jobs=jobs)
+    return PlannerPage(rows=rows, total=total, jobs=jobs, total_is_lower_bound=lower_bound)
 
 
 def _job_scope(job: Any, profile: str | None, settings_hash_: str | None) -> list[Any]:

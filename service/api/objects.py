@@ -39,6 +39,11 @@ def _get_object(session, object_id: int) -> Object:
     return obj
 
 
+#: Default ``count_limit`` of the planner query: the count reads at most this many matches + 1. Measured on 10^6
+#: rows (benchmarks/results/planner_query.json): a profile-scoped count costs ~0.05 ms per match on SQLite.
+PLANNER_COUNT_LIMIT = 1000
+
+
 @router.post(
     "",
     status_code=201,
@@ -188,10 +193,20 @@ def planner_query(
     limit: Annotated[int, Query(ge=1, le=10_000)] = 30,
     offset: OffsetQuery = 0,
     cursor: Annotated[str | None, Query(max_length=500, description="next_cursor of the previous page")] = None,
+    count_limit: Annotated[
+        int,
+        Query(
+            ge=0,
+            le=1_000_000,
+            description="count matching rows up to this many (count_is_lower_bound says when more match); bounds "
+            "the cost of the count whatever the filters",
+        ),
+    ] = PLANNER_COUNT_LIMIT,
 ) -> GraspsPublic:
     """The planner query: the best evaluated grasps of an object for a hand, best first, one row per distinct grasp
     (its newest score over all jobs, or over the jobs of ``profile`` / ``settings_hash``; ``job_id`` takes one
-    job's scores), with the provenance of each score. Pages: ``offset`` + ``limit``, or ``cursor``."""
+    job's scores), with the provenance of each score. Pages: ``offset`` + ``limit``, or ``cursor``. ``count`` is exact
+    up to ``count_limit`` (then ``count_is_lower_bound``)."""
     _get_object(session, object_id)
     hand_row = session.scalars(sa.select(Hand).where(Hand.name == hand)).first()
     if hand_row is None:
@@ -219,13 +234,21 @@ def planner_query(
         limit=limit,
         offset=offset,
         after=after,
+        count_limit=count_limit,
     )
     data = [_planner_row(c, page.jobs[c.job_id], hand) for c in page.rows]
     next_cursor = None
     if len(page.rows) == limit:
         last = page.rows[-1]
         next_cursor = _encode_cursor(getattr(last, order_by), last.id, fingerprint)
-    return GraspsPublic(data=data, count=page.total, limit=limit, offset=offset, next_cursor=next_cursor)
+    return GraspsPublic(
+        data=data,
+        count=page.total,
+        count_is_lower_bound=page.total_is_lower_bound,
+        limit=limit,
+        offset=offset,
+        next_cursor=next_cursor,
+    )
 
 
 def _planner_row(c, job, hand: str) -> PlannerGraspPublic:

@@ -224,7 +224,13 @@ class GraspsPublic(BaseModel):
     """A page of the planner query."""
 
     data: list[PlannerGraspPublic]
-    count: int = Field(description="rows matching the query over all pages")
+    count: int = Field(
+        description="rows matching the query over all pages, counted up to count_limit: when more match, count is "
+        "count_limit and count_is_lower_bound is true"
+    )
+    count_is_lower_bound: bool = Field(
+        False, description="true when more than count_limit rows match (count is then a lower bound)"
+    )
     limit: int
     offset: int
     next_cursor: str | None = Field(None, description="pass as cursor= for the next page; null on the last page")

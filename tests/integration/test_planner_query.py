@@ -172,6 +172,98 @@ def test_view_lists_the_newest_scores_with_provenance_and_top_n_uses_the_partial
         assert "SCAN candidates" not in plan and "Seq Scan on candidates" not in plan, plan
 
 
+def test_count_limit_caps_the_total_and_says_when_more_match(database):
+    a, oid, hid = _job_with_scores(database, {i: (0.95, 0.5 + 0.01 * i) for i in range(12)}, profile="paper")
+    with database.session() as s:
+        for kw in ({}, {"profile": "paper"}, {"job_id": a}, {"distinct": False}):
+            exact = queries.planner_query(s, oid, hid, **kw)
+            assert (exact.total, exact.total_is_lower_bound) == (12, False), kw
+            for cap, want in ((5, (5, True)), (11, (11, True)), (12, (12, False)), (100, (12, False)), (0, (0, True))):
+                page = queries.planner_query(s, oid, hid, count_limit=cap, **kw)
+                assert (page.total, page.total_is_lower_bound) == want, (kw, cap)
+                assert [c.id for c in page.rows] == [c.id for c in exact.rows]  # the page itself is not capped
+        for cap, want in ((3, (2, False)), (2, (2, False)), (1, (1, True))):  # thresholds apply before the cap
+            page = queries.planner_query(s, oid, hid, min_scores={"dcu": 0.595}, count_limit=cap)
+            assert (page.total, page.total_is_lower_bound) == want, cap
+        page = queries.planner_query(s, oid, hid, min_scores={"dbu": 0.99}, count_limit=3)
+        assert (page.total, page.total_is_lower_bound, page.rows) == (0, False, [])
+
+
+def _count_sql(database, **kw) -> list[tuple[str, object]]:
+    """The count statements (SQL, parameters) that ``planner_query`` sends."""
+    seen: list[tuple[str, object]] = []
+
+    def grab(conn, cursor, statement, parameters, context, executemany):
+        if "count(" in statement.lower():
+            seen.append((statement, parameters))
+
+    sa.event.listen(database.engine, "before_cursor_execute", grab)
+    try:
+        with database.session() as s:
+            queries.planner_query(s, kw.pop("oid"), kw.pop("hid"), **kw)
+    finally:
+        sa.event.remove(database.engine, "before_cursor_execute", grab)
+    return seen
+
+
+def test_the_count_of_a_newest_score_query_reads_only_an_index(database):
+    """The total of the default query shape (order by one planner score, thresholds on others) is counted from a
+    newest-score index that holds the other scores (migration 0007), never from the table rows."""
+    _, oid, hid = _job_with_scores(database, {i: (0.5 + 0.04 * i, 0.3 + 0.05 * i) for i in range(12)})
+    pg = database.engine.dialect.name == "postgresql"
+    if pg:  # index-only scans need the visibility map that (auto)vacuum sets
+        with database.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+            conn.execute(sa.text("VACUUM ANALYZE candidates"))
+    shapes = [
+        {"order_by": "dcu", "min_scores": {"dbu": 0.9}},
+        {"order_by": "dcu", "min_scores": {"dbu": 0.6, "p_success_lo": 0.3}},
+        {"order_by": "p_success_lo", "min_scores": {"p_success_lo": 0.5}},
+        {"order_by": "dbu", "min_scores": {"dcu": 0.5, "p_success": 0.6}, "count_limit": 1000},
+    ]
+    for shape in shapes:
+        ((sql, params),) = _count_sql(database, oid=oid, hid=hid, **shape)
+        with database.engine.connect() as conn:
+            if pg:
+                conn.exec_driver_sql("SET enable_seqscan = off")
+                conn.exec_driver_sql("SET enable_bitmapscan = off")
+                plan = " ".join(str(r[0]) for r in conn.exec_driver_sql("EXPLAIN " + sql, params))
+                assert "Index Only Scan using ix_candidates_latest_" in plan, (shape, plan)
+            else:
+                plan = " ".join(str(r[-1]) for r in conn.exec_driver_sql("EXPLAIN QUERY PLAN " + sql, params))
+                assert "USING INDEX ix_candidates_latest_" in plan, (shape, plan)
+                # SQLite's plan says "INDEX", not "COVERING INDEX", for a partial index whose predicate column is not
+                # in the index; the bytecode tells: no column is read from the table's cursor (its seek, deferred
+                # until a table column is read, never happens).
+                table = conn.exec_driver_sql("SELECT rootpage FROM sqlite_master WHERE name = 'candidates'").scalar()
+                ops = list(conn.exec_driver_sql("EXPLAIN " + sql, params))  # addr, opcode, p1, p2, …
+                on_table = {op[2] for op in ops if op[1] == "OpenRead" and op[3] == table}
+                reads = [op for op in ops if op[1] == "Column" and op[2] in on_table]
+                assert on_table and not reads, (shape, reads)
+
+
+def test_the_view_by_hand_id_from_a_subquery_walks_the_index_without_sorting(database):
+    """The README's view query: ``hand_id = (SELECT id FROM hands WHERE name = …)`` is a constant to PostgreSQL's
+    planner, so a top-N walks ix_candidates_latest_dcu in order (a filter on the joined hand *name* sorts every
+    match instead: 2 s on 10^6 rows, benchmarks/results/planner_query.json)."""
+    _, oid, _ = _job_with_scores(database, {i: (0.95, 0.5 + 0.01 * i) for i in range(12)})
+    sql = (
+        "SELECT candidate_id, dcu FROM planner_grasps WHERE object_id = :o AND hand_id = (SELECT id FROM hands "
+        "WHERE name = 'barrett') AND dbu >= 0.9 ORDER BY dcu DESC LIMIT 5"
+    )
+    with database.session() as s:
+        rows = s.execute(sa.text(sql), {"o": oid}).all()
+        assert [round(r.dcu, 6) for r in rows] == [0.61, 0.6, 0.59, 0.58, 0.57]
+        literal = sql.replace(":o", str(oid))
+        if database.engine.dialect.name == "sqlite":
+            plan = " ".join(str(r[-1]) for r in s.execute(sa.text("EXPLAIN QUERY PLAN " + literal)))
+            assert "ix_candidates_latest_dcu" in plan and "TEMP B-TREE" not in plan, plan
+        else:
+            s.execute(sa.text("SET enable_seqscan = off"))
+            s.execute(sa.text("SET enable_bitmapscan = off"))
+            plan = " ".join(str(r[0]) for r in s.execute(sa.text("EXPLAIN " + literal)))
+            assert "Index Scan Backward using ix_candidates_latest_dcu" in plan and "Sort" not in plan, plan
+
+
 def test_the_rest_planner_query_pages_with_cursors_and_carries_provenance(tmp_path, box_mesh):
     from fastapi.testclient import TestClient
 
@@ -206,6 +298,12 @@ def test_the_rest_planner_query_pages_with_cursors_and_carries_provenance(tmp_pa
         ):
             r = client.get(url, params={"hand": "barrett", "order_by": "dbu", "limit": 2, **params})
             assert r.status_code == 422 and r.json()["type"] == "urn:graspset:problem:bad-cursor", r.text
+        assert first["count_is_lower_bound"] is False
+        capped = client.get(url, params={"hand": "barrett", "order_by": "dbu", "limit": 2, "count_limit": 3}).json()
+        assert (capped["count"], capped["count_is_lower_bound"]) == (3, True) and len(capped["data"]) == 2
+        for bad in (-1, 1_000_001):
+            r = client.get(url, params={"hand": "barrett", "count_limit": bad})
+            assert r.status_code == 422, r.text
         assert client.get(url, params={"hand": "barrett", "job_id": "f" * 32}).json()["count"] == 0
         assert client.get(url, params={"hand": "barrett", "profile": "paper"}).json()["count"] == 0
         assert client.get(url, params={"hand": "barrett", "settings_hash": "x"}).status_code == 422
@@ -237,3 +335,32 @@ def test_migration_0005_backfills_keys_flags_and_hashes_of_existing_rows(databas
         assert queries.get_job(s, old).profile == "default"
         view = s.execute(sa.text(f"SELECT job_id, dcu FROM planner_grasps WHERE object_id = {oid} ORDER BY dcu")).all()
         assert [(r.job_id, r.dcu) for r in view] == [(new, 0.1), (old, 0.9)]
+
+
+def test_migration_0007_widens_the_newest_score_indexes_and_downgrades_back(database):
+    """0007 ↔ 0006: each ix_candidates_latest_<col> gains the other three planner scores, keeps its partial
+    predicate, and gets its old four columns back on downgrade; the rows and the query answers are unchanged."""
+    from db.migrate import downgrade, head_revision
+
+    _, oid, hid = _job_with_scores(database, {i: (0.9 + 0.001 * i, 0.5 + 0.01 * i) for i in range(6)})
+
+    def latest_indexes() -> dict[str, list[str]]:
+        with database.engine.connect() as conn:
+            found = sa.inspect(conn).get_indexes("candidates")
+        return {ix["name"]: list(ix["column_names"]) for ix in found if ix["name"].startswith("ix_candidates_latest_")}
+
+    scores = ("dcu", "dbu", "p_success", "p_success_lo")
+    widened = {f"ix_candidates_latest_{c}": ["object_id", "hand_id", c, "id", *(x for x in scores if x != c)]
+               for c in scores}  # fmt: skip
+    assert latest_indexes() == widened
+    database.engine.dispose()
+    downgrade(database.url, "0006")
+    assert latest_indexes() == {f"ix_candidates_latest_{c}": ["object_id", "hand_id", c, "id"] for c in scores}
+    with database.session() as s:
+        assert queries.planner_query(s, oid, hid, min_scores={"dbu": 0.903}).total == 3
+    database.engine.dispose()
+    assert upgrade(database.url) == head_revision()
+    assert latest_indexes() == widened
+    with database.session() as s:
+        page = queries.planner_query(s, oid, hid, min_scores={"dbu": 0.903})
+        assert page.total == 3 and [_grasp_of(c) for c in page.rows] == [5, 4, 3]
