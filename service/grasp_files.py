@@ -22,9 +22,9 @@ from service.grasp_parse import (
     GraspFileTooComplex,
     InvalidGraspFile,
     ParsedGraspFile,
-    _safe_name,
     parse_grasp_file,
     parse_grasp_file_bounded,
+    safe_name,
 )
 
 __all__ = [
@@ -58,7 +58,7 @@ def ingest_grasp_file(
         return queries.get_or_create_grasp_file(
             s,
             sha256=sha,
-            name=_safe_name(name)[:200],
+            name=safe_name(name)[:200],
             format=parsed.format,
             n_grasps=len(parsed.grasps),
             size_bytes=len(data),

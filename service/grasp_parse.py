@@ -57,7 +57,8 @@ class ParsedGraspFile:
     gripper_type: str | None = None
 
 
-def _safe_name(name: str | None) -> str:
+def safe_name(name: str | None) -> str:
+    """The upload's file name reduced to ``[A-Za-z0-9._-]`` (at most 100 characters, no leading dot)."""
     stem = re.sub(r"[^A-Za-z0-9._-]+", "_", Path(name or "grasps").name)[:100].lstrip(".")
     return stem or "grasps"
 
@@ -87,7 +88,7 @@ def _parse(data: bytes, name: str | None, kind: str, max_grasps: int) -> ParsedG
         except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
             raise InvalidGraspFile("unreadable", f"not a JSON document: {exc}") from exc
     with tempfile.TemporaryDirectory(prefix="graspset-grasps-") as tmp:
-        path = Path(tmp) / _safe_name(name)
+        path = Path(tmp) / safe_name(name)
         path.write_bytes(data)
         try:
             if kind == "acronym":

@@ -161,3 +161,18 @@ def test_bounded_parse_gives_what_the_in_process_parse_gives(tmp_path):
     with pytest.raises(InvalidGraspFile) as e:
         parse_grasp_file_bounded(b"", "x.json")
     assert e.value.defect == "empty"
+
+
+def test_a_parser_that_crashes_is_a_413_parser_died(monkeypatch, tmp_path):
+    """A reader that kills its process (here: the real bounded child running ``os.abort`` in place of the reader, as
+    a segfaulting C library would) is a 413 ``parser-died`` problem, and nothing is stored."""
+    import service.grasp_parse as grasp_parse
+
+    def crashing(fn, args, **limits):
+        return run_bounded(os.abort, (), **limits)
+
+    monkeypatch.setattr(grasp_parse, "run_bounded", crashing)
+    with _client(tmp_path, f"sqlite:///{tmp_path}/grasps.db") as client:
+        body = _problem(_upload(client, _json(2), "g.json"), 413, "parser-died")
+        assert "exit code -6" in body["detail"]  # SIGABRT
+        assert _stored(client) == 0
