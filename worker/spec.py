@@ -193,6 +193,8 @@ class JobSettings(_Group):
     def check(self, settings: Settings) -> None:
         """Raise :class:`worker.errors.JobLimitError` listing every problem: the limits of :mod:`worker.limits`
         (``settings`` holds the job-level ceilings), then each ``sim`` settings object that cannot be built."""
+        from sim.errors import InvalidSettings
+
         from .errors import JobLimitError
         from .limits import check_job
 
@@ -206,7 +208,7 @@ class JobSettings(_Group):
         ):
             try:
                 build()
-            except (TypeError, ValueError) as exc:  # sim's InvalidSettings is a ValueError
+            except (TypeError, ValueError, InvalidSettings) as exc:
                 errors.append({"loc": [loc], "msg": f"{type(exc).__name__}: {exc}"})
         if errors:
             raise JobLimitError(errors)

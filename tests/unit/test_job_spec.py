@@ -147,3 +147,12 @@ def test_ruff_enforces_the_import_boundaries(path, source, banned):
         check=False,
     )
     assert ("TID251" in out.stdout) is banned, out.stdout + out.stderr
+
+
+def test_settings_sim_refuses_are_a_job_limit_error_not_a_crash():
+    """sim's InvalidSettings (not a ValueError) from a settings object is listed like the others: an SPRT p* too close
+    to 0 for its indifference band (found by the schema fuzz run: POST /v1/jobs answered 500)."""
+    spec = JobSpec(object_id=1, hand="barrett", early_termination={"stopping": "sprt", "p_star": 0.03125})
+    with pytest.raises(JobLimitError) as e:
+        spec.check(Settings(database_url="sqlite://", redis_url=None))
+    assert "SPRT" in str(e.value.errors) and e.value.errors[0]["loc"] == ["uncertainty"]
