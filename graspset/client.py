@@ -165,7 +165,9 @@ class Client:
     ) -> dict[str, Any]:
         """``GET /v1/objects/{id}/grasps``: the best grasps (one per distinct grasp, newest score) with provenance;
         more filters as keyword arguments (``min_dcu``, ``min_success``, ``job_id``, ``profile``, ``settings_hash``,
-        ``offset``, ``cursor``, ``distinct``). Returns ``{"data", "count", "limit", "offset", "next_cursor"}``."""
+        ``offset``, ``cursor``, ``distinct``, ``count_limit``). Returns ``{"data", "count", "count_is_lower_bound",
+        "limit", "offset", "next_cursor"}``: ``count`` is exact up to ``count_limit`` (server default 1000), beyond it
+        ``count_is_lower_bound`` is true."""
         params = {
             "hand": hand,
             "limit": limit,
