@@ -83,14 +83,15 @@ def stack(postgres_url, redis_url, tmp_path):
 
 
 def _upload_mug(client, mug_mesh) -> int:
-    mug = mug_mesh.copy()
-    mug.apply_translation([0.0, 1e-3 * (uuid.uuid4().int % 1000), 0.0])  # unique within the test session
     buf = io.BytesIO()
-    mug.export(buf, file_type="stl")
+    mug_mesh.export(buf, file_type="stl")
+    # A new object for every call (identity is mesh + physical properties) with the same geometry, so the seeded
+    # candidates are the same every run: 80 g plus at most 1 µg.
+    mass_kg = 0.08 + 1e-9 * (uuid.uuid4().int % 1000)
     r = client.post(
         "/v1/objects",
         files={"file": ("mug.stl", buf.getvalue())},
-        data={"units": "m", "mass_kg": "0.08", "name": "mug"},
+        data={"units": "m", "mass_kg": f"{mass_kg:.12f}", "name": "mug"},
     )
     assert r.status_code == 201, r.text
     return r.json()["id"]
@@ -105,7 +106,10 @@ def _run_job(
     body = {
         "object_id": oid,
         "hand": "barrett",
-        "sampling": {"n_candidates": n_candidates, "seed": 11},
+        "sampling": {
+            "n_candidates": n_candidates,
+            "seed": 3,
+        },  # seed 3: both of the 2-candidate job pass the pre-filter
         "uncertainty": {"n_samples": n_samples},
         "chunk_size": chunk_size,
     }
