@@ -1,6 +1,6 @@
 """Running an untrusted-input parser in a child process with memory and wall-clock limits, so a hostile upload cannot
 hurt the API process. Shared by the mesh parser (:mod:`service.api.mesh_parse`), the hand-package builder
-(:mod:`service.api.hand_upload`) and the grasp-file parser (:mod:`service.api.grasp_parse`).
+(:mod:`service.api.hand_upload`) and the grasp-file parser (:mod:`service.grasp_parse`).
 
 :func:`run_bounded` calls ``fn(*args)`` in a child forked from multiprocessing's fork server (so the API's threads and
 locks are not inherited), with an address-space limit (``RLIMIT_AS``: the child may grow by ``memory_bytes``) and a
