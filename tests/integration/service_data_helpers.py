@@ -24,6 +24,21 @@ ROOT = Path(__file__).resolve().parents[2]
 CHEAP_TRIAL = {"dt": 0.002, "close_timeout_s": 1.0, "lift_height_m": 0.05, "hold_s": 0.1}
 
 
+class NoExecutor:
+    """An executor that queues nothing: for API tests that store jobs but never run them."""
+
+    kind = "local"
+
+    def submit_job(self, job_id: str) -> None:
+        pass
+
+    def cancel_job(self, job_id: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 def store_object(db: Database, mesh: trimesh.Trimesh, *, mass_kg: float, name: str) -> int:
     """Store a generated mesh the way the API does (canonical PLY in metres, ObjectModel hash); its id."""
     from sim.objects import mesh_sha256

@@ -97,29 +97,11 @@ def test_scatter_and_funnel_svg():
     assert "saved 80 %" in f
 
 
-def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
-    """The finalize hook on a real SQLite store: one GLB + PNG per member, readable through worker.artefacts."""
-    pytest.importorskip("dartpy")
-    pytest.importorskip("sim.trial")
-    from db.migrate import upgrade
+def _store_grasp_set(db, model, box, grasps, records=None) -> str:
+    """A succeeded job on the ``box`` object (0.2 kg) and the Barrett hand whose grasp set ranks ``grasps`` in order
+    (with ``records`` as their stored grasp records, if given); returns the job id."""
     from db.models import Candidate, CandidateStatus, GraspSet, GraspSetMember, Hand, Job, JobStatus, Object
-    from db.session import Database
-    from sim.hands import get_hand
-    from sim.objects import prepare_object
-    from sim.sampler import sample_candidates
-    from worker.artefacts import available_ranks, read_artefact
-    from worker.settings import Settings
-    from worker.visual_jobs import final_configuration, render_grasp_set_artefacts
 
-    url = f"sqlite:///{tmp_path}/v.db"
-    upgrade(url)
-    db = Database(url)
-    settings = Settings(database_url=url, data_dir=tmp_path / "data", cache_dir=tmp_path / "cache")
-    box = make_box()
-    model = prepare_object(box, mass_kg=0.2)
-    hand = get_hand("barrett")
-    grasps = sample_candidates(model, hand, 2, np.random.default_rng(0))
-    assert len(grasps) == 2
     with db.write() as s:
         obj = Object(sha256=model.sha256, name="box", mesh_bytes=box.export(file_type="ply"), mass_kg=0.2)
         h = s.query(Hand).filter_by(name="barrett").first() or Hand(name="barrett")
@@ -128,7 +110,7 @@ def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
         job = Job(object_id=obj.id, hand_id=h.id, status=JobStatus.succeeded, settings={})
         s.add(job)
         s.flush()
-        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=h.id, rule={"rule": "DcU"}, n_members=2)
+        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=h.id, rule={"rule": "DcU"}, n_members=len(grasps))
         s.add(gs)
         s.flush()
         for i, g in enumerate(grasps):
@@ -148,11 +130,37 @@ def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
                 qz=0,
                 pose=g.pose.tolist(),
                 joints=g.joints,
+                record=None if records is None else records[i],
             )
             s.add(c)
             s.flush()
             s.add(GraspSetMember(grasp_set_id=gs.id, rank=i + 1, candidate_id=c.id))
-        job_id = job.id
+        return job.id
+
+
+def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
+    """The finalize hook on a real SQLite store: one GLB + PNG per member, readable through worker.artefacts."""
+    pytest.importorskip("dartpy")
+    pytest.importorskip("sim.trial")
+    from db.migrate import upgrade
+    from db.session import Database
+    from sim.hands import get_hand
+    from sim.objects import prepare_object
+    from sim.sampler import sample_candidates
+    from worker.artefacts import available_ranks, read_artefact
+    from worker.settings import Settings
+    from worker.visual_jobs import final_configuration, render_grasp_set_artefacts
+
+    url = f"sqlite:///{tmp_path}/v.db"
+    upgrade(url)
+    db = Database(url)
+    settings = Settings(database_url=url, data_dir=tmp_path / "data", cache_dir=tmp_path / "cache")
+    box = make_box()
+    model = prepare_object(box, mass_kg=0.2)
+    hand = get_hand("barrett")
+    grasps = sample_candidates(model, hand, 2, np.random.default_rng(0))
+    assert len(grasps) == 2
+    job_id = _store_grasp_set(db, model, box, grasps)
     try:
         assert render_grasp_set_artefacts(job_id, db, settings) == 2
         assert available_ranks(settings.data_dir, job_id, "glb") == {1, 2}
@@ -177,7 +185,6 @@ def test_render_reads_the_stored_record_instead_of_re_simulating(tmp_path, monke
     where the record says; a member without one falls back to re-simulating."""
     pytest.importorskip("dartpy")
     from db.migrate import upgrade
-    from db.models import Candidate, CandidateStatus, GraspSet, GraspSetMember, Hand, Job, JobStatus, Object
     from db.session import Database
     from sim.grasp_record import grasp_record
     from sim.hands import get_hand
@@ -207,39 +214,7 @@ def test_render_reads_the_stored_record_instead_of_re_simulating(tmp_path, monke
         lift_height_m=0.1,
         nominal=nominal,
     )
-    with db.write() as s:
-        obj = Object(sha256=model.sha256, name="box", mesh_bytes=box.export(file_type="ply"), mass_kg=0.2)
-        h = s.query(Hand).filter_by(name="barrett").one()
-        s.add(obj)
-        s.flush()
-        job = Job(object_id=obj.id, hand_id=h.id, status=JobStatus.succeeded, settings={})
-        s.add(job)
-        s.flush()
-        gs = GraspSet(job_id=job.id, object_id=obj.id, hand_id=h.id, rule={"rule": "DcU"}, n_members=1)
-        s.add(gs)
-        s.flush()
-        c = Candidate(
-            job_id=job.id,
-            index=0,
-            chunk_index=0,
-            object_id=obj.id,
-            hand_id=h.id,
-            status=CandidateStatus.done,
-            px=0,
-            py=0,
-            pz=0,
-            qw=1,
-            qx=0,
-            qy=0,
-            qz=0,
-            pose=g.pose.tolist(),
-            joints=g.joints,
-            record=record,
-        )
-        s.add(c)
-        s.flush()
-        s.add(GraspSetMember(grasp_set_id=gs.id, rank=1, candidate_id=c.id))
-        job_id = job.id
+    job_id = _store_grasp_set(db, model, box, [g], records=[record])
 
     def no_resimulation(*args, **kwargs):
         raise AssertionError("re-simulated although the record has the final configuration")

@@ -7,7 +7,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -25,23 +24,11 @@ from sim.grasp_export import read_graspgen, read_moveit
 from sim.grasp_io import read_acronym
 from sim.grasp_record import grasp_record
 from sim.hands import get_hand
+from tests.stand_ins import held_jaw_trial
 from worker.defaults import EXPORT_FORMATS
 from worker.settings import Settings
 
-from .service_data_helpers import store_object
-
-
-class _NoExecutor:
-    kind = "local"
-
-    def submit_job(self, job_id: str) -> None:
-        pass
-
-    def cancel_job(self, job_id: str) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
+from .service_data_helpers import NoExecutor, store_object
 
 
 @pytest.fixture(params=["sqlite", "postgres"])
@@ -49,7 +36,7 @@ def stored(request, tmp_path, box_mesh):
     url = f"sqlite:///{tmp_path / 'exports.db'}" if request.param == "sqlite" else request.getfixturevalue("pg_url")
     upgrade(url)
     settings = Settings(database_url=url, redis_url=None, cache_dir=tmp_path / "cache")
-    app = create_app(settings, executor=_NoExecutor(), dashboard=False)
+    app = create_app(settings, executor=NoExecutor(), dashboard=False)
     with TestClient(app) as client:
         db = app.state.db
         oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
@@ -89,18 +76,8 @@ def _grasp_set(db, oid: int, hand_name: str, mesh) -> int:
         for i, c in enumerate(cands):
             T, joints = poses[i]
             q0 = hand.initial_joint_positions(joints)
-            nominal = SimpleNamespace(
-                infeasible=False,
-                infeasible_reason=None,
-                diverged=None,
-                measure_b=1.0,
-                measure_c=0.9,
-                lifted=True,
-                contact_links=["left_finger", "right_finger"],
-                approach_stop="pre-grasp",
-                approach_shortfall_m=0.0,
-                final_joints={k: v * 0.5 for k, v in q0.items()},
-                object_pose_in_hand_final=np.linalg.inv(T),
+            nominal = held_jaw_trial(
+                final_joints={k: v * 0.5 for k, v in q0.items()}, object_pose_in_hand_final=np.linalg.inv(T)
             )
             record = grasp_record(
                 hand,

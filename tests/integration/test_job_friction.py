@@ -13,22 +13,9 @@ from worker.jobs import plan_job
 from worker.runtime import get_database
 from worker.settings import Settings
 
-from .service_data_helpers import job_body
+from .service_data_helpers import NoExecutor, job_body
 
 MUG_MU_HAND, MUG_MU_TABLE = 0.47, 0.19  # seed Table II, mug, static (finger tip, table)
-
-
-class _NoExecutor:
-    kind = "local"
-
-    def submit_job(self, job_id: str) -> None:
-        pass
-
-    def cancel_job(self, job_id: str) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
 
 
 @pytest.fixture()
@@ -36,7 +23,7 @@ def api(tmp_path):
     url = f"sqlite:///{tmp_path / 'friction.db'}"
     upgrade(url)
     settings = Settings(database_url=url, redis_url=None, cache_dir=tmp_path / "cache")
-    app = create_app(settings, executor=_NoExecutor(), dashboard=False)
+    app = create_app(settings, executor=NoExecutor(), dashboard=False)
     with TestClient(app) as client:
         yield client, get_database(url), url
 

@@ -15,18 +15,7 @@ from db.models import Object
 from service.app import create_app
 from worker.settings import Settings
 
-
-class _NoExecutor:
-    kind = "local"
-
-    def submit_job(self, job_id: str) -> None:
-        pass
-
-    def cancel_job(self, job_id: str) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
+from .service_data_helpers import NoExecutor
 
 
 @pytest.fixture(params=["sqlite", "postgres"])
@@ -34,7 +23,7 @@ def client(request, tmp_path):
     url = f"sqlite:///{tmp_path / 'ident.db'}" if request.param == "sqlite" else request.getfixturevalue("pg_url")
     upgrade(url)
     settings = Settings(database_url=url, redis_url=None, cache_dir=tmp_path / "cache")
-    app = create_app(settings, executor=_NoExecutor(), dashboard=False)
+    app = create_app(settings, executor=NoExecutor(), dashboard=False)
     with TestClient(app) as c:
         yield c, app
 

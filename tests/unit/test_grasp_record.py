@@ -4,7 +4,6 @@ box, the jaw's width from its joints, and the fields of a failed trial."""
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from sim.grasp import Grasp
 from sim.grasp_record import gripper_width, palm_standoff, pose_from_json, pose_json, trial_outcome
 from sim.hands import get_hand
 from tests.conftest import make_box
+from tests.stand_ins import held_jaw_trial
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # hand +Z along the object's −Z: approaching a top face
 
@@ -50,33 +50,16 @@ def test_jaw_width_is_the_pad_gap_and_other_hands_have_none():
     assert gripper_width(get_hand("barrett"), get_hand("barrett").initial_joint_positions({})) is None
 
 
-def _result(**kw):
-    base = dict(
-        infeasible=False,
-        infeasible_reason=None,
-        diverged=None,
-        measure_b=1.0,
-        measure_c=0.9,
-        lifted=True,
-        contact_links=["left_finger", "right_finger"],
-        approach_stop="pre-grasp",
-        approach_shortfall_m=0.0,
-        final_joints={"left_finger_joint": 0.011, "right_finger_joint": 0.012},
-        object_pose_in_hand_final=make_pose([0.0, 0.0, 0.1], Rotation.from_rotvec([0.1, 0.0, 0.0])),
-    )
-    return SimpleNamespace(**{**base, **kw})
-
-
 def test_trial_outcome_of_a_held_and_of_a_failed_trial():
     jaw = get_hand("parallel_jaw")
-    held = trial_outcome(jaw, _result())
+    held = trial_outcome(jaw, held_jaw_trial())
     assert held["failure"] is None and held["final_width_m"] == pytest.approx(0.023)
     T_ho = pose_from_json(held["object_pose_in_hand_final"])
     assert pose_from_json(held["hand_pose_final"]) @ T_ho == pytest.approx(np.eye(4))
-    bad = trial_outcome(jaw, _result(infeasible=True, infeasible_reason="palm touches table", measure_b=0.0))
+    bad = trial_outcome(jaw, held_jaw_trial(infeasible=True, infeasible_reason="palm touches table", measure_b=0.0))
     assert bad["failure"] == "infeasible: palm touches table"
     assert bad["final_joints"] is None and bad["object_pose_in_hand_final"] is None and bad["hand_pose_final"] is None
-    div = trial_outcome(jaw, _result(diverged="object flung"))
+    div = trial_outcome(jaw, held_jaw_trial(diverged="object flung"))
     assert div["failure"] == "diverged: object flung" and div["final_width_m"] is None
 
 
