@@ -20,7 +20,6 @@ import hmac
 import json
 import logging
 import random
-import threading
 from datetime import timedelta
 from typing import Any
 
@@ -31,6 +30,7 @@ from db.models import CallbackState, utcnow
 from db.session import Database
 from service import views
 from worker.errors import CallbackNotAllowed
+from worker.periodic import PeriodicThread
 from worker.settings import Settings
 from worker.spec import check_callback_url
 
@@ -126,21 +126,17 @@ class CallbackDispatcher:
 
     def __init__(self, db: Database, settings: Settings) -> None:
         self.db, self.settings = db, settings
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="graspset-callbacks", daemon=True)
+        self._thread = PeriodicThread(
+            "graspset-callbacks",
+            settings.callback_poll_interval_s,
+            lambda client: deliver_due(self.db, self.settings, client),
+            "callback delivery pass",
+            context=lambda: httpx.Client(follow_redirects=False),
+        )
 
     def start(self) -> CallbackDispatcher:
         self._thread.start()
         return self
 
     def stop(self, timeout: float = 5.0) -> None:
-        self._stop.set()
-        self._thread.join(timeout)
-
-    def _loop(self) -> None:
-        with httpx.Client(follow_redirects=False) as client:
-            while not self._stop.wait(self.settings.callback_poll_interval_s):
-                try:
-                    deliver_due(self.db, self.settings, client)
-                except Exception:  # the loop must outlive a database outage or a bug in one pass
-                    log.exception("callback delivery pass failed")
+        self._thread.stop(timeout)

@@ -15,7 +15,6 @@ Never imports ``sim``.
 from __future__ import annotations
 
 import logging
-import threading
 from datetime import timedelta
 from multiprocessing.process import BaseProcess
 from typing import Any
@@ -25,6 +24,7 @@ from db.models import ChunkStatus, JobStatus, utcnow
 
 from .errors import job_problem
 from .executors import RQExecutor, rq_job_id
+from .periodic import PeriodicThread
 from .runtime import get_database
 from .settings import Settings
 
@@ -139,23 +139,19 @@ class Reaper:
     def __init__(self, settings: Settings, connection=None) -> None:
         self.settings = settings
         self._executor = RQExecutor(settings, connection=connection)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="graspset-reaper", daemon=True)
+        self._thread = PeriodicThread(
+            "graspset-reaper",
+            settings.reaper_interval_s,
+            lambda _: maintain_once(self.settings, self._executor),
+            "reaper pass",
+        )
 
     def start(self) -> Reaper:
         self._thread.start()
         return self
 
     def stop(self, timeout: float = 5.0) -> None:
-        self._stop.set()
-        self._thread.join(timeout)
-
-    def _loop(self) -> None:
-        while not self._stop.wait(self.settings.reaper_interval_s):
-            try:
-                maintain_once(self.settings, self._executor)
-            except Exception:  # keep the thread alive across Redis/DB hiccups
-                log.exception("reaper pass failed")
+        self._thread.stop(timeout)
 
 
 def _process_main(settings_json: str, parent_pid: int) -> None:
