@@ -2,9 +2,9 @@
 ``grasp_files`` row, whose grasps a refinement job scores as its candidates (in file order).
 
 Parsing is :mod:`service.grasp_parse` (our JSON and ACRONYM-style HDF5 by :mod:`sim.grasp_io`'s readers; the API
-parses in a child process with memory and time limits, :func:`parse_grasp_file_bounded`). A bad file raises
-:class:`InvalidGraspFile` naming the defect; nothing is stored. The same bytes uploaded twice are one row
-(``sha256``).
+parses in a child process with memory and time limits, :func:`~service.grasp_parse.parse_grasp_file_bounded`). A
+bad file raises :class:`~service.grasp_parse.InvalidGraspFile` naming the defect; nothing is stored. The same bytes
+uploaded twice are one row (``sha256``).
 """
 
 from __future__ import annotations
@@ -18,24 +18,10 @@ from db import queries
 from db.models import GraspFile
 from db.session import Database
 from service.grasp_parse import (
-    MAX_GRASPS,
-    GraspFileTooComplex,
-    InvalidGraspFile,
     ParsedGraspFile,
     parse_grasp_file,
-    parse_grasp_file_bounded,
     safe_name,
 )
-
-__all__ = [
-    "MAX_GRASPS",
-    "GraspFileTooComplex",
-    "InvalidGraspFile",
-    "ParsedGraspFile",
-    "ingest_grasp_file",
-    "parse_grasp_file",
-    "parse_grasp_file_bounded",
-]
 
 
 def ingest_grasp_file(

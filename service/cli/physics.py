@@ -519,7 +519,8 @@ def _score_on_workers(args: argparse.Namespace, n_grasps: int, scale: float) -> 
     is configured), with ``generate``'s progress bar; prints the same rows as the in-process path (candidate i =
     grasp i, evaluated with ``default_rng([seed, i])``)."""
     from service.cli.jobs import _safe_url, _settings, _wait_with_progress
-    from service.grasp_files import InvalidGraspFile, ingest_grasp_file
+    from service.grasp_files import ingest_grasp_file
+    from service.grasp_parse import InvalidGraspFile
     from service.ingest import file_type_from_name, ingest_object
     from sim.errors import InvalidGrasp
     from worker import commands
