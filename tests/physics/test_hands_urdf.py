@@ -72,6 +72,21 @@ def test_robotiq_stroke_is_85_mm_and_the_pads_stay_parallel():
             np.testing.assert_allclose(T[pad][:3, :3], T0[pad][:3, :3], atol=1e-9)
 
 
+def test_robotiq_motor_settings_lie_inside_the_datasheet_ranges():
+    """Robotiq 2F-85 specifications [RIQ-SPEC in the hand file]: grip force 20-235 N, closing speed 20-150 mm/s. The
+    hand file's motor (``tau_m`` N m and ``v0`` rad/s on finger_joint) gives per pad, by virtual work through the
+    linkage's forward kinematics (gap g between the pads): force = tau_m / |dg/dθ|, speed = v0 · |dg/dθ| / 2."""
+    hand = get_hand("robotiq_2f85")
+    (motor,) = hand.motors
+    h = 0.01
+    for angle in (0.1, 0.4, 0.7):
+        l0, r0, _ = _pad_faces(hand, angle - h)
+        l1, r1, _ = _pad_faces(hand, angle + h)
+        dgap = abs((r1 - l1) - (r0 - l0)) / (2 * h)  # m per rad of finger_joint
+        assert 20.0 <= motor.tau_m / dgap <= 235.0, angle
+        assert 20.0 <= motor.v0 * dgap / 2 * 1e3 <= 150.0, angle
+
+
 def test_robotiq_motor_drives_the_linkage_through_its_mimic_joints():
     hand = get_hand("robotiq_2f85")
     (motor,) = hand.motors
