@@ -11,8 +11,10 @@
    from the hit point along the approach, and the open fingers straddle whatever fits between them. ``"first-contact"``
    (OpenRAVE grasper's move-until-contact): the open hand starts outside the padded box, moves along the approach
    until it first touches the object or the table (coarse steps, then bisection) and backs off by the standoff.
-   ``"mixed"`` (default): all palm-mode pre-grasps first (in random order); if there are fewer than requested, the
-   rest are first-contact pre-grasps, so a job always gets the candidate count it asked for.
+   ``"mixed"`` (default): all palm-mode pre-grasps first (in random order); if there are fewer than requested,
+   palm-mode pre-grasps on ``topup_surface_rays`` seeded surface rays (OpenRAVE's optional surface samples along
+   −normal), then first-contact pre-grasps on the box rays, so a job gets the candidate count it asked for whenever
+   the object allows it.
 3. Candidates whose open hand collides with the object or the table at the pre-grasp, or whose hand origin lies
    below the table top, are dropped. A seeded random subset of the requested size is kept: the pool is shuffled
    with the generator and walked until enough valid candidates are found (same distribution as subsetting all
@@ -33,6 +35,14 @@ from .grasp import Grasp
 #: OpenRAVE ``generate(rolls=arange(0, 2π, π/2))``: four rolls about the approach axis.
 OPENRAVE_ROLLS_RAD: tuple[float, ...] = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
 
+#: OpenRAVE ``test_grasping``'s Barrett–mug preshapes, the Barrett sampler's defaults before the measured spread-0 set
+#: of the hand file (docs/prefilter.md): pass them as ``SamplerSettings.preshapes`` for OpenRAVE's set.
+OPENRAVE_BARRETT_MUG_PRESHAPES: tuple[dict[str, float], ...] = (
+    {"f1": 0.5, "f2": 0.5, "f3": 0.5, "spread": math.pi / 3},
+    {"f1": 0.5, "f2": 0.5, "f3": 0.5, "spread": 0.0},
+    {"f1": 0.0, "f2": 0.0, "f3": 0.0, "spread": math.pi / 2},
+)
+
 
 @dataclass(frozen=True)
 class SamplerSettings:
@@ -41,10 +51,11 @@ class SamplerSettings:
     ``grid_spacing_m`` 0.02 and ``box_padding_m`` 0.01: OpenRAVE ``computeBoxApproachRays`` (delta, extents + 0.01).
     ``standoffs_m`` (0.01, 0.025): OpenRAVE's (0, 0.025) without the zero (seed Section VI wants a positive palm
     distance). ``rolls_rad``: OpenRAVE's four rolls. ``preshapes``: None → the hand's ``default_preshapes`` (Barrett:
-    OpenRAVE's Barrett–mug preshapes; parallel jaw: fully open), or its default joints. ``approach_step_m`` /
-    ``approach_fine_iterations``: the move-until-contact search.
+    spread 0 with the fingers at 0.5, 0.8 and 0 rad, measured in docs/prefilter.md; parallel jaw: fully open), or
+    its default joints. ``approach_step_m`` / ``approach_fine_iterations``: the move-until-contact search.
     ``faces``: which bounding-box faces cast rays (``+x -x +y -y +z -z``). ``standoff_mode``: ``"palm"`` or
-    ``"first-contact"`` or ``"mixed"`` (module docstring).
+    ``"first-contact"`` or ``"mixed"`` (module docstring). ``topup_surface_rays``: the surface rays ``"mixed"`` tries
+    in palm mode when the box rays fall short (0: straight to first-contact).
     """
 
     grid_spacing_m: float = 0.02
@@ -58,6 +69,7 @@ class SamplerSettings:
     standoff_mode: str = "mixed"
     method: str = "auto"  # "openrave" | "antipodal" | "auto" (antipodal for parallel jaws)
     surface_rays: int = 0  # OpenRAVE's optional rays from seeded surface samples along −normal
+    topup_surface_rays: int = 1000  # "mixed": palm-mode surface rays tried before first-contact when short
     dedup_position_m: float = 0.005  # near-duplicates (hand origins this close and ...
     dedup_angle_rad: float = math.radians(10.0)  # ... orientations this close, same preshape) are merged
     antipodal_mu: float | None = None  # friction cone of the antipodal sampler (None: the object's μ_hand)
@@ -67,8 +79,15 @@ class SamplerSettings:
     def __post_init__(self) -> None:
         if self.method not in ("auto", "openrave", "antipodal"):
             raise InvalidSettings(f"method must be 'auto', 'openrave' or 'antipodal', got {self.method!r}")
-        if self.surface_rays < 0 or self.antipodal_approaches < 1 or self.antipodal_max_points < 1:
-            raise InvalidSettings("surface_rays must be >= 0, antipodal_approaches and antipodal_max_points >= 1")
+        if (
+            self.surface_rays < 0
+            or self.topup_surface_rays < 0
+            or self.antipodal_approaches < 1
+            or self.antipodal_max_points < 1
+        ):
+            raise InvalidSettings(
+                "surface_rays and topup_surface_rays must be >= 0, antipodal_approaches and antipodal_max_points >= 1"
+            )
         if self.dedup_position_m < 0 or self.dedup_angle_rad < 0:
             raise InvalidSettings("dedup_position_m and dedup_angle_rad must be >= 0")
         if self.antipodal_mu is not None and not self.antipodal_mu > 0:
@@ -275,7 +294,11 @@ def sample_candidate_pool(
     elif settings.standoff_mode != "mixed":
         out = _pool(obj, hand, n, rng, settings, scene, kept)
     else:
-        out = _pool(obj, hand, n, rng, dataclasses.replace(settings, standoff_mode="palm"), scene, kept)
+        palm = dataclasses.replace(settings, standoff_mode="palm")
+        out = _pool(obj, hand, n, rng, palm, scene, kept)
+        if settings.topup_surface_rays and (n is None or len(out) < n):
+            rays = _surface_rays(obj.mesh, settings.topup_surface_rays, rng)
+            out += _pool(obj, hand, None if n is None else n - len(out), rng, palm, scene, kept, rays)
         if n is None or len(out) < n:
             out += _pool(
                 obj,
@@ -349,10 +372,20 @@ def _surface_rays(mesh, k: int, rng: np.random.Generator) -> list[ApproachRay]:
 
 
 def _pool(
-    obj, hand, n: int | None, rng: np.random.Generator, settings: SamplerSettings, scene, kept: _Distinct
+    obj,
+    hand,
+    n: int | None,
+    rng: np.random.Generator,
+    settings: SamplerSettings,
+    scene,
+    kept: _Distinct,
+    rays: list[ApproachRay] | None = None,
 ) -> list[Candidate]:
+    """Up to ``n`` valid, distinct candidates on ``rays`` (default: the box rays and ``settings.surface_rays``
+    surface rays) × rolls × preshapes × standoffs, walked in the generator's random order."""
     preshapes = [hand.resolve_joints(p) for p in settings.preshapes_for(hand)]
-    rays = approach_rays(obj.mesh, settings) + _surface_rays(obj.mesh, settings.surface_rays, rng)
+    if rays is None:
+        rays = approach_rays(obj.mesh, settings) + _surface_rays(obj.mesh, settings.surface_rays, rng)
     half_diag = 0.5 * float(np.linalg.norm(obj.mesh.bounds[1] - obj.mesh.bounds[0])) + settings.box_padding_m
     start_m = 2 * half_diag + hand.approach_depth_m + settings.approach_step_m
     T_world_obj = np.asarray(obj.T_world_obj, float)

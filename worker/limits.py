@@ -66,6 +66,7 @@ SAMPLER_BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "approach_fine_iterations": (0, 50),
     # fields of the antipodal sampler (sim.sampler.SamplerSettings); bounds apply when the field is given
     "surface_rays": (0, 100_000),
+    "topup_surface_rays": (0, 100_000),
     "antipodal_approaches": (1, 64),
     "antipodal_max_points": (1, 200_000),
     "dedup_position_m": (0.0, 0.1),

@@ -20,7 +20,6 @@ Sources:
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 from pathlib import Path
 
@@ -85,8 +84,9 @@ HULL_TOL_M = 0.001  # each link hull is reduced to the vertices that keep every 
 PALM_BODY_TOP_Z_M = 0.066  # [HERB] hand_base.STL: the cylindrical body ends and the palm plate begins
 PALM_POST_Z_M = 0.0795  # [HERB] hand_base.STL: above the palm face only the F3 post remains
 
-# OpenRAVE's Barrett–mug preshapes (f1, f2, f3, spread) [ORAVE test_grasping]; the sampler's defaults.
-ORAVE_PRESHAPES = ((0.5, 0.5, 0.5, math.pi / 3), (0.5, 0.5, 0.5, 0.0), (0.0, 0.0, 0.0, math.pi / 2))
+# The sampler's defaults (f1, f2, f3, spread): spread 0 with the fingers at 0.5 rad (OpenRAVE test_grasping's second
+# Barrett–mug preshape [ORAVE]), 0.8 rad and flat, chosen by the held share measured in docs/prefilter.md.
+DEFAULT_PRESHAPES = ((0.5, 0.5, 0.5, 0.0), (0.8, 0.8, 0.8, 0.0), (0.0, 0.0, 0.0, 0.0))
 
 # Published pairs that overlap at their joints: the F1/F2 proximal links turn inside the palm's knuckle slots.
 SELF_COLLISION_IGNORE = (("palm", "f1_proximal"), ("palm", "f2_proximal"))
@@ -221,7 +221,7 @@ def barrett_bh8_280() -> HandSpec:
         description="Barrett BH8-280 (HERB bh280.urdf.xacro joint frames and link meshes)",
         self_collision_ignore=SELF_COLLISION_IGNORE,
         palm_z_m=0.0,
-        default_preshapes=tuple({"f1": a, "f2": b, "f3": c, "spread": s} for a, b, c, s in ORAVE_PRESHAPES),
+        default_preshapes=tuple({"f1": a, "f2": b, "f3": c, "spread": s} for a, b, c, s in DEFAULT_PRESHAPES),
     )
 
 

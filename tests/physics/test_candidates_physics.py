@@ -1,11 +1,9 @@
 """Candidates worth simulating: on the generated mug with default settings, the share of candidates that pass the
 static pre-filter and lift the mug in their nominal dynamic trial (before the hands and samplers were rebuilt: 3 %).
 
-Target 60 % for both hands. Measured (seed 7): parallel jaw 11/12; Barrett 5/8 here with the pre-filter's hook rule
-(5/11 without it). Over 3 × 200 default Barrett candidates (seeds 1-3, docs/prefilter.md) 53-54 % of the passers
-hold: the side approaches in the spread-0 preshape lift (67-75 %), OpenRAVE's spread-90° preshape at 25 mm standoff
-(17-20 %) and the top approaches (about 16 %) mostly drop the mug, so the Barrett's bound below is the measured level
-over those 600, not yet the target."""
+Target 60 % for both hands. Measured (seed 7): parallel jaw 11/12, Barrett 8/11. Over 3 × 200 default Barrett
+candidates (seeds 1-3; the hook rule on, the spread-0 preshapes of the hand file) 354 of 550 passers (64 %; 66 %,
+67 % and 60 % per seed) hold the mug; with OpenRAVE's three Barrett–mug preshapes it was 53-54 % (docs/prefilter.md)."""
 
 from __future__ import annotations
 
@@ -21,7 +19,7 @@ from sim.trial import run_trial
 from .known_grasps import physics_object
 
 
-@pytest.mark.parametrize("hand_name, at_least", [("barrett", 0.5), ("parallel_jaw", 0.6)])
+@pytest.mark.parametrize("hand_name, at_least", [("barrett", 0.6), ("parallel_jaw", 0.6)])
 def test_most_prefilter_passers_lift_the_mug(hand_name, at_least):
     mug, hand = physics_object("mug"), get_hand(hand_name)
     scene = KinematicScene(mug, hand)

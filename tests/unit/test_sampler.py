@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,7 +12,14 @@ from sim.engine import KinematicScene
 from sim.errors import InvalidSettings
 from sim.hands import get_hand
 from sim.objects import prepare_object
-from sim.sampler import SamplerSettings, approach_rays, palm_offset_m, sample_candidate_pool, sample_candidates
+from sim.sampler import (
+    OPENRAVE_BARRETT_MUG_PRESHAPES,
+    SamplerSettings,
+    approach_rays,
+    palm_offset_m,
+    sample_candidate_pool,
+    sample_candidates,
+)
 from tests.conftest import make_box
 
 COARSE = SamplerSettings(grid_spacing_m=0.03)
@@ -71,7 +79,7 @@ def test_same_seed_same_candidates_and_prefix_property(box, barrett, pool):
     assert all(np.array_equal(x.pose, p.grasp.pose) for x, p in zip(a, pool))
 
 
-def test_every_free_face_and_roll_produces_candidates(pool, jaw_pool):
+def test_every_free_face_and_roll_produces_candidates(box, barrett, pool, jaw_pool):
     # First-contact mode, Barrett on the 5 × 9 × 14 cm box: every face but the one on the table, every roll.
     faces = {c.face for c in pool}
     assert faces == {"+x", "-x", "+y", "-y", "+z"}  # −z rests on the table: no hand fits below it
@@ -79,8 +87,13 @@ def test_every_free_face_and_roll_produces_candidates(pool, jaw_pool):
         rolls = {round(c.roll_rad, 6) for c in pool if c.face == face}
         assert rolls == {round(r, 6) for r in COARSE.rolls_rad}, face
     assert {c.standoff_m for c in pool} == set(COARSE.standoffs_m)
-    # OpenRAVE's Barrett–mug preshapes (f1, f2, f3, spread): (0.5, 0.5, 0.5, π/3), (0.5, 0.5, 0.5, 0), (0, 0, 0, π/2).
-    assert sorted({round(c.preshape["spread"], 9) for c in pool}) == [0.0, round(math.pi / 3, 9), round(math.pi / 2, 9)]
+    # The hand file's preshapes (f1, f2, f3, spread): spread 0 with the fingers at 0.5, 0.8 and 0 rad.
+    assert {(c.preshape["spread"], c.preshape["f1"]) for c in pool} == {(0.0, 0.5), (0.0, 0.8), (0.0, 0.0)}
+    orave = dataclasses.replace(FIRST_CONTACT, preshapes=OPENRAVE_BARRETT_MUG_PRESHAPES)
+    spreads = {
+        round(c.preshape["spread"], 9) for c in sample_candidate_pool(box, barrett, 60, np.random.default_rng(1), orave)
+    }
+    assert spreads == {0.0, round(math.pi / 3, 9), round(math.pi / 2, 9)}
     # Palm mode, parallel jaw on a 4 cm cube: the top face in every roll; the side faces in the rolls that close
     # horizontally (closing vertically would put one jaw below the table top).
     by_face = {}
@@ -129,12 +142,31 @@ def test_first_contact_mode_standoff_is_the_gap_to_first_touch(box, barrett, poo
 
 def test_mixed_mode_fills_up_with_first_contact_candidates(cube, jaw, jaw_pool):
     n = len(jaw_pool) + 10
-    mixed = sample_candidate_pool(cube, jaw, n, np.random.default_rng(1), SamplerSettings(method="openrave"))
+    no_topup = SamplerSettings(method="openrave", topup_surface_rays=0)
+    mixed = sample_candidate_pool(cube, jaw, n, np.random.default_rng(1), no_topup)
     assert len(mixed) == n
     assert [c.standoff_mode for c in mixed] == ["palm"] * len(jaw_pool) + ["first-contact"] * 10
     assert all(np.array_equal(a.grasp.pose, b.grasp.pose) for a, b in zip(mixed, jaw_pool))
     few = sample_candidate_pool(cube, jaw, 5, np.random.default_rng(1), SamplerSettings(method="openrave"))
     assert [c.standoff_mode for c in few] == ["palm"] * 5
+
+
+def test_mixed_mode_tops_up_with_palm_mode_surface_rays_before_first_contact(cube, jaw, jaw_pool):
+    settings = SamplerSettings(method="openrave", topup_surface_rays=40)
+    every = sample_candidate_pool(cube, jaw, None, np.random.default_rng(1), settings)
+    stage = [0 if c.face != "surface" else 1 for c in every if c.standoff_mode == "palm"]
+    k = len(jaw_pool)
+    assert stage[:k] == [0] * k and all(np.array_equal(a.grasp.pose, b.grasp.pose) for a, b in zip(every, jaw_pool))
+    assert stage[k:] and set(stage[k:]) == {1}  # then palm-mode candidates on surface rays ...
+    modes = [c.standoff_mode for c in every]
+    assert modes == sorted(modes, key=lambda m: m != "palm") and "first-contact" in modes  # ... then first-contact
+    palm = palm_offset_m(jaw)
+    for c in every[k : k + len(stage) - k]:
+        z = c.grasp.pose[:3, 2]
+        assert c.face == "surface" and np.allclose(c.approach, z)
+        # the palm face sits the standoff back from the sampled surface point, along the approach (−normal)
+        assert np.allclose(c.point - (c.grasp.pose[:3, 3] + palm * z), c.standoff_m * z, atol=1e-12)
+        assert c.provenance()["point"] == [float(v) for v in c.point]
 
 
 def test_settings_are_validated():
