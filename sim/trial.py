@@ -388,6 +388,27 @@ def _drop_decided(scene: DynamicScene, s: TrialSettings, dp: float, window: dequ
     return bool(np.linalg.norm(v[3:]) < DECIDED_MAX_SPEED_M_S and np.linalg.norm(v[:3]) < DECIDED_MAX_SPIN_RAD_S)
 
 
+#: "Held still" for :func:`_hold_decided`: the object's speed below this (m/s, rad/s) with the hand at rest.
+HELD_MAX_SPEED_M_S = 0.001
+HELD_MAX_SPIN_RAD_S = 0.01
+
+
+def _hold_decided(
+    scene: DynamicScene, s: TrialSettings, hold_elapsed_s: float, rise_m: float, window: deque, table_window: deque
+) -> bool:
+    """The outcome of a held trial is decided during the hold: the object has risen at least half the lift height,
+    has not touched the table and has been touched by the same non-empty set of links over a whole contact window
+    that lies inside the hold, and it is still (the hand is at rest in the hold). B, taken from that window's links
+    and the lift, cannot change unless the object starts to slip, and a still object moves C by less than its speed
+    bounds times the rest of the hold."""
+    if hold_elapsed_s < s.contact_window_s or len(window) < (window.maxlen or 0) or any(table_window):
+        return False
+    if rise_m < 0.5 * s.lift_height_m or not window[0] or any(links != window[0] for links in window):
+        return False
+    v = scene.object_velocity()  # (angular rad/s, linear m/s), world frame
+    return bool(np.linalg.norm(v[3:]) < HELD_MAX_SPEED_M_S and np.linalg.norm(v[:3]) < HELD_MAX_SPIN_RAD_S)
+
+
 def _simulate(
     scene: DynamicScene,
     obj,
@@ -528,6 +549,11 @@ def _simulate(
         if s.end_when_decided and phase in ("lift", "hold") and _drop_decided(scene, s, dp, window, table_window):
             phases["decided"] = t
             break
+        if s.end_when_decided and phase == "hold" and t_hold0 is not None:
+            rise = float((T_wo[:3, :3] @ com + T_wo[:3, 3])[2] - z0)
+            if _hold_decided(scene, s, t - t_hold0, rise, window, table_window):
+                phases["decided"] = t
+                break
 
     T_wo = scene.object_pose()
     T_wh = scene.hand_pose()

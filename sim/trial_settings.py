@@ -46,8 +46,10 @@ class TrialSettings:
     stall_time_s: float = 0.05        # s a motor must be (nearly) still, at τm, or at its limits to count as stopped
     settle_s: float = 0.05            # s every motor must stay stopped before the lift starts
     end_when_decided: bool = True     # a dropped trial ends once its B and C can no longer change (sim.trial:
-                                      # the hand a C limit away, the object still on the table, untouched);
-                                      # False (the reference): every trial runs lift and hold to the end
+                                      # the hand a C limit away, the object still on the table, untouched), a
+                                      # held one during the hold once the lifted object is still in the same
+                                      # links' grip for a contact window; False (the reference): every trial runs
+                                      # lift and hold to the end
     free_closing: str = "kinematic"   # "kinematic": the closing until a finger is one controller period from a
                                       # touch is swept, not simulated (nothing else moves then; the clock still
                                       # counts it); "simulated": every step of it is integrated (the reference)

@@ -14,7 +14,7 @@ from sim.hands import get_hand
 from sim.trial import run_trial
 from sim.trial_settings import TrialSettings
 
-from .known_grasps import BARRETT_GRASPS, BARRETT_IN_AIR, physics_object
+from .known_grasps import BARRETT_GRASP_SETS, BARRETT_GRASPS, BARRETT_IN_AIR, physics_object
 
 # HERB bh280.urdf.xacro: proximal 0–140°, distal mimics 0.3214 × proximal (45/140), distal limit 48°.
 PROXIMAL_MAX_RAD = math.radians(140.0)
@@ -110,3 +110,18 @@ def test_a_decided_drop_ends_early_with_the_scores_of_the_full_run(case):
     assert early.measure_c == pytest.approx(full.measure_c, abs=1e-4)
     assert early.measure_c_max == pytest.approx(full.measure_c_max, abs=1e-4)
     assert "decided" in early.phase_times_s and early.sim_time_s < full.sim_time_s - 0.05
+
+
+@pytest.mark.parametrize("index", [0, 2])
+def test_a_held_trial_still_in_the_hand_ends_early_with_the_scores_of_the_full_hold(index):
+    """A held trial stops during the hold once the object has risen, has been touched by the same links over a whole
+    contact window inside the hold and is still (under 1 mm/s and 0.01 rad/s): B equals the full run's and C differs
+    by what the object creeps in the rest of the 0.1 s hold (measured on these cylinder grasps: under 1e-5 and 3.2e-3)."""
+    obj, hand = physics_object("cylinder"), get_hand("barrett")
+    grasp = BARRETT_GRASP_SETS["cylinder"][index]
+    early = run_trial(obj, hand, grasp, TrialSettings())
+    full = run_trial(obj, hand, grasp, TrialSettings(end_when_decided=False))
+    assert early.measure_b == full.measure_b == 1.0
+    assert "decided" in early.phase_times_s and early.sim_time_s < full.sim_time_s
+    assert early.measure_c == pytest.approx(full.measure_c, abs=5e-3)
+    assert early.measure_c_max == pytest.approx(full.measure_c_max, abs=5e-3)
