@@ -116,7 +116,7 @@ def test_a_decided_drop_ends_early_with_the_scores_of_the_full_run(case):
 def test_a_held_trial_still_in_the_hand_ends_early_with_the_scores_of_the_full_hold(index):
     """A held trial stops during the hold once the object has risen, has been touched by the same links over a whole
     contact window inside the hold and is still (under 1 mm/s and 0.01 rad/s): B equals the full run's and C differs
-    by what the object creeps in the rest of the 0.1 s hold (measured on these cylinder grasps: under 1e-5 and 3.2e-3)."""
+    by what the object creeps in the rest of the 0.1 s hold (measured on these cylinder grasps: < 1e-5 and 3.2e-3)."""
     obj, hand = physics_object("cylinder"), get_hand("barrett")
     grasp = BARRETT_GRASP_SETS["cylinder"][index]
     early = run_trial(obj, hand, grasp, TrialSettings())
