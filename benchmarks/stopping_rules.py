@@ -13,7 +13,8 @@ candidates' 19 nominal passers extended to N = 100; ``job_*`` adds one trial per
 ``stopping_rules_mug_n100_sequences.json``.
 
 **Recording** (the slow part, skipped with ``--replay``): the generated mug (``tests.conftest.make_mug``, 80 g,
-mu 0.47 / 0.19: ``tests.physics.known_grasps.physics_object("mug")``), the Barrett hand, ``--candidates`` candidates
+mu 0.47 / 0.19: ``tests.physics.known_grasps.physics_object("mug")``; ``--object box|cylinder`` for the others), the
+Barrett hand, ``--candidates`` candidates
 from :func:`sim.sampler.sample_candidate_pool` with ``default_rng(seed)``; each candidate is evaluated by
 :func:`sim.methods.evaluate_candidate` (pre-filter on, Db/Dc/DbU/DcU) with early termination OFF and
 ``candidate_rng(seed, i)``, i.e. the nominal trial and all ``--samples`` perturbed trials, drawn exactly as a job's
@@ -53,14 +54,24 @@ _STATE: dict = {}
 # ---------------------------------------------------------------------------------------------------- recording
 
 
-def _init(seed: int, samples: int) -> None:
+def _object_label(name: str) -> str:
+    from tests.physics.known_grasps import MASS_KG, MU
+
+    mu_hand, mu_table = MU[name]
+    return (
+        f"generated {name} (tests.physics.known_grasps.physics_object), {MASS_KG[name] * 1000:.0f} g, "
+        f"mu {mu_hand} / {mu_table}"
+    )
+
+
+def _init(seed: int, samples: int, object_name: str = "mug") -> None:
     from sim.evaluation import EvaluationPolicy
     from sim.hands import get_hand
     from sim.trial_settings import TrialSettings
     from tests.physics.known_grasps import physics_object
 
     _STATE.update(
-        obj=physics_object("mug"),
+        obj=physics_object(object_name),
         hand=get_hand("barrett"),
         settings=TrialSettings.profile("default"),
         policy=EvaluationPolicy(n_samples=samples, early_termination=False, keep_trials=True),
@@ -103,7 +114,9 @@ def _record_one(job: tuple[int, dict]) -> dict:
     return out
 
 
-def record(candidates: int, samples: int, seed: int, processes: int, path: Path, log: bool) -> dict:
+def record(
+    candidates: int, samples: int, seed: int, processes: int, path: Path, log: bool, object_name: str = "mug"
+) -> dict:
     """Simulate every candidate's nominal + ``samples`` perturbed trials; save and return the sequences."""
     import numpy as np
 
@@ -114,7 +127,7 @@ def record(candidates: int, samples: int, seed: int, processes: int, path: Path,
     t0 = time.perf_counter()
     summary: dict = {}
     pool = sample_candidate_pool(
-        physics_object("mug"),
+        physics_object(object_name),
         get_hand("barrett"),
         candidates,
         np.random.default_rng(seed),
@@ -123,7 +136,8 @@ def record(candidates: int, samples: int, seed: int, processes: int, path: Path,
     )
     jobs = [(i, {"pose": c.grasp.pose.tolist(), "joints": dict(c.grasp.joints)}) for i, c in enumerate(pool)]
     data: dict[str, Any] = {
-        "object": "generated mug (tests.conftest.make_mug), 80 g, mu 0.47 / 0.19",
+        "object": _object_label(object_name),
+        "object_name": object_name,
         "hand": "barrett",
         "candidates_requested": candidates,
         "samples": samples,
@@ -153,11 +167,11 @@ def record(candidates: int, samples: int, seed: int, processes: int, path: Path,
             )
 
     if processes <= 1:
-        _init(seed, samples)
+        _init(seed, samples, object_name)
         for job in jobs:
             done(_record_one(job))
     else:
-        with ProcessPoolExecutor(max_workers=processes, initializer=_init, initargs=(seed, samples)) as ex:
+        with ProcessPoolExecutor(max_workers=processes, initializer=_init, initargs=(seed, samples, object_name)) as ex:
             for row in ex.map(_record_one, jobs, chunksize=1):
                 done(row)
     data["complete"] = True
@@ -257,12 +271,14 @@ def extend(source: dict, samples: int, processes: int, path: Path, log: bool) ->
             )
 
     if processes <= 1:
-        _init(int(source["seed"]), samples)
+        _init(int(source["seed"]), samples, source.get("object_name", "mug"))
         for r in keep:
             done(_extend_one(r))
     else:
         with ProcessPoolExecutor(
-            max_workers=processes, initializer=_init, initargs=(int(source["seed"]), samples)
+            max_workers=processes,
+            initializer=_init,
+            initargs=(int(source["seed"]), samples, source.get("object_name", "mug")),
         ) as ex:
             for row in ex.map(_extend_one, keep, chunksize=1):
                 done(row)
@@ -547,6 +563,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=30, help="perturbed trials recorded per candidate (full N)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--processes", type=int, default=1)
+    ap.add_argument("--object", default="mug", choices=("mug", "box", "cylinder"), help="generated test object")
     ap.add_argument("--top-k", type=int, default=30, help="size of the selected set (also reported: top 10)")
     ap.add_argument("--p-star", type=float, default=0.9, help="a candidate is good if its full-N p_success ≥ this")
     ap.add_argument("--bootstrap", type=int, default=50, help="resamples for the N = 100 bootstrap estimate (0: skip)")
@@ -565,7 +582,9 @@ def main(argv: list[str] | None = None) -> int:
         data = extend(json.loads(args.extend.read_text()), args.samples, args.processes, args.sequences, not args.json)
         source = str(args.sequences)
     else:
-        data = record(args.candidates, args.samples, args.seed, args.processes, args.sequences, not args.json)
+        data = record(
+            args.candidates, args.samples, args.seed, args.processes, args.sequences, not args.json, args.object
+        )
         source = str(args.sequences)
     ks = tuple(sorted({args.top_k, 10}))
     result = replay(data, top_ks=ks, p_star=args.p_star, bootstrap=args.bootstrap)
