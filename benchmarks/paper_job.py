@@ -56,13 +56,17 @@ MUG_MU_HAND = 0.47
 MUG_MU_TABLE = 0.19
 
 
-def job_body(n_candidates: int, n_samples: int, seed: int) -> dict:
-    """The seed's job as a job body (every value spelled out, although they are the service's defaults)."""
+def job_body(n_candidates: int, n_samples: int, seed: int, stopping: str | None = None) -> dict:
+    """The seed's job as a job body (every value spelled out, although they are the service's defaults);
+    ``stopping`` None keeps the service's default rule (SPRT), ``"seed"`` is the paper's stage-2 rule."""
+    early: dict = {"enabled": True}
+    if stopping is not None:
+        early["stopping"] = stopping
     return {
         "hand": "barrett",
         "sampling": {"n_candidates": n_candidates, "seed": seed},
         "uncertainty": {"n_samples": n_samples, "e_p_mm": 5.0, "e_r_deg": 5.0},
-        "early_termination": {"enabled": True},
+        "early_termination": early,
         "selection": {"rule": "DcU|DbU>=0.9", "top_n": 30},
     }
 
@@ -506,6 +510,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--candidates", type=int, default=None, help="override the candidate count")
     ap.add_argument("--samples", type=int, default=SAMPLES, help="perturbed trials per candidate (seed: 100)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--stopping", choices=("seed", "sprt", "beta"), default=None, help="stopping rule (default: the service's)"
+    )
     ap.add_argument("--workers", type=int, default=2, help="local processes / graspset worker processes")
     ap.add_argument("--redis-url", default=None, help="use this Redis (own queue, own keys) instead of a private one")
     ap.add_argument("--pg-url", default=None, help="PostgreSQL server admin URL: a new database is made and dropped")
@@ -513,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
     n = args.candidates or (QUICK_CANDIDATES if args.quick else FULL_CANDIDATES)
-    body = job_body(n, args.samples, args.seed)
+    body = job_body(n, args.samples, args.seed, args.stopping)
     result: dict = {
         "job": {
             **body,

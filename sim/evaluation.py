@@ -8,7 +8,8 @@ issue 8). Early termination (seed Section VI): stop when the nominal
 trial fails, or when the mean B of the first ``stage2_samples`` perturbed trials is below ``stage2_threshold``.
 
 Sequential stopping with error control (issue 13; :mod:`sim.stopping`): ``stopping="sprt"`` or ``"beta"`` replaces
-the seed's stage-2 check (``stopping="seed"``, the default) by a decision "p ≥ p*" made after every perturbed trial —
+the seed's stage-2 check (``stopping="seed"``) by a decision "p ≥ p*" made after every perturbed trial (SPRT is the
+default, measured in benchmarks/results/stopping_rules_*_n100.json) —
 Wald's SPRT with an indifference band ``p* ± sprt_delta`` and error rates α, β, or a Beta-posterior rule — so a
 candidate stops as soon as it is shown bad (``"sprt_reject"`` / ``"beta_reject"``) or good (``"sprt_accept"`` /
 ``"beta_accept"``, unless ``stop_on_accept=False``), and runs to ``n_samples`` when undecided. The nominal-trial stop
@@ -111,7 +112,7 @@ class EvaluationPolicy:
     # sim.trial) is left out of the means and the stage-2 check (False, the default since issue 8; it is still
     # counted in n_infeasible and reported as a share), or counts as a failure, B = C = 0 (True: the rule before).
     infeasible_as_failure: bool = False
-    stopping: str = RULE_SEED  # "seed" | "sprt" | "beta" (sim.stopping.STOPPING_RULES)
+    stopping: str = RULE_SPRT  # "sprt" | "seed" | "beta" (sim.stopping.STOPPING_RULES)
     p_star: float = 0.9  # the success probability a good candidate must reach (seed footnote 10: > 90 %)
     alpha: float = 0.05  # sequential rules: error rate of accepting a bad candidate (SPRT) / posterior P(p < p*)
     beta: float = 0.05  # sequential rules: error rate of rejecting a good candidate (SPRT) / posterior P(p ≥ p*)

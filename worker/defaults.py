@@ -30,11 +30,14 @@ EARLY_TERMINATION = True
 STAGE2_SAMPLES = 10
 STAGE2_THRESHOLD = 0.9
 #: How a candidate's perturbed trials stop (issue 13): "seed" (the heuristic above), "sprt" (Wald's test of
-#: p ≥ P_STAR ± SPRT_DELTA at error rates ALPHA, BETA) or "beta" (a uniform-prior Beta posterior). The seed's rule
-#: stays the default: on the measured mug candidates SPRT selected the same or a better set, with fewer trials at
-#: N = 100 but more at N = 30 (benchmarks/results/stopping_rules_mug*.json; one object so far).
+#: p ≥ P_STAR ± SPRT_DELTA at error rates ALPHA, BETA) or "beta" (a uniform-prior Beta posterior). SPRT is the
+#: default: at the default N = 100, on the recorded candidates of two objects, it ran fewer trials than the seed's
+#: rule (mug 705 vs 770, cylinder 585 vs 775) and selected the same set (mug) or a better one (cylinder: 8 of full
+#: N's 8 against 7, one good candidate dropped against 3); Beta dropped more good ones
+#: (benchmarks/results/stopping_rules_{mug,cylinder}_n100.json). The price: an accepted candidate's stored scores
+#: come from the trials run until the decision (at least 27), so its confidence interval is wider.
 STOPPING_RULES = ("seed", "sprt", "beta")
-STOPPING: Literal["seed", "sprt", "beta"] = "seed"
+STOPPING: Literal["seed", "sprt", "beta"] = "sprt"
 P_STAR = 0.9
 ALPHA = 0.05
 BETA = 0.05

@@ -163,7 +163,10 @@ def test_a_refinement_job_scores_the_file_in_file_order(tmp_path, store_url):
             "grasp_file": {"id": gid},
             "sampling": {"seed": 3},
             "uncertainty": {"n_samples": 2},
-            "early_termination": {"stage2_samples": 1, "prefilter": False},
+            # The seed's stage-2 rule, which stops after one perturbed trial here: the job's object is the uploaded
+            # STL, not the in-memory box, and this grasp's second perturbed trial differs between the two (measured:
+            # B = 1 in the job, 0 in this process; the first and the nominal agree).
+            "early_termination": {"stopping": "seed", "stage2_samples": 1, "prefilter": False},
             "selection": {"rule": "DbU", "top_n": 3},
             "chunk_size": 2,
         }

@@ -214,7 +214,7 @@ def test_job_defaults_location_and_status(env, box_mesh):
         "enabled": True,
         "stage2_samples": 10,
         "stage2_threshold": 0.9,
-        "stopping": "seed",
+        "stopping": "sprt",
         "p_star": 0.9,
         "alpha": 0.05,
         "beta": 0.05,
