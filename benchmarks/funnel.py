@@ -78,14 +78,18 @@ def _evaluate(job: tuple[int, dict]) -> dict:
 
 
 def funnel_counts(stopped: list[str | None]) -> dict[str, int]:
-    """The funnel of a job from its candidates' ``stopped_early`` values (None = ran all N perturbed trials)."""
+    """The funnel of a job from its candidates' ``stopped_early`` values (None = ran all N perturbed trials), grouped
+    as the job's own counters are (``db.queries``): a sequential reject is a stage-2 drop, an early accept a full
+    run."""
+    from db.queries import ACCEPTED_EARLY, DROPPED_AFTER_PERTURBED_TRIALS
+
     return {
         "candidates": len(stopped),
         "prefilter_rejects": stopped.count("prefilter"),
         "nominal_infeasible": stopped.count("infeasible"),
         "nominal_failures": stopped.count("nominal"),
-        "stage2_drops": stopped.count("stage2"),
-        "full_runs": stopped.count(None),
+        "stage2_drops": sum(s in DROPPED_AFTER_PERTURBED_TRIALS for s in stopped),
+        "full_runs": sum(s is None or s in ACCEPTED_EARLY for s in stopped),
     }
 
 

@@ -59,13 +59,14 @@ def test_all_busy_tail_counts_from_the_last_moment_every_worker_ran():
 
 def test_funnel_counts_by_stage():
     stopped = ["prefilter", "nominal", "nominal", "stage2", None, None, None, "infeasible"]
+    stopped += ["sprt_reject", "beta_reject", "sprt_accept", "beta_accept"]  # sequential rules: as the job counts them
     assert funnel_counts(stopped) == {
-        "candidates": 8,
+        "candidates": 12,
         "prefilter_rejects": 1,
         "nominal_infeasible": 1,
         "nominal_failures": 2,
-        "stage2_drops": 1,
-        "full_runs": 3,
+        "stage2_drops": 3,
+        "full_runs": 5,
     }
 
 
