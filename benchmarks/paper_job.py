@@ -45,6 +45,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.funnel import funnel_counts  # noqa: E402
 from benchmarks.job_throughput import accounting, make_mug, start_rq_workers, stop_rq_workers  # noqa: E402
+from worker.defaults import STOPPING_RULES  # noqa: E402
 
 #: The seed's job (Section VI; Section III-C for N, e_p, e_R). ``--quick`` divides the candidates by 10.
 FULL_CANDIDATES = 1000
@@ -510,9 +511,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--candidates", type=int, default=None, help="override the candidate count")
     ap.add_argument("--samples", type=int, default=SAMPLES, help="perturbed trials per candidate (seed: 100)")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument(
-        "--stopping", choices=("seed", "sprt", "beta"), default=None, help="stopping rule (default: the service's)"
-    )
+    ap.add_argument("--stopping", choices=STOPPING_RULES, default=None, help="stopping rule (default: the service's)")
     ap.add_argument("--workers", type=int, default=2, help="local processes / graspset worker processes")
     ap.add_argument("--redis-url", default=None, help="use this Redis (own queue, own keys) instead of a private one")
     ap.add_argument("--pg-url", default=None, help="PostgreSQL server admin URL: a new database is made and dropped")

@@ -563,7 +563,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=30, help="perturbed trials recorded per candidate (full N)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--processes", type=int, default=1)
-    ap.add_argument("--object", default="mug", choices=("mug", "box", "cylinder"), help="generated test object")
+    from tests.physics.known_grasps import MASS_KG
+
+    ap.add_argument("--object", default="mug", choices=sorted(MASS_KG), help="generated test object")
     ap.add_argument("--top-k", type=int, default=30, help="size of the selected set (also reported: top 10)")
     ap.add_argument("--p-star", type=float, default=0.9, help="a candidate is good if its full-N p_success ≥ this")
     ap.add_argument("--bootstrap", type=int, default=50, help="resamples for the N = 100 bootstrap estimate (0: skip)")
