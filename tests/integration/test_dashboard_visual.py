@@ -138,70 +138,65 @@ def _store_grasp_set(db, model, box, grasps, records=None) -> str:
         return job.id
 
 
-def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(tmp_path):
-    """The finalize hook on a real SQLite store: one GLB + PNG per member, readable through worker.artefacts."""
+@pytest.fixture
+def render_store(tmp_path):
+    """A migrated SQLite store with its worker settings, the generated box (0.2 kg) and the Barrett hand:
+    ``(db, settings, box, model, hand)``; the database is disposed afterwards."""
     pytest.importorskip("dartpy")
-    pytest.importorskip("sim.trial")
     from db.migrate import upgrade
     from db.session import Database
     from sim.hands import get_hand
     from sim.objects import prepare_object
-    from sim.sampler import sample_candidates
-    from worker.artefacts import available_ranks, read_artefact
     from worker.settings import Settings
-    from worker.visual_jobs import final_configuration, render_grasp_set_artefacts
 
-    url = f"sqlite:///{tmp_path}/v.db"
+    url = f"sqlite:///{tmp_path}/render.db"
     upgrade(url)
     db = Database(url)
     settings = Settings(database_url=url, data_dir=tmp_path / "data", cache_dir=tmp_path / "cache")
     box = make_box()
-    model = prepare_object(box, mass_kg=0.2)
-    hand = get_hand("barrett")
-    grasps = sample_candidates(model, hand, 2, np.random.default_rng(0))
-    assert len(grasps) == 2
-    job_id = _store_grasp_set(db, model, box, grasps)
     try:
-        assert render_grasp_set_artefacts(job_id, db, settings) == 2
-        assert available_ranks(settings.data_dir, job_id, "glb") == {1, 2}
-        assert available_ranks(settings.data_dir, job_id, "png") == {1, 2}
-        for rank, g in enumerate(grasps, start=1):
-            scene = trimesh.load(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "glb")), file_type="glb")
-            names = set(scene.graph.nodes_geometry)
-            assert "object" in names and "pregrasp__palm" in names
-            # The dashboard's 3-D view shows the decimated visual meshes, not the hulls the physics collides.
-            for name, dm in link_drawing_meshes(hand).items():
-                geom = scene.geometry[scene.graph[f"pregrasp__{name}"][1]]
-                assert len(geom.faces) == len(dm.faces) and dm.source == "visual", name
-            has_final = final_configuration(model, hand, g, {}) is not None
-            assert ("final__palm" in names) == has_final
-            assert Image.open(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "png"))).size == (200, 200)
+        yield db, settings, box, prepare_object(box, mass_kg=0.2), get_hand("barrett")
     finally:
         db.dispose()
 
 
-def test_render_reads_the_stored_record_instead_of_re_simulating(tmp_path, monkeypatch):
+def test_render_grasp_set_artefacts_writes_what_the_dashboard_serves(render_store):
+    """The finalize hook on a real SQLite store: one GLB + PNG per member, readable through worker.artefacts."""
+    pytest.importorskip("sim.trial")
+    from sim.sampler import sample_candidates
+    from worker.artefacts import available_ranks, read_artefact
+    from worker.visual_jobs import final_configuration, render_grasp_set_artefacts
+
+    db, settings, box, model, hand = render_store
+    grasps = sample_candidates(model, hand, 2, np.random.default_rng(0))
+    assert len(grasps) == 2
+    job_id = _store_grasp_set(db, model, box, grasps)
+    assert render_grasp_set_artefacts(job_id, db, settings) == 2
+    assert available_ranks(settings.data_dir, job_id, "glb") == {1, 2}
+    assert available_ranks(settings.data_dir, job_id, "png") == {1, 2}
+    for rank, g in enumerate(grasps, start=1):
+        scene = trimesh.load(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "glb")), file_type="glb")
+        names = set(scene.graph.nodes_geometry)
+        assert "object" in names and "pregrasp__palm" in names
+        # The dashboard's 3-D view shows the decimated visual meshes, not the hulls the physics collides.
+        for name, dm in link_drawing_meshes(hand).items():
+            geom = scene.geometry[scene.graph[f"pregrasp__{name}"][1]]
+            assert len(geom.faces) == len(dm.faces) and dm.source == "visual", name
+        has_final = final_configuration(model, hand, g, {}) is not None
+        assert ("final__palm" in names) == has_final
+        assert Image.open(io.BytesIO(read_artefact(settings.data_dir, job_id, rank, "png"))).size == (200, 200)
+
+
+def test_render_reads_the_stored_record_instead_of_re_simulating(render_store, monkeypatch):
     """A member with a grasp record: its final hand comes from the record (re-simulation would raise here), posed
     where the record says; a member without one falls back to re-simulating."""
-    pytest.importorskip("dartpy")
-    from db.migrate import upgrade
-    from db.session import Database
     from sim.grasp_record import grasp_record
-    from sim.hands import get_hand
-    from sim.objects import prepare_object
     from sim.sampler import sample_candidates
     from sim.trial import run_trial
     from worker import visual_jobs
     from worker.artefacts import read_artefact
-    from worker.settings import Settings
 
-    url = f"sqlite:///{tmp_path}/r.db"
-    upgrade(url)
-    db = Database(url)
-    settings = Settings(database_url=url, data_dir=tmp_path / "data", cache_dir=tmp_path / "cache")
-    box = make_box()
-    model = prepare_object(box, mass_kg=0.2)
-    hand = get_hand("barrett")
+    db, settings, box, model, hand = render_store
     (g,) = sample_candidates(model, hand, 1, np.random.default_rng(3))
     nominal = run_trial(model, hand, g)
     assert not (nominal.infeasible or nominal.diverged)
@@ -220,25 +215,22 @@ def test_render_reads_the_stored_record_instead_of_re_simulating(tmp_path, monke
         raise AssertionError("re-simulated although the record has the final configuration")
 
     monkeypatch.setattr(visual_jobs, "final_configuration", no_resimulation)
-    try:
-        assert visual_jobs.render_grasp_set_artefacts(job_id, db, settings) == 1
-        scene = trimesh.load(io.BytesIO(read_artefact(settings.data_dir, job_id, 1, "glb")), file_type="glb")
-        assert "final__palm" in set(scene.graph.nodes_geometry)
+    assert visual_jobs.render_grasp_set_artefacts(job_id, db, settings) == 1
+    scene = trimesh.load(io.BytesIO(read_artefact(settings.data_dir, job_id, 1, "glb")), file_type="glb")
+    assert "final__palm" in set(scene.graph.nodes_geometry)
 
-        def palm_vertices(node: str) -> np.ndarray:
-            T_node, geom = scene.graph.get(node)
-            return trimesh.transform_points(scene.geometry[geom].vertices, T_node)
+    def palm_vertices(node: str) -> np.ndarray:
+        T_node, geom = scene.graph.get(node)
+        return trimesh.transform_points(scene.geometry[geom].vertices, T_node)
 
-        # The final palm is the pre-grasp palm moved from the grasp pose to the record's final hand pose.
-        T_final = np.asarray(record["nominal"]["hand_pose_final"]["matrix"])
-        W = model.T_world_obj
-        move = W @ T_final @ np.linalg.inv(g.pose) @ np.linalg.inv(W)
-        expected = trimesh.transform_points(palm_vertices("pregrasp__palm"), move)
-        assert palm_vertices("final__palm") == pytest.approx(expected, abs=1e-5)
-        found, final = visual_jobs.recorded_final_configuration(record)
-        assert found and final[1] == record["nominal"]["final_joints"]
-        assert visual_jobs.recorded_final_configuration(None) == (False, None)
-        failed = {**record, "nominal": {**record["nominal"], "hand_pose_final": None, "final_joints": None}}
-        assert visual_jobs.recorded_final_configuration(failed) == (True, None)
-    finally:
-        db.dispose()
+    # The final palm is the pre-grasp palm moved from the grasp pose to the record's final hand pose.
+    T_final = np.asarray(record["nominal"]["hand_pose_final"]["matrix"])
+    W = model.T_world_obj
+    move = W @ T_final @ np.linalg.inv(g.pose) @ np.linalg.inv(W)
+    expected = trimesh.transform_points(palm_vertices("pregrasp__palm"), move)
+    assert palm_vertices("final__palm") == pytest.approx(expected, abs=1e-5)
+    found, final = visual_jobs.recorded_final_configuration(record)
+    assert found and final[1] == record["nominal"]["final_joints"]
+    assert visual_jobs.recorded_final_configuration(None) == (False, None)
+    failed = {**record, "nominal": {**record["nominal"], "hand_pose_final": None, "final_joints": None}}
+    assert visual_jobs.recorded_final_configuration(failed) == (True, None)
