@@ -377,6 +377,12 @@ DECIDED_MAX_SPEED_M_S = 0.01
 DECIDED_MAX_SPIN_RAD_S = 0.05
 
 
+def _object_still(scene: DynamicScene, max_speed_m_s: float, max_spin_rad_s: float) -> bool:
+    """The object moves slower than ``max_speed_m_s`` and turns slower than ``max_spin_rad_s`` (world frame)."""
+    v = scene.object_velocity()  # (angular rad/s, linear m/s)
+    return bool(np.linalg.norm(v[3:]) < max_speed_m_s and np.linalg.norm(v[:3]) < max_spin_rad_s)
+
+
 def _drop_decided(scene: DynamicScene, s: TrialSettings, dp: float, window: deque, table_window: deque) -> bool:
     """The outcome of a dropped trial can no longer change: the hand has risen (or moved) at least the C position limit
     away from the object, which rests on the table, still, with no hand contact over the whole contact window. From
@@ -384,8 +390,7 @@ def _drop_decided(scene: DynamicScene, s: TrialSettings, dp: float, window: dequ
     stopping now gives the same B and C as running the lift and hold to the end."""
     if dp < s.c_limit_m or len(window) < (window.maxlen or 0) or any(window) or not all(table_window):
         return False
-    v = scene.object_velocity()  # (angular rad/s, linear m/s), world frame
-    return bool(np.linalg.norm(v[3:]) < DECIDED_MAX_SPEED_M_S and np.linalg.norm(v[:3]) < DECIDED_MAX_SPIN_RAD_S)
+    return _object_still(scene, DECIDED_MAX_SPEED_M_S, DECIDED_MAX_SPIN_RAD_S)
 
 
 #: "Held still" for :func:`_hold_decided`: the object's speed below this (m/s, rad/s) with the hand at rest.
@@ -405,8 +410,7 @@ def _hold_decided(
         return False
     if rise_m < 0.5 * s.lift_height_m or not window[0] or any(links != window[0] for links in window):
         return False
-    v = scene.object_velocity()  # (angular rad/s, linear m/s), world frame
-    return bool(np.linalg.norm(v[3:]) < HELD_MAX_SPEED_M_S and np.linalg.norm(v[:3]) < HELD_MAX_SPIN_RAD_S)
+    return _object_still(scene, HELD_MAX_SPEED_M_S, HELD_MAX_SPIN_RAD_S)
 
 
 def _simulate(
