@@ -107,11 +107,13 @@ def test_the_embedded_executor_runs_the_render_step_before_it_shuts_down(store, 
 
 
 def test_an_idle_embedded_worker_takes_the_tail_of_a_running_chunk(store, box_mesh):
-    """Chunks [0, 6) and [6, 8) on 2 processes: the second process is done after 2 candidates while the first has 4
-    left, so it splits them (tail_split_min_s = 0) instead of idling; every candidate still runs exactly once."""
+    """Chunks [0, 10) and [10, 12) on 2 processes: the second process is done after 2 candidates while the first has
+    several left, so it splits them (tail_split_min_s = 0) instead of idling; every candidate still runs exactly once.
+    (With [0, 6) and [6, 8) the first chunk's cheap candidates sometimes left only its running one and one more by
+    then, which is never split.)"""
     db, settings, url = store
     oid = store_object(db, box_mesh, mass_kg=0.1, name="box")
-    job, _ = enqueue.create_job(db, pictured_job_body(oid, n=8, samples=3, chunk_size=6), executor_kind="local")
+    job, _ = enqueue.create_job(db, pictured_job_body(oid, n=12, samples=3, chunk_size=10), executor_kind="local")
     assert plan_job(job.id, url) == {"chunks": [0, 1]}  # planned without a worker count: the job's chunk size
     ex = LocalExecutor(settings, database_url=url, n_workers=2)
     try:
@@ -125,11 +127,11 @@ def test_an_idle_embedded_worker_takes_the_tail_of_a_running_chunk(store, box_me
         chunks = queries.list_chunks(s, job.id)
         cands = queries.list_candidates(s, job.id)
     assert job.n_chunks == len(chunks) >= 3, [(c.index, c.start, c.stop) for c in chunks]
-    assert chunks[0].stop < 6  # the first chunk gave candidates away
+    assert chunks[0].stop < 10  # the first chunk gave candidates away
     assert all(c.status == "succeeded" for c in chunks)
-    # The slices still tile [0, 8) and each candidate was written by the worker of the chunk that holds it.
+    # The slices still tile [0, 12) and each candidate was written by the worker of the chunk that holds it.
     edges = sorted((c.start, c.stop) for c in chunks)
-    assert edges[0][0] == 0 and edges[-1][1] == 8 and all(a[1] == b[0] for a, b in zip(edges, edges[1:]))
+    assert edges[0][0] == 0 and edges[-1][1] == 12 and all(a[1] == b[0] for a, b in zip(edges, edges[1:]))
     by_index = {c.index: c for c in chunks}
     for cand in cands:
         chunk = by_index[cand.chunk_index]

@@ -62,9 +62,9 @@ def test_the_render_step_is_its_own_entry_after_the_finalizing_chunk(rq):
 
 def test_an_idle_rq_worker_takes_the_tail_of_a_running_chunk(rq):
     db, ex = rq["db"], rq["ex"]
-    job, _ = enqueue.create_job(db, pictured_job_body(rq["oid"], n=8, samples=3, chunk_size=6), executor_kind="rq")
+    job, _ = enqueue.create_job(db, pictured_job_body(rq["oid"], n=12, samples=3, chunk_size=10), executor_kind="rq")
     rq["job_ids"].append(job.id)
-    assert plan_job(job.id, rq["url"]) == {"chunks": [0, 1]}  # [0, 6) and [6, 8), planned here
+    assert plan_job(job.id, rq["url"]) == {"chunks": [0, 1]}  # [0, 10) and [10, 12), planned here
     names = _start(rq, 2)
     ex.submit_job(job.id)  # the plan entry finds the job planned and enqueues its two chunks
     job = enqueue.wait_for_job(db, job.id, timeout_s=600, poll_s=0.2)
@@ -74,7 +74,7 @@ def test_an_idle_rq_worker_takes_the_tail_of_a_running_chunk(rq):
         chunks = queries.list_chunks(s, job.id)
         cands = queries.list_candidates(s, job.id)
     assert job.n_chunks == len(chunks) >= 3, [(c.index, c.start, c.stop, c.worker) for c in chunks]
-    assert chunks[0].stop < 6 and all(c.status == "succeeded" for c in chunks)
+    assert chunks[0].stop < 10 and all(c.status == "succeeded" for c in chunks)
     workers = {c.worker for c in chunks}  # both processes ran chunks (RQ adds a suffix to the names we gave)
     assert len(workers) == 2 and all(any(w.startswith(f"{n}-") for n in names) for w in workers), workers
     by_index = {c.index: c for c in chunks}
