@@ -78,6 +78,25 @@ COACD_PARAMS = {
     "seed": 0,
 }
 
+#: Meshes with more faces than this (scans: YCB's 025 mug has 16 372) are decomposed with
+#: :data:`COACD_LARGE_MESH_PARAMS`.
+LARGE_MESH_FACES = 4000
+
+#: A smaller tree search for large meshes (CoACD's defaults: 150 iterations × 20 nodes). Measured by
+#: ``benchmarks/decomposition.py`` (``results/decomposition.json``): the YCB 025 mug took 58 s instead of 131 s with the
+#: same surface error (95th percentile distance from the mesh to the pieces 3.1 mm, against 3.5 mm; 32 pieces either
+#: way; 48 or 64 pieces gave 2.4 / 2.1 mm in the same time, at more contact pairs per trial). On the 1324-face
+#: generated mug the same budget saves 3.5 of 7.5 s but costs accuracy (2.1 mm against 1.4 mm), so small meshes keep
+#: :data:`COACD_PARAMS`.
+COACD_LARGE_MESH_PARAMS = {**COACD_PARAMS, "mcts_iterations": 50, "mcts_nodes": 10}
+
+
+def coacd_params(n_faces: int) -> dict:
+    """The CoACD parameters for a mesh of ``n_faces`` triangles (:data:`COACD_PARAMS` or, above
+    :data:`LARGE_MESH_FACES`, :data:`COACD_LARGE_MESH_PARAMS`)."""
+    return COACD_LARGE_MESH_PARAMS if n_faces > LARGE_MESH_FACES else COACD_PARAMS
+
+
 _DECOMPOSITION_MEMO: dict[str, tuple[trimesh.Trimesh, ...]] = {}  # per-process, most recent last
 _DECOMPOSITION_MEMO_SIZE = 16
 
@@ -489,21 +508,23 @@ def resting_pose(mesh: trimesh.Trimesh, com: np.ndarray, rest: str = "as-is") ->
     return T
 
 
-def _decomposition_key(sha256: str) -> str:
-    params = json.dumps({"method": "coacd", **COACD_PARAMS}, sort_keys=True)
-    return f"{sha256}-{hashlib.sha256(params.encode()).hexdigest()[:16]}"
+def _decomposition_key(sha256: str, params: dict) -> str:
+    text = json.dumps({"method": "coacd", **params}, sort_keys=True)
+    return f"{sha256}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
 def convex_decomposition(
     mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | None = None
 ) -> tuple[trimesh.Trimesh, ...]:
-    """Convex pieces (object mesh frame, m) of a non-convex mesh by CoACD, cached by (mesh sha256, method, params).
+    """Convex pieces (object mesh frame, m) of a non-convex mesh by CoACD (:func:`coacd_params`), cached by (mesh
+    sha256, method, params).
 
     With ``cache_dir`` the pieces are stored as ``<key>.npz`` and read back by every later process; the write is
     atomic (temporary file + rename), so concurrent workers never read a partial file. Without it they are only
     memoised in this process.
     """
-    key = _decomposition_key(sha256)
+    params = coacd_params(len(mesh.faces))
+    key = _decomposition_key(sha256, params)
     if key in _DECOMPOSITION_MEMO:
         _DECOMPOSITION_MEMO[key] = _DECOMPOSITION_MEMO.pop(key)
         return _DECOMPOSITION_MEMO[key]
@@ -520,7 +541,7 @@ def convex_decomposition(
         import coacd
 
         coacd.set_log_level("error")
-        parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **COACD_PARAMS)
+        parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **params)
         pieces = tuple(trimesh.Trimesh(np.asarray(v, float), np.asarray(f, np.int64), process=False) for v, f in parts)
         if path is not None:
             arrays: dict[str, Any] = {"n": np.array(len(pieces))}

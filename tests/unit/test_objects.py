@@ -250,3 +250,32 @@ def test_canonical_bytes_round_trip_bit_for_bit():
     # trimesh's own exports do not (float32 PLY, 10-digit OFF): the test mesh really needs all 17 digits.
     assert mesh_sha256(load_mesh(_export(mesh, "ply"), file_type="ply")) != mesh_sha256(mesh)
     assert mesh_sha256(load_mesh(_export(mesh, "off"), file_type="off")) != mesh_sha256(mesh)
+
+
+def test_a_large_mesh_is_decomposed_with_the_smaller_tree_search(tmp_path, monkeypatch):
+    """Above LARGE_MESH_FACES faces CoACD gets COACD_LARGE_MESH_PARAMS (a scan's decomposition in about a minute, not
+    several); smaller meshes keep COACD_PARAMS; the cache keys of the two differ."""
+    import coacd
+
+    small = _l_shape()
+    large = small.copy()
+    while len(large.faces) <= objects.LARGE_MESH_FACES:
+        large = large.subdivide()  # the same L, more (coplanar) triangles
+    assert len(small.faces) <= objects.LARGE_MESH_FACES < len(large.faces)
+    real, seen = coacd.run_coacd, []
+
+    def spy(mesh, **params):
+        seen.append(params)
+        return real(mesh, **params)
+
+    monkeypatch.setattr(coacd, "run_coacd", spy)
+    objects._DECOMPOSITION_MEMO.clear()
+    for mesh in (small, large):
+        obj = prepare_object(mesh, mass_kg=0.1, cache_dir=tmp_path)
+        assert len(obj.collision_pieces) >= 2
+        for piece in obj.collision_pieces:
+            assert np.all(piece.bounds[0] >= mesh.bounds[0] - 2e-3) and np.all(piece.bounds[1] <= mesh.bounds[1] + 2e-3)
+    assert seen == [objects.COACD_PARAMS, objects.COACD_LARGE_MESH_PARAMS]
+    assert seen[1]["mcts_iterations"] < seen[0]["mcts_iterations"]
+    assert len(list(tmp_path.glob("coacd-*.npz"))) == 2  # one entry per (mesh, parameters)
+    objects._DECOMPOSITION_MEMO.clear()
