@@ -85,7 +85,8 @@ LARGE_MESH_FACES = 4000
 #: A smaller tree search for large meshes (CoACD's defaults: 150 iterations × 20 nodes). Measured by
 #: ``benchmarks/decomposition.py`` (``results/decomposition.json``): the YCB 025 mug took 58 s instead of 131 s with the
 #: same surface error (95th percentile distance from the mesh to the pieces 3.1 mm, against 3.5 mm; 32 pieces either
-#: way; 48 or 64 pieces gave 2.4 / 2.1 mm in the same time, at more contact pairs per trial). On the 1324-face
+#: way; 48 or 64 pieces gave 2.4 / 2.1 mm in the same time, but its parallel-jaw trials then cost 1.57× / 1.41× the
+#: generated mug's instead of 0.95×, benchmarks/scanned_objects.py with the cap raised). On the 1324-face
 #: generated mug the same budget saves 3.5 of 7.5 s but costs accuracy (2.1 mm against 1.4 mm), so small meshes keep
 #: :data:`COACD_PARAMS`.
 COACD_LARGE_MESH_PARAMS = {**COACD_PARAMS, "mcts_iterations": 50, "mcts_nodes": 10}
