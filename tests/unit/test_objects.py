@@ -277,5 +277,10 @@ def test_a_large_mesh_is_decomposed_with_the_smaller_tree_search(tmp_path, monke
             assert np.all(piece.bounds[0] >= mesh.bounds[0] - 2e-3) and np.all(piece.bounds[1] <= mesh.bounds[1] + 2e-3)
     assert seen == [objects.COACD_PARAMS, objects.COACD_LARGE_MESH_PARAMS]
     assert seen[1]["mcts_iterations"] < seen[0]["mcts_iterations"]
-    assert len(list(tmp_path.glob("coacd-*.npz"))) == 2  # one entry per (mesh, parameters)
+    # The same mesh decomposed with the other parameter set is a different cache entry, never a stale hit.
+    sha = objects.mesh_sha256(small)
+    assert objects._decomposition_key(sha, objects.COACD_PARAMS) != objects._decomposition_key(
+        sha, objects.COACD_LARGE_MESH_PARAMS
+    )
+    assert len(list(tmp_path.glob("coacd-*.npz"))) == 2
     objects._DECOMPOSITION_MEMO.clear()
