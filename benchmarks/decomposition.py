@@ -65,16 +65,13 @@ def surface_error(mesh, pieces, samples: int = 4000) -> dict:
 
 
 def decompose(mesh, params: dict) -> dict:
-    """One CoACD run: seconds (wall and CPU), pieces, hull vertices and :func:`surface_error`."""
-    import coacd
-    import numpy as np
-    import trimesh
+    """One CoACD run (``sim.objects.run_coacd``, uncached): seconds (wall and CPU), pieces, hull vertices and
+    :func:`surface_error`."""
+    from sim.objects import run_coacd
 
-    coacd.set_log_level("error")
     t0, c0 = time.perf_counter(), time.process_time()
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **params)
+    pieces = run_coacd(mesh, params)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    pieces = [trimesh.Trimesh(np.asarray(v, float), np.asarray(f, np.int64)) for v, f in parts]
     return {
         "decomposition_s": round(wall, 2),
         "decomposition_cpu_s": round(cpu, 2),
@@ -107,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown budget(s) {', '.join(unknown)}; one of {', '.join(table)}")
 
-    objects: list[tuple[str, object]] = [("generated_mug", make_mug())]
+    objects = [("generated_mug", make_mug())]
     skipped = []
     specs = args.mesh or [str(SHARED / f) for f in DEFAULT_SCANS]
     for spec in specs:
@@ -119,9 +116,9 @@ def main(argv: list[str] | None = None) -> int:
 
     result: dict = {"objects": {}, "budgets": {n: table[n] for n in names}, "skipped": skipped}
     for name, mesh in objects:
-        used = coacd_params(len(mesh.faces))  # type: ignore[attr-defined]
+        used = coacd_params(len(mesh.faces))
         entry = {
-            "faces": len(mesh.faces),  # type: ignore[attr-defined]
+            "faces": len(mesh.faces),
             "service_budget": "default" if used is COACD_PARAMS else "large_mesh",
         }
         for budget in names:

@@ -514,6 +514,16 @@ def _decomposition_key(sha256: str, params: dict) -> str:
     return f"{sha256}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
+def run_coacd(mesh: trimesh.Trimesh, params: dict) -> tuple[trimesh.Trimesh, ...]:
+    """CoACD's convex pieces (the mesh's frame, m) of ``mesh`` with ``params``, uncached (see
+    :func:`convex_decomposition` for the service's cached call)."""
+    import coacd
+
+    coacd.set_log_level("error")
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **params)
+    return tuple(trimesh.Trimesh(np.asarray(v, float), np.asarray(f, np.int64), process=False) for v, f in parts)
+
+
 def convex_decomposition(
     mesh: trimesh.Trimesh, sha256: str, cache_dir: Path | None = None
 ) -> tuple[trimesh.Trimesh, ...]:
@@ -539,11 +549,7 @@ def convex_decomposition(
         except (OSError, KeyError, ValueError):
             pieces = None  # unreadable cache entry: recompute and overwrite
     if pieces is None:
-        import coacd
-
-        coacd.set_log_level("error")
-        parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **params)
-        pieces = tuple(trimesh.Trimesh(np.asarray(v, float), np.asarray(f, np.int64), process=False) for v, f in parts)
+        pieces = run_coacd(mesh, params)
         if path is not None:
             arrays: dict[str, Any] = {"n": np.array(len(pieces))}
             for i, p in enumerate(pieces):

@@ -28,6 +28,12 @@ def _l_shape() -> trimesh.Trimesh:
     return trimesh.boolean.union([a, b], engine="manifold")
 
 
+def _assert_within_bounds(pieces, mesh: trimesh.Trimesh, tol_m: float = 2e-3) -> None:
+    """Every piece lies inside the mesh's axis-aligned bounds, within ``tol_m``."""
+    for piece in pieces:
+        assert np.all(piece.bounds[0] >= mesh.bounds[0] - tol_m) and np.all(piece.bounds[1] <= mesh.bounds[1] + tol_m)
+
+
 def _defect(**kwargs) -> str:
     with pytest.raises(InvalidMesh) as info:
         load_mesh(**kwargs)
@@ -202,7 +208,7 @@ def test_non_convex_mesh_is_decomposed_once_and_cached_on_disk(tmp_path, monkeyp
     assert not obj.is_convex and len(obj.collision_pieces) >= 2
     for piece in obj.collision_pieces:
         assert piece.is_convex or trimesh.convex.is_convex(piece.convex_hull)
-        assert np.all(piece.bounds[0] >= mesh.bounds[0] - 2e-3) and np.all(piece.bounds[1] <= mesh.bounds[1] + 2e-3)
+    _assert_within_bounds(obj.collision_pieces, mesh)
     assert len(list(tmp_path.glob("coacd-*.npz"))) == 1
 
     # A new process (empty memo) must read the disk cache, never run CoACD again.
@@ -273,8 +279,7 @@ def test_a_large_mesh_is_decomposed_with_the_smaller_tree_search(tmp_path, monke
     for mesh in (small, large):
         obj = prepare_object(mesh, mass_kg=0.1, cache_dir=tmp_path)
         assert len(obj.collision_pieces) >= 2
-        for piece in obj.collision_pieces:
-            assert np.all(piece.bounds[0] >= mesh.bounds[0] - 2e-3) and np.all(piece.bounds[1] <= mesh.bounds[1] + 2e-3)
+        _assert_within_bounds(obj.collision_pieces, mesh)
     assert seen == [objects.COACD_PARAMS, objects.COACD_LARGE_MESH_PARAMS]
     assert seen[1]["mcts_iterations"] < seen[0]["mcts_iterations"]
     # The same mesh decomposed with the other parameter set is a different cache entry, never a stale hit.
