@@ -17,6 +17,7 @@ below) is checked by ``tests/physics/test_engine_facts.py``.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import threading
 from dataclasses import dataclass
@@ -286,38 +287,43 @@ FRICTION_UPDATE_EVERY = 10
 #: Tangential force (N) below which a contact carries no direction information and is ignored by the update.
 FRICTION_MIN_TANGENTIAL_N = 1e-6
 _TANGENT_EPS2 = 1e-12  # DART_CONTACT_CONSTRAINT_EPSILON_SQUARED in ContactConstraint.cpp
+_SQRT_HALF = math.sqrt(0.5)
 
 
-def dart_tangent_basis(normals: np.ndarray) -> np.ndarray:
-    """DART's two friction directions (k, 2, 3) for contact ``normals`` (k, 3), world frame, as
+def dart_tangent_basis(normal: tuple[float, float, float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """DART's two friction directions ``(t1, t2)`` (world frame, unit) for one contact ``normal``, as
     ``ContactConstraint::getTangentBasisMatrixODE`` builds them with the default first friction direction (world
-    +Z): t2 = unit(n × Z) (falling back to n × X, then n × Y), t1 = t2 rotated +90° about n, i.e. n × t2."""
-    n = np.asarray(normals, float).reshape(-1, 3)
-    x, y, z = n[:, 0], n[:, 1], n[:, 2]
-    zero = np.zeros_like(x)
-    t2 = np.stack([y, -x, zero], axis=1)  # n × Z
-    small = x * x + y * y < _TANGENT_EPS2
-    if small.any():
-        t2[small] = np.stack([zero, z, -y], axis=1)[small]  # n × X
-        small &= y * y + z * z < _TANGENT_EPS2
-        t2[small] = np.stack([-z, zero, x], axis=1)[small]  # n × Y
-    t2 /= np.sqrt(np.einsum("ij,ij->i", t2, t2))[:, None]
-    t1 = np.stack([y * t2[:, 2] - z * t2[:, 1], z * t2[:, 0] - x * t2[:, 2], x * t2[:, 1] - y * t2[:, 0]], axis=1)
-    return np.stack([t1, t2], axis=1)
+    +Z): t2 = unit(n × Z) (falling back to n × X, then n × Y), t1 = t2 rotated +90° about n, i.e. n × t2.
+
+    Plain floats, not numpy: it runs for every contact every few steps, on a handful of contacts at a time."""
+    x, y, z = normal
+    if x * x + y * y >= _TANGENT_EPS2:
+        a, b, c = y, -x, 0.0  # n × Z
+    elif y * y + z * z >= _TANGENT_EPS2:
+        a, b, c = 0.0, z, -y  # n × X
+    else:
+        a, b, c = -z, 0.0, x  # n × Y
+    r = math.sqrt(a * a + b * b + c * c)
+    a, b, c = a / r, b / r, c / r
+    return (y * c - z * b, z * a - x * c, x * b - y * a), (a, b, c)
 
 
-def pyramid_capacity_ratio(normals: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For contacts with world ``normals`` (k, 3) and contact ``forces`` (k, 3, N): ``max(|u·t1|, |u·t2|)`` per
-    contact (1 along a pyramid edge, 1/√2 on a diagonal), u = the tangential force's direction, and the tangential
-    force magnitude |f_t| (N). μ·ratio is the coefficient whose pyramid holds exactly μ fn along u."""
-    n = np.asarray(normals, float).reshape(-1, 3)
-    f = np.asarray(forces, float).reshape(-1, 3)
-    ft = f - np.einsum("ij,ij->i", f, n)[:, None] * n
-    mag = np.sqrt(np.einsum("ij,ij->i", ft, ft))
-    comp = np.abs(np.einsum("kij,kj->ki", dart_tangent_basis(n), ft))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(mag > 0, comp.max(axis=1) / mag, 1.0)
-    return np.clip(ratio, 1.0 / np.sqrt(2.0), 1.0), mag
+def pyramid_capacity_ratio(
+    normal: tuple[float, float, float], force: tuple[float, float, float]
+) -> tuple[float, float]:
+    """For one contact with world ``normal`` and contact ``force`` (N): ``(max(|u·t1|, |u·t2|), |f_t|)`` — the ratio
+    is 1 along a pyramid edge and 1/√2 on a diagonal, u = the tangential force's direction, |f_t| its magnitude
+    (N). μ·ratio is the coefficient whose pyramid holds exactly μ fn along u."""
+    nx, ny, nz = normal
+    fx, fy, fz = force
+    fn = fx * nx + fy * ny + fz * nz
+    tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz
+    mag = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if mag <= 0.0:
+        return 1.0, mag
+    t1, t2 = dart_tangent_basis(normal)
+    comp = max(abs(tx * t1[0] + ty * t1[1] + tz * t1[2]), abs(tx * t2[0] + ty * t2[1] + tz * t2[2]))
+    return min(1.0, max(_SQRT_HALF, comp / mag)), mag
 
 
 _ENV = {"object", "table"}
@@ -567,10 +573,7 @@ class DynamicScene:
                     idx.append(self.finger_joints.index(j.name))
                 name = j.parent
             self._chain[link.name] = idx
-        self._prismatic = np.array([hand.joint(n).kind == "prismatic" for n in self.finger_joints])
-        self._chain_mask = {
-            link: np.isin(np.arange(len(self.finger_joints)), idx).astype(float) for link, idx in self._chain.items()
-        }
+        self._prismatic = [hand.joint(n).kind == "prismatic" for n in self.finger_joints]
         self._axes_local = np.array([hand.joint(n).axis for n in self.finger_joints], float)
         self._init_friction_cone(friction, mu_hand, mu_table)
 
@@ -621,14 +624,22 @@ class DynamicScene:
         """Generalized forces (N·m or N, along each finger joint's +axis) of contact ``forces`` (world, on the links)
         applied at ``points`` — the Jacobian transpose, one column per finger joint."""
         n = len(self.finger_joints)
+        loads = [0.0] * n
         if len(links) == 0:
             return np.zeros(n)
         origins, axes = self.finger_joint_frames()
-        mask = np.array([self._chain_mask[link] for link in links])  # (k, n)
-        r = points[:, None, :] - origins[None, :, :]  # (k, n, 3)
-        moment = np.cross(r, forces[:, None, :])  # (k, n, 3)
-        lever = np.where(self._prismatic[None, :, None], forces[:, None, :], moment)
-        return np.einsum("kni,ni,kn->n", lever, axes, mask)
+        o, a = origins.tolist(), axes.tolist()
+        prismatic = self._prismatic
+        # Plain floats: a handful of contacts × joints per control step, where numpy's per-call cost dominated.
+        for link, (px, py, pz), (fx, fy, fz) in zip(links, points.tolist(), forces.tolist()):
+            for i in self._chain[link]:
+                ax, ay, az = a[i]
+                if prismatic[i]:
+                    loads[i] += fx * ax + fy * ay + fz * az
+                else:
+                    rx, ry, rz = px - o[i][0], py - o[i][1], pz - o[i][2]
+                    loads[i] += (ry * fz - rz * fy) * ax + (rz * fx - rx * fz) * ay + (rx * fy - ry * fx) * az
+        return np.array(loads)
 
     def link_chain(self, link: str) -> list[int]:
         """Indices (into :attr:`finger_joints`) of the finger joints that move ``link``."""
@@ -716,28 +727,21 @@ class DynamicScene:
         if not contacts:
             return
         get = self._fr_index.get
-        groups, normals, forces = [], [], []
+        wsum: dict[int, float] = {}
+        wratio: dict[int, float] = {}
         for c in contacts:
             # Only object–table and object–link contacts: exactly one side is a ShapeNode we own.
             g1 = get(id(c.collisionObject1.getShapeFrame()))
             g2 = get(id(c.collisionObject2.getShapeFrame()))
-            if (g1 is None) != (g2 is None):
-                groups.append(g2 if g1 is None else g1)
-                normals.append(c.normal)
-                forces.append(c.force)
-        if not groups:
-            return
-        ratio, mag = pyramid_capacity_ratio(np.array(normals), np.array(forces))
-        loaded = mag > FRICTION_MIN_TANGENTIAL_N
-        if not loaded.any():
-            return
-        g = np.asarray(groups)[loaded]
-        w = mag[loaded]
-        m = len(self._fr_nodes)
-        wsum = np.bincount(g, weights=w, minlength=m)
-        scale = np.bincount(g, weights=w * ratio[loaded], minlength=m)
-        for k in np.flatnonzero(wsum > 0):
-            s = float(scale[k] / wsum[k])
+            if (g1 is None) == (g2 is None):
+                continue
+            ratio, mag = pyramid_capacity_ratio(c.normal.tolist(), c.force.tolist())
+            if mag > FRICTION_MIN_TANGENTIAL_N:
+                k = g2 if g1 is None else g1
+                wsum[k] = wsum.get(k, 0.0) + mag
+                wratio[k] = wratio.get(k, 0.0) + mag * ratio
+        for k, w in wsum.items():
+            s = wratio[k] / w
             if s != self._fr_scale[k]:
                 self._fr_scale[k] = s
                 self._fr_nodes[k].getDynamicsAspect().setFrictionCoeff(float(self._fr_mu[k] * s))

@@ -112,11 +112,14 @@ def test_a_decided_drop_ends_early_with_the_scores_of_the_full_run(case):
     assert "decided" in early.phase_times_s and early.sim_time_s < full.sim_time_s - 0.05
 
 
-@pytest.mark.parametrize("index", [0, 2])
+@pytest.mark.parametrize("index", [0, 3])
 def test_a_held_trial_still_in_the_hand_ends_early_with_the_scores_of_the_full_hold(index):
     """A held trial stops during the hold once the object has risen, has been touched by the same links over a whole
     contact window inside the hold and is still (under 1 mm/s and 0.01 rad/s): B equals the full run's and C differs
-    by what the object creeps in the rest of the 0.1 s hold (measured on these cylinder grasps: < 1e-5 and 3.2e-3)."""
+    by what the object creeps in the rest of the 0.1 s hold (measured on these cylinder grasps: ≤ 1e-4, also with the
+    friction ratio scaled by 1 ± 4e-16). Not grasp 2: its cylinder chatters in the hand, so whether a still moment
+    falls inside the hold flips with rounding-level changes (ratio × (1 + 4e-16): lift at 1.43 s instead of 1.22 s),
+    and when it does C may differ from the full hold's by up to 7.7e-3."""
     obj, hand = physics_object("cylinder"), get_hand("barrett")
     grasp = BARRETT_GRASP_SETS["cylinder"][index]
     early = run_trial(obj, hand, grasp, TrialSettings())
