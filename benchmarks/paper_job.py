@@ -401,6 +401,37 @@ def job_report(database_url: str, job_id: str, wall_s: float, n_workers: int) ->
     }
 
 
+class ProgressLog:
+    """``on_progress`` for ``wait_for_job``: every ``every_s`` seconds (and at the end) appends one JSON line to
+    ``path`` — backend, seconds since submission, candidates done of planned, trials run, load average — so a run
+    cut short (a session that ends, a killed benchmark) still leaves its measured course. ``path`` None: nothing."""
+
+    def __init__(self, path: Path | None, backend: str, every_s: float = 60.0) -> None:
+        self.path, self.backend, self.every_s = path, backend, every_s
+        self.t0 = time.perf_counter()
+        self._last = -math.inf
+
+    def __call__(self, job) -> None:
+        from db.models import JobStatus
+
+        now = time.perf_counter() - self.t0
+        terminal = JobStatus(job.status).is_terminal
+        if self.path is None or (now - self._last < self.every_s and not terminal):
+            return
+        self._last = now
+        line = {
+            "backend": self.backend,
+            "elapsed_s": round(now, 1),
+            "status": JobStatus(job.status).value,
+            "candidates_done": int(job.candidates_done),
+            "candidates_planned": int(job.candidates_planned),
+            "trials_done": int(job.trials_done),
+            "loadavg": [round(x, 2) for x in os.getloadavg()],
+        }
+        with open(self.path, "a") as fh:
+            fh.write(json.dumps(line) + "\n")
+
+
 def _round(x: float | None, nd: int = 1) -> float | None:
     return None if x is None else round(x, nd)
 
@@ -417,7 +448,7 @@ def _wait_render_record(data_dir: Path, job_id: str, timeout_s: float = 900) -> 
     return None
 
 
-def run_embedded(body: dict, n_workers: int, work: Path, cache_dir: Path) -> dict:
+def run_embedded(body: dict, n_workers: int, work: Path, cache_dir: Path, progress: Path | None = None) -> dict:
     """The job on the embedded default: a SQLite file and ``n_workers`` local pool processes."""
     from worker import commands
     from worker.artefacts import read_render_record
@@ -436,7 +467,7 @@ def run_embedded(body: dict, n_workers: int, work: Path, cache_dir: Path) -> dic
         try:
             t0 = time.perf_counter()
             job, _ = commands.submit(db, ex, {**body, "object_id": object_id}, settings=settings)
-            job = commands.wait_for_job(db, job.id, poll_s=0.2)
+            job = commands.wait_for_job(db, job.id, poll_s=0.2, on_progress=ProgressLog(progress, "embedded"))
             wall = time.perf_counter() - t0
         finally:
             t1 = time.perf_counter()
@@ -454,7 +485,15 @@ def run_embedded(body: dict, n_workers: int, work: Path, cache_dir: Path) -> dic
     return out
 
 
-def run_rq(body: dict, n_workers: int, work: Path, cache_dir: Path, redis_url: str, database_url: str) -> dict:
+def run_rq(
+    body: dict,
+    n_workers: int,
+    work: Path,
+    cache_dir: Path,
+    redis_url: str,
+    database_url: str,
+    progress: Path | None = None,
+) -> dict:
     """The job on RQ + PostgreSQL with ``n_workers`` ``graspset worker`` processes."""
     from worker import commands
     from worker.executors import RQExecutor
@@ -483,7 +522,7 @@ def run_rq(body: dict, n_workers: int, work: Path, cache_dir: Path, redis_url: s
             t0 = time.perf_counter()
             job, _ = commands.submit(db, ex, {**body, "object_id": object_id}, settings=settings)
             job_id = job.id
-            job = commands.wait_for_job(db, job.id, poll_s=0.2)
+            job = commands.wait_for_job(db, job.id, poll_s=0.2, on_progress=ProgressLog(progress, "rq"))
             wall = time.perf_counter() - t0
             t1 = time.perf_counter()
             record = _wait_render_record(data_dir, job.id)
@@ -517,6 +556,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pg-url", default=None, help="PostgreSQL server admin URL: a new database is made and dropped")
     ap.add_argument("--cache-dir", type=Path, default=Path(os.path.expanduser("~/.cache/graspset")))
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    ap.add_argument(
+        "--progress-out", type=Path, default=None, help="append a JSON line of the job's progress here every minute"
+    )
     args = ap.parse_args(argv)
     n = args.candidates or (QUICK_CANDIDATES if args.quick else FULL_CANDIDATES)
     body = job_body(n, args.samples, args.seed, args.stopping)
@@ -534,10 +576,12 @@ def main(argv: list[str] | None = None) -> int:
     work = Path(tempfile.mkdtemp(prefix="gs-paper-"))
     try:
         if args.backend in ("embedded", "both"):
-            result["runs"]["embedded"] = run_embedded(body, args.workers, work, args.cache_dir)
+            result["runs"]["embedded"] = run_embedded(body, args.workers, work, args.cache_dir, args.progress_out)
         if args.backend in ("rq", "both"):
             with throwaway_redis(args.redis_url) as redis_url, throwaway_postgres(args.pg_url) as pg:
-                result["runs"]["rq"] = run_rq(body, args.workers, work, args.cache_dir, redis_url, pg)
+                result["runs"]["rq"] = run_rq(
+                    body, args.workers, work, args.cache_dir, redis_url, pg, args.progress_out
+                )
     finally:
         shutil.rmtree(work, ignore_errors=True)
     runs = result["runs"]

@@ -4,15 +4,18 @@ peak-RSS sampler on a real child process of known size. No services, no simulati
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
 from datetime import UTC, datetime, timedelta
+from types import SimpleNamespace
 
 from benchmarks.funnel import funnel_counts
 from benchmarks.paper_job import (
     FULL_CANDIDATES,
     QUICK_CANDIDATES,
+    ProgressLog,
     RssSampler,
     all_busy_tail_s,
     job_body,
@@ -83,3 +86,22 @@ def test_rss_sampler_sees_a_child_and_its_peak():
     assert rss.peak_mb[child.pid] >= 80  # the 80 MB it touched, plus the interpreter
     assert rss.peak_mb[child.pid] < 400
     assert child.pid in rss.children_of(rss.parent[child.pid])
+
+
+def test_the_progress_log_writes_a_line_per_period_and_the_last_state(tmp_path):
+    path = tmp_path / "progress.jsonl"
+    log = ProgressLog(path, "embedded", every_s=3600.0)
+
+    def job(status: str, done: int, trials: int):
+        return SimpleNamespace(status=status, candidates_done=done, candidates_planned=10, trials_done=trials)
+
+    log(job("running", 1, 40))  # the first poll always writes
+    log(job("running", 2, 90))  # within the period: nothing
+    log(job("succeeded", 10, 400))  # terminal: always written
+    lines = [json.loads(x) for x in path.read_text().splitlines()]
+    assert [(x["status"], x["candidates_done"], x["trials_done"]) for x in lines] == [
+        ("running", 1, 40),
+        ("succeeded", 10, 400),
+    ]
+    assert all(x["backend"] == "embedded" and x["candidates_planned"] == 10 and x["elapsed_s"] >= 0 for x in lines)
+    ProgressLog(None, "rq")(job("running", 1, 1))  # no path: writes nothing, raises nothing
