@@ -733,11 +733,11 @@ class DynamicScene:
             # Only object–table and object–link contacts: exactly one side is a ShapeNode we own.
             g1 = get(id(c.collisionObject1.getShapeFrame()))
             g2 = get(id(c.collisionObject2.getShapeFrame()))
-            if (g1 is None) == (g2 is None):
+            k = g2 if g1 is None else g1 if g2 is None else None
+            if k is None:
                 continue
             ratio, mag = pyramid_capacity_ratio(c.normal.tolist(), c.force.tolist())
             if mag > FRICTION_MIN_TANGENTIAL_N:
-                k = g2 if g1 is None else g1
                 wsum[k] = wsum.get(k, 0.0) + mag
                 wratio[k] = wratio.get(k, 0.0) + mag * ratio
         for k, w in wsum.items():
