@@ -624,9 +624,9 @@ class DynamicScene:
         """Generalized forces (N·m or N, along each finger joint's +axis) of contact ``forces`` (world, on the links)
         applied at ``points`` — the Jacobian transpose, one column per finger joint."""
         n = len(self.finger_joints)
-        loads = [0.0] * n
         if len(links) == 0:
             return np.zeros(n)
+        loads = [0.0] * n
         origins, axes = self.finger_joint_frames()
         o, a = origins.tolist(), axes.tolist()
         prismatic = self._prismatic
