@@ -415,14 +415,14 @@ class ProgressLog:
         from db.models import JobStatus
 
         now = time.perf_counter() - self.t0
-        terminal = JobStatus(job.status).is_terminal
-        if self.path is None or (now - self._last < self.every_s and not terminal):
+        status = JobStatus(job.status)
+        if self.path is None or (now - self._last < self.every_s and not status.is_terminal):
             return
         self._last = now
         line = {
             "backend": self.backend,
             "elapsed_s": round(now, 1),
-            "status": JobStatus(job.status).value,
+            "status": status.value,
             "candidates_done": int(job.candidates_done),
             "candidates_planned": int(job.candidates_planned),
             "trials_done": int(job.trials_done),
