@@ -5,13 +5,16 @@ against the reference setting (dt 0.5 ms, law every step, full pieces, simulated
         --out benchmarks/results/closing_law_rate_mug.json
 
 Runs, each on the same seeded 5 mm / 5° perturbations (``per_grasp`` per test grasp): the reference; the defaults
-with the law every 1, 2, 5, 10 and 20 integration steps (20 = the default's 100 Hz at dt 0.5 ms); and the defaults
-with the TorqueSwitch break-away off, with the law every step and every 20 steps. Reported per run: trials held
-(B > 0), mean Measure B, mean B per test grasp, wall seconds per trial, and the settings changed.
+with the law every 1, 2, 5, 10 and 20 integration steps (20 = the default's 100 Hz at dt 0.5 ms); the defaults with
+the TorqueSwitch break-away off, with the law every step and every 20 steps; and the model before the break-away
+fix (τm split evenly over a motor's joints, a trip on a single reading of the load) at every step and every 20.
+Reported per run: trials held (B > 0), mean Measure B and C, mean B per test grasp, the share of trials whose B
+equals the reference's on the same draw, the mean |C − C_ref|, wall seconds per trial, and the settings changed.
 
-The question it answers: the break-away is checked on the loads the law reads at its updates, and at every step it
-also sees the one-step impulse of a rigid first touch (measured on mug grasp 4: 1.2-1.9 N·m for one 0.5 ms step
-between zeros, against the 0.5 N·m break-away torque), so the outcome depends on the update rate.
+The question it answers: does the outcome depend on the law's rate? It did, through the break-away, when a trip
+took one reading of the load at or above the break-away torque: at every step the law also saw the one-step
+impulse of a rigid first touch (mug grasp 4: 1.2-1.9 N·m for one 0.5 ms step between zeros, against 0.5 N·m), at
+100 Hz only whichever spike it sampled. The model now trips on a load held for ``breakaway_hold_s`` (docs/breakaway.md).
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ RUNS: tuple[tuple[str, str, dict], ...] = (
     ("default (law every 20 steps)", "default", {}),
     ("default, no break-away, law every step", "default", {"breakaway": False, "control_every": 1}),
     ("default, no break-away", "default", {"breakaway": False}),
+    ("model before, law every step", "default", {"torque_split": "even", "breakaway_hold_s": 0.0, "control_every": 1}),
+    ("model before (law every 20 steps)", "default", {"torque_split": "even", "breakaway_hold_s": 0.0}),
 )
 
 
@@ -54,23 +59,34 @@ def run(name: str, per_grasp: int, seed: int, base: str, changes: dict) -> dict:
     settings = (TrialSettings.reference() if base == "reference" else TrialSettings()).replace(**changes)
     rng = np.random.default_rng(seed)
     bs: list[float] = []
+    cs: list[float] = []
     per: list[float] = []
     t0 = time.perf_counter()
     for grasp in BARRETT_GRASP_SETS[name]:
-        gb = [
-            run_trial(obj, hand, grasp, settings, perturbation=sample_perturbation(rng)).measure_b
-            for _ in range(per_grasp)
-        ]
-        bs += gb
-        per.append(round(statistics.fmean(gb), 3))
+        rs = [run_trial(obj, hand, grasp, settings, perturbation=sample_perturbation(rng)) for _ in range(per_grasp)]
+        bs += [r.measure_b for r in rs]
+        cs += [r.measure_c for r in rs]
+        per.append(round(statistics.fmean(r.measure_b for r in rs), 3))
     return {
         "base": base,
         "changes": changes,
         "trials": len(bs),
         "held": sum(b > 0 for b in bs),
         "mean_b": round(statistics.fmean(bs), 3),
+        "mean_c": round(statistics.fmean(cs), 3),
         "mean_b_per_grasp": per,
         "wall_s_per_trial": round((time.perf_counter() - t0) / len(bs), 3),
+        "b": bs,
+        "c": [round(c, 4) for c in cs],
+    }
+
+
+def against(r: dict, ref: dict) -> dict:
+    """Trial-by-trial agreement of a run with the reference run on the same draws."""
+    n = len(ref["b"])
+    return {
+        "b_equal_share": round(sum(a == b for a, b in zip(r["b"], ref["b"])) / n, 3),
+        "mean_abs_c_diff": round(statistics.fmean(abs(a - b) for a, b in zip(r["c"], ref["c"])), 3),
     }
 
 
@@ -91,8 +107,12 @@ def main(argv: list[str] | None = None) -> int:
     }
     for label, base, changes in RUNS:
         result["runs"][label] = r = run(args.object, args.per_grasp, args.seed, base, changes)
+        r.update(against(r, result["runs"]["reference"]))
         if not args.json:
-            print(f"{label}: {r['held']}/{r['trials']} held, mean B {r['mean_b']}, {r['wall_s_per_trial']} s/trial")
+            print(
+                f"{label}: {r['held']}/{r['trials']} held, mean B {r['mean_b']}, "
+                f"B = ref {r['b_equal_share']}, {r['wall_s_per_trial']} s/trial"
+            )
     result["loadavg_after"] = [round(x, 2) for x in os.getloadavg()]
     text = json.dumps(result, indent=2)
     if args.out:

@@ -13,7 +13,9 @@ Then, with the object on the table and the hand where the approach stopped, the 
 v = v0 (1 − τ/τm), τ being each motor's load from the contact forces on its links through the Jacobian transpose
 (honouring the finger's coupling); fingers never open (v ≥ 0; a joint being pushed open resists with
 ``hold_torque_factor`` × its torque limit, a bounded stand-in for the non-back-drivable worm drive — an infinitely
-stiff ratchet gives unbounded internal forces between rigid LCP contacts); optional TorqueSwitch break-away and
+stiff ratchet gives unbounded internal forces between rigid LCP contacts); each motor's τm reaches its joints by the
+hand's ``torque_split`` (Barrett: by the load each carries); optional TorqueSwitch break-away (the proximal stops
+once its load has stayed at the break-away torque for ``breakaway_hold_s``, docs/breakaway.md) and
 target joint angles; when every motor has stopped (τ ≥ τm, joint limits/targets, or no motion for
 ``stall_time_s``) or ``close_timeout_s`` passes, the wrist lifts ``lift_height_m`` along a trapezoidal velocity
 profile while the closing law keeps running, then holds. Measures B and C are taken from the monitored states;
@@ -164,11 +166,48 @@ class _Motor:
     breakaway_torque: float | None
     speedup: float
     name: str
+    split: str
     broken: bool = False
+    trip_since: float | None = None
     still_since: float | None = None
     stopped: bool = False  # stopped now (eq. 1 at τ ≥ τm, at its limits, or stalled for stall_time_s)
     has_stopped: bool = False  # stopped at least once since the closing (or its break-away) began
     q0: np.ndarray | None = None  # joint positions the coupling is measured from
+
+
+#: Share of τm each of a motor's transmissions keeps however little it is loaded (``torque_split="load"``): enough to
+#: move an unloaded link (a Barrett distal, 0.042 kg [HERB], needs 0.012 N·m to hold itself level 3 cm out; with the
+#: proximal carrying τm its limit is τm·(0.05/1.1)/0.3214 = 0.14 N·m), small enough that a blocked link gets almost
+#: all of τm.
+SPLIT_FLOOR = 0.05
+
+
+def _torque_shares(active: list[tuple[int, float]], g: np.ndarray, split: str, tau_m: float) -> dict[int, float]:
+    """Share of the motor's torque limit τm each active transmission (joint index, ratio dq/dθ) may deliver; the
+    servo limits are then τm·share/|r|, so that Σ|r|·limit = τm (virtual work).
+
+    ``"load"``: in proportion to the load each one carries (−r·g, g the contact loads along the joints' +axes,
+    floored at :data:`SPLIT_FLOOR` × ``tau_m``): a single motor through a rigid transmission delivers its torque
+    where the resistance is, and stops once the total reaches τm (seed eq. 1: τ is the motor's load, whichever link
+    carries it). ``"even"``: the same share each (a Barrett proximal alone then stalls at τm/2)."""
+    if split == "even" or len(active) == 1:
+        return {i: 1.0 / len(active) for i, _ in active}
+    w = {i: max(-r * g[i], 0.0) + SPLIT_FLOOR * tau_m for i, r in active}
+    total = sum(w.values())
+    return {i: wi / total for i, wi in w.items()}
+
+
+def _clutch_trips(m: _Motor, load: float, t: float, hold_s: float) -> bool:
+    """Motor ``m``'s TorqueSwitch, read at time ``t`` (s) with its break-away joint's resisting load ``load`` (N·m):
+    True once that load has stayed at or above the break-away torque for ``hold_s`` (s). The seed (III-A) stops the
+    inner joint "when the inner link has been blocked by the object"; a blocked link holds its load, while the
+    one-step impulse of a rigid first touch (one 0.5 ms step at 1.2–1.9 N·m, measured on the mug) does not
+    (docs/breakaway.md)."""
+    if load >= (m.breakaway_torque or math.inf):
+        m.trip_since = t if m.trip_since is None else m.trip_since
+    else:
+        m.trip_since = None
+    return m.trip_since is not None and t - m.trip_since >= hold_s - 1e-9
 
 
 def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Motor]:
@@ -186,6 +225,7 @@ def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Mo
                 breakaway_torque=(s.breakaway_torque if s.breakaway_torque is not None else m.breakaway_torque),
                 speedup=m.breakaway_speedup,
                 name=m.finger,
+                split=s.torque_split if s.torque_split is not None else m.torque_split,
             )
         )
     return motors
@@ -486,7 +526,7 @@ def _simulate(
         stopped_all = True
         for m in motors:
             if m.breakaway_idx is not None and not m.broken:
-                if -g[m.breakaway_idx] >= m.breakaway_torque:
+                if _clutch_trips(m, -g[m.breakaway_idx], t, s.breakaway_hold_s):
                     m.broken = True
                     m.has_stopped = False
                     m.q0 = q.copy()  # the distal now closes from where it is
@@ -510,6 +550,7 @@ def _simulate(
             # otherwise kept the closing going to close_timeout_s.
             m.has_stopped |= m.stopped
             stopped_all &= m.has_stopped
+            shares = _torque_shares(active, g, m.split, m.tau_m)
             i0, r0 = active[0]
             for i, r in active:
                 vel[i] = r * cmd
@@ -517,8 +558,7 @@ def _simulate(
                     # Rigid coupling: track q_i = q0_i + (r/r0)(q_i0 − q0_i0), never commanding an opening.
                     err = m.q0[i] + (r / r0) * (q[i0] - m.q0[i0]) - q[i]
                     vel[i] = r * max(0.0, min(cmd, qd[i0] / r0) + s.coupling_gain * err / r)
-                # τm split evenly over the active transmissions, so Σ|r|·limit = τm (virtual work).
-                limits[i] = m.tau_m / (abs(r) * len(active))
+                limits[i] = m.tau_m * shares[i] / abs(r)
             if m.broken:  # the clutch slipped: the proximal is held by the worm drive, no longer driven
                 vel[m.breakaway_idx] = 0.0
                 limits[m.breakaway_idx] = s.hold_torque_factor * m.tau_m

@@ -40,6 +40,12 @@ class TrialSettings:
     coupling_gain: float = 20.0       # 1/s: coupled joints track their ratio to the motor's first joint
     breakaway: bool = True            # Barrett TorqueSwitch: proximal stops when blocked, distal keeps closing
     breakaway_torque: float | None = None   # load on the break-away joint that trips the clutch (None: hand's)
+    breakaway_hold_s: float = 0.02    # s the break-away joint's load must stay at the torque to trip: a blocked
+                                      # link, not the one-step impulse of a rigid touch (2 periods of the 100 Hz law,
+                                      # so the trip does not depend on the law's rate; docs/breakaway.md)
+    torque_split: str | None = None   # how each motor's τm reaches its joints: "load" (by the load each carries),
+                                      # "even" (the same share each); None: the hand's (Barrett "load", the parallel
+                                      # jaws "even"; docs/breakaway.md)
     target_joints: tuple[tuple[str, float], ...] = ()   # optional (joint name, target) pairs: closing stops there
     close_timeout_s: float = 2.0      # s of closing before the lift starts anyway
     stall_speed: float = 0.05         # motor speed (× v0) below which a motor counts as not moving
@@ -114,6 +120,8 @@ class TrialSettings:
                 "bad approach settings",
             ),
             (self.friction in ("cone", "pyramid"), "friction must be cone|pyramid"),
+            (self.breakaway_hold_s >= 0, "breakaway_hold_s must be ≥ 0"),
+            (self.torque_split in (None, "load", "even"), "torque_split must be load|even"),
             (self.free_closing in ("kinematic", "simulated"), "free_closing must be kinematic|simulated"),
             (self.c_limit_m > 0 and self.c_limit_rad > 0, "C limits must be > 0"),
         ]

@@ -72,6 +72,7 @@ class MotorFileSpec(_Strict):
     breakaway_joint: str | None = None
     breakaway_torque: float | None = Field(default=None, gt=0)
     breakaway_speedup: float = Field(default=1.0, gt=0)
+    torque_split: Literal["even", "load"] = "even"
     source: str = ""
 
     @model_validator(mode="after")

@@ -246,6 +246,7 @@ def _motors(hf: HandFile, movable, mimic, followers: Followers, bad) -> list[Mot
                 breakaway_joint=mf.breakaway_joint,
                 breakaway_torque=mf.breakaway_torque,
                 breakaway_speedup=mf.breakaway_speedup,
+                torque_split=mf.torque_split,
             )
         )
     return motors

@@ -199,6 +199,7 @@ def barrett_bh8_280() -> HandSpec:
             breakaway_joint=f"{f}_proximal_joint",
             breakaway_torque=BREAKAWAY_TORQUE_NM,
             breakaway_speedup=BREAKAWAY_SPEEDUP,
+            torque_split="load",
         )
         for f in ("f1", "f2", "f3")
     )

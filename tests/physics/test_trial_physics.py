@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sim.engine import DynamicScene, KinematicScene
-from sim.geometry import make_pose
+from sim.geometry import invert, make_pose
 from sim.grasp import Grasp
 from sim.hands import get_hand
 from sim.trial import run_trial
@@ -124,9 +124,10 @@ def test_same_inputs_give_identical_results():
 def test_default_settings_match_the_reference_setting():
     """The default (dt 0.5 ms, 100 Hz controller, reduced contact hulls, free closing swept) gives the same B as the
     reference (dt 0.5 ms, control every step, full collision pieces, every step simulated) on the test grasps (the
-    top-down box, the cylinder and mug side grasps), and C within 0.2 (measured 0.16 box, 0.19 cylinder, 0.03 mug:
-    which finger's TorqueSwitch trips at the first touch, an impact, can differ between the two, and with it the
-    final object-in-hand pose). ``benchmarks/trial_speed.py --perturbed N`` compares the two over perturbed trials."""
+    top-down box, the cylinder and mug side grasps), and C within 0.1 on the side grasps (measured 0.03 cylinder,
+    0.02 mug). The top-down box grasp is chaotic (over perturbed draws the default gives the reference's B on 78 %,
+    mean |ΔC| 0.11; docs/breakaway.md): its C within 0.25 (measured 0.21). ``benchmarks/closing_law_rate.py``
+    compares the two over perturbed trials."""
     hand = get_hand("barrett")
     for name, grasp in BARRETT_GRASPS.items():
         obj = physics_object(name)
@@ -134,7 +135,35 @@ def test_default_settings_match_the_reference_setting():
         ref = run_trial(obj, hand, grasp, TrialSettings.reference())
         assert d.diverged is None and ref.diverged is None
         assert d.measure_b == ref.measure_b == 1.0, name
-        assert abs(d.measure_c - ref.measure_c) < 0.2, name
+        assert abs(d.measure_c - ref.measure_c) < (0.25 if name == "box" else 0.1), name
+
+
+def _motor_loads(obj, hand, r) -> dict[str, float]:
+    """Each motor's load τ = −Σ r·g (N·m, seed eq. 1) from a trial's final object contacts, with the hand put back
+    where the trial ended (the contact forces act on the object; the links feel the opposite)."""
+    scene = DynamicScene(obj, hand, invert(r.object_pose_in_hand_final), r.final_joints, dt=0.0005)
+    T = scene.object_pose()
+    cs = [c for c in r.final_contacts if c.other == "object"]
+    pts = np.array([T[:3, :3] @ c.point + T[:3, 3] for c in cs])
+    forces = np.array([-(T[:3, :3] @ c.force) for c in cs])
+    g = scene.joint_loads([c.link for c in cs], pts, forces)
+    return {m.finger: -sum(ratio * g[scene.finger_joints.index(j)] for j, ratio in m.couplings) for m in hand.motors}
+
+
+def test_a_stalled_barrett_finger_squeezes_with_its_torque_limit():
+    """Seed eq. 1: a finger stops closing when its motor's load reaches τm (1 N·m [BWIKI]), whichever link carries
+    it. On the cylinder side grasp (break-away off, no lift, so that only the squeeze loads the fingers) every motor
+    ends at 0.9–1.05 τm, F3 with only its proximal link touching. Splitting τm evenly over a finger's two joints (the
+    model before) left them at 0.50–0.62 τm: a proximal alone could push with τm/2 only."""
+    obj, hand = physics_object("cylinder"), get_hand("barrett")
+    s = TrialSettings(breakaway=False, lift_height_m=0.0, hold_s=0.2)
+    r = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], s)
+    tau_m = hand.motors[0].tau_m
+    loads = _motor_loads(obj, hand, r)
+    assert all(0.9 * tau_m <= tau <= 1.05 * tau_m for tau in loads.values()), loads
+    assert {c.link for c in r.final_contacts if c.link.startswith("f3")} == {"f3_proximal"}
+    even = _motor_loads(obj, hand, run_trial(obj, hand, BARRETT_GRASPS["cylinder"], s.replace(torque_split="even")))
+    assert all(tau < 0.7 * tau_m for tau in even.values()), even
 
 
 def test_unstable_setting_is_reported_as_diverged():
