@@ -33,6 +33,7 @@ TRIAL_BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "backdrive_speed": (0.0, 10.0),
     "coupling_gain": (0.0, 1e4),  # 1/s
     "breakaway_torque": (0.0, 1e4),
+    "breakaway_hold_s": (0.0, 5.0),  # s
     "close_timeout_s": (1e-3, 30.0),  # s
     "stall_speed": (0.0, 10.0),
     "stall_time_s": (0.0, 5.0),  # s

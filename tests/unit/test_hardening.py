@@ -78,6 +78,11 @@ def test_limits_unit(tmp_path):
         check_job({"selection": {"rule": "__class__|DbU>=0.9"}}, s)
     with pytest.raises(JobLimitError, match="TypeError"):
         check_job({"trial": {"no_such_field": 1}}, s)
+    with pytest.raises(JobLimitError, match="breakaway_hold_s"):
+        check_job({"trial": {"breakaway_hold_s": 60.0}}, s)
+    with pytest.raises(JobLimitError, match="torque_split must be"):
+        check_job({"trial": {"torque_split": "sideways"}}, s)
+    check_job({"trial": {"torque_split": "even", "breakaway_hold_s": 0.0}}, s)
     with pytest.raises(JobLimitError, match="grid_spacing_m"):
         check_job({"sampler": {"grid_spacing_m": 1e-9}}, s)
     assert check_job({"sampling": {"n_candidates": 10}}, _settings(tmp_path, max_trials_per_job=2000)) is None
