@@ -119,11 +119,11 @@ class MotorSpec:
     contact forces on the joint's subtree through the Jacobian transpose. ``v0`` (rad/s or m/s of θ) and ``tau_m``
     (N·m or N) are the hand's nominal values; ``breakaway_joint`` names the joint that a TorqueSwitch-style clutch
     stops once its own load has stayed at the break-away torque for the trial's ``breakaway_hold_s``; the other
-    joints then keep closing alone with their ratios multiplied by ``breakaway_speedup``. ``torque_split`` says how τm reaches the driven joints in the dynamic
-    trial (each joint's servo limit is τm·share/|ratio|, Σ shares = 1): ``"load"``, by the load each carries (one
-    motor through a rigid gear train: its torque goes where the resistance is); ``"even"``, the same share each (a
-    linkage whose joints the URDF lists as mimics, where per-joint loads of the open tree do not say where the
-    mechanism's torque goes).
+    joints then keep closing alone with their ratios multiplied by ``breakaway_speedup``. ``torque_split`` says how
+    τm reaches the driven joints in the dynamic trial (each joint's servo limit is τm·share/|ratio|, Σ shares = 1):
+    ``"load"``, by the load each carries (one motor through a rigid gear train: its torque goes where the resistance
+    is); ``"even"``, the same share each (a linkage whose joints the URDF lists as mimics, where per-joint loads of
+    the open tree do not say where the mechanism's torque goes).
     """
 
     name: str
