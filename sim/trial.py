@@ -203,7 +203,7 @@ def _clutch_trips(m: _Motor, load: float, t: float, hold_s: float) -> bool:
     inner joint "when the inner link has been blocked by the object"; a blocked link holds its load, while the
     one-step impulse of a rigid first touch (one 0.5 ms step at 1.2–1.9 N·m, measured on the mug) does not
     (docs/breakaway.md)."""
-    if load >= (m.breakaway_torque or math.inf):
+    if m.breakaway_torque is not None and load >= m.breakaway_torque:
         m.trip_since = t if m.trip_since is None else m.trip_since
     else:
         m.trip_since = None
