@@ -210,6 +210,18 @@ def _clutch_trips(m: _Motor, load: float, t: float, hold_s: float) -> bool:
     return m.trip_since is not None and t - m.trip_since >= hold_s - 1e-9
 
 
+def _broken_hold(m: _Motor, active: list[tuple[int, float]], hold_torque_factor: float) -> float:
+    """Holding torque (N·m) of a tripped break-away joint: ``hold_torque_factor`` × the largest torque the motor can
+    put on any joint it still drives (τm / |ratio|; after the trip the distal's, τm / (0.3214 · 4/3) = 2.33 τm on the
+    BH8-280).
+
+    The distal's servo torque reacts on the proximal link, so a hold below it let a finger's own distal push its
+    proximal open, a joint the worm drive locks. GraspIt's ``BreakAwayDOF`` keeps a joint in break-away at the value
+    it tripped at while the DOF closes on (graspit ``src/dof.cpp``, ``getJointValues``); the bound keeps the hold
+    finite, as for any held joint (module docstring)."""
+    return hold_torque_factor * m.tau_m * max((1.0 / abs(r) for _, r in active), default=1.0)
+
+
 def _make_motors(hand: HandSpec, names: list[str], s: TrialSettings) -> list[_Motor]:
     motors = []
     for m in hand.motors:
@@ -561,7 +573,7 @@ def _simulate(
                 limits[i] = m.tau_m * shares[i] / abs(r)
             if m.broken:  # the clutch slipped: the proximal is held by the worm drive, no longer driven
                 vel[m.breakaway_idx] = 0.0
-                limits[m.breakaway_idx] = s.hold_torque_factor * m.tau_m
+                limits[m.breakaway_idx] = _broken_hold(m, active, s.hold_torque_factor)
         # Not back-drivable: a joint being pushed open resists with the holding torque (still commanded closed).
         for m in motors:
             for i, r in zip(m.idx, m.ratio):

@@ -11,10 +11,20 @@ from sim.engine import DynamicScene, KinematicScene
 from sim.geometry import invert, make_pose
 from sim.grasp import Grasp
 from sim.hands import get_hand
+from sim.objects import prepare_object
 from sim.trial import run_trial
 from sim.trial_settings import TrialSettings
+from tests.conftest import make_cylinder
 
-from .known_grasps import BARRETT_GRASPS, BARRETT_IN_AIR, BARRETT_TOP_BOX, JAW_TOP_PINCH_BOX, physics_object
+from .known_grasps import (
+    BARRETT_GRASPS,
+    BARRETT_IN_AIR,
+    BARRETT_TOP_BOX,
+    JAW_TOP_PINCH_BOX,
+    OFF_M,
+    barrett_side_grasp,
+    physics_object,
+)
 
 
 def _angle(R0, R1) -> float:
@@ -254,19 +264,42 @@ def test_coupling_and_target_joint_angles_in_free_closing():
 
 
 def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
+    """The side power grasp of the cylinder blocks the proximal links and trips every clutch; the fingers have
+    wrapped it by then, so the distals stay put. The worm drive locks a tripped proximal (BH8-280 manual; GraspIt's
+    ``BreakAwayDOF`` keeps it at its trip angle): its own distal must not push it back open, so each proximal ends
+    where it ends with the clutch disabled (before the tripped hold exceeded the distal's torque, the distals pushed
+    them 0.06–0.08 rad open)."""
     obj = physics_object("cylinder")
     hand = get_hand("barrett")
     on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings())
     off = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings(breakaway=False))
-    assert on.breakaway_fingers  # the proximal links meet the cylinder first
-    # After break-away the distal closed further than its coupled 0.3214 × proximal.
-    f = on.breakaway_fingers[0]
-    ratio = 45 / 140
-    assert on.final_joints[f"{f}_distal_joint"] > on.final_joints[f"{f}_proximal_joint"] * ratio + 0.05
+    assert sorted(on.breakaway_fingers) == ["f1", "f2", "f3"]
     assert off.breakaway_fingers == []
-    assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(
-        off.final_joints[f"{f}_proximal_joint"] * ratio, abs=0.03
-    )
+    assert on.lifted and off.lifted
+    for f in ("f1", "f2", "f3"):
+        assert on.final_joints[f"{f}_proximal_joint"] == pytest.approx(
+            off.final_joints[f"{f}_proximal_joint"], abs=0.015
+        )
+
+
+def test_after_breakaway_the_distal_closes_on_to_its_limit():
+    """A 15 mm rod blocks the proximal links only: after the trip the distals close on past the 0.3214 × proximal
+    coupling to their 48° limit (HERB bh280.urdf: distal upper 0.8378 rad); with the clutch disabled
+    they stay coupled."""
+    rod = prepare_object(make_cylinder(radius=0.015), mass_kg=0.1, mu_hand=0.5, mu_table=0.3, name="rod")
+    hand = get_hand("barrett")
+    g = barrett_side_grasp(0.015 + OFF_M, 0.0, 0.0, 0.0)
+    on = run_trial(rod, hand, g, TrialSettings())
+    off = run_trial(rod, hand, g, TrialSettings(breakaway=False))
+    ratio = 45 / 140
+    assert on.breakaway_fingers and off.breakaway_fingers == []
+    for f in on.breakaway_fingers:
+        assert on.final_joints[f"{f}_distal_joint"] == pytest.approx(math.radians(48), abs=0.01)
+        assert on.final_joints[f"{f}_distal_joint"] > on.final_joints[f"{f}_proximal_joint"] * ratio + 0.05
+    for f in ("f1", "f2", "f3"):
+        assert off.final_joints[f"{f}_distal_joint"] == pytest.approx(
+            off.final_joints[f"{f}_proximal_joint"] * ratio, abs=0.03
+        )
 
 
 def test_paper_profile_uses_each_grasps_targets_and_no_breakaway():

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.trial import SPLIT_FLOOR, _clutch_trips, _Motor, _torque_shares
+from sim.trial import SPLIT_FLOOR, _broken_hold, _clutch_trips, _Motor, _torque_shares
 
 BARRETT_DISTAL_RATIO = 45 / 140  # [HERB] j02/j12/j22 mimic 0.3214 × proximal
 TAU_M = 1.0  # N·m [BWIKI]
@@ -97,3 +97,17 @@ def test_a_load_that_drops_below_the_torque_restarts_the_hold():
     loads = [0.6] * 30 + [0.4] + [0.6] * 50  # 15 ms held, one reading below, then held again
     t = _first_trip(loads, dt, 0.02)
     assert t == pytest.approx((32 + 40) * dt, abs=1e-9)  # held again from t = 32 dt
+
+
+def test_a_tripped_proximal_holds_more_than_its_distal_can_push():
+    """After the trip the motor drives the distal alone at 4/3 its rate (ratio 0.3214 · 4/3) and may give it all of
+    τm / ratio = 2.33 τm; the distal's torque reacts on the proximal, which the worm drive locks, so the proximal's
+    hold must exceed it (a hold of 2 τm let a finger's own distal push its proximal open)."""
+    m = _motor()
+    m.broken = True
+    post_trip = BARRETT_DISTAL_RATIO * m.speedup
+    distal_max = TAU_M * _torque_shares([(1, post_trip)], np.zeros(2), "load", TAU_M)[1] / post_trip
+    assert distal_max == pytest.approx(TAU_M * 140 / 45 * 3 / 4)
+    hold = _broken_hold(m, [(1, post_trip)], hold_torque_factor=2.0)
+    assert hold == pytest.approx(2.0 * distal_max)
+    assert hold > distal_max
