@@ -35,7 +35,8 @@ class TrialSettings:
     v0: float | None = None           # nominal closing speed of each motor (None: hand's value)
     tau_m: float | None = None        # torque limit of each motor (None: hand's value)
     squeeze_fraction: float = 0.02    # command at stall, × v0: a stalled motor keeps pushing with τm (servo limit)
-    hold_torque_factor: float = 2.0   # × τm: torque a joint resists being pushed open with (not back-drivable)
+    hold_torque_factor: float = 2.0   # × τm: torque a joint resists being pushed open with (not back-drivable);
+                                      # a tripped break-away joint: × the largest limit its motor still gives
     backdrive_speed: float = 0.01     # × v0: opening speed at which a joint switches to holding
     coupling_gain: float = 20.0       # 1/s: coupled joints track their ratio to the motor's first joint
     breakaway: bool = True            # Barrett TorqueSwitch: proximal stops when blocked, distal keeps closing
