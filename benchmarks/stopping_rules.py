@@ -348,7 +348,7 @@ def rule_policies(samples: int) -> dict[str, Any]:
     base = EvaluationPolicy(n_samples=samples, keep_trials=False)
     return {
         "full": replace(base, early_termination=False),
-        "seed": base,
+        "seed": replace(base, stopping="seed"),
         "sprt": replace(base, stopping="sprt"),
         "sprt_no_accept": replace(base, stopping="sprt", stop_on_accept=False),
         "sprt_a10_b10": replace(base, stopping="sprt", alpha=0.10, beta=0.10),
