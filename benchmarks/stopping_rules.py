@@ -7,10 +7,12 @@ against full N (issue 13, item 2).
     .venv/bin/python benchmarks/stopping_rules.py --json --extend benchmarks/results/stopping_rules_mug_sequences.json \
         --samples 100 --processes 2 --sequences benchmarks/results/stopping_rules_mug_n100_sequences.json --bootstrap 0
 
-Results kept: ``benchmarks/results/stopping_rules_mug.json`` (40 candidates x N = 30, seed 1, one process; with the
-N = 100 bootstrap estimate) from ``stopping_rules_mug_sequences.json``, and ``stopping_rules_mug_n100.json`` (the same
-candidates' 19 nominal passers extended to N = 100; ``job_*`` adds one trial per left-out nominal failure) from
-``stopping_rules_mug_n100_sequences.json``.
+Results kept: ``benchmarks/results/stopping_rules_mug.json`` (40 candidates x N = 30, seed 1; with the N = 100
+bootstrap estimate) from ``stopping_rules_mug_sequences.json``, ``stopping_rules_mug_n100.json`` (the same
+candidates' 27 nominal passers extended to N = 100; ``job_*`` adds one trial per left-out nominal failure) from
+``stopping_rules_mug_n100_sequences.json``, and ``stopping_rules_cylinder_n100.json`` (30 cylinder candidates x
+N = 100). Recorded with ``--processes 2`` (the cylinder: ``--object cylinder --candidates 30 --samples 100``); the
+``command`` in a JSON is the last one that wrote it (a ``--replay`` after the recording).
 
 **Recording** (the slow part, skipped with ``--replay``): the generated mug (``tests.conftest.make_mug``, 80 g,
 mu 0.47 / 0.19: ``tests.physics.known_grasps.physics_object("mug")``; ``--object box|cylinder`` for the others), the
