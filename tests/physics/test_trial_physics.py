@@ -268,7 +268,7 @@ def test_breakaway_trips_on_a_blocked_proximal_and_can_be_disabled():
     wrapped it by then, so the distals stay put. The worm drive locks a tripped proximal (BH8-280 manual; GraspIt's
     ``BreakAwayDOF`` keeps it at its trip angle): its own distal must not push it back open, so each proximal ends
     where it ends with the clutch disabled (before the tripped hold exceeded the distal's torque, the distals pushed
-    them 0.06–0.08 rad open)."""
+    them 0.05–0.08 rad open)."""
     obj = physics_object("cylinder")
     hand = get_hand("barrett")
     on = run_trial(obj, hand, BARRETT_GRASPS["cylinder"], TrialSettings())
