@@ -31,6 +31,7 @@ def replay(candidates: list[int], samples: int, pool_size: int, seed: int) -> di
     """Per-trial rows (candidate, trial index: 0 = nominal) and a summary of the wall seconds."""
     import numpy as np
 
+    from benchmarks.stopping_rules import object_label
     from sim.evaluation import EvaluationPolicy, candidate_rng
     from sim.hands import get_hand
     from sim.methods import evaluate_candidate
@@ -83,7 +84,7 @@ def replay(candidates: list[int], samples: int, pool_size: int, seed: int) -> di
         for i in candidates
     }
     return {
-        "object": "generated mug (tests.physics.known_grasps.physics_object), 80 g, mu 0.47 / 0.19",
+        "object": object_label("mug"),
         "pool": pool_size,
         "seed": seed,
         "samples": samples,

@@ -56,7 +56,7 @@ _STATE: dict = {}
 # ---------------------------------------------------------------------------------------------------- recording
 
 
-def _object_label(name: str) -> str:
+def object_label(name: str) -> str:
     from tests.physics.known_grasps import MASS_KG, MU
 
     mu_hand, mu_table = MU[name]
@@ -138,7 +138,7 @@ def record(
     )
     jobs = [(i, {"pose": c.grasp.pose.tolist(), "joints": dict(c.grasp.joints)}) for i, c in enumerate(pool)]
     data: dict[str, Any] = {
-        "object": _object_label(object_name),
+        "object": object_label(object_name),
         "object_name": object_name,
         "hand": "barrett",
         "candidates_requested": candidates,
