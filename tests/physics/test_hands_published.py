@@ -149,6 +149,17 @@ def test_barrett_limits_and_coupling_from_the_published_description():
         assert dict(motor.couplings)[f"{f}_distal_joint"] == pytest.approx(45 / 140, abs=1e-9)
 
 
+def test_barrett_breakaway_speedup_is_the_torqueswitch_gear_ratio():
+    """Barrett wiki (TorqueSwitch): motor → proximal 125:1, motor → distal 93.75:1; once the proximal's clutch
+    slips the distal closes at 125 / 93.75 = 4/3 its coupled rate. The post-trip distal torque and the tripped
+    proximal's hold (sim.trial) both scale with it."""
+    hand = get_hand("barrett")
+    for f in ("f1", "f2", "f3"):
+        motor = next(m for m in hand.motors if m.finger == f)
+        assert motor.breakaway_joint == f"{f}_proximal_joint"
+        assert motor.breakaway_speedup == pytest.approx(125 / 93.75, rel=1e-6)
+
+
 def test_barrett_open_hand_clears_an_80_mm_mug_from_above_and_from_the_side():
     mug = prepare_object(make_mug(), mass_kg=0.08)
     hand = get_hand("barrett")
